@@ -1,0 +1,14 @@
+"""Errors for bad input: each names the field and the reason."""
+
+from __future__ import annotations
+
+__all__ = ["ConfigError"]
+
+
+class ConfigError(ValueError):
+    """Invalid configuration: ``field`` is the dotted key path, ``reason`` what is wrong."""
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")

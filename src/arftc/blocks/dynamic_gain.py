@@ -1,0 +1,87 @@
+"""The dynamic observer gain ``l(t)`` of eq. (14)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+
+from .._functions import SymbolicFunction
+from .._validation import ConfigError
+
+__all__ = ["DynamicGain"]
+
+
+@dataclass(frozen=True)
+class DynamicGain:
+    """Update law of the observer gain ``l`` in ``L = diag(l, l^2, ..., l^n)``.
+
+    Laws (``gamma(y) >= 0``, ``kappa > 0``):
+
+    * ``"bounded"`` (default): ``l' = l (kappa (1 - l) + gamma(y))``, a Praly-type law
+      whose equilibrium is ``1 + gamma(y)/kappa``; the reading of eq. (14) with a
+      lost superscript.
+    * ``"literal"``: ``l' = -kappa l + kappa + l gamma(y)``, eq. (14) as the OCR prints
+      it; it grows without bound whenever ``gamma(y) > kappa`` persists.
+    * ``"constant"``: ``l' = 0`` (the constant-gain K-filters of the RAC baseline).
+
+    Both non-constant laws keep ``l >= 1`` from ``l(0) >= 1``.
+
+    Parameters
+    ----------
+    law : str
+    kappa : float
+        ``kappa`` (> 0).
+    gamma : expression string, callable or number
+        ``gamma(y)``, must be >= 0 (checked on a grid).
+    l0 : float
+        Initial gain ``l(0) >= 1``.
+
+    References
+    ----------
+    Eq. (14); reading guide sect. 4.
+    """
+
+    law: str = "bounded"
+    kappa: float = 0.5
+    gamma: Any = "y^2"
+    l0: float = 1.0
+    LAWS: ClassVar[tuple[str, ...]] = ("bounded", "literal", "constant")
+
+    def __post_init__(self) -> None:
+        if self.law not in self.LAWS:
+            raise ConfigError("dynamic_gain.law", f"unknown law {self.law!r}; choose from {self.LAWS}")
+        if not (np.isfinite(self.kappa) and self.kappa > 0):
+            raise ConfigError("dynamic_gain.kappa", "must be finite and > 0")
+        if not (np.isfinite(self.l0) and self.l0 >= 1.0):
+            raise ConfigError("dynamic_gain.l0", "must be >= 1")
+        fn = SymbolicFunction([self.gamma], (1, 1), ("y",), "dynamic_gain.gamma")
+        object.__setattr__(self, "_gamma_fn", fn)
+        y = ca.SX.sym("y")
+        g = ca.Function("g", [y], [fn(y)])
+        grid = np.linspace(-10, 10, 2001)
+        vals = np.array(g.map(grid.size)(grid.reshape(1, -1))).ravel()
+        if not np.all(np.isfinite(vals)) or vals.min() < -1e-12:
+            raise ConfigError("dynamic_gain.gamma", "gamma(y) must be finite and >= 0 (checked on [-10, 10])")
+
+    def gamma_of(self, y: Any) -> Any:
+        return self._gamma_fn(y)[0]  # type: ignore[attr-defined]
+
+    def derivative(self, l: Any, y: Any) -> Any:
+        if self.law == "constant":
+            return 0 * l
+        g = self.gamma_of(y)
+        if self.law == "bounded":
+            return l * (self.kappa * (1 - l) + g)
+        return -self.kappa * l + self.kappa + l * g
+
+    def to_config(self) -> dict[str, Any]:
+        gcfg = self._gamma_fn.to_config()  # type: ignore[attr-defined]
+        return {
+            "law": self.law,
+            "kappa": self.kappa,
+            "gamma": gcfg[0] if isinstance(gcfg, list) else gcfg,
+            "l0": self.l0,
+        }

@@ -1,0 +1,87 @@
+"""Gaussian radial-basis-function networks, eq. (7)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .._validation import ConfigError
+
+__all__ = ["RBFNetwork"]
+
+
+@dataclass(frozen=True)
+class RBFNetwork:
+    """A Gaussian RBF network with scalar input, eq. (7).
+
+    ``Phi_j(y) = exp(-(y - c_j)^2 / eta_j^2)``; the network output is ``W^T Phi(y)``.
+
+    Parameters
+    ----------
+    centers : sequence of float
+        Node centres ``c_j``.
+    widths : float or sequence of float
+        Node widths ``eta_j`` (> 0); a scalar is used for every node.
+
+    References
+    ----------
+    Eqs. (7)-(9) of the paper; sect. 4 for the 25-node grid on [-4, 4] with width 1.
+    """
+
+    centers: tuple[float, ...]
+    widths: tuple[float, ...] = field(default=())
+
+    def __init__(self, centers: Any, widths: Any = 1.0) -> None:
+        c = np.atleast_1d(np.asarray(centers, dtype=float)).ravel()
+        if c.size == 0:
+            raise ConfigError("rbf.centers", "needs at least one centre")
+        w = np.broadcast_to(np.asarray(widths, dtype=float), c.shape).copy()
+        if not np.all(np.isfinite(c)):
+            raise ConfigError("rbf.centers", "must be finite")
+        if not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ConfigError("rbf.widths", "must be finite and > 0")
+        object.__setattr__(self, "centers", tuple(float(v) for v in c))
+        object.__setattr__(self, "widths", tuple(float(v) for v in w))
+
+    @classmethod
+    def grid(cls, low: float, high: float, nodes: int, width: float = 1.0) -> RBFNetwork:
+        """Evenly spaced centres on ``[low, high]`` with a common width."""
+        if nodes < 1:
+            raise ConfigError("rbf.nodes", "must be >= 1")
+        if not high > low and nodes > 1:
+            raise ConfigError("rbf.high", "must be greater than rbf.low")
+        return cls(np.linspace(low, high, nodes), width)
+
+    @property
+    def size(self) -> int:
+        """Number of nodes ``l_i``."""
+        return len(self.centers)
+
+    def basis(self, y: Any) -> Any:
+        """The basis vector ``Phi(y)`` (CasADi column for a symbol, NumPy array otherwise)."""
+        c = np.asarray(self.centers)
+        w2 = np.asarray(self.widths) ** 2
+        if isinstance(y, (ca.SX, ca.MX)):
+            return ca.exp(-((y - ca.DM(c)) ** 2) / ca.DM(w2))
+        y = np.asarray(y, dtype=float)
+        return np.exp(-((y[..., None] - c) ** 2) / w2)
+
+    def gradient(self, y: Any) -> np.ndarray:
+        """``d Phi / d y`` evaluated numerically."""
+        c = np.asarray(self.centers)
+        w2 = np.asarray(self.widths) ** 2
+        y = np.asarray(y, dtype=float)
+        phi = np.exp(-((y[..., None] - c) ** 2) / w2)
+        return -2.0 * (y[..., None] - c) / w2 * phi
+
+    def fit(self, y: Any, values: Any) -> np.ndarray:
+        """Least-squares weights ``W`` so that ``W^T Phi(y) ~ values`` on sample points."""
+        phi = self.basis(np.asarray(y, dtype=float))
+        w, *_ = np.linalg.lstsq(phi, np.asarray(values, dtype=float), rcond=None)
+        return w
+
+    def to_config(self) -> dict[str, Any]:
+        return {"centers": list(self.centers), "widths": list(self.widths)}

@@ -1,0 +1,6 @@
+"""Controllers: the ARFTC scheme and the RAC baseline, sharing one AD backstepping machinery."""
+
+from .arftc import ARFTC, ARFTCParameters
+from .base import Controller, ControllerExpressions
+
+__all__ = ["ARFTC", "ARFTCParameters", "Controller", "ControllerExpressions"]

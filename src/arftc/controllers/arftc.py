@@ -1,0 +1,388 @@
+"""The ARFTC controller of sect. 3.3, eqs. (34)-(53), for any relative degree."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .._validation import ConfigError
+from ..blocks.dynamic_gain import DynamicGain
+from ..blocks.kfilters import KFilters
+from ..blocks.nussbaum import Nussbaum
+from ..blocks.rbf import RBFNetwork
+from ..blocks.sigma import SwitchingSigma
+from ..plant import KnownModel
+from ..simulate.layout import StateLayout
+from .backstepping import assert_independent, known_rate, partial
+from .base import Controller, ControllerExpressions
+
+__all__ = ["ARFTC", "ARFTCParameters"]
+
+
+def _per_step(name: str, value: Any, rho: int, positive: bool = True) -> tuple[float, ...]:
+    arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    if arr.size == 1:
+        arr = np.full(rho, arr[0])
+    if arr.size != rho:
+        raise ConfigError(f"controller.{name}", f"expected 1 or rho = {rho} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)) or (positive and np.any(arr <= 0)) or np.any(arr < 0):
+        raise ConfigError(f"controller.{name}", "must be finite and > 0" if positive else "must be >= 0")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class ARFTCParameters:
+    """Design constants of the ARFTC controller (sect. 3.3 and sect. 4).
+
+    Parameters
+    ----------
+    c : float or sequence
+        ``c_i > 0``, step gains (eqs. 35, 43, 48).
+    d : float or sequence
+        ``d_i > 0``, damping of the observer error (``d_1 z_1``; ``d_i (d alpha/dy)^2 z_i``).
+    delta : float or sequence
+        ``delta_i > 0``, widths of the robust ``tanh`` terms (eq. 36).
+    gamma_W, gamma_kappa, gamma_mu, gamma_nu : float
+        Diagonal adaptation gains ``Gamma`` for the blocks of theta (eq. 33).
+    Gamma : sequence of float, optional
+        Full diagonal of ``Gamma`` (overrides the block gains).
+    r_psi : float
+        Adaptation gain of ``psihat`` (>= 0; 0 freezes it).
+    sigma_psi : float
+        Constant leakage on ``psihat`` (>= 0).
+    sigma : SwitchingSigma
+        Switching-sigma leakage on ``thetahat`` (eqs. 28-29).
+    nussbaum : Nussbaum
+        ``N(k)`` (eq. 5); ``k^2 cos k`` by default.
+    dynamic_gain : DynamicGain
+        Observer-gain law (eq. 14).
+    q : sequence of float
+        K-filter gain with ``A - q c^T`` Hurwitz.
+    k0, psi_hat0 : float
+        Initial Nussbaum argument and robust-bound estimate.
+    theta_hat0 : dict or sequence, optional
+        Initial ``thetahat``: a full vector, or a dict of block values
+        (``{"kappa": [1.0]}``); zeros elsewhere.
+    zero_initial_errors : bool
+        Start the ``v_m`` filter so that ``z_2(0) = ... = z_rho(0) = 0``.
+    robust : bool
+        Keep the ``psihat tanh`` robust terms (False removes them).
+
+    References
+    ----------
+    Eqs. (28)-(29), (35), (43), (48), (52)-(53), (64); reading guide sects. 6, 7, 9.
+    """
+
+    c: Any = (1.0, 12.0)
+    d: Any = 0.5
+    delta: Any = 0.5
+    gamma_W: float = 0.5
+    gamma_kappa: float = 1.0
+    gamma_mu: float = 55.0
+    gamma_nu: float = 55.0
+    Gamma: Sequence[float] | None = None
+    r_psi: float = 1.5
+    sigma_psi: float = 0.05
+    sigma: SwitchingSigma = field(default_factory=SwitchingSigma)
+    nussbaum: Nussbaum = field(default_factory=Nussbaum)
+    dynamic_gain: DynamicGain = field(default_factory=DynamicGain)
+    q: Sequence[float] | None = None
+    k0: float = float(np.pi)
+    psi_hat0: float = 0.0
+    theta_hat0: Any = None
+    zero_initial_errors: bool = True
+    robust: bool = True
+
+    def __post_init__(self) -> None:
+        for key in ("gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "r_psi", "sigma_psi", "psi_hat0"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ConfigError(f"controller.{key}", f"must be a finite number >= 0, got {v!r}")
+        if not np.isfinite(self.k0):
+            raise ConfigError("controller.k0", "must be finite")
+        for key, typ in (("sigma", SwitchingSigma), ("nussbaum", Nussbaum), ("dynamic_gain", DynamicGain)):
+            if not isinstance(getattr(self, key), typ):
+                raise ConfigError(f"controller.{key}", f"must be a {typ.__name__}")
+
+    def to_config(self) -> dict[str, Any]:
+        def lst(v: Any) -> Any:
+            return None if v is None else np.asarray(v, dtype=float).tolist()
+
+        th0 = self.theta_hat0
+        if isinstance(th0, dict):
+            th0 = {k: lst(v) for k, v in th0.items()}
+        else:
+            th0 = lst(th0)
+        return {
+            "c": lst(self.c),
+            "d": lst(self.d),
+            "delta": lst(self.delta),
+            "gamma_W": self.gamma_W,
+            "gamma_kappa": self.gamma_kappa,
+            "gamma_mu": self.gamma_mu,
+            "gamma_nu": self.gamma_nu,
+            "Gamma": lst(self.Gamma),
+            "r_psi": self.r_psi,
+            "sigma_psi": self.sigma_psi,
+            "sigma0": self.sigma.sigma0,
+            "M_theta": self.sigma.M,
+            "sigma_smooth": self.sigma.smooth,
+            "nussbaum": self.nussbaum.kind,
+            "dynamic_gain": self.dynamic_gain.to_config(),
+            "q": lst(self.q),
+            "k0": self.k0,
+            "psi_hat0": self.psi_hat0,
+            "theta_hat0": th0,
+            "zero_initial_errors": self.zero_initial_errors,
+            "robust": self.robust,
+        }
+
+
+def theta_vector(filters: KFilters, spec: Any, field_name: str) -> np.ndarray:
+    """A theta vector from ``None`` (zeros), a full vector, or a dict of blocks."""
+    p = filters.n_theta
+    out = np.zeros(p)
+    if spec is None:
+        return out
+    if isinstance(spec, dict):
+        sl = filters.theta_slices()
+        for key, val in spec.items():
+            if key not in sl:
+                raise ConfigError(f"{field_name}.{key}", f"unknown theta block; blocks are {list(sl)}")
+            v = np.broadcast_to(np.asarray(val, dtype=float), (sl[key].stop - sl[key].start,))
+            out[sl[key]] = v
+        return out
+    arr = np.asarray(spec, dtype=float).ravel()
+    if arr.size != p:
+        raise ConfigError(field_name, f"expected {p} entries (the size of theta), got {arr.size}")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class ARFTC(Controller):
+    """Adaptive robust fault-tolerant controller (output feedback, unknown control sign).
+
+    Backstepping over ``rho`` steps with K-filters (dynamic gain), RBF networks
+    for the unknown ``f_i``, a Nussbaum gain at step 1, tuning functions for
+    ``thetahat`` and ``psihat``, switching-sigma leakage and robust ``tanh`` terms:
+
+    * step 1: ``alpha_1 = N(k) taubar_1``, ``k' = z_1 taubar_1``,
+      ``taubar_1 = (c_1 + d_1) z_1 + omega_0 + omegabar^T thetahat - y_r' + psihat tanh(z_1/delta_1)``;
+    * step i: ``z_i = v_{m,i} - alpha_{i-1}``, ``alpha_i`` cancels the known part of
+      ``alpha_{i-1}'`` (by AD), damps ``(d alpha_{i-1}/dy)^2 z_i``, robustifies with
+      ``psihat (d alpha_{i-1}/dy) tanh(z_i (d alpha_{i-1}/dy)/delta_i)``;
+    * ``u* = alpha_rho - v_{m,rho+1}``, ``thetahat' = Gamma tau_rho``, ``psihat' = r_psi tau_rho,psi``;
+      each actuator gets ``v_k = u*/beta_k(y)``.
+
+    Parameters
+    ----------
+    model : KnownModel
+        The designer's knowledge of the plant (never the true f, b, d).
+    rbf : sequence of RBFNetwork or None
+        One network per ``f_i``.
+    params : ARFTCParameters
+    stuck_basis : sequence
+        Known signals of time-varying stuck failures (eq. 3), strings in ``t`` or callables.
+
+    References
+    ----------
+    Sect. 3.3, eqs. (34)-(53); eq. (33) for theta; reading guide sect. 7.
+    """
+
+    model: KnownModel
+    rbf: tuple[RBFNetwork | None, ...]
+    params: ARFTCParameters = field(default_factory=ARFTCParameters)
+    stuck_basis: tuple[Any, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, KnownModel):
+            raise ConfigError("controller.model", "must be a KnownModel (use plant.known)")
+        rho, n = self.model.rho, self.model.n
+        qg = self.params.q if self.params.q is not None else [1.0] * n
+        object.__setattr__(
+            self, "filters", KFilters(self.model, tuple(self.rbf), tuple(self.stuck_basis), tuple(qg))
+        )
+        object.__setattr__(self, "_c", _per_step("c", self.params.c, rho))
+        object.__setattr__(self, "_d", _per_step("d", self.params.d, rho))
+        object.__setattr__(self, "_delta", _per_step("delta", self.params.delta, rho))
+        p = self.filters.n_theta  # type: ignore[attr-defined]
+        if self.params.Gamma is not None:
+            G = np.asarray(self.params.Gamma, dtype=float).ravel()
+            if G.size != p or np.any(G < 0) or not np.all(np.isfinite(G)):
+                raise ConfigError("controller.Gamma", f"expected {p} finite entries >= 0")
+        else:
+            tb = self.filters.theta_blocks  # type: ignore[attr-defined]
+            G = np.concatenate(
+                [np.full(tb["W"], self.params.gamma_W), np.full(tb["kappa"], self.params.gamma_kappa),
+                 np.full(tb["mu"], self.params.gamma_mu), np.full(tb["nu"], self.params.gamma_nu)]
+            )
+        object.__setattr__(self, "_Gamma", G)
+        object.__setattr__(
+            self, "_theta0", theta_vector(self.filters, self.params.theta_hat0, "controller.theta_hat0")  # type: ignore[attr-defined]
+        )
+
+    filters: KFilters = field(init=False, repr=False)
+
+    @property
+    def rho(self) -> int:
+        return self.model.rho
+
+    @property
+    def q(self) -> int:
+        return self.model.q
+
+    def theta_slices(self) -> dict[str, slice]:
+        """Blocks of ``thetahat``: ``W``, ``kappa`` (``kappa_m..kappa_0``), ``mu``, ``nu``."""
+        return self.filters.theta_slices()
+
+    def layout(self) -> StateLayout:
+        extra = (("theta_hat", (self.filters.n_theta, 1)), ("psi_hat", (1, 1)), ("k", (1, 1)), ("l", (1, 1)))
+        return StateLayout(self.filters.layout().blocks + extra)
+
+    @cached_property
+    def _expr(self) -> ControllerExpressions:
+        return self._build()
+
+    def expressions(self) -> ControllerExpressions:
+        return self._expr
+
+    def _build(self) -> ControllerExpressions:
+        prm, flt, model = self.params, self.filters, self.model
+        n, m, rho = model.n, model.m, model.rho
+        c, d, delta = self._c, self._d, self._delta  # type: ignore[attr-defined]
+        G = ca.DM(self._Gamma)  # type: ignore[attr-defined]
+        layout = self.layout()
+        s = layout.symbols()
+        t, y = ca.SX.sym("t"), ca.SX.sym("y")
+        yr = ca.SX.sym("yr", rho + 1)
+        theta, psi, k, l = s["theta_hat"], s["psi_hat"], s["k"], s["l"]
+        robust = 1.0 if prm.robust else 0.0
+
+        omega0, omega = flt.regressor(s, y)
+        km = flt.kappa_m_index
+        omegabar = ca.vertcat(omega[:km], 0, omega[km + 1 :])
+        sigma = prm.sigma.of_vector(theta)
+        filt0 = flt.derivative(s, y, l, 0.0, t)  # u* enters no alpha_{i-1}: checked below
+        l_dot = prm.dynamic_gain.derivative(l, y)
+        Fv = model.F(y)
+        vm = s["v_kappa"][:, 0]
+        Fvm = ca.mtimes(Fv, vm)
+        u_rows = [s["v_kappa"][model.input_row(m - j), j] for j in range(m + 1)]
+
+        z1 = y - yr[0]
+        taubar1 = (c[0] + d[0]) * z1 + omega0 + ca.dot(omegabar, theta) - yr[1]
+        taubar1 += robust * psi * ca.tanh(z1 / delta[0])
+        N = prm.nussbaum(k)
+        alpha = [N * taubar1]
+        k_dot = z1 * taubar1
+        tau = omegabar * z1 - sigma * theta
+        tau_psi = robust * z1 * ca.tanh(z1 / delta[0]) - prm.sigma_psi * psi
+        z = [z1]
+        dtheta: list[ca.SX] = []  # d alpha_{i-1} / d thetahat, per earlier step
+        dpsi: list[ca.SX] = []
+        dady_all: list[ca.SX] = []
+        for i in range(2, rho + 1):
+            a_prev = alpha[-1]
+            assert_independent(a_prev, u_rows, f"alpha_{i - 1}")
+            zi = vm[i - 1] - a_prev
+            dady = partial(a_prev, y)
+            dady_all.append(dady)
+            w = zi * dady
+            th_i = ca.tanh(w / delta[i - 1])
+            tau = tau - omega * dady * zi
+            if i == 2:
+                tau[km] += z1 * zi  # kappa_m z_1 z_2 cross term, adapted (guide sect. 7)
+            tau_psi = tau_psi + robust * w * th_i
+            rates = {name: filt0[name] for name in filt0}
+            rates.update({"theta_hat": G * tau, "psi_hat": prm.r_psi * tau_psi, "k": k_dot, "l": l_dot})
+            B = known_rate(a_prev, s, rates, yr[: i + 1], t)
+            coupling = theta[km] * z1 if i == 2 else z[-1]
+            # tuning-function cross terms from the earlier steps' estimate derivatives
+            T = ca.SX(0.0)
+            for j, (dth, dps) in enumerate(zip(dtheta, dpsi, strict=True)):
+                zj = z[j + 1]
+                T -= zj * ca.mtimes(dth, G * omega) * dady
+                T += robust * zj * dps * prm.r_psi * dady * th_i
+            dtheta.append(partial(a_prev, theta))
+            dpsi.append(partial(a_prev, psi))
+            row = i - 1
+            alpha_i = (
+                -coupling
+                - (c[i - 1] + d[i - 1] * dady**2) * zi
+                + flt.q_gain[row] * l ** (row + 1) * vm[0]
+                - Fvm[row]
+                + dady * (omega0 + ca.dot(omega, theta))
+                + B
+                - robust * psi * dady * th_i
+                + T
+            )
+            z.append(zi)
+            alpha.append(alpha_i)
+        u_star = alpha[-1] - (vm[rho] if rho < n else 0.0)
+
+        filt = flt.derivative(s, y, l, u_star, t)
+        rates = dict(filt)
+        rates.update({"theta_hat": G * tau, "psi_hat": prm.r_psi * tau_psi, "k": k_dot, "l": l_dot})
+        derivative = layout.flatten(rates)
+        beta = model.beta(y)
+        commands = ca.vertcat(*[u_star / beta[kk] for kk in range(model.q)])
+        xhat = flt.state_estimate(s, theta)
+        signals = {
+            "z": ca.vertcat(*z),
+            "alpha": ca.vertcat(*alpha),
+            "u_star": u_star,
+            "N": N,
+            "xhat": xhat,
+            "sigma": sigma,
+            "taubar1": taubar1,
+        }
+        if dady_all:
+            signals["dalpha_dy"] = ca.vertcat(*dady_all)
+
+        def make_rate(a: ca.SX) -> Any:
+            def rate(ydot: ca.SX) -> ca.SX:
+                return partial(a, y) * ydot + known_rate(a, s, rates, yr[: rho + 1], t)
+
+            return rate
+
+        return ControllerExpressions(
+            t=t, y=y, yr=yr, state=s, state_flat=layout.flatten(s), derivative=derivative,
+            u_star=u_star, commands=commands, signals=signals,
+            alpha_rates=tuple(make_rate(a) for a in alpha[:-1]),
+        )
+
+    def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:
+        """Initial state: zero filters, the configured estimates, ``l(0)``, ``k(0)``.
+
+        With ``zero_initial_errors`` the ``v_m`` filter rows 2..rho start at
+        ``alpha_1(0), ..., alpha_{rho-1}(0)`` (set in order, since
+        ``alpha_{i-1}`` depends only on rows < i), so ``z_2(0) = ... = 0``.
+        """
+        layout = self.layout()
+        parts: dict[str, Any] = {name: np.zeros(shape) for name, shape in layout.blocks}
+        parts["theta_hat"] = self._theta0.reshape(-1, 1)  # type: ignore[attr-defined]
+        parts["psi_hat"] = np.array([[self.params.psi_hat0]])
+        parts["k"] = np.array([[self.params.k0]])
+        parts["l"] = np.array([[self.params.dynamic_gain.l0]])
+        x = layout.flatten(parts)
+        if self.params.zero_initial_errors and self.rho >= 2:
+            e = self.expressions()
+            fn = ca.Function("alpha", [e.t, e.y, e.yr, e.state_flat], [e.signals["alpha"]])
+            vm_slice = layout.slices()["v_kappa"]
+            yr0 = np.asarray(yr0, dtype=float).ravel()
+            for i in range(2, self.rho + 1):
+                a = np.asarray(fn(t0, y0, yr0, x)).ravel()
+                x[vm_slice.start + i - 1] = a[i - 2]
+        return x
+
+    def to_config(self) -> dict[str, Any]:
+        return {
+            "type": "ARFTC",
+            **self.params.to_config(),
+            **self.filters.to_config(),
+        }

@@ -1,0 +1,101 @@
+"""The controller interface: named integrated state, ``init`` and ``derivative``."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..simulate.layout import StateLayout
+
+__all__ = ["Controller", "ControllerExpressions"]
+
+
+@dataclass(frozen=True)
+class ControllerExpressions:
+    """Symbolic controller: everything as SX in the symbols ``t, y, yr, state``.
+
+    Attributes
+    ----------
+    t, y : SX
+        Time and the measured output.
+    yr : SX
+        ``[y_r, y_r', ..., y_r^(rho)]``.
+    state : dict[str, SX]
+        One symbol per named state block.
+    state_flat : SX
+        The blocks concatenated in layout order.
+    derivative : SX
+        Time derivative of ``state_flat``.
+    u_star : SX
+        The control law ``u*``.
+    commands : SX
+        Actuator commands ``v_k = u* / beta_k(y)``.
+    signals : dict[str, SX]
+        Named internal signals (z, alpha, N(k), xhat, ...), for logging only.
+    alpha_rates : list of callables
+        ``alpha_rates[i](ydot)`` gives the total time derivative of ``alpha_{i+1}``
+        along the true ``y'`` (diagnostic for the derivative-exactness check).
+    """
+
+    t: ca.SX
+    y: ca.SX
+    yr: ca.SX
+    state: dict[str, ca.SX]
+    state_flat: ca.SX
+    derivative: ca.SX
+    u_star: ca.SX
+    commands: ca.SX
+    signals: dict[str, ca.SX]
+    alpha_rates: tuple[Any, ...] = ()
+
+
+class Controller(abc.ABC):
+    """A dynamic output-feedback controller ``s' = f(t, y, s, y_r^(.))``, ``v = g(.)``.
+
+    Subclasses keep every estimate, filter and gain in the integrated state,
+    named by :meth:`layout`; none is a hidden mutable attribute.
+    """
+
+    @property
+    @abc.abstractmethod
+    def rho(self) -> int: ...
+
+    @property
+    @abc.abstractmethod
+    def q(self) -> int: ...
+
+    @abc.abstractmethod
+    def layout(self) -> StateLayout:
+        """Named blocks of the controller state."""
+
+    @abc.abstractmethod
+    def expressions(self) -> ControllerExpressions:
+        """The symbolic controller (built once, cached)."""
+
+    @abc.abstractmethod
+    def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:
+        """Initial controller state (flat, layout order)."""
+
+    @abc.abstractmethod
+    def to_config(self) -> dict[str, Any]:
+        """JSON-serialisable description of the design."""
+
+    def derivative(self, t: float, y: float, state: np.ndarray, yr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Numeric ``(s', v)`` at one sample (for step-wise use and tests)."""
+        e = self.expressions()
+        fn = _numeric_fn(self, e)
+        ds, v = fn(t, y, yr, state)
+        return np.asarray(ds).ravel(), np.asarray(v).ravel()
+
+
+def _numeric_fn(ctrl: Controller, e: ControllerExpressions) -> ca.Function:
+    cache = ctrl.__dict__.setdefault("_numeric_cache", {})
+    if "deriv" not in cache:
+        cache["deriv"] = ca.Function(
+            "ctrl", [e.t, e.y, e.yr, e.state_flat], [e.derivative, e.commands]
+        )
+    return cache["deriv"]

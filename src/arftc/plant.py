@@ -1,0 +1,243 @@
+"""The plant class of eq. (1): output-feedback form with unknown functions and gains."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ._functions import SymbolicFunction
+from ._validation import ConfigError
+
+__all__ = ["KnownModel", "Plant"]
+
+
+def _zeros(n: int) -> list[float]:
+    return [0.0] * n
+
+
+@dataclass(frozen=True)
+class KnownModel:
+    """What the designer knows of the plant: structure and known functions.
+
+    Controllers are built from this object only; the true ``f_i``, ``b_{i,k}``
+    and disturbances of :class:`Plant` are never reachable from it.
+
+    Attributes
+    ----------
+    n, rho, q : int
+        Order, relative degree, number of actuators; ``m = n - rho``.
+    phi0 : SymbolicFunction
+        Known ``phi0(y)`` (n-vector).
+    F : SymbolicFunction
+        Known lower-triangular ``F(y)`` (n x n), entry (i, j) = ``f_{j,i}(y)``.
+    beta : SymbolicFunction
+        Known actuator functions ``beta_k(y)`` (q-vector), nonzero.
+    """
+
+    n: int
+    rho: int
+    q: int
+    phi0: SymbolicFunction
+    F: SymbolicFunction
+    beta: SymbolicFunction
+
+    @property
+    def m(self) -> int:
+        """Relative order of the zeros, ``m = n - rho``."""
+        return self.n - self.rho
+
+    def input_row(self, i: int) -> int:
+        """0-based state row where ``b_i`` enters: ``e_{n-i}`` (1-based row n - i)."""
+        return self.n - i - 1
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A plant of the class of eq. (1).
+
+    ``x' = A x + phi0(y) + f(y) + F(y) x + sum_i e_{n-i} sum_k b_{i,k} beta_k(y) u_k + d(t, x)``,
+    ``y = x_1``, with ``A`` the shift matrix. Every function may be a callable
+    (using :mod:`arftc.math`, called with CasADi symbols), or a list of numbers
+    and expression strings in ``y`` (``t``, ``x1..xn`` for disturbances).
+
+    Parameters
+    ----------
+    n, rho, q : int
+        Order, relative degree (``2 <= rho <= n``) and number of actuators.
+    b : array_like, shape (m + 1, q)
+        True input gains, ``b[i][k] = b_{i,k}``, the coefficient of ``s^i`` in
+        actuator k's numerator ``B_k(s)``; any signs. Hidden from controllers.
+    f : callable or list, optional
+        True unknown functions ``f_i(y)`` (hidden from controllers).
+    phi0, F, beta : callable or list, optional
+        Known functions (``phi0 = 0``, ``F = 0``, ``beta = 1`` by default).
+    disturbance : callable or list, optional
+        ``d_i(t, x)`` (hidden from controllers).
+    name : str
+        A label for results.
+
+    References
+    ----------
+    Eq. (1), eq. (11)-(12) (matrix form), Assumptions 1-3.
+    """
+
+    n: int
+    rho: int
+    q: int
+    b: tuple[tuple[float, ...], ...]
+    f: SymbolicFunction = field(default=None)  # type: ignore[assignment]
+    phi0: SymbolicFunction = field(default=None)  # type: ignore[assignment]
+    F: SymbolicFunction = field(default=None)  # type: ignore[assignment]
+    beta: SymbolicFunction = field(default=None)  # type: ignore[assignment]
+    disturbance: SymbolicFunction = field(default=None)  # type: ignore[assignment]
+    name: str = "plant"
+
+    def __post_init__(self) -> None:
+        for key in ("n", "rho", "q"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ConfigError(f"plant.{key}", f"must be an integer, got {v!r}")
+        n, rho, q = int(self.n), int(self.rho), int(self.q)
+        if n < 2:
+            raise ConfigError("plant.n", "must be >= 2 (the class needs rho >= 2)")
+        if not 2 <= rho <= n:
+            raise ConfigError("plant.rho", f"must satisfy 2 <= rho <= n = {n}, got {rho}")
+        if q < 1:
+            raise ConfigError("plant.q", "must be >= 1")
+        m = n - rho
+        b = np.asarray(self.b, dtype=float) if not isinstance(self.b, str) else None
+        if b is None or b.ndim != 2 or b.shape != (m + 1, q):
+            raise ConfigError(
+                "plant.b", f"expected shape (m + 1, q) = ({m + 1}, {q}), got {np.shape(self.b)}"
+            )
+        if not np.all(np.isfinite(b)):
+            raise ConfigError("plant.b", "must be finite")
+        object.__setattr__(self, "b", tuple(tuple(float(v) for v in row) for row in b))
+
+        def fn(value: Any, default: Any, shape: tuple[int, int], args: tuple[str, ...], key: str):
+            if isinstance(value, SymbolicFunction):
+                return value
+            return SymbolicFunction(default if value is None else value, shape, args, f"plant.{key}")
+
+        object.__setattr__(self, "f", fn(self.f, _zeros(n), (n, 1), ("y",), "f"))
+        object.__setattr__(self, "phi0", fn(self.phi0, _zeros(n), (n, 1), ("y",), "phi0"))
+        object.__setattr__(
+            self, "F", fn(self.F, [_zeros(n) for _ in range(n)], (n, n), ("y",), "F")
+        )
+        object.__setattr__(self, "beta", fn(self.beta, [1.0] * q, (q, 1), ("y",), "beta"))
+        object.__setattr__(
+            self, "disturbance", fn(self.disturbance, _zeros(n), (n, 1), ("t", "x"), "disturbance")
+        )
+        self._validate()
+
+    # -- validation -----------------------------------------------------------------
+    def _validate(self) -> None:
+        n, q = self.n, self.q
+        y = ca.SX.sym("y")
+        for key in ("f", "phi0", "F", "beta"):
+            expr = getattr(self, key)(y)
+            bad = [s for s in ca.symvar(expr) if s.name() != "y"]
+            if bad:
+                raise ConfigError(f"plant.{key}", f"may depend on y only, found {bad}")
+        Fy = self.F(y)
+        for i in range(n):
+            for j in range(n):
+                must_zero = j > i or i == 0 or j == 0
+                if must_zero and not Fy[i, j].is_zero():
+                    raise ConfigError(
+                        f"plant.F[{i}][{j}]",
+                        "F(y) must be lower triangular with zero first row and column (eq. 12)",
+                    )
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", n)
+        d = self.disturbance(t, x)
+        bad = [s for s in ca.symvar(d) if not (s.name() == "t" or s.name().startswith("x"))]
+        if bad:
+            raise ConfigError("plant.disturbance", f"may depend on t and x only, found {bad}")
+        beta_fn = ca.Function("beta", [y], [self.beta(y)])
+        grid = np.linspace(-10.0, 10.0, 4001)
+        values = np.array(beta_fn.map(grid.size)(grid.reshape(1, -1)))
+        for k in range(q):
+            vk = values[k]
+            if not np.all(np.isfinite(vk)):
+                raise ConfigError(f"plant.beta[{k}]", "is not finite on y in [-10, 10]")
+            if np.min(np.abs(vk)) < 1e-9 or (vk.min() < 0 < vk.max()):
+                raise ConfigError(f"plant.beta[{k}]", "must be nonzero for all y (checked on [-10, 10])")
+        b = np.asarray(self.b)
+        m = self.m
+        for k in range(q):
+            if b[m, k] == 0.0:
+                raise ConfigError(
+                    f"plant.b[{m}][{k}]",
+                    f"the leading gain b_m of actuator {k + 1} must be nonzero (relative degree rho)",
+                )
+            if not _hurwitz(b[:, k]):
+                raise ConfigError(
+                    "plant.b",
+                    f"actuator {k + 1}: B(s) = {_poly_str(b[:, k])} is not Hurwitz "
+                    "(the plant must be minimum phase, Assumption 2)",
+                )
+        total = b.sum(axis=1)
+        if total[m] == 0.0 or not _hurwitz(total):
+            raise ConfigError(
+                "plant.b", "the healthy combined B(s) = sum_k B_k(s) must be Hurwitz (Assumption 2)"
+            )
+
+    # -- structure --------------------------------------------------------------------
+    @property
+    def m(self) -> int:
+        """``m = n - rho``, the degree of B(s)."""
+        return self.n - self.rho
+
+    @property
+    def known(self) -> KnownModel:
+        """The designer's model: structure and known functions only."""
+        return KnownModel(self.n, self.rho, self.q, self.phi0, self.F, self.beta)
+
+    def dynamics(self, t: Any, x: Any, u: Any, b: Any | None = None) -> ca.SX:
+        """Right-hand side of eq. (1) for actual actuator outputs ``u`` (q-vector).
+
+        ``b`` may be a symbolic (m + 1) x q matrix (so campaigns can vary gains
+        without rebuilding); defaults to the plant's own ``b``.
+        """
+        n, m = self.n, self.m
+        y = x[0]
+        bm = ca.DM(np.asarray(self.b)) if b is None else b
+        beta = self.beta(y)
+        dx = ca.SX.zeros(n, 1)
+        for i in range(n - 1):
+            dx[i] = x[i + 1]
+        dx += self.phi0(y) + self.f(y) + ca.mtimes(self.F(y), x) + self.disturbance(t, x)
+        for i in range(m + 1):
+            row = n - i - 1
+            dx[row] += sum(bm[i, k] * beta[k] * u[k] for k in range(self.q))
+        return dx
+
+    def to_config(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "n": self.n,
+            "rho": self.rho,
+            "q": self.q,
+            "b": [list(r) for r in self.b],
+            "f": self.f.to_config(),
+            "phi0": self.phi0.to_config(),
+            "F": self.F.to_config(),
+            "beta": self.beta.to_config(),
+            "disturbance": self.disturbance.to_config(),
+        }
+
+
+def _hurwitz(coeffs_low_to_high: np.ndarray) -> bool:
+    c = np.trim_zeros(np.asarray(coeffs_low_to_high, dtype=float), "b")
+    if c.size <= 1:
+        return c.size == 1 and c[0] != 0.0
+    roots = np.roots(c[::-1])
+    return bool(np.all(roots.real < 0))
+
+
+def _poly_str(c: np.ndarray) -> str:
+    return " + ".join(f"{v:g} s^{i}" for i, v in enumerate(c) if v != 0.0) or "0"

@@ -1,0 +1,185 @@
+"""Reference signals ``y_r(t)`` with exact derivatives (by CasADi AD in ``t``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ._functions import SymbolicFunction
+from ._validation import ConfigError
+
+__all__ = [
+    "ExpressionReference",
+    "Polynomial",
+    "Reference",
+    "SmoothSteps",
+    "Sinusoid",
+    "SumOfSinusoids",
+]
+
+
+class Reference:
+    """A smooth reference signal; subclasses define :meth:`expression`.
+
+    :meth:`derivatives` returns ``[y_r, y_r', ..., y_r^(order)]`` as exact
+    symbolic derivatives of one definition.
+    """
+
+    def expression(self, t: ca.SX) -> ca.SX:
+        raise NotImplementedError
+
+    def derivatives(self, t: ca.SX, order: int) -> ca.SX:
+        out = [self.expression(t)]
+        for _ in range(order):
+            out.append(ca.jacobian(out[-1], t))
+        return ca.vertcat(*out)
+
+    def __call__(self, t: Any, order: int = 0) -> np.ndarray:
+        """Numeric ``y_r^(j)(t)``, j = 0..order, shape (order + 1, len(t))."""
+        ts = ca.SX.sym("t")
+        fn = ca.Function("yr", [ts], [self.derivatives(ts, order)])
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        return np.array(fn.map(tt.size)(tt.reshape(1, -1)))
+
+    def to_config(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+
+def _finite(name: str, v: float) -> float:
+    if not np.isfinite(v):
+        raise ConfigError(f"reference.{name}", "must be finite")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class Sinusoid(Reference):
+    """``y_r = offset + amplitude sin(omega t + phase)``; the paper's is ``sin(0.5 t)``."""
+
+    amplitude: float = 1.0
+    omega: float = 0.5
+    phase: float = 0.0
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        for k in ("amplitude", "omega", "phase", "offset"):
+            _finite(k, getattr(self, k))
+
+    def expression(self, t: ca.SX) -> ca.SX:
+        return self.offset + self.amplitude * ca.sin(self.omega * t + self.phase)
+
+    def to_config(self) -> dict[str, Any]:
+        return {
+            "type": "sinusoid",
+            "amplitude": self.amplitude,
+            "omega": self.omega,
+            "phase": self.phase,
+            "offset": self.offset,
+        }
+
+
+@dataclass(frozen=True)
+class SumOfSinusoids(Reference):
+    """``y_r = offset + sum_j a_j sin(omega_j t + phase_j)``."""
+
+    amplitudes: tuple[float, ...]
+    omegas: tuple[float, ...]
+    phases: tuple[float, ...] = ()
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        a, w = tuple(map(float, self.amplitudes)), tuple(map(float, self.omegas))
+        p = tuple(map(float, self.phases)) or (0.0,) * len(a)
+        if not (len(a) == len(w) == len(p)) or not a:
+            raise ConfigError("reference", "amplitudes, omegas and phases need the same length >= 1")
+        if not all(np.isfinite(a + w + p)):
+            raise ConfigError("reference", "must be finite")
+        object.__setattr__(self, "amplitudes", a)
+        object.__setattr__(self, "omegas", w)
+        object.__setattr__(self, "phases", p)
+
+    def expression(self, t: ca.SX) -> ca.SX:
+        terms = [a * ca.sin(w * t + p) for a, w, p in zip(self.amplitudes, self.omegas, self.phases, strict=True)]
+        return self.offset + sum(terms)
+
+    def to_config(self) -> dict[str, Any]:
+        return {
+            "type": "sum_of_sinusoids",
+            "amplitudes": list(self.amplitudes),
+            "omegas": list(self.omegas),
+            "phases": list(self.phases),
+            "offset": self.offset,
+        }
+
+
+@dataclass(frozen=True)
+class SmoothSteps(Reference):
+    """Steps smoothed by ``tanh``: ``y_r = offset + sum_j h_j (1 + tanh((t - T_j)/tau))/2``."""
+
+    times: tuple[float, ...]
+    heights: tuple[float, ...]
+    tau: float = 0.5
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        t, h = tuple(map(float, self.times)), tuple(map(float, self.heights))
+        if len(t) != len(h) or not t:
+            raise ConfigError("reference", "times and heights need the same length >= 1")
+        if not self.tau > 0:
+            raise ConfigError("reference.tau", "must be > 0")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "heights", h)
+
+    def expression(self, t: ca.SX) -> ca.SX:
+        steps = [h * (1 + ca.tanh((t - T) / self.tau)) / 2 for T, h in zip(self.times, self.heights, strict=True)]
+        return self.offset + sum(steps)
+
+    def to_config(self) -> dict[str, Any]:
+        return {
+            "type": "smooth_steps",
+            "times": list(self.times),
+            "heights": list(self.heights),
+            "tau": self.tau,
+            "offset": self.offset,
+        }
+
+
+@dataclass(frozen=True)
+class Polynomial(Reference):
+    """``y_r = sum_j c_j t^j`` (coefficients lowest order first)."""
+
+    coefficients: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        c = tuple(map(float, self.coefficients))
+        if not c or not all(np.isfinite(c)):
+            raise ConfigError("reference.coefficients", "need >= 1 finite coefficient")
+        object.__setattr__(self, "coefficients", c)
+
+    def expression(self, t: ca.SX) -> ca.SX:
+        return sum(c * t**j for j, c in enumerate(self.coefficients)) + 0 * t
+
+    def to_config(self) -> dict[str, Any]:
+        return {"type": "polynomial", "coefficients": list(self.coefficients)}
+
+
+@dataclass(frozen=True)
+class ExpressionReference(Reference):
+    """A reference written as an expression in ``t`` (string, parsed safely) or a callable."""
+
+    spec: Any
+
+    def __post_init__(self) -> None:
+        fn = SymbolicFunction([self.spec], (1, 1), ("t",), "reference.expression")
+        object.__setattr__(self, "_fn", fn)
+        fn(ca.SX.sym("t"))
+
+    def expression(self, t: ca.SX) -> ca.SX:
+        return self._fn(t)[0]  # type: ignore[attr-defined]
+
+    def to_config(self) -> dict[str, Any]:
+        cfg = self._fn.to_config()  # type: ignore[attr-defined]
+        return {"type": "expression", "expression": cfg[0] if isinstance(cfg, Sequence) else cfg}

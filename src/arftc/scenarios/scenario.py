@@ -1,0 +1,61 @@
+"""A runnable scenario: everything one closed-loop run needs, with its provenance."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from ..controllers.base import Controller
+from ..faults import FaultSchedule
+from ..plant import Plant
+from ..reference import Reference
+from ..simulate.closed_loop import ClosedLoop
+from ..simulate.integrate import SimulationOptions, default_config, simulate
+from ..simulate.result import Result
+
+__all__ = ["Scenario"]
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """One closed-loop experiment.
+
+    Parameters
+    ----------
+    id : str
+        Versioned identifier (``paper-case1-v1``); published results cite it.
+    plant, controller, reference, faults
+        The parts of the loop.
+    x0 : sequence of float
+        Initial plant state.
+    options : SimulationOptions
+    description : str
+    """
+
+    id: str
+    plant: Plant
+    controller: Controller
+    reference: Reference
+    faults: FaultSchedule
+    x0: tuple[float, ...]
+    options: SimulationOptions = field(default_factory=SimulationOptions)
+    description: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @cached_property
+    def loop(self) -> ClosedLoop:
+        return ClosedLoop(self.plant, self.controller, self.reference, self.faults)
+
+    def config(self) -> dict[str, Any]:
+        cfg = default_config(self.loop, self.x0, self.options)
+        return {"id": self.id, "description": self.description, **cfg, **self.extra}
+
+    def run(self, *, keep_state: bool = False, seed: int | None = None, options: SimulationOptions | None = None) -> Result:
+        """Simulate and return the typed result (with this scenario's configuration)."""
+        opts = options or self.options
+        cfg = self.config()
+        cfg["simulation"] = opts.to_config()
+        return simulate(self.loop, np.asarray(self.x0), opts, seed=seed, config=cfg, keep_state=keep_state)

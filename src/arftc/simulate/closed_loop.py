@@ -1,0 +1,143 @@
+"""Plant + actuators (with faults) + controller as one ODE over named state blocks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .._validation import ConfigError
+from ..controllers.base import Controller
+from ..faults import FaultSchedule
+from ..plant import Plant
+from ..reference import Reference
+from .layout import StateLayout
+
+__all__ = ["ClosedLoop"]
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """The closed loop as one symbolic right-hand side ``X' = f(t, X, P)``.
+
+    ``X = [x; s]`` (plant state, controller state); ``P = [vec(b); fault
+    parameters]``, piecewise constant between fault onsets. The controller
+    receives only ``y = x_1``, ``t`` and ``y_r`` with its derivatives.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+    reference : Reference
+    faults : FaultSchedule, optional
+    """
+
+    plant: Plant
+    controller: Controller
+    reference: Reference
+    faults: FaultSchedule | None = None
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.controller.q != self.plant.q:
+            raise ConfigError("controller", f"drives {self.controller.q} actuators, plant has {self.plant.q}")
+        if self.controller.rho != self.plant.rho:
+            raise ConfigError("controller", "was designed for another relative degree than the plant's")
+        if self.faults is None:
+            object.__setattr__(self, "faults", FaultSchedule((), self.plant.q))
+        elif self.faults.q != self.plant.q:
+            raise ConfigError("faults", f"schedule is for q = {self.faults.q}, plant has q = {self.plant.q}")
+
+    @property
+    def schedule(self) -> FaultSchedule:
+        assert self.faults is not None
+        return self.faults
+
+    @cached_property
+    def layout(self) -> StateLayout:
+        """Blocks ``x`` (plant) followed by the controller's blocks."""
+        return StateLayout((("x", (self.plant.n, 1)), *self.controller.layout().blocks))
+
+    @property
+    def n_params(self) -> int:
+        return (self.plant.m + 1) * self.plant.q + self.schedule.n_params
+
+    def parameters(self, t: float, b: np.ndarray | None = None) -> np.ndarray:
+        """Numeric ``P`` in force at time ``t``."""
+        bb = np.asarray(self.plant.b if b is None else b, dtype=float)
+        return np.concatenate([bb.reshape(-1, order="F"), self.schedule.parameters(t)])
+
+    @cached_property
+    def _symbolic(self) -> dict[str, Any]:
+        plant, ctrl = self.plant, self.controller
+        n, m, q, rho = plant.n, plant.m, plant.q, plant.rho
+        e = ctrl.expressions()
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", n)
+        s = ca.SX.sym("s", e.state_flat.numel())
+        P = ca.SX.sym("P", self.n_params)
+        nb = (m + 1) * q
+        b = ca.reshape(P[:nb], m + 1, q)
+        pf = P[nb:]
+        yr = self.reference.derivatives(t, rho)
+        y = x[0]
+        sig_names = list(e.signals)
+        ctrl_fn = ca.Function(
+            "controller",
+            [e.t, e.y, e.yr, e.state_flat],
+            [e.derivative, e.u_star, e.commands, *[e.signals[k] for k in sig_names]],
+        )
+        sdot, u_star, v, *sig_vals = ctrl_fn(t, y, yr, s)
+        u = self.schedule.actuator_outputs(t, v, pf)
+        xdot = plant.dynamics(t, x, u, b=b)
+        X = ca.vertcat(x, s)
+        Xdot = ca.vertcat(xdot, sdot)
+        signals: dict[str, ca.SX] = {
+            "y": y,
+            "y_r": yr[0],
+            "u_star": u_star,
+            "v": v,
+            "u": u,
+        }
+        signals.update({k: val for k, val in zip(sig_names, sig_vals, strict=True) if k != "u_star"})
+        if "xhat" in signals:
+            signals["x_tilde"] = x - signals["xhat"]
+        # d alpha_{i}/dt along the true y' (diagnostic; logged, never in the RHS)
+        if e.alpha_rates:
+            ydot_sym = ca.SX.sym("ydot")
+            rates = ca.vertcat(*[r(ydot_sym) for r in e.alpha_rates])
+            rate_fn = ca.Function("alpha_rates", [e.t, e.y, e.yr, e.state_flat, ydot_sym], [rates])
+            signals["alpha_dot"] = rate_fn(t, y, yr, s, xdot[0])
+        return {"t": t, "X": X, "P": P, "Xdot": Xdot, "signals": signals}
+
+    @cached_property
+    def rhs(self) -> ca.Function:
+        """``f(t, X, P) -> X'``."""
+        sym = self._symbolic
+        return ca.Function("closed_loop", [sym["t"], sym["X"], sym["P"]], [sym["Xdot"]], ["t", "x", "p"], ["ode"])
+
+    @cached_property
+    def outputs(self) -> tuple[ca.Function, tuple[str, ...]]:
+        """``g(t, X, P) -> signals`` (evaluated on accepted states only)."""
+        sym = self._symbolic
+        names = tuple(sym["signals"])
+        fn = ca.Function("signals", [sym["t"], sym["X"], sym["P"]], [sym["signals"][k] for k in names])
+        return fn, names
+
+    def initial_state(self, x0: Any, t0: float = 0.0) -> np.ndarray:
+        """``X(0) = [x0; controller.init(...)]``."""
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.shape != (self.plant.n,) or not np.all(np.isfinite(x0)):
+            raise ConfigError("simulation.x0", f"expected {self.plant.n} finite values, got {x0.tolist()}")
+        yr0 = self.reference(t0, self.plant.rho)[:, 0]
+        return np.concatenate([x0, self.controller.init(t0, float(x0[0]), yr0)])
+
+    @cached_property
+    def structure_key(self) -> str:
+        """Hash of the serialised right-hand side: equal structures share compiled code."""
+        import hashlib
+
+        return hashlib.sha256(self.rhs.serialize().encode()).hexdigest()[:16]

@@ -1,0 +1,293 @@
+"""Piecewise integration of the closed loop with CasADi (CVODES or fixed-step RK).
+
+Fault onsets split the horizon into segments; within a segment the fault
+parameters are constant, so the right-hand side never tests ``t``. Each
+segment is integrated in chunks of output points; states are checked after
+every chunk, so a run that blows up stops with a structured failure and keeps
+everything before it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+
+from .. import __version__
+from .._validation import ConfigError
+from .closed_loop import ClosedLoop
+from .result import Failure, Result, Status
+
+__all__ = ["SimulationOptions", "cache_info", "simulate"]
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Horizon, output grid and integrator settings.
+
+    Parameters
+    ----------
+    t_final : float
+        End time (s).
+    dt : float
+        Output-grid spacing (s); fault onsets are added to the grid.
+    t0 : float
+        Start time.
+    method : {"cvodes", "rk"}
+        CVODES (variable step and order; default) or CasADi's fixed-step RK4.
+    multistep : {"adams", "bdf"}
+        CVODES scheme: Adams with functional iteration (default: measured 12x
+        faster on the paper's 172-state loop, which is oscillatory rather than
+        stiff) or BDF with Newton iteration and a dense Jacobian (for stiff loops).
+    rtol, atol : float
+        CVODES tolerances.
+    rk_substeps : int
+        RK4 steps per output interval (``method="rk"``).
+    chunk : int
+        Output intervals per integrator call (the granularity of blow-up checks).
+    max_state : float
+        A state entry above this magnitude counts as divergence.
+    max_num_steps : int
+        CVODES step limit per call.
+    """
+
+    t_final: float = 60.0
+    dt: float = 0.01
+    t0: float = 0.0
+    method: str = "cvodes"
+    multistep: str = "adams"
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    rk_substeps: int = 4
+    chunk: int = 200
+    max_state: float = 1e8
+    max_num_steps: int = 200000
+    METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk")
+
+    def __post_init__(self) -> None:
+        if self.multistep not in ("adams", "bdf"):
+            raise ConfigError("simulation.multistep", "must be 'adams' or 'bdf'")
+        if self.method not in self.METHODS:
+            raise ConfigError("simulation.method", f"unknown method {self.method!r}; use {self.METHODS}")
+        for k in ("t_final", "dt", "rtol", "atol", "max_state"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"simulation.{k}", "must be finite and > 0")
+        if not np.isfinite(self.t0) or self.t_final <= self.t0:
+            raise ConfigError("simulation.t_final", "must be greater than t0")
+        if self.dt > self.t_final - self.t0:
+            raise ConfigError("simulation.dt", "is longer than the horizon")
+        for k in ("rk_substeps", "chunk", "max_num_steps"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"simulation.{k}", "must be an integer >= 1")
+
+    def grid(self) -> np.ndarray:
+        n = int(round((self.t_final - self.t0) / self.dt))
+        g = self.t0 + self.dt * np.arange(n + 1)
+        if g[-1] < self.t_final - 1e-12 * max(1.0, abs(self.t_final)):
+            g = np.append(g, self.t_final)
+        g[-1] = self.t_final
+        return g
+
+    def to_config(self) -> dict[str, Any]:
+        d = asdict(self)
+        return d
+
+
+_INTEGRATORS: dict[tuple[Any, ...], ca.Function] = {}
+_STATS = {"integrators_built": 0, "integrator_cache_hits": 0}
+
+
+def cache_info() -> dict[str, int]:
+    """Counters of the integrator cache (built vs reused)."""
+    return {**_STATS, "cached": len(_INTEGRATORS)}
+
+
+def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ...]) -> ca.Function:
+    key = (loop.structure_key, opts.method, opts.multistep, opts.rtol, opts.atol, opts.rk_substeps, opts.max_num_steps, norm)
+    hit = _INTEGRATORS.get(key)
+    if hit is not None:
+        _STATS["integrator_cache_hits"] += 1
+        return hit
+    rhs = loop.rhs
+    nx = rhs.size1_in(1)
+    X = ca.SX.sym("X", nx)
+    tau = ca.SX.sym("tau")
+    pa = ca.SX.sym("pa", 2 + rhs.size1_in(2))
+    t0, h, P = pa[0], pa[1], pa[2:]
+    ode = h * rhs(t0 + h * tau, X, P)
+    dae = {"x": X, "p": pa, "t": tau, "ode": ode}
+    if opts.method == "cvodes":
+        io = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps}
+        if opts.multistep == "adams":
+            io.update(linear_multistep_method="adams", nonlinear_solver_iteration="functional")
+    else:
+        # norm points are equally spaced for the chunks that use RK
+        io = {"number_of_finite_elements": opts.rk_substeps * len(norm)}
+    fn = ca.integrator("closed_loop", opts.method, dae, 0.0, list(norm), io)
+    _INTEGRATORS[key] = fn
+    _STATS["integrators_built"] += 1
+    return fn
+
+
+def _worst_block(loop: ClosedLoop, X: np.ndarray) -> str:
+    sl = loop.layout.slices()
+    bad = ~np.isfinite(X)
+    for name, s in sl.items():
+        if bad[s].any():
+            return name
+    mags = {name: float(np.max(np.abs(X[s]))) if s.stop > s.start else 0.0 for name, s in sl.items()}
+    return max(mags, key=mags.__getitem__)
+
+
+def simulate(
+    loop: ClosedLoop,
+    x0: Any,
+    options: SimulationOptions | None = None,
+    *,
+    seed: int | None = None,
+    config: dict[str, Any] | None = None,
+    keep_state: bool = False,
+    b: np.ndarray | None = None,
+) -> Result:
+    """Integrate the closed loop and log its signals on the output grid.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    x0 : array_like
+        Initial plant state.
+    options : SimulationOptions
+    seed : int, optional
+        Recorded in the result (for drawn scenarios).
+    config : dict, optional
+        Configuration to record; built from the loop's parts if omitted.
+    keep_state : bool
+        Also return the full integrated state as signal ``"state"``.
+    b : array_like, optional
+        Override the plant's true gains (same structure, no rebuild).
+
+    Returns
+    -------
+    Result
+        Status OK, DIVERGED (non-finite or above ``max_state``; the offending
+        state block is named) or SOLVER_FAILURE (with the solver's message);
+        signals up to the last valid time either way.
+    """
+    opts = options or SimulationOptions()
+    wall0 = time.perf_counter()
+    schedule = loop.schedule
+    X0 = loop.initial_state(x0, opts.t0)
+    grid = opts.grid()
+    bps = schedule.breakpoints(opts.t_final, opts.t0)
+    grid = np.unique(np.concatenate([grid, bps]))
+    edges = [opts.t0, *bps, opts.t_final]
+    states = [X0]
+    times = [grid[0]]
+    status, failure = Status.OK, None
+    X = X0
+    for a_seg, b_seg in zip(edges[:-1], edges[1:], strict=True):
+        P = loop.parameters(0.5 * (a_seg + b_seg), b)
+        pts = grid[(grid > a_seg) & (grid <= b_seg)]
+        start = a_seg
+        for c0 in range(0, pts.size, opts.chunk):
+            chunk = pts[c0 : c0 + opts.chunk]
+            h = float(chunk[-1] - start)
+            norm = tuple(np.round((chunk - start) / h, 12))
+            try:
+                Xs = np.asarray(_integrator(loop, opts, norm)(x0=X, p=np.concatenate([[start, h], P]))["xf"])
+                fail_msg = None
+            except RuntimeError as exc:
+                Xs, fail_msg = None, str(exc).strip().splitlines()[-1][:500]
+            if Xs is None:
+                # localise the failure to one output interval, keeping the good points
+                Xs_list, tprev = [], start
+                for tj in chunk:
+                    try:
+                        step = _integrator(loop, opts, (1.0,))
+                        xj = np.asarray(step(x0=X if not Xs_list else Xs_list[-1],
+                                             p=np.concatenate([[tprev, tj - tprev], P]))["xf"]).ravel()
+                    except RuntimeError as exc:
+                        fail_msg = str(exc).strip().splitlines()[-1][:500]
+                        break
+                    Xs_list.append(xj)
+                    tprev = tj
+                Xs = np.array(Xs_list).T.reshape(X.size, -1)
+                solver_failed = True
+            else:
+                solver_failed = False
+            ok_cols = np.all(np.isfinite(Xs), axis=0) & np.all(np.abs(Xs) <= opts.max_state, axis=0)
+            n_ok = int(np.argmin(ok_cols)) if not ok_cols.all() else Xs.shape[1]
+            states.extend(Xs[:, :n_ok].T)
+            times.extend(chunk[:n_ok])
+            if n_ok < Xs.shape[1]:
+                bad = Xs[:, n_ok]
+                status = Status.DIVERGED
+                failure = Failure(
+                    float(times[-1]), _worst_block(loop, bad),
+                    f"state left the finite bound max_state = {opts.max_state:g} before t = {chunk[n_ok]:g}",
+                )
+                break
+            if solver_failed:
+                status = Status.SOLVER_FAILURE
+                last = states[-1]
+                blk = _worst_block(loop, last)
+                big = float(np.max(np.abs(last)))
+                failure = Failure(float(times[-1]), blk, f"{fail_msg} (largest |state| = {big:.3g} in {blk!r})")
+                if big > 1e6:
+                    status = Status.DIVERGED
+                break
+            X = Xs[:, -1]
+            start = float(chunk[-1])
+        if failure is not None:
+            break
+    T = np.asarray(times)
+    XX = np.asarray(states)
+    signals = _signals(loop, T, XX, b, keep_state)
+    meta: dict[str, Any] = {
+        "wall_time": time.perf_counter() - wall0,
+        "n_states": int(X0.size),
+        "breakpoints": list(bps),
+        "state_blocks": {k: [s.start, s.stop] for k, s in loop.layout.slices().items()},
+    }
+    th = getattr(loop.controller, "theta_slices", None)
+    if th is not None:
+        meta["theta_blocks"] = {k: [s.start, s.stop] for k, s in th().items()}
+    cfg = config if config is not None else default_config(loop, x0, opts)
+    return Result(T, signals, status, failure, cfg, seed, __version__, meta)
+
+
+def default_config(loop: ClosedLoop, x0: Any, opts: SimulationOptions) -> dict[str, Any]:
+    return {
+        "plant": loop.plant.to_config(),
+        "controller": loop.controller.to_config(),
+        "reference": loop.reference.to_config(),
+        "faults": loop.schedule.to_config(),
+        "x0": np.asarray(x0, dtype=float).ravel().tolist(),
+        "simulation": opts.to_config(),
+    }
+
+
+def _signals(loop: ClosedLoop, T: np.ndarray, XX: np.ndarray, b: Any, keep_state: bool) -> dict[str, np.ndarray]:
+    fn, names = loop.outputs
+    N = T.size
+    Ps = np.column_stack([loop.parameters(float(t), b) for t in T]) if N else np.zeros((loop.n_params, 0))
+    vals = fn.map(N)(T.reshape(1, -1), XX.T, Ps) if N else [np.zeros((1, 0))] * len(names)
+    if len(names) == 1:
+        vals = [vals]
+    out: dict[str, np.ndarray] = {}
+    for name, v in zip(names, vals, strict=True):
+        arr = np.asarray(v).T  # (N, k)
+        out[name] = arr[:, 0] if arr.shape[1] == 1 else arr
+    blocks = loop.layout.unflatten(XX)
+    for name in ("x", "theta_hat", "psi_hat", "k", "l", "xi", "rho_hat"):
+        if name in blocks:
+            out[name] = blocks[name]
+    out["fault_mode"] = np.array([loop.schedule.mode_flags(float(t)) for t in T]).reshape(N, -1)
+    if keep_state:
+        out["state"] = XX
+    return out

@@ -1,0 +1,205 @@
+"""Typed simulation results: named signals, status, provenance; NPZ / MAT / CSV / JSON files."""
+
+from __future__ import annotations
+
+import csv
+import enum
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Failure", "Result", "Status"]
+
+
+class Status(enum.StrEnum):
+    """How a run ended."""
+
+    OK = "ok"
+    DIVERGED = "diverged"
+    SOLVER_FAILURE = "solver_failure"
+    TIMEOUT = "timeout"
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Where and why a run stopped early.
+
+    Attributes
+    ----------
+    time : float
+        Last time reached with a valid state (the failure happened after it).
+    signal : str
+        The state block or signal that went wrong (largest or non-finite entry).
+    message : str
+        Solver message or reason.
+    """
+
+    time: float
+    signal: str
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"time": self.time, "signal": self.signal, "message": self.message}
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    return obj
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """A closed-loop run on its output grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Output times (only those reached: a failed run keeps what it had).
+    signals : dict[str, ndarray]
+        Named signals, each of shape (N,) or (N, k): ``y``, ``y_r``, ``z`` (N, rho),
+        ``u_star``, ``u`` and ``v`` (N, q), ``theta_hat`` (N, p), ``k``, ``N``,
+        ``psi_hat``, ``l``, ``x``, ``xhat``, ``x_tilde`` (N, n), ``fault_mode`` (N, q), ...
+    status : Status
+    failure : Failure or None
+    config : dict
+        Full configuration of the run (JSON-serialisable).
+    seed : int or None
+    version : str
+        arftc version that produced it.
+    meta : dict
+        Wall time, solver statistics, theta block slices, ...
+    """
+
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    status: Status
+    failure: Failure | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+    seed: int | None = None
+    version: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; have {sorted(self.signals)}") from None
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+    @property
+    def z1(self) -> np.ndarray:
+        return self.signals["z"][:, 0]
+
+    def theta_block(self, name: str) -> np.ndarray:
+        """A block of ``thetahat`` (``W``, ``kappa``, ``mu``, ``nu`` for ARFTC)."""
+        start, stop = self.meta["theta_blocks"][name]
+        return self.signals["theta_hat"][:, start:stop]
+
+    def window(self, start: float = -np.inf, stop: float = np.inf) -> Result:
+        """The part of the run with ``start <= t <= stop``."""
+        mask = (self.t >= start) & (self.t <= stop)
+        return Result(
+            self.t[mask], {k: v[mask] for k, v in self.signals.items()}, self.status,
+            self.failure, self.config, self.seed, self.version, self.meta,
+        )
+
+    # -- metadata -----------------------------------------------------------------------
+    def metadata(self) -> dict[str, Any]:
+        return _jsonable(
+            {
+                "status": self.status.value,
+                "failure": self.failure.to_dict() if self.failure else None,
+                "config": self.config,
+                "seed": self.seed,
+                "version": self.version,
+                "meta": self.meta,
+                "signals": {k: list(v.shape[1:]) for k, v in self.signals.items()},
+            }
+        )
+
+    # -- files ------------------------------------------------------------------------
+    def save(self, path: str | Path, formats: tuple[str, ...] = ("npz", "mat", "csv", "json")) -> list[Path]:
+        """Write the result as ``<path>.npz``, ``.mat``, ``.csv`` and ``.json``.
+
+        All four open without arftc: NumPy, MATLAB/Octave (or scipy.io), any CSV
+        reader (one column per scalar component, ``z_1``, ``u_2``, ...), and JSON
+        for the metadata (configuration, status, seed, version).
+        """
+        base = Path(path)
+        if base.suffix in {".npz", ".mat", ".csv", ".json"}:
+            base = base.with_suffix("")
+        base.parent.mkdir(parents=True, exist_ok=True)
+        written = []
+        meta_json = json.dumps(self.metadata(), indent=2)
+        for fmt in formats:
+            out = base.with_suffix(f".{fmt}")
+            if fmt == "npz":
+                np.savez_compressed(out, t=self.t, **self.signals, __metadata__=np.array(meta_json))
+            elif fmt == "mat":
+                from scipy.io import savemat
+
+                savemat(out, {"t": self.t, **{k.replace(".", "_"): v for k, v in self.signals.items()},
+                              "metadata_json": meta_json}, do_compression=True)
+            elif fmt == "csv":
+                cols = self.columns()
+                with out.open("w", newline="") as fh:
+                    w = csv.writer(fh)
+                    w.writerow(["t", *cols])
+                    data = np.column_stack([self.t, *cols.values()]) if cols else self.t[:, None]
+                    w.writerows(data.tolist())
+            elif fmt == "json":
+                out.write_text(meta_json)
+            else:
+                raise ValueError(f"unknown format {fmt!r}; use npz, mat, csv or json")
+            written.append(out)
+        return written
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every scalar component as its own column (``z_1``, ``theta_hat_12``, ...)."""
+        cols: dict[str, np.ndarray] = {}
+        for k, v in self.signals.items():
+            if v.ndim == 1:
+                cols[k] = v
+            else:
+                flat = v.reshape(v.shape[0], -1)
+                for j in range(flat.shape[1]):
+                    cols[f"{k}_{j + 1}"] = flat[:, j]
+        return cols
+
+    @classmethod
+    def load(cls, path: str | Path) -> Result:
+        """Read a result saved by :meth:`save` (from its ``.npz`` file)."""
+        p = Path(path)
+        if p.suffix != ".npz":
+            p = p.with_suffix(".npz") if p.suffix else Path(str(p) + ".npz")
+        with np.load(p, allow_pickle=False) as data:
+            meta = json.loads(str(data["__metadata__"]))
+            t = data["t"]
+            signals = {k: data[k] for k in data.files if k not in ("t", "__metadata__")}
+        fail = meta.get("failure")
+        return cls(
+            t=t, signals=signals, status=Status(meta["status"]),
+            failure=Failure(**fail) if fail else None, config=meta.get("config", {}),
+            seed=meta.get("seed"), version=meta.get("version", ""), meta=meta.get("meta", {}),
+        )
