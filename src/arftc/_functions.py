@@ -160,5 +160,3 @@ def _entry(v: Any, field: str) -> Any:
     if isinstance(v, ca.DM):
         return float(v)
     raise ConfigError(field, f"entry {v!r} is not a number or CasADi scalar")
-
-

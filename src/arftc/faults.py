@@ -94,13 +94,13 @@ class StuckActuator(ActuatorFault):
         if not np.isfinite(self.value):
             raise ConfigError("fault.value", "must be finite")
         amps = tuple(float(a) for a in np.atleast_1d(np.asarray(self.amplitudes, dtype=float)))
-        sigs = tuple(self.signals) if isinstance(self.signals, Sequence) and not isinstance(
-            self.signals, str
-        ) else (self.signals,)
+        sigs = (
+            tuple(self.signals)
+            if isinstance(self.signals, Sequence) and not isinstance(self.signals, str)
+            else (self.signals,)
+        )
         if len(amps) != len(sigs):
-            raise ConfigError(
-                "fault.amplitudes", f"{len(amps)} amplitudes for {len(sigs)} signals"
-            )
+            raise ConfigError("fault.amplitudes", f"{len(amps)} amplitudes for {len(sigs)} signals")
         if not all(np.isfinite(amps)):
             raise ConfigError("fault.amplitudes", "must be finite")
         object.__setattr__(self, "amplitudes", amps)
@@ -227,9 +227,7 @@ class FaultSchedule:
             sig = ubar + (ca.dot(dbar, f.basis(t)) if h else 0.0)
             stuck_on[f.actuator] = stuck_on[f.actuator] + on
             stuck_val[f.actuator] = stuck_val[f.actuator] + on * sig
-        return ca.vertcat(
-            *[(1 - stuck_on[k]) * eta[k] * v[k] + stuck_val[k] for k in range(q)]
-        )
+        return ca.vertcat(*[(1 - stuck_on[k]) * eta[k] * v[k] + stuck_val[k] for k in range(q)])
 
     def to_config(self) -> list[dict[str, Any]]:
         return [f.to_config() for f in self.faults]

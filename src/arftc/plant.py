@@ -120,7 +120,9 @@ class Plant:
         def fn(value: Any, default: Any, shape: tuple[int, int], args: tuple[str, ...], key: str):
             if isinstance(value, SymbolicFunction):
                 return value
-            return SymbolicFunction(default if value is None else value, shape, args, f"plant.{key}")
+            return SymbolicFunction(
+                default if value is None else value, shape, args, f"plant.{key}"
+            )
 
         object.__setattr__(self, "f", fn(self.f, _zeros(n), (n, 1), ("y",), "f"))
         object.__setattr__(self, "phi0", fn(self.phi0, _zeros(n), (n, 1), ("y",), "phi0"))
@@ -165,7 +167,9 @@ class Plant:
             if not np.all(np.isfinite(vk)):
                 raise ConfigError(f"plant.beta[{k}]", "is not finite on y in [-10, 10]")
             if np.min(np.abs(vk)) < 1e-9 or (vk.min() < 0 < vk.max()):
-                raise ConfigError(f"plant.beta[{k}]", "must be nonzero for all y (checked on [-10, 10])")
+                raise ConfigError(
+                    f"plant.beta[{k}]", "must be nonzero for all y (checked on [-10, 10])"
+                )
         b = np.asarray(self.b)
         m = self.m
         for k in range(q):

@@ -94,7 +94,9 @@ class SumOfSinusoids(Reference):
         a, w = tuple(map(float, self.amplitudes)), tuple(map(float, self.omegas))
         p = tuple(map(float, self.phases)) or (0.0,) * len(a)
         if not (len(a) == len(w) == len(p)) or not a:
-            raise ConfigError("reference", "amplitudes, omegas and phases need the same length >= 1")
+            raise ConfigError(
+                "reference", "amplitudes, omegas and phases need the same length >= 1"
+            )
         if not all(np.isfinite(a + w + p)):
             raise ConfigError("reference", "must be finite")
         object.__setattr__(self, "amplitudes", a)
@@ -102,7 +104,10 @@ class SumOfSinusoids(Reference):
         object.__setattr__(self, "phases", p)
 
     def expression(self, t: ca.SX) -> ca.SX:
-        terms = [a * ca.sin(w * t + p) for a, w, p in zip(self.amplitudes, self.omegas, self.phases, strict=True)]
+        terms = [
+            a * ca.sin(w * t + p)
+            for a, w, p in zip(self.amplitudes, self.omegas, self.phases, strict=True)
+        ]
         return self.offset + sum(terms)
 
     def to_config(self) -> dict[str, Any]:
@@ -134,7 +139,10 @@ class SmoothSteps(Reference):
         object.__setattr__(self, "heights", h)
 
     def expression(self, t: ca.SX) -> ca.SX:
-        steps = [h * (1 + ca.tanh((t - T) / self.tau)) / 2 for T, h in zip(self.times, self.heights, strict=True)]
+        steps = [
+            h * (1 + ca.tanh((t - T) / self.tau)) / 2
+            for T, h in zip(self.times, self.heights, strict=True)
+        ]
         return self.offset + sum(steps)
 
     def to_config(self) -> dict[str, Any]:

@@ -52,7 +52,9 @@ class DynamicGain:
 
     def __post_init__(self) -> None:
         if self.law not in self.LAWS:
-            raise ConfigError("dynamic_gain.law", f"unknown law {self.law!r}; choose from {self.LAWS}")
+            raise ConfigError(
+                "dynamic_gain.law", f"unknown law {self.law!r}; choose from {self.LAWS}"
+            )
         if not (np.isfinite(self.kappa) and self.kappa > 0):
             raise ConfigError("dynamic_gain.kappa", "must be finite and > 0")
         if not (np.isfinite(self.l0) and self.l0 >= 1.0):
@@ -64,7 +66,9 @@ class DynamicGain:
         grid = np.linspace(-10, 10, 2001)
         vals = np.array(g.map(grid.size)(grid.reshape(1, -1))).ravel()
         if not np.all(np.isfinite(vals)) or vals.min() < -1e-12:
-            raise ConfigError("dynamic_gain.gamma", "gamma(y) must be finite and >= 0 (checked on [-10, 10])")
+            raise ConfigError(
+                "dynamic_gain.gamma", "gamma(y) must be finite and >= 0 (checked on [-10, 10])"
+            )
 
     def gamma_of(self, y: Any) -> Any:
         return self._gamma_fn(y)[0]  # type: ignore[attr-defined]

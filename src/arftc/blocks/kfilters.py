@@ -61,7 +61,9 @@ class KFilters:
         n = self.model.n
         rbf = tuple(self.rbf)
         if len(rbf) != n:
-            raise ConfigError("controller.rbf", f"expected {n} entries (one per f_i), got {len(rbf)}")
+            raise ConfigError(
+                "controller.rbf", f"expected {n} entries (one per f_i), got {len(rbf)}"
+            )
         for i, r in enumerate(rbf):
             if r is not None and not isinstance(r, RBFNetwork):
                 raise ConfigError(f"controller.rbf[{i}]", "must be an RBFNetwork or None")
@@ -76,7 +78,11 @@ class KFilters:
         if not np.all(eig.real < 0):
             raise ConfigError("controller.q", f"A - q c^T must be Hurwitz; eigenvalues {eig}")
         object.__setattr__(self, "q_gain", tuple(float(v) for v in qg))
-        basis = tuple(self.stuck_basis) if not isinstance(self.stuck_basis, str) else (self.stuck_basis,)
+        basis = (
+            tuple(self.stuck_basis)
+            if not isinstance(self.stuck_basis, str)
+            else (self.stuck_basis,)
+        )
         object.__setattr__(self, "stuck_basis", basis)
         fn = (
             SymbolicFunction(list(basis), (len(basis), 1), ("t",), "controller.stuck_basis")
@@ -121,8 +127,12 @@ class KFilters:
     def layout(self) -> StateLayout:
         n = self.model.n
         tb = self.theta_blocks
-        blocks = [("xi", (n, 1)), ("Xi", (n, tb["W"])), ("v_kappa", (n, tb["kappa"])),
-                  ("v_mu", (n, tb["mu"]))]
+        blocks = [
+            ("xi", (n, 1)),
+            ("Xi", (n, tb["W"])),
+            ("v_kappa", (n, tb["kappa"])),
+            ("v_mu", (n, tb["mu"])),
+        ]
         if tb["nu"]:
             blocks.append(("v_nu", (n, tb["nu"])))
         return StateLayout(tuple(blocks))
@@ -153,7 +163,9 @@ class KFilters:
             M[i, 0] -= self.q_gain[i] * l ** (i + 1)
         return M + self.model.F(y)
 
-    def derivative(self, s: dict[str, Any], y: Any, l: Any, u_star: Any, t: Any) -> dict[str, ca.SX]:
+    def derivative(
+        self, s: dict[str, Any], y: Any, l: Any, u_star: Any, t: Any
+    ) -> dict[str, ca.SX]:
         """Time derivatives of the filter blocks."""
         n, m, q = self.model.n, self.model.m, self.model.q
         M = self.A0F(l, y)
@@ -197,7 +209,9 @@ class KFilters:
             xhat += ca.mtimes(s["v_nu"], theta[sl["nu"]])
         return xhat
 
-    def true_theta(self, b: np.ndarray, schedule: Any, t: float, weights: Sequence[Any]) -> np.ndarray:
+    def true_theta(
+        self, b: np.ndarray, schedule: Any, t: float, weights: Sequence[Any]
+    ) -> np.ndarray:
         """The true theta of eq. (33) in force at time ``t`` for gains ``b`` and a fault schedule.
 
         ``weights`` gives the ideal RBF weights per f_i (ignored entries for None networks).
@@ -220,12 +234,31 @@ class KFilters:
                 ubar[k] = f.value
                 if f.amplitudes:
                     if len(f.amplitudes) != h:
-                        raise ValueError("stuck fault signals must match the controller's stuck_basis")
+                        raise ValueError(
+                            "stuck fault signals must match the controller's stuck_basis"
+                        )
                     dbar[k] = f.amplitudes
-        W = np.concatenate([np.asarray(w, dtype=float).ravel() for w, r in zip(weights, self.rbf, strict=True) if r is not None]) if self.n_weights else np.zeros(0)
+        W = (
+            np.concatenate(
+                [
+                    np.asarray(w, dtype=float).ravel()
+                    for w, r in zip(weights, self.rbf, strict=True)
+                    if r is not None
+                ]
+            )
+            if self.n_weights
+            else np.zeros(0)
+        )
         kappa = np.array([np.sum((1 - sig) * eta * b[m - j]) for j in range(m + 1)])
         mu = np.array([sig[k] * b[m - j, k] * ubar[k] for j in range(m + 1) for k in range(q)])
-        nu = np.array([sig[k] * b[m - j, k] * dbar[k, l] for j in range(m + 1) for k in range(q) for l in range(h)])
+        nu = np.array(
+            [
+                sig[k] * b[m - j, k] * dbar[k, l]
+                for j in range(m + 1)
+                for k in range(q)
+                for l in range(h)
+            ]
+        )
         return np.concatenate([W, kappa, mu, nu])
 
     def to_config(self) -> dict[str, Any]:

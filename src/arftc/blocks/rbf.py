@@ -38,7 +38,10 @@ class RBFNetwork:
         c = np.atleast_1d(np.asarray(centers, dtype=float)).ravel()
         if c.size == 0:
             raise ConfigError("rbf.centers", "needs at least one centre")
-        w = np.broadcast_to(np.asarray(widths, dtype=float), c.shape).copy()
+        w_in = np.atleast_1d(np.asarray(widths, dtype=float)).ravel()
+        if w_in.size not in (1, c.size):
+            raise ConfigError("rbf.widths", f"expected 1 or {c.size} widths, got {w_in.size}")
+        w = np.broadcast_to(w_in, c.shape).copy()
         if not np.all(np.isfinite(c)):
             raise ConfigError("rbf.centers", "must be finite")
         if not np.all(np.isfinite(w)) or np.any(w <= 0):

@@ -31,7 +31,9 @@ def _per_step(name: str, value: Any, rho: int, positive: bool = True) -> tuple[f
     if arr.size != rho:
         raise ConfigError(f"controller.{name}", f"expected 1 or rho = {rho} values, got {arr.size}")
     if not np.all(np.isfinite(arr)) or (positive and np.any(arr <= 0)) or np.any(arr < 0):
-        raise ConfigError(f"controller.{name}", "must be finite and > 0" if positive else "must be >= 0")
+        raise ConfigError(
+            f"controller.{name}", "must be finite and > 0" if positive else "must be >= 0"
+        )
     return tuple(float(v) for v in arr)
 
 
@@ -99,13 +101,30 @@ class ARFTCParameters:
     robust: bool = True
 
     def __post_init__(self) -> None:
-        for key in ("gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "r_psi", "sigma_psi", "psi_hat0"):
+        for key in (
+            "gamma_W",
+            "gamma_kappa",
+            "gamma_mu",
+            "gamma_nu",
+            "r_psi",
+            "sigma_psi",
+            "psi_hat0",
+        ):
             v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not np.isfinite(v)
+                or v < 0
+            ):
                 raise ConfigError(f"controller.{key}", f"must be a finite number >= 0, got {v!r}")
         if not np.isfinite(self.k0):
             raise ConfigError("controller.k0", "must be finite")
-        for key, typ in (("sigma", SwitchingSigma), ("nussbaum", Nussbaum), ("dynamic_gain", DynamicGain)):
+        for key, typ in (
+            ("sigma", SwitchingSigma),
+            ("nussbaum", Nussbaum),
+            ("dynamic_gain", DynamicGain),
+        ):
             if not isinstance(getattr(self, key), typ):
                 raise ConfigError(f"controller.{key}", f"must be a {typ.__name__}")
 
@@ -153,7 +172,9 @@ def theta_vector(filters: KFilters, spec: Any, field_name: str) -> np.ndarray:
         sl = filters.theta_slices()
         for key, val in spec.items():
             if key not in sl:
-                raise ConfigError(f"{field_name}.{key}", f"unknown theta block; blocks are {list(sl)}")
+                raise ConfigError(
+                    f"{field_name}.{key}", f"unknown theta block; blocks are {list(sl)}"
+                )
             v = np.broadcast_to(np.asarray(val, dtype=float), (sl[key].stop - sl[key].start,))
             out[sl[key]] = v
         return out
@@ -205,7 +226,9 @@ class ARFTC(Controller):
         rho, n = self.model.rho, self.model.n
         qg = self.params.q if self.params.q is not None else [1.0] * n
         object.__setattr__(
-            self, "filters", KFilters(self.model, tuple(self.rbf), tuple(self.stuck_basis), tuple(qg))
+            self,
+            "filters",
+            KFilters(self.model, tuple(self.rbf), tuple(self.stuck_basis), tuple(qg)),
         )
         object.__setattr__(self, "_c", _per_step("c", self.params.c, rho))
         object.__setattr__(self, "_d", _per_step("d", self.params.d, rho))
@@ -218,12 +241,18 @@ class ARFTC(Controller):
         else:
             tb = self.filters.theta_blocks  # type: ignore[attr-defined]
             G = np.concatenate(
-                [np.full(tb["W"], self.params.gamma_W), np.full(tb["kappa"], self.params.gamma_kappa),
-                 np.full(tb["mu"], self.params.gamma_mu), np.full(tb["nu"], self.params.gamma_nu)]
+                [
+                    np.full(tb["W"], self.params.gamma_W),
+                    np.full(tb["kappa"], self.params.gamma_kappa),
+                    np.full(tb["mu"], self.params.gamma_mu),
+                    np.full(tb["nu"], self.params.gamma_nu),
+                ]
             )
         object.__setattr__(self, "_Gamma", G)
         object.__setattr__(
-            self, "_theta0", theta_vector(self.filters, self.params.theta_hat0, "controller.theta_hat0")  # type: ignore[attr-defined]
+            self,
+            "_theta0",
+            theta_vector(self.filters, self.params.theta_hat0, "controller.theta_hat0"),  # type: ignore[attr-defined]
         )
 
     filters: KFilters = field(init=False, repr=False)
@@ -241,7 +270,12 @@ class ARFTC(Controller):
         return self.filters.theta_slices()
 
     def layout(self) -> StateLayout:
-        extra = (("theta_hat", (self.filters.n_theta, 1)), ("psi_hat", (1, 1)), ("k", (1, 1)), ("l", (1, 1)))
+        extra = (
+            ("theta_hat", (self.filters.n_theta, 1)),
+            ("psi_hat", (1, 1)),
+            ("k", (1, 1)),
+            ("l", (1, 1)),
+        )
         return StateLayout(self.filters.layout().blocks + extra)
 
     @cached_property
@@ -299,7 +333,9 @@ class ARFTC(Controller):
                 tau[km] += z1 * zi  # kappa_m z_1 z_2 cross term, adapted (guide sect. 7)
             tau_psi = tau_psi + robust * w * th_i
             rates = {name: filt0[name] for name in filt0}
-            rates.update({"theta_hat": G * tau, "psi_hat": prm.r_psi * tau_psi, "k": k_dot, "l": l_dot})
+            rates.update(
+                {"theta_hat": G * tau, "psi_hat": prm.r_psi * tau_psi, "k": k_dot, "l": l_dot}
+            )
             B = known_rate(a_prev, s, rates, yr[: i + 1], t)
             coupling = theta[km] * z1 if i == 2 else z[-1]
             # tuning-function cross terms from the earlier steps' estimate derivatives
@@ -351,8 +387,15 @@ class ARFTC(Controller):
             return rate
 
         return ControllerExpressions(
-            t=t, y=y, yr=yr, state=s, state_flat=layout.flatten(s), derivative=derivative,
-            u_star=u_star, commands=commands, signals=signals,
+            t=t,
+            y=y,
+            yr=yr,
+            state=s,
+            state_flat=layout.flatten(s),
+            derivative=derivative,
+            u_star=u_star,
+            commands=commands,
+            signals=signals,
             alpha_rates=tuple(make_rate(a) for a in alpha[:-1]),
         )
 

@@ -84,7 +84,9 @@ class Controller(abc.ABC):
     def to_config(self) -> dict[str, Any]:
         """JSON-serialisable description of the design."""
 
-    def derivative(self, t: float, y: float, state: np.ndarray, yr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def derivative(
+        self, t: float, y: float, state: np.ndarray, yr: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Numeric ``(s', v)`` at one sample (for step-wise use and tests)."""
         e = self.expressions()
         fn = _numeric_fn(self, e)

@@ -60,7 +60,11 @@ def paper_faults(case: int) -> FaultSchedule:
     """Case 2/3: actuator 1 stuck at ``6 + 2 * 0.5 sin t`` from t = 30 s (eq. 65)."""
     faults = []
     if case in (2, 3):
-        faults.append(StuckActuator(actuator=0, onset=30.0, value=6.0, amplitudes=(2.0,), signals=(STUCK_SIGNAL,)))
+        faults.append(
+            StuckActuator(
+                actuator=0, onset=30.0, value=6.0, amplitudes=(2.0,), signals=(STUCK_SIGNAL,)
+            )
+        )
     return FaultSchedule(tuple(faults), 2)
 
 

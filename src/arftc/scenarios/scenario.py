@@ -53,9 +53,17 @@ class Scenario:
         cfg = default_config(self.loop, self.x0, self.options)
         return {"id": self.id, "description": self.description, **cfg, **self.extra}
 
-    def run(self, *, keep_state: bool = False, seed: int | None = None, options: SimulationOptions | None = None) -> Result:
+    def run(
+        self,
+        *,
+        keep_state: bool = False,
+        seed: int | None = None,
+        options: SimulationOptions | None = None,
+    ) -> Result:
         """Simulate and return the typed result (with this scenario's configuration)."""
         opts = options or self.options
         cfg = self.config()
         cfg["simulation"] = opts.to_config()
-        return simulate(self.loop, np.asarray(self.x0), opts, seed=seed, config=cfg, keep_state=keep_state)
+        return simulate(
+            self.loop, np.asarray(self.x0), opts, seed=seed, config=cfg, keep_state=keep_state
+        )

@@ -43,13 +43,19 @@ class ClosedLoop:
 
     def __post_init__(self) -> None:
         if self.controller.q != self.plant.q:
-            raise ConfigError("controller", f"drives {self.controller.q} actuators, plant has {self.plant.q}")
+            raise ConfigError(
+                "controller", f"drives {self.controller.q} actuators, plant has {self.plant.q}"
+            )
         if self.controller.rho != self.plant.rho:
-            raise ConfigError("controller", "was designed for another relative degree than the plant's")
+            raise ConfigError(
+                "controller", "was designed for another relative degree than the plant's"
+            )
         if self.faults is None:
             object.__setattr__(self, "faults", FaultSchedule((), self.plant.q))
         elif self.faults.q != self.plant.q:
-            raise ConfigError("faults", f"schedule is for q = {self.faults.q}, plant has q = {self.plant.q}")
+            raise ConfigError(
+                "faults", f"schedule is for q = {self.faults.q}, plant has q = {self.plant.q}"
+            )
 
     @property
     def schedule(self) -> FaultSchedule:
@@ -102,7 +108,9 @@ class ClosedLoop:
             "v": v,
             "u": u,
         }
-        signals.update({k: val for k, val in zip(sig_names, sig_vals, strict=True) if k != "u_star"})
+        signals.update(
+            {k: val for k, val in zip(sig_names, sig_vals, strict=True) if k != "u_star"}
+        )
         if "xhat" in signals:
             signals["x_tilde"] = x - signals["xhat"]
         # d alpha_{i}/dt along the true y' (diagnostic; logged, never in the RHS)
@@ -117,21 +125,27 @@ class ClosedLoop:
     def rhs(self) -> ca.Function:
         """``f(t, X, P) -> X'``."""
         sym = self._symbolic
-        return ca.Function("closed_loop", [sym["t"], sym["X"], sym["P"]], [sym["Xdot"]], ["t", "x", "p"], ["ode"])
+        return ca.Function(
+            "closed_loop", [sym["t"], sym["X"], sym["P"]], [sym["Xdot"]], ["t", "x", "p"], ["ode"]
+        )
 
     @cached_property
     def outputs(self) -> tuple[ca.Function, tuple[str, ...]]:
         """``g(t, X, P) -> signals`` (evaluated on accepted states only)."""
         sym = self._symbolic
         names = tuple(sym["signals"])
-        fn = ca.Function("signals", [sym["t"], sym["X"], sym["P"]], [sym["signals"][k] for k in names])
+        fn = ca.Function(
+            "signals", [sym["t"], sym["X"], sym["P"]], [sym["signals"][k] for k in names]
+        )
         return fn, names
 
     def initial_state(self, x0: Any, t0: float = 0.0) -> np.ndarray:
         """``X(0) = [x0; controller.init(...)]``."""
         x0 = np.asarray(x0, dtype=float).ravel()
         if x0.shape != (self.plant.n,) or not np.all(np.isfinite(x0)):
-            raise ConfigError("simulation.x0", f"expected {self.plant.n} finite values, got {x0.tolist()}")
+            raise ConfigError(
+                "simulation.x0", f"expected {self.plant.n} finite values, got {x0.tolist()}"
+            )
         yr0 = self.reference(t0, self.plant.rho)[:, 0]
         return np.concatenate([x0, self.controller.init(t0, float(x0[0]), yr0)])
 

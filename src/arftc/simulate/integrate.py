@@ -71,7 +71,9 @@ class SimulationOptions:
         if self.multistep not in ("adams", "bdf"):
             raise ConfigError("simulation.multistep", "must be 'adams' or 'bdf'")
         if self.method not in self.METHODS:
-            raise ConfigError("simulation.method", f"unknown method {self.method!r}; use {self.METHODS}")
+            raise ConfigError(
+                "simulation.method", f"unknown method {self.method!r}; use {self.METHODS}"
+            )
         for k in ("t_final", "dt", "rtol", "atol", "max_state"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v > 0):
@@ -108,7 +110,16 @@ def cache_info() -> dict[str, int]:
 
 
 def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ...]) -> ca.Function:
-    key = (loop.structure_key, opts.method, opts.multistep, opts.rtol, opts.atol, opts.rk_substeps, opts.max_num_steps, norm)
+    key = (
+        loop.structure_key,
+        opts.method,
+        opts.multistep,
+        opts.rtol,
+        opts.atol,
+        opts.rk_substeps,
+        opts.max_num_steps,
+        norm,
+    )
     hit = _INTEGRATORS.get(key)
     if hit is not None:
         _STATS["integrator_cache_hits"] += 1
@@ -140,7 +151,9 @@ def _worst_block(loop: ClosedLoop, X: np.ndarray) -> str:
     for name, s in sl.items():
         if bad[s].any():
             return name
-    mags = {name: float(np.max(np.abs(X[s]))) if s.stop > s.start else 0.0 for name, s in sl.items()}
+    mags = {
+        name: float(np.max(np.abs(X[s]))) if s.stop > s.start else 0.0 for name, s in sl.items()
+    }
     return max(mags, key=mags.__getitem__)
 
 
@@ -199,7 +212,9 @@ def simulate(
             h = float(chunk[-1] - start)
             norm = tuple(np.round((chunk - start) / h, 12))
             try:
-                Xs = np.asarray(_integrator(loop, opts, norm)(x0=X, p=np.concatenate([[start, h], P]))["xf"])
+                Xs = np.asarray(
+                    _integrator(loop, opts, norm)(x0=X, p=np.concatenate([[start, h], P]))["xf"]
+                )
                 fail_msg = None
             except RuntimeError as exc:
                 Xs, fail_msg = None, str(exc).strip().splitlines()[-1][:500]
@@ -209,8 +224,12 @@ def simulate(
                 for tj in chunk:
                     try:
                         step = _integrator(loop, opts, (1.0,))
-                        xj = np.asarray(step(x0=X if not Xs_list else Xs_list[-1],
-                                             p=np.concatenate([[tprev, tj - tprev], P]))["xf"]).ravel()
+                        xj = np.asarray(
+                            step(
+                                x0=X if not Xs_list else Xs_list[-1],
+                                p=np.concatenate([[tprev, tj - tprev], P]),
+                            )["xf"]
+                        ).ravel()
                     except RuntimeError as exc:
                         fail_msg = str(exc).strip().splitlines()[-1][:500]
                         break
@@ -228,7 +247,8 @@ def simulate(
                 bad = Xs[:, n_ok]
                 status = Status.DIVERGED
                 failure = Failure(
-                    float(times[-1]), _worst_block(loop, bad),
+                    float(times[-1]),
+                    _worst_block(loop, bad),
                     f"state left the finite bound max_state = {opts.max_state:g} before t = {chunk[n_ok]:g}",
                 )
                 break
@@ -237,7 +257,9 @@ def simulate(
                 last = states[-1]
                 blk = _worst_block(loop, last)
                 big = float(np.max(np.abs(last)))
-                failure = Failure(float(times[-1]), blk, f"{fail_msg} (largest |state| = {big:.3g} in {blk!r})")
+                failure = Failure(
+                    float(times[-1]), blk, f"{fail_msg} (largest |state| = {big:.3g} in {blk!r})"
+                )
                 if big > 1e6:
                     status = Status.DIVERGED
                 break
@@ -272,10 +294,16 @@ def default_config(loop: ClosedLoop, x0: Any, opts: SimulationOptions) -> dict[s
     }
 
 
-def _signals(loop: ClosedLoop, T: np.ndarray, XX: np.ndarray, b: Any, keep_state: bool) -> dict[str, np.ndarray]:
+def _signals(
+    loop: ClosedLoop, T: np.ndarray, XX: np.ndarray, b: Any, keep_state: bool
+) -> dict[str, np.ndarray]:
     fn, names = loop.outputs
     N = T.size
-    Ps = np.column_stack([loop.parameters(float(t), b) for t in T]) if N else np.zeros((loop.n_params, 0))
+    Ps = (
+        np.column_stack([loop.parameters(float(t), b) for t in T])
+        if N
+        else np.zeros((loop.n_params, 0))
+    )
     vals = fn.map(N)(T.reshape(1, -1), XX.T, Ps) if N else [np.zeros((1, 0))] * len(names)
     if len(names) == 1:
         vals = [vals]

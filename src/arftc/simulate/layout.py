@@ -44,9 +44,7 @@ class StateLayout:
         items = [parts[n] for n in self.names]
         if any(isinstance(v, (ca.SX, ca.MX)) for v in items):
             return ca.vertcat(*[ca.vec(ca.SX(v) if not isinstance(v, ca.MX) else v) for v in items])
-        return np.concatenate(
-            [np.asarray(v, dtype=float).reshape(-1, order="F") for v in items]
-        )
+        return np.concatenate([np.asarray(v, dtype=float).reshape(-1, order="F") for v in items])
 
     def unflatten(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Split a (size,) or (N, size) array into blocks of shape (N, rows, cols) or (rows, cols).

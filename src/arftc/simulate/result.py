@@ -120,8 +120,14 @@ class Result:
         """The part of the run with ``start <= t <= stop``."""
         mask = (self.t >= start) & (self.t <= stop)
         return Result(
-            self.t[mask], {k: v[mask] for k, v in self.signals.items()}, self.status,
-            self.failure, self.config, self.seed, self.version, self.meta,
+            self.t[mask],
+            {k: v[mask] for k, v in self.signals.items()},
+            self.status,
+            self.failure,
+            self.config,
+            self.seed,
+            self.version,
+            self.meta,
         )
 
     # -- metadata -----------------------------------------------------------------------
@@ -139,7 +145,9 @@ class Result:
         )
 
     # -- files ------------------------------------------------------------------------
-    def save(self, path: str | Path, formats: tuple[str, ...] = ("npz", "mat", "csv", "json")) -> list[Path]:
+    def save(
+        self, path: str | Path, formats: tuple[str, ...] = ("npz", "mat", "csv", "json")
+    ) -> list[Path]:
         """Write the result as ``<path>.npz``, ``.mat``, ``.csv`` and ``.json``.
 
         All four open without arftc: NumPy, MATLAB/Octave (or scipy.io), any CSV
@@ -159,8 +167,15 @@ class Result:
             elif fmt == "mat":
                 from scipy.io import savemat
 
-                savemat(out, {"t": self.t, **{k.replace(".", "_"): v for k, v in self.signals.items()},
-                              "metadata_json": meta_json}, do_compression=True)
+                savemat(
+                    out,
+                    {
+                        "t": self.t,
+                        **{k.replace(".", "_"): v for k, v in self.signals.items()},
+                        "metadata_json": meta_json,
+                    },
+                    do_compression=True,
+                )
             elif fmt == "csv":
                 cols = self.columns()
                 with out.open("w", newline="") as fh:
@@ -199,7 +214,12 @@ class Result:
             signals = {k: data[k] for k in data.files if k not in ("t", "__metadata__")}
         fail = meta.get("failure")
         return cls(
-            t=t, signals=signals, status=Status(meta["status"]),
-            failure=Failure(**fail) if fail else None, config=meta.get("config", {}),
-            seed=meta.get("seed"), version=meta.get("version", ""), meta=meta.get("meta", {}),
+            t=t,
+            signals=signals,
+            status=Status(meta["status"]),
+            failure=Failure(**fail) if fail else None,
+            config=meta.get("config", {}),
+            seed=meta.get("seed"),
+            version=meta.get("version", ""),
+            meta=meta.get("meta", {}),
         )

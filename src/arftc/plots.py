@@ -1,0 +1,540 @@
+"""Journal-quality figures of closed-loop runs (matplotlib, no display needed).
+
+Every figure is a :class:`matplotlib.figure.Figure` attached to an Agg canvas
+(:class:`~matplotlib.backends.backend_agg.FigureCanvasAgg`): nothing goes through
+``pyplot``, so no global figure state is kept or shared between calls and no
+screen or interactive backend is needed. The style is defined once, in
+:data:`JOURNAL_RC`, and applied with :func:`journal_style` (a
+:func:`matplotlib.rc_context`) while a figure is built and while it is saved; the
+global ``rcParams`` are left as they were.
+
+Fault onsets (``result.meta["breakpoints"]``) are drawn on every panel as thin
+dashed vertical lines (``gid="fault-onset"``), labelled "failure" on the top panel.
+
+Examples
+--------
+>>> from arftc.scenarios.paper import paper_scenario
+>>> from arftc.simulate.integrate import SimulationOptions
+>>> r = paper_scenario(2).run(options=SimulationOptions(t_final=40.0, dt=0.01))
+>>> fig = plot_run(r, "figures/case2")  # writes case2.png and case2.pdf  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from arftc.simulate.result import Result
+
+__all__ = [
+    "DOUBLE_COLUMN",
+    "FAULT_GID",
+    "JOURNAL_RC",
+    "SINGLE_COLUMN",
+    "available_signals",
+    "journal_style",
+    "plot_comparison",
+    "plot_run",
+    "save_figure",
+]
+
+#: Figure width (in) of a two-column (full page width) journal figure.
+DOUBLE_COLUMN = 6.5
+#: Figure width (in) of a single-column journal figure.
+SINGLE_COLUMN = 3.5
+#: Resolution (dots per inch) of saved raster figures.
+DPI = 200
+#: ``gid`` of the dashed vertical lines marking fault onsets.
+FAULT_GID = "fault-onset"
+
+#: Colour-blind-safe line colours (Okabe-Ito), dark enough for print.
+_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
+_LINESTYLES = ("-", "--", "-.", ":")
+
+#: The journal style: serif 8 pt text, thin lines, inward ticks, light grid.
+JOURNAL_RC: dict[str, Any] = {
+    # text
+    "font.family": "serif",
+    "font.serif": ["DejaVu Serif"],
+    "mathtext.fontset": "dejavuserif",
+    "font.size": 8.0,
+    "axes.labelsize": 8.0,
+    "axes.titlesize": 9.0,
+    "legend.fontsize": 7.0,
+    "xtick.labelsize": 7.5,
+    "ytick.labelsize": 7.5,
+    # lines and axes
+    "lines.linewidth": 0.9,
+    "lines.markersize": 3.0,
+    "axes.linewidth": 0.6,
+    "axes.prop_cycle": mpl.cycler(color=list(_COLORS)),
+    "axes.xmargin": 0.0,
+    "axes.ymargin": 0.06,
+    "axes.grid": True,
+    "axes.axisbelow": True,
+    "grid.color": "0.88",
+    "grid.linestyle": "-",
+    "grid.linewidth": 0.4,
+    # ticks: inward, on all four sides
+    "xtick.direction": "in",
+    "ytick.direction": "in",
+    "xtick.top": True,
+    "ytick.right": True,
+    "xtick.major.size": 3.0,
+    "ytick.major.size": 3.0,
+    "xtick.minor.size": 1.5,
+    "ytick.minor.size": 1.5,
+    "xtick.major.width": 0.5,
+    "ytick.major.width": 0.5,
+    "xtick.minor.width": 0.4,
+    "ytick.minor.width": 0.4,
+    "xtick.major.pad": 2.5,
+    "ytick.major.pad": 2.5,
+    # legend
+    "legend.frameon": True,
+    "legend.fancybox": False,
+    "legend.framealpha": 0.85,
+    "legend.edgecolor": "0.75",
+    "legend.borderpad": 0.3,
+    "legend.handlelength": 1.8,
+    "legend.handletextpad": 0.5,
+    "legend.columnspacing": 1.2,
+    "legend.labelspacing": 0.25,
+    # figure and output
+    "figure.figsize": (DOUBLE_COLUMN, 4.0),
+    "figure.dpi": 100,
+    "figure.facecolor": "white",
+    "figure.autolayout": True,
+    "savefig.dpi": DPI,
+    "savefig.bbox": "standard",  # keep the stated size: width_px == round(width_in * dpi)
+    "savefig.facecolor": "white",
+    "pdf.fonttype": 42,  # embed TrueType, as journals require
+    "ps.fonttype": 42,
+}
+
+#: Mathtext symbols of the signals of an ARFTC run (others are shown verbatim).
+_SYMBOLS: dict[str, str] = {
+    "y": "y",
+    "y_r": "y_r",
+    "z": "z",
+    "z1": "z_1",
+    "u": "u",
+    "v": "v",
+    "u_star": "u^*",
+    "alpha": r"\alpha",
+    "alpha_dot": r"\dot{\alpha}",
+    "theta_hat": r"\hat{\theta}",
+    "psi_hat": r"\hat{\psi}",
+    "k": "k",
+    "N": r"N(k)",
+    "l": "l",
+    "x": "x",
+    "xi": r"\xi",
+    "xhat": r"\hat{x}",
+    "x_tilde": r"\tilde{x}",
+    "sigma": r"\sigma",
+}
+
+#: Most component lines given a legend entry each.
+_MAX_LEGEND = 8
+
+
+def journal_style(rc: Mapping[str, Any] | None = None) -> AbstractContextManager[None]:
+    """The journal style as a context manager.
+
+    Parameters
+    ----------
+    rc : mapping, optional
+        rcParams overriding :data:`JOURNAL_RC` (e.g. ``{"font.size": 9}``).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        A :func:`matplotlib.rc_context`; the previous rcParams are restored on exit.
+
+    Examples
+    --------
+    >>> with journal_style():
+    ...     fig = Figure(figsize=(SINGLE_COLUMN, 2.5))
+    """
+    return mpl.rc_context({**JOURNAL_RC, **(dict(rc) if rc else {})})
+
+
+# ---------------------------------------------------------------------------
+# signals
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Signal:
+    """A signal resolved for plotting: data (N, k), line labels and axis label."""
+
+    name: str
+    data: np.ndarray
+    labels: tuple[str, ...]
+    ylabel: str
+
+
+def available_signals(result: Result) -> list[str]:
+    """Names accepted by :func:`plot_run` and :func:`plot_comparison` for ``result``.
+
+    Parameters
+    ----------
+    result : Result
+
+    Returns
+    -------
+    list of str
+        ``"z1"`` (if ``z`` is present) followed by the sorted names in
+        ``result.signals``. A single component, such as ``"u_2"``, is accepted too.
+    """
+    names = sorted(result.signals)
+    return (["z1"] if "z" in result.signals else []) + names
+
+
+def _math(sym: str) -> str:
+    return f"${sym}$"
+
+
+def _component_label(name: str, j: int) -> str:
+    sym = _SYMBOLS.get(name)
+    return _math(f"{{{sym}}}_{{{j}}}") if sym else f"{name}_{j}"
+
+
+def _resolve(result: Result, name: str, units: Mapping[str, str] | None = None) -> _Signal:
+    """Look ``name`` up in ``result``; raise ValueError listing the names it has."""
+    sig = result.signals
+    if name == "z1" and "z" in sig:
+        data = np.asarray(sig["z"])[:, :1]
+        labels: tuple[str, ...] = (_math(_SYMBOLS["z1"]),)
+        ylabel = labels[0]
+    elif name in sig:
+        arr = np.asarray(sig[name])
+        data = arr.reshape(arr.shape[0], -1)
+        sym = _SYMBOLS.get(name)
+        if data.shape[1] == 1:
+            labels = (_math(sym) if sym else name,)
+            ylabel = labels[0]
+        else:
+            labels = tuple(_component_label(name, j + 1) for j in range(data.shape[1]))
+            ylabel = _math(f"{{{sym}}}_k") if sym else f"{name}_k"
+    else:
+        cols = result.columns()
+        if name not in cols:
+            have = ", ".join(repr(s) for s in available_signals(result))
+            raise ValueError(
+                f"unknown signal {name!r}; available: {have} "
+                "(or one component of a vector signal, such as 'u_1')"
+            )
+        data = np.asarray(cols[name])[:, None]
+        base, _, idx = name.rpartition("_")
+        labels = (_component_label(base, int(idx)) if idx.isdigit() else name,)
+        ylabel = labels[0]
+    unit = (units or {}).get(name)
+    if unit:
+        ylabel = f"{ylabel} ({unit})"
+    n = min(len(result.t), data.shape[0])
+    return _Signal(name, data[:n].astype(float, copy=False), labels, ylabel)
+
+
+def _breakpoints(result: Result) -> list[float]:
+    """Fault onsets of ``result`` within its time span."""
+    bps = result.meta.get("breakpoints")
+    if bps is None:  # older results: fall back on the configured faults
+        bps = [f["onset"] for f in result.config.get("faults", []) if "onset" in f]
+    if len(result.t) == 0:
+        return []
+    t0, t1 = float(result.t[0]), float(result.t[-1])
+    return sorted({float(b) for b in bps if t0 < float(b) <= t1})
+
+
+def _mark_faults(ax: Axes, onsets: Iterable[float], *, label: bool) -> None:
+    """Dashed vertical lines at the fault onsets, with a small "failure" label."""
+    for tf in onsets:
+        ax.axvline(tf, color="0.3", lw=0.7, ls=(0, (4, 2)), zorder=1.5, gid=FAULT_GID)
+        if label:
+            ax.annotate(
+                "failure",
+                xy=(tf, 0.97),
+                xycoords=ax.get_xaxis_transform(),
+                xytext=(-1.5, 0.0),
+                textcoords="offset points",
+                rotation=90,
+                ha="right",
+                va="top",
+                fontsize=6.5,
+                color="0.3",
+                gid=f"{FAULT_GID}-label",
+            )
+
+
+def _legend(ax: Axes, n_lines: int) -> None:
+    if 1 < n_lines <= _MAX_LEGEND:
+        ax.legend(loc="best", ncols=min(n_lines, 4))
+
+
+def _width(width: float | str) -> float:
+    if isinstance(width, str):
+        try:
+            return {"double": DOUBLE_COLUMN, "single": SINGLE_COLUMN}[width]
+        except KeyError:
+            raise ValueError(f"width must be 'single', 'double' or inches, not {width!r}") from None
+    if not np.isfinite(width) or width <= 0:
+        raise ValueError(f"width must be positive, not {width!r}")
+    return float(width)
+
+
+def _new_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="tight")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+# ---------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------
+
+
+def plot_run(
+    result: Result,
+    path: str | Path | None = None,
+    *,
+    signals: Sequence[str] | str = ("y", "z1", "u"),
+    width: float | str = "double",
+    height: float | None = None,
+    units: Mapping[str, str] | None = None,
+    title: str | None = None,
+) -> Figure:
+    """Stacked time-history panels of one run, sharing the time axis.
+
+    Parameters
+    ----------
+    result : Result
+        The run.
+    path : str or Path, optional
+        Where to save the figure (see :func:`save_figure`): a ``.png`` or ``.pdf``
+        suffix writes that file, no suffix writes both. Nothing is written if omitted.
+    signals : sequence of str or str
+        One panel per name: ``"y"`` (drawn with ``y_r`` dashed when the run has it),
+        ``"z1"`` (tracking error ``z[:, 0]``), any name in ``result.signals`` (a
+        vector signal gives one line per component, ``u_1, ..., u_q``) or a single
+        component such as ``"u_2"``.
+    width : float or {"double", "single"}
+        Figure width in inches, or a journal column: 6.5 in (two-column) or 3.5 in.
+    height : float, optional
+        Figure height in inches; default 1.45 in per panel plus 0.45 in.
+    units : mapping, optional
+        Units appended to the y labels, e.g. ``{"u": "N m"}``; time is in s.
+    title : str, optional
+        Title of the top panel.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        On an Agg canvas; not registered with pyplot.
+
+    Raises
+    ------
+    ValueError
+        If a signal name is unknown (the message lists the available ones), or
+        ``signals`` is empty.
+    """
+    names = (signals,) if isinstance(signals, str) else tuple(signals)
+    if not names:
+        raise ValueError("signals must name at least one signal")
+    resolved = [_resolve(result, n, units) for n in names]  # fail before drawing
+    ref = None
+    if "y" in names and "y_r" in result.signals:
+        ref = _resolve(result, "y_r", units)
+    t = np.asarray(result.t, dtype=float)
+    onsets = _breakpoints(result)
+    w = _width(width)
+    h = height if height is not None else 1.45 * len(names) + 0.45
+
+    with journal_style():
+        fig = _new_figure(w, h)
+        axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
+        for i, (ax, sig) in enumerate(zip(axes, resolved, strict=True)):
+            n = len(sig.data)
+            step = sig.name == "fault_mode" or sig.name.startswith("fault_mode_")
+            for j, lab in enumerate(sig.labels):
+                ax.plot(
+                    t[:n], sig.data[:, j], label=lab, drawstyle="steps-post" if step else "default"
+                )
+            ylabel = sig.ylabel
+            n_lines = len(sig.labels)
+            if sig.name == "y" and ref is not None:
+                ax.plot(
+                    t[: len(ref.data)], ref.data[:, 0], ls="--", color="0.2", label=ref.labels[0]
+                )
+                ylabel = f"{sig.ylabel}, {ref.ylabel}"
+                n_lines += 1
+            if step:
+                ax.set_yticks([0, 1, 2])
+            ax.set_ylabel(ylabel)
+            _mark_faults(ax, onsets, label=i == 0)
+            _legend(ax, n_lines)
+            if not result.ok and result.failure is not None:
+                ax.axvline(result.failure.time, color="#D55E00", lw=0.7, ls=":", gid="run-failure")
+        axes[-1].set_xlabel("$t$ (s)")
+        if len(t):
+            axes[-1].set_xlim(float(t[0]), float(t[-1]))
+        if title:
+            axes[0].set_title(title)
+        if path is not None:
+            save_figure(fig, path)
+    return fig
+
+
+def plot_comparison(
+    results: Mapping[str, Result],
+    signal: str,
+    path: str | Path | None = None,
+    *,
+    title: str | None = None,
+    ylim: tuple[float, float] | None = None,
+    width: float | str = "single",
+    height: float = 2.4,
+    units: Mapping[str, str] | None = None,
+) -> Figure:
+    """One signal of several runs overlaid on one axes, labelled by run name.
+
+    Parameters
+    ----------
+    results : mapping of str to Result
+        Runs by legend label, e.g. ``{"ARFTC": r1, "RAC": r2}``; drawn in order.
+    signal : str
+        Name to plot (as in :func:`plot_run`): ``"z1"``, ``"y"``, ``"u"``, ``"u_1"``...
+        A vector signal draws every component of each run, in the run's colour.
+    path : str or Path, optional
+        Where to save the figure (see :func:`save_figure`).
+    title : str, optional
+        Axes title.
+    ylim : (float, float), optional
+        y-axis limits (useful when one run has a much larger transient).
+    width : float or {"double", "single"}
+        Figure width in inches, or a journal column (default single, 3.5 in).
+    height : float
+        Figure height in inches.
+    units : mapping, optional
+        Units appended to the y label.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValueError
+        If ``results`` is empty or a run lacks ``signal`` (naming the run and the
+        signals it has).
+    """
+    if not results:
+        raise ValueError("results must hold at least one run")
+    resolved: dict[str, _Signal] = {}
+    for key, res in results.items():
+        try:
+            resolved[key] = _resolve(res, signal, units)
+        except ValueError as exc:
+            raise ValueError(f"run {key!r}: {exc}") from None
+    onsets = sorted({tf for res in results.values() for tf in _breakpoints(res)})
+    t_lo = min((float(r.t[0]) for r in results.values() if len(r.t)), default=0.0)
+    t_hi = max((float(r.t[-1]) for r in results.values() if len(r.t)), default=1.0)
+
+    with journal_style():
+        fig = _new_figure(_width(width), height)
+        ax = fig.add_subplot()
+        n_total = sum(len(sig.labels) for sig in resolved.values())
+        for i, (key, sig) in enumerate(resolved.items()):
+            t = np.asarray(results[key].t, dtype=float)[: len(sig.data)]
+            color = _COLORS[i % len(_COLORS)]
+            multi = len(sig.labels) > 1
+            for j, lab in enumerate(sig.labels):
+                ls = _LINESTYLES[(j if multi else i) % len(_LINESTYLES)]
+                if not multi:
+                    label = key
+                elif n_total <= _MAX_LEGEND:
+                    label = f"{key}: {lab}"
+                else:  # too many lines: one legend entry per run
+                    label = key if j == 0 else "_nolegend_"
+                ax.plot(t, sig.data[:, j], color=color, ls=ls, label=label)
+        ax.set_xlabel("$t$ (s)")
+        ax.set_ylabel(next(iter(resolved.values())).ylabel)
+        if t_hi > t_lo:
+            ax.set_xlim(t_lo, t_hi)
+        if ylim is not None:
+            ax.set_ylim(*ylim)
+        _mark_faults(ax, onsets, label=True)
+        if len(resolved) > 1 or 1 < n_total <= _MAX_LEGEND:
+            ax.legend(loc="best", ncols=1 if min(n_total, _MAX_LEGEND) <= 3 else 2)
+        if title:
+            ax.set_title(title)
+        if path is not None:
+            save_figure(fig, path)
+    return fig
+
+
+def save_figure(
+    fig: Figure,
+    path: str | Path,
+    formats: Sequence[str] = ("png", "pdf"),
+    *,
+    dpi: float = DPI,
+) -> list[Path]:
+    """Save ``fig`` in the journal style, creating the parent directory.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path
+        Output file. A suffix naming a supported format (``.png``, ``.pdf``,
+        ``.svg``, ...) writes just that file; otherwise (no suffix, or an unknown
+        one such as ``run.v2``) one file ``<path>.<fmt>`` is written per format.
+    formats : sequence of str
+        Formats used when ``path`` has no format suffix.
+    dpi : float
+        Resolution of raster output: the PNG is ``round(width_in * dpi)`` pixels wide.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    ValueError
+        On an unsupported format.
+    """
+    if fig.canvas is None or not hasattr(fig.canvas, "get_supported_filetypes"):
+        FigureCanvasAgg(fig)
+    supported = fig.canvas.get_supported_filetypes()
+    p = Path(path)
+    suffix = p.suffix.lstrip(".").lower()
+    if suffix in supported:
+        targets = [(p, suffix)]
+    else:
+        fmts = [f.lstrip(".").lower() for f in formats]
+        if not fmts:
+            raise ValueError("formats must name at least one format")
+        targets = [(Path(f"{p}.{f}"), f) for f in fmts]
+    for _, fmt in targets:
+        if fmt not in supported:
+            raise ValueError(f"unsupported format {fmt!r}; use one of {sorted(supported)}")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    with journal_style():
+        for out, fmt in targets:
+            # reproducible PDFs: no creation date
+            meta = {"CreationDate": None} if fmt == "pdf" else None
+            fig.savefig(out, format=fmt, dpi=dpi, metadata=meta)
+            written.append(out)
+    return written

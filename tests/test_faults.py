@@ -1,0 +1,334 @@
+"""Tests of arftc.faults, eqs. (2)-(4) and (10).
+
+The main schedule (q = 3): actuator 1 loses effectiveness (eta = 0.4) at t = 10
+and actuator 0 sticks at ``ubar + dbar_1 sin t + dbar_2 cos(2t)`` from t = 30.
+Expected outputs are written by hand: ``u_k = eta_k v_k`` for healthy / LOE
+actuators and ``u_k = ubar + sum_l dbar_l f_l(t)`` for a stuck one.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from arftc._validation import ConfigError
+from arftc.faults import (
+    ActuatorFault,
+    FaultSchedule,
+    Healthy,
+    LossOfEffectiveness,
+    StuckActuator,
+)
+
+ETA = 0.4
+UBAR = 6.0
+DBAR = (2.0, -0.5)
+SIGNALS = ("sin(t)", "cos(2*t)")
+
+
+def loe() -> LossOfEffectiveness:
+    return LossOfEffectiveness(actuator=1, onset=10.0, eta=ETA, eta_min=0.2)
+
+
+def stuck() -> StuckActuator:
+    return StuckActuator(actuator=0, onset=30.0, value=UBAR, amplitudes=DBAR, signals=SIGNALS)
+
+
+@pytest.fixture
+def schedule() -> FaultSchedule:
+    # deliberately given out of onset order
+    return FaultSchedule((stuck(), loe()), 3)
+
+
+def outputs_fn(schedule: FaultSchedule) -> ca.Function:
+    t = ca.SX.sym("t")
+    v = ca.SX.sym("v", schedule.q)
+    p = ca.SX.sym("p", schedule.n_params)
+    return ca.Function("u", [t, v, p], [schedule.actuator_outputs(t, v, p)])
+
+
+def hand_outputs(t: float, v: np.ndarray) -> np.ndarray:
+    u = np.array(v, dtype=float)
+    if t >= 10.0:
+        u[1] = ETA * v[1]
+    if t >= 30.0:
+        u[0] = UBAR + DBAR[0] * np.sin(t) + DBAR[1] * np.cos(2 * t)
+    return u
+
+
+# ---------------------------------------------------------------------------
+# schedule queries
+# ---------------------------------------------------------------------------
+
+
+def test_faults_sorted_by_onset(schedule):
+    assert [f.onset for f in schedule.faults] == [10.0, 30.0]
+    assert schedule.stuck_faults == (stuck(),)
+
+
+def test_breakpoints(schedule):
+    assert schedule.breakpoints(60.0) == [10.0, 30.0]
+    assert schedule.breakpoints(30.0) == [10.0]  # strictly inside (t0, t_final)
+    assert schedule.breakpoints(20.0) == [10.0]
+    assert schedule.breakpoints(60.0, t0=10.0) == [30.0]
+    assert schedule.breakpoints(5.0) == []
+
+
+def test_active(schedule):
+    assert schedule.active(0.0) == {}
+    assert schedule.active(9.999) == {}
+    assert schedule.active(10.0) == {1: loe()}
+    assert schedule.active(29.0) == {1: loe()}
+    assert schedule.active(30.0) == {0: stuck(), 1: loe()}
+    assert schedule.active(100.0) == {0: stuck(), 1: loe()}
+
+
+def test_mode_flags(schedule):
+    np.testing.assert_array_equal(schedule.mode_flags(0.0), [0, 0, 0])
+    np.testing.assert_array_equal(schedule.mode_flags(10.0), [0, 1, 0])
+    np.testing.assert_array_equal(schedule.mode_flags(25.0), [0, 1, 0])
+    np.testing.assert_array_equal(schedule.mode_flags(30.0), [2, 1, 0])
+    np.testing.assert_array_equal(schedule.mode_flags(59.0), [2, 1, 0])
+
+
+def test_parameters(schedule):
+    # layout: eta_1..eta_q, then per stuck fault (active, ubar, dbar_1, dbar_2)
+    assert schedule.n_params == 3 + 2 + 2
+    np.testing.assert_array_equal(schedule.parameters(0.0), [1, 1, 1, 0, UBAR, *DBAR])
+    np.testing.assert_array_equal(schedule.parameters(10.0), [1, ETA, 1, 0, UBAR, *DBAR])
+    np.testing.assert_array_equal(schedule.parameters(30.0), [1, ETA, 1, 1, UBAR, *DBAR])
+    np.testing.assert_array_equal(schedule.parameters(45.0), [1, ETA, 1, 1, UBAR, *DBAR])
+
+
+def test_no_faults():
+    s = FaultSchedule((), 2)
+    assert s.breakpoints(60.0) == []
+    assert s.active(10.0) == {}
+    assert s.n_params == 2
+    np.testing.assert_array_equal(s.parameters(5.0), [1.0, 1.0])
+    np.testing.assert_array_equal(s.mode_flags(5.0), [0.0, 0.0])
+
+
+def test_latest_onset_wins_and_repair():
+    faults = (
+        LossOfEffectiveness(actuator=0, onset=5.0, eta=0.5),
+        StuckActuator(actuator=0, onset=15.0, value=-1.0),
+        Healthy(actuator=0, onset=25.0),
+    )
+    s = FaultSchedule(faults, 2)
+    np.testing.assert_array_equal(s.mode_flags(6.0), [1, 0])
+    np.testing.assert_array_equal(s.mode_flags(16.0), [2, 0])
+    np.testing.assert_array_equal(s.mode_flags(26.0), [0, 0])
+    assert s.active(26.0) == {}
+    # stuck parameter block is off again after the repair
+    np.testing.assert_array_equal(s.parameters(16.0), [1.0, 1.0, 1.0, -1.0])
+    np.testing.assert_array_equal(s.parameters(26.0), [1.0, 1.0, 0.0, -1.0])
+    np.testing.assert_array_equal(s.parameters(6.0), [0.5, 1.0, 0.0, -1.0])
+
+
+# ---------------------------------------------------------------------------
+# actuator outputs, eq. (10)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("t", [0.0, 5.0, 10.0, 17.3, 29.99, 30.0, 33.1, 58.7])
+def test_actuator_outputs_match_hand_formula(schedule, t):
+    fn = outputs_fn(schedule)
+    rng = np.random.default_rng(int(t * 100))
+    for _ in range(5):
+        v = rng.uniform(-10, 10, size=3)
+        got = np.array(fn(t, v, schedule.parameters(t))).ravel()
+        np.testing.assert_allclose(got, hand_outputs(t, v), rtol=1e-13, atol=1e-13)
+
+
+def test_stuck_output_ignores_command(schedule):
+    fn = outputs_fn(schedule)
+    t = 40.0
+    p = schedule.parameters(t)
+    u_a = np.array(fn(t, [100.0, 1.0, 1.0], p)).ravel()
+    u_b = np.array(fn(t, [-100.0, 1.0, 1.0], p)).ravel()
+    assert u_a[0] == u_b[0] == pytest.approx(UBAR + 2.0 * np.sin(t) - 0.5 * np.cos(2 * t))
+
+
+def test_paper_stuck_fault_output():
+    """Eq. (65): u1 = 6 + 2 * 0.5 sin t from t = 30 s, u2 healthy."""
+    s = FaultSchedule(
+        (
+            StuckActuator(
+                actuator=0, onset=30.0, value=6.0, amplitudes=(2.0,), signals=("0.5*sin(t)",)
+            ),
+        ),
+        2,
+    )
+    fn = outputs_fn(s)
+    for t in (0.0, 29.0, 30.0, 42.5):
+        v = np.array([3.0, -2.0])
+        got = np.array(fn(t, v, s.parameters(t))).ravel()
+        expected = [6.0 + np.sin(t), -2.0] if t >= 30 else [3.0, -2.0]
+        np.testing.assert_allclose(got, expected, rtol=1e-14)
+
+
+def test_stuck_without_signals_is_constant():
+    s = FaultSchedule((StuckActuator(actuator=1, onset=0.0, value=-3.5),), 2)
+    assert s.n_params == 2 + 2
+    fn = outputs_fn(s)
+    got = np.array(fn(7.0, [1.5, 9.0], s.parameters(7.0))).ravel()
+    np.testing.assert_allclose(got, [1.5, -3.5], rtol=0, atol=0)
+
+
+def test_stuck_basis_values():
+    f = stuck()
+    t = ca.SX.sym("t")
+    fn = ca.Function("basis", [t], [f.basis(t)])
+    for tv in (0.0, 1.3, 7.0):
+        np.testing.assert_allclose(
+            np.array(fn(tv)).ravel(), [np.sin(tv), np.cos(2 * tv)], rtol=1e-14, atol=1e-15
+        )
+
+
+def test_outputs_through_loe_stuck_repair_sequence():
+    faults = (
+        LossOfEffectiveness(actuator=0, onset=5.0, eta=0.5),
+        StuckActuator(actuator=0, onset=15.0, value=-1.0, amplitudes=(0.3,), signals=("t",)),
+        Healthy(actuator=0, onset=25.0),
+    )
+    s = FaultSchedule(faults, 2)
+    fn = outputs_fn(s)
+    v = np.array([4.0, -3.0])
+    for t, expected in [
+        (1.0, [4.0, -3.0]),
+        (6.0, [0.5 * 4.0, -3.0]),
+        (16.0, [-1.0 + 0.3 * 16.0, -3.0]),
+        (26.0, [4.0, -3.0]),
+    ]:
+        got = np.array(fn(t, v, s.parameters(t))).ravel()
+        np.testing.assert_allclose(got, expected, rtol=1e-14)
+
+
+# ---------------------------------------------------------------------------
+# validation
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("eta", "eta_min"), [(1.5, 0.0), (-0.1, 0.0), (0.1, 0.2), (0.0, 0.0)])
+def test_eta_outside_range(eta, eta_min):
+    with pytest.raises(ConfigError) as exc:
+        LossOfEffectiveness(actuator=0, onset=1.0, eta=eta, eta_min=eta_min)
+    assert exc.value.field == "fault.eta"
+
+
+def test_eta_at_bounds_accepted():
+    assert LossOfEffectiveness(actuator=0, onset=1.0, eta=0.2, eta_min=0.2).eta == 0.2
+    assert LossOfEffectiveness(actuator=0, onset=1.0, eta=1.0, eta_min=0.2).eta == 1.0
+
+
+@pytest.mark.parametrize("eta_min", [-0.1, 1.1])
+def test_eta_min_outside_unit_interval(eta_min):
+    with pytest.raises(ConfigError) as exc:
+        LossOfEffectiveness(actuator=0, onset=1.0, eta=1.0, eta_min=eta_min)
+    assert exc.value.field == "fault.eta_min"
+
+
+@pytest.mark.parametrize("actuator", [3, 7])
+def test_fault_on_nonexistent_actuator(actuator):
+    with pytest.raises(ConfigError) as exc:
+        FaultSchedule((loe(), LossOfEffectiveness(actuator=actuator, onset=5.0, eta=0.5)), 3)
+    assert exc.value.field == "faults[1].actuator"
+
+
+@pytest.mark.parametrize("actuator", [-1, 1.0, True])
+def test_bad_actuator_index(actuator):
+    with pytest.raises(ConfigError) as exc:
+        Healthy(actuator=actuator, onset=0.0)
+    assert exc.value.field == "fault.actuator"
+
+
+def test_not_a_fault():
+    with pytest.raises(ConfigError) as exc:
+        FaultSchedule((loe(), "stuck"), 3)
+    assert exc.value.field == "faults[1]"
+
+
+def test_too_many_stuck_actuators():
+    """Assumption 1: at most q - 1 actuators stuck at any time."""
+    faults = (
+        StuckActuator(actuator=0, onset=10.0, value=1.0),
+        StuckActuator(actuator=1, onset=20.0, value=2.0),
+        StuckActuator(actuator=2, onset=30.0, value=3.0),
+    )
+    with pytest.raises(ConfigError) as exc:
+        FaultSchedule(faults, 3)
+    assert exc.value.field == "faults"
+    assert "Assumption 1" in exc.value.reason
+    # two of three stuck is allowed
+    assert len(FaultSchedule(faults[:2], 3).stuck_faults) == 2
+
+
+def test_all_stuck_at_time_zero():
+    faults = (
+        StuckActuator(actuator=0, onset=0.0, value=1.0),
+        StuckActuator(actuator=1, onset=0.0, value=2.0),
+    )
+    with pytest.raises(ConfigError) as exc:
+        FaultSchedule(faults, 2)
+    assert exc.value.field == "faults"
+
+
+def test_stuck_then_repaired_does_not_count():
+    faults = (
+        StuckActuator(actuator=0, onset=10.0, value=1.0),
+        Healthy(actuator=0, onset=20.0),
+        StuckActuator(actuator=1, onset=30.0, value=2.0),
+    )
+    s = FaultSchedule(faults, 2)
+    np.testing.assert_array_equal(s.mode_flags(35.0), [0, 2])
+
+
+def test_duplicate_onset_on_one_actuator():
+    faults = (
+        LossOfEffectiveness(actuator=1, onset=10.0, eta=0.5),
+        StuckActuator(actuator=1, onset=10.0, value=1.0),
+    )
+    with pytest.raises(ConfigError) as exc:
+        FaultSchedule(faults, 3)
+    assert exc.value.field == "faults"
+
+
+def test_same_onset_on_different_actuators_is_fine():
+    faults = (
+        LossOfEffectiveness(actuator=0, onset=10.0, eta=0.5),
+        LossOfEffectiveness(actuator=1, onset=10.0, eta=0.7),
+    )
+    s = FaultSchedule(faults, 3)
+    assert s.breakpoints(60.0) == [10.0]
+    np.testing.assert_array_equal(s.parameters(10.0), [0.5, 0.7, 1.0])
+
+
+@pytest.mark.parametrize("onset", [-1.0, -1e-9, np.inf, np.nan])
+def test_bad_onset(onset):
+    with pytest.raises(ConfigError) as exc:
+        LossOfEffectiveness(actuator=0, onset=onset, eta=0.5)
+    assert exc.value.field == "fault.onset"
+
+
+def test_stuck_amplitude_signal_mismatch():
+    with pytest.raises(ConfigError) as exc:
+        StuckActuator(actuator=0, onset=1.0, value=1.0, amplitudes=(1.0, 2.0), signals=("sin(t)",))
+    assert exc.value.field == "fault.amplitudes"
+
+
+def test_stuck_bad_signal_expression():
+    with pytest.raises(ConfigError) as exc:
+        StuckActuator(actuator=0, onset=1.0, amplitudes=(1.0,), signals=("sin(y)",))
+    assert exc.value.field.startswith("fault.signals")
+
+
+def test_stuck_non_finite_value():
+    with pytest.raises(ConfigError) as exc:
+        StuckActuator(actuator=0, onset=1.0, value=np.inf)
+    assert exc.value.field == "fault.value"
+
+
+def test_base_class_is_shared():
+    assert all(isinstance(f, ActuatorFault) for f in (loe(), stuck(), Healthy(0, 0.0)))
