@@ -75,7 +75,7 @@ class KFilters:
         c = np.zeros((1, n))
         c[0, 0] = 1
         eig = np.linalg.eigvals(A - qg.reshape(-1, 1) @ c)
-        if not np.all(eig.real < 0):
+        if not np.all(eig.real < -1e-9):
             raise ConfigError("controller.q", f"A - q c^T must be Hurwitz; eigenvalues {eig}")
         object.__setattr__(self, "q_gain", tuple(float(v) for v in qg))
         basis = (

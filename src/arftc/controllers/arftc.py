@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from math import comb
 from typing import Any
 
 import casadi as ca
@@ -63,8 +64,9 @@ class ARFTCParameters:
         ``N(k)`` (eq. 5); ``k^2 cos k`` by default.
     dynamic_gain : DynamicGain
         Observer-gain law (eq. 14).
-    q : sequence of float
-        K-filter gain with ``A - q c^T`` Hurwitz.
+    q : sequence of float, optional
+        K-filter gain with ``A - q c^T`` Hurwitz; default: the coefficients of
+        ``(s + 1)^n`` (the paper's example sets ``q = (1, 1)``).
     k0, psi_hat0 : float
         Initial Nussbaum argument and robust-bound estimate.
     theta_hat0 : dict or sequence, optional
@@ -224,7 +226,8 @@ class ARFTC(Controller):
         if not isinstance(self.model, KnownModel):
             raise ConfigError("controller.model", "must be a KnownModel (use plant.known)")
         rho, n = self.model.rho, self.model.n
-        qg = self.params.q if self.params.q is not None else [1.0] * n
+        # default q: coefficients of (s + 1)^n, so A - q c^T has all eigenvalues at -1
+        qg = self.params.q if self.params.q is not None else [comb(n, i) for i in range(1, n + 1)]
         object.__setattr__(
             self,
             "filters",

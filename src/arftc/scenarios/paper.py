@@ -88,7 +88,7 @@ def paper_arftc_parameters(preset: str = "default") -> ARFTCParameters:
     kappa_0 = 5, mu = (-0.4, 0.4), nu = (-0.5, 0.5), W = 0, no z_2(0) matching.
     """
     if preset == "default":
-        return ARFTCParameters()
+        return ARFTCParameters(q=(1.0, 1.0))
     if preset == "printed":
         return ARFTCParameters(
             c=(1.0, 12.0),
