@@ -17,8 +17,16 @@ from tests.plants import GRID, W2, W3, rho2_m1_span_plant, rho2_span_plant, rho3
 def ideal_loop(plant, faults=None, **overrides):
     """No disturbance, exact RBF span, sigma off, psi terms off (the Lyapunov ideal case)."""
     prm = dict(
-        c=[1.0] * plant.rho, d=0.5, delta=0.5, gamma_W=0.5, gamma_kappa=1.0, gamma_mu=1.0,
-        gamma_nu=1.0, sigma=SwitchingSigma(0.0, 30.0), r_psi=0.0, robust=False,
+        c=[1.0] * plant.rho,
+        d=0.5,
+        delta=0.5,
+        gamma_W=0.5,
+        gamma_kappa=1.0,
+        gamma_mu=1.0,
+        gamma_nu=1.0,
+        sigma=SwitchingSigma(0.0, 30.0),
+        r_psi=0.0,
+        robust=False,
         zero_initial_errors=False,
     )
     prm.update(overrides)

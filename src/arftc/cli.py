@@ -35,8 +35,14 @@ def list_cmd() -> None:
 
 @main.command()
 @click.argument("scenario")
-@click.option("--out", "out", type=click.Path(file_okay=False), default="results", show_default=True,
-              help="Directory for the result files and figure.")
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(file_okay=False),
+    default="results",
+    show_default=True,
+    help="Directory for the result files and figure.",
+)
 @click.option("--t-final", type=float, default=None, help="Override the horizon (s).")
 def run(scenario: str, out: str, t_final: float | None) -> None:
     """Run SCENARIO (a built-in ID, see `arftc list`) and write its results and figure."""

@@ -29,4 +29,6 @@ def get_builtin(scenario_id: str) -> Scenario:
     try:
         return BUILTIN[scenario_id]()
     except KeyError:
-        raise KeyError(f"unknown scenario {scenario_id!r}; built-in: {', '.join(BUILTIN)}") from None
+        raise KeyError(
+            f"unknown scenario {scenario_id!r}; built-in: {', '.join(BUILTIN)}"
+        ) from None

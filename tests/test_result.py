@@ -1,0 +1,92 @@
+"""Result files open without arftc: NPZ, MAT, CSV, JSON; and load back."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from scipy.io import loadmat
+
+from arftc.scenarios.paper import paper_scenario
+from arftc.simulate.integrate import SimulationOptions
+from arftc.simulate.result import Result, Status
+
+
+@pytest.fixture(scope="module")
+def result():
+    return paper_scenario(2).run(options=SimulationOptions(t_final=31.0, dt=0.05))
+
+
+def test_signals_present(result):
+    for name in (
+        "y",
+        "y_r",
+        "z",
+        "u_star",
+        "u",
+        "v",
+        "theta_hat",
+        "k",
+        "N",
+        "psi_hat",
+        "l",
+        "xhat",
+        "x_tilde",
+        "x",
+        "fault_mode",
+        "alpha",
+    ):
+        assert name in result.signals, name
+    assert result["u"].shape == (result.t.size, 2)
+    assert result.theta_block("W").shape[1] == 50
+    assert result.theta_block("nu").shape[1] == 2
+    assert result.config["id"] == "paper-case2-v1"
+    assert result.version
+
+
+def test_roundtrip_all_formats(result, tmp_path):
+    files = result.save(tmp_path / "run")
+    assert sorted(f.suffix for f in files) == [".csv", ".json", ".mat", ".npz"]
+    back = Result.load(tmp_path / "run.npz")
+    assert back.status is Status.OK
+    assert np.array_equal(back.t, result.t)
+    for k, v in result.signals.items():
+        assert np.array_equal(back.signals[k], v), k
+    assert back.config == json.loads(json.dumps(back.config))
+    assert back.config["faults"][0]["type"] == "StuckActuator"
+    mat = loadmat(tmp_path / "run.mat")
+    assert np.allclose(mat["u"], result["u"])
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["status"] == "ok" and meta["config"]["plant"]["b"] == [[1.0, 0.3]]
+    with (tmp_path / "run.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    assert header[0] == "t" and "z_1" in header and "u_2" in header
+    assert len(rows) == result.t.size + 1
+    j = header.index("u_2")
+    assert float(rows[-1][j]) == pytest.approx(result["u"][-1, 1])
+
+
+def test_divergence_is_structured():
+    """A finite-escape plant stops with status, time and offending block, keeping its history."""
+    from arftc.controllers.arftc import ARFTC, ARFTCParameters
+    from arftc.plant import Plant
+    from arftc.reference import Sinusoid
+    from arftc.simulate.closed_loop import ClosedLoop
+    from arftc.simulate.integrate import simulate
+
+    plant = Plant(n=2, rho=2, q=1, b=[[1.0]], f=["5*y^3", 0.0])  # y' = x2 + 5 y^3 escapes
+    ctrl = ARFTC(
+        plant.known,
+        [None, None],
+        ARFTCParameters(c=0.1, d=0.1, gamma_kappa=0.0, gamma_mu=0.0, gamma_nu=0.0),
+    )
+    loop = ClosedLoop(plant, ctrl, Sinusoid(0.0, 0.5))
+    r = simulate(loop, [2.0, 0.0], SimulationOptions(t_final=5.0, dt=0.001, max_state=1e6))
+    assert r.status in (Status.DIVERGED, Status.SOLVER_FAILURE)
+    assert r.failure is not None and 0.0 < r.failure.time < 0.1
+    assert r.failure.signal == "x"
+    assert r.t[-1] == pytest.approx(r.failure.time)
+    assert r.t.size > 10 and np.all(np.isfinite(r["y"]))
