@@ -2,5 +2,13 @@
 
 from .arftc import ARFTC, ARFTCParameters
 from .base import Controller, ControllerExpressions
+from .rac import RAC, RACParameters
 
-__all__ = ["ARFTC", "ARFTCParameters", "Controller", "ControllerExpressions"]
+__all__ = [
+    "ARFTC",
+    "ARFTCParameters",
+    "Controller",
+    "ControllerExpressions",
+    "RAC",
+    "RACParameters",
+]

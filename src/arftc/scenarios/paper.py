@@ -19,13 +19,12 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
-import numpy as np
-
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum
 from ..blocks.rbf import RBFNetwork
 from ..blocks.sigma import SwitchingSigma
 from ..controllers.arftc import ARFTC, ARFTCParameters
+from ..controllers.rac import RAC, RACParameters
 from ..faults import FaultSchedule, StuckActuator
 from ..plant import Plant
 from ..reference import Sinusoid
@@ -111,21 +110,57 @@ def paper_arftc_parameters(preset: str = "default") -> ARFTCParameters:
     raise ValueError(f"unknown preset {preset!r}; choose from {PRESETS}")
 
 
+def paper_rac_parameters(preset: str = "default") -> RACParameters:
+    """RAC constants by the fairness rule: every constant the two designs share equals ARFTC's.
+
+    Shared: c, d, the Gamma blocks, q, thetahat(0). RAC-only: the known sign (+1),
+    rhohat(0) = 1/(b1 + b2) = 0.77 (the healthy 1/kappa_0, a generous start),
+    gamma_rho = 1 and the constant observer gain l = 3 (l = 1 was poorly damped).
+    """
+    a = paper_arftc_parameters(preset)
+    return RACParameters(
+        c=a.c,
+        d=a.d,
+        gamma_W=a.gamma_W,
+        gamma_kappa=a.gamma_kappa,
+        gamma_mu=a.gamma_mu,
+        gamma_nu=a.gamma_nu,
+        gamma_rho=1.0,
+        sign=1,
+        rho_hat0=0.77,
+        l=3.0,
+        q=a.q,
+        theta_hat0=a.theta_hat0,
+        zero_initial_errors=True,
+    )
+
+
 def paper_scenario(
     case: int = 1,
     preset: str = "default",
     *,
+    controller: str = "ARFTC",
     negate_b: bool = False,
-    params: ARFTCParameters | None = None,
+    params: ARFTCParameters | RACParameters | None = None,
     options: SimulationOptions | None = None,
 ) -> Scenario:
-    """A built-in scenario of the paper's example with the ARFTC controller."""
+    """A built-in scenario of the paper's example with the ARFTC (or RAC) controller."""
     if case not in (1, 2, 3):
         raise ValueError("case must be 1, 2 or 3")
     plant = paper_plant(case, negate_b=negate_b)
-    prm = params or paper_arftc_parameters(preset)
-    ctrl = ARFTC(plant.known, paper_rbf(), prm, stuck_basis=(STUCK_SIGNAL,))
-    suffix = "" if preset == "default" else f"-{preset}"
+    ctrl: ARFTC | RAC
+    if controller == "ARFTC":
+        prm = params or paper_arftc_parameters(preset)
+        assert isinstance(prm, ARFTCParameters)
+        ctrl = ARFTC(plant.known, paper_rbf(), prm, stuck_basis=(STUCK_SIGNAL,))
+    elif controller == "RAC":
+        rprm = params or paper_rac_parameters(preset)
+        assert isinstance(rprm, RACParameters)
+        ctrl = RAC(plant.known, paper_rbf(), rprm, stuck_basis=(STUCK_SIGNAL,))
+    else:
+        raise ValueError(f"controller must be 'ARFTC' or 'RAC', got {controller!r}")
+    suffix = "" if controller == "ARFTC" else "-rac"
+    suffix += "" if preset == "default" else f"-{preset}"
     suffix += "-negb" if negate_b else ""
     return Scenario(
         id=f"paper-case{case}{suffix}-v1",
@@ -135,16 +170,14 @@ def paper_scenario(
         faults=paper_faults(case),
         x0=(0.0, 1.0),
         options=options or SimulationOptions(t_final=60.0, dt=0.01),
-        description=f"Paper example, Case {case} ({preset} constants){' with b negated' if negate_b else ''}",
+        description=f"Paper example, Case {case}, {controller} ({preset} constants)"
+        + (" with b negated" if negate_b else ""),
     )
 
 
 def with_params(s: Scenario, **changes: Any) -> Scenario:
     """A copy of a paper scenario with some ARFTC constants changed."""
     ctrl = s.controller
-    assert isinstance(ctrl, ARFTC)
+    assert isinstance(ctrl, (ARFTC, RAC))
     new = replace(ctrl.params, **changes)
-    return replace(s, controller=ARFTC(ctrl.model, ctrl.rbf, new, ctrl.stuck_basis))
-
-
-_ = np  # keep numpy import for type users
+    return replace(s, controller=type(ctrl)(ctrl.model, ctrl.rbf, new, ctrl.stuck_basis))
