@@ -274,11 +274,6 @@ def test_config_error_is_value_error():
         RBFNetwork([0.0], -2.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src bug: widths of the wrong length raise NumPy's broadcast ValueError, "
-    "not ConfigError naming rbf.widths",
-)
 def test_rejects_widths_of_wrong_length():
     with pytest.raises(ConfigError) as exc:
         RBFNetwork([0.0, 1.0, 2.0], [1.0, 2.0])
