@@ -413,3 +413,51 @@ def simulate_reference(
         Xs.append(sol.y.T)
         X = sol.y[:, -1]  # b is always an output point
     return np.concatenate(ts), np.concatenate(Xs)
+
+
+# -- plant and controller as separate blocks (for bench/control_models.py) -----------------
+
+N_CTRL = N_STATE - 2  # controller states: everything after x
+
+
+def controller_block(t: float, y: float, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The controller alone: states ``s`` (170, the closed-loop state without ``x``), input ``y``.
+
+    Returns ``(s', v)`` with the actuator commands ``v_k = u*/beta_k(y)`` (2). The controller
+    sees the plant only through ``y`` (``x_2`` never enters it), so ``s'`` equals
+    ``reference_rhs(t, [y, x2, s], case)[2:]`` for any ``x2`` and case.
+    """
+    X = np.concatenate([[float(y), 0.0], np.asarray(s, dtype=float)])
+    ctrl = controller(t, X)
+    r = ctrl["rates"]
+    out = np.empty(N_STATE)
+    out[SLICES["xi"]] = r["xi"]
+    out[SLICES["Xi"]] = r["Xi"].ravel(order="F")
+    out[SLICES["v_kappa"]] = r["v_kappa"]
+    out[SLICES["v_mu"]] = r["v_mu"].ravel(order="F")
+    out[SLICES["v_nu"]] = r["v_nu"].ravel(order="F")
+    out[SLICES["theta_hat"]] = r["theta_hat"]
+    out[SLICES["psi_hat"]] = r["psi_hat"]
+    out[SLICES["k"]] = r["k"]
+    out[SLICES["l"]] = r["l"]
+    v = ctrl["u_star"] / _beta(float(y))
+    return out[2:], np.array([v, v])
+
+
+def plant_block(t: float, x: np.ndarray, v: np.ndarray, case: int, stuck: bool) -> np.ndarray:
+    """The plant with its actuators: ``x'`` for commands ``v`` (2); ``stuck`` replaces
+    actuator 1's output by ``6 + 2 * 0.5 sin t`` (case 3 adds the disturbances)."""
+    _check_case(case)
+    y = float(x[0])
+    beta = _beta(y)
+    u1 = STUCK_VALUE + STUCK_AMP * 0.5 * math.sin(t) if stuck else float(v[0])
+    u2 = float(v[1])
+    d1, d2 = (0.5 * math.sin(3 * t), 0.3 * math.sin(5 * t)) if case == 3 else (0.0, 0.0)
+    f1 = 3 * y**2 + 1.2 * y - math.sin(y)
+    f2 = y**3 + y**2 - y
+    return np.array(
+        [
+            x[1] + f1 + d1,
+            y * x[1] + f2 + B_GAIN[0] * beta * u1 + B_GAIN[1] * beta * u2 + d2,
+        ]
+    )

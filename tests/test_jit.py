@@ -1,0 +1,50 @@
+"""The compiled (JIT) path: same trajectories as the symbolic path, compiled once per structure."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from arftc.scenarios.builtin import BUILTIN, get_builtin
+from arftc.simulate import integrate
+from arftc.simulate.integrate import SimulationOptions, cache_info
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARFTC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(integrate, "_COMPILED", {})
+
+
+@pytest.mark.parametrize("sid", list(BUILTIN))
+def test_compiled_path_agrees_with_default(sid):
+    """Horizon 32 s (past the failure at 30 s; 6 s for the slow negated-b start-up)."""
+    sc = get_builtin(sid)
+    T = 6.0 if "negb" in sid else 32.0
+    opts = replace(sc.options, t_final=T)
+    a = sc.run(options=opts)
+    b = sc.run(options=replace(opts, jit=True))
+    assert a.status == b.status
+    assert np.array_equal(a.t, b.t)
+    for name in ("y", "u", "theta_hat", "z"):
+        scale = 1.0 + np.max(np.abs(a[name]))
+        # same tolerances, same arithmetic up to the C compiler: far inside rtol = 1e-6
+        assert np.max(np.abs(a[name] - b[name])) <= 1e-6 * scale, name
+
+
+def test_second_run_does_not_recompile():
+    sc = get_builtin("paper-case2-v1")
+    opts = replace(sc.options, t_final=2.0, jit=True)
+    before = cache_info()["jit_compiled"]
+    sc.run(options=opts)
+    after_first = cache_info()["jit_compiled"]
+    assert after_first == before + 2  # the right-hand side and the signal function
+    get_builtin("paper-case3-v1").run(options=opts)  # new structure (disturbance): compiles
+    mid = cache_info()["jit_compiled"]
+    assert mid == after_first + 2
+    # same structure, new objects: loaded from the disk cache, not compiled
+    integrate._COMPILED.clear()
+    get_builtin("paper-case2-v1").run(options=opts)
+    assert cache_info()["jit_compiled"] == mid
