@@ -9,7 +9,7 @@ import pytest
 
 from arftc.scenarios.builtin import BUILTIN, get_builtin
 from arftc.simulate import integrate
-from arftc.simulate.integrate import SimulationOptions, cache_info
+from arftc.simulate.integrate import cache_info
 
 
 @pytest.fixture(autouse=True)

@@ -360,8 +360,12 @@ def _phases(loop: ClosedLoop, T: np.ndarray, b: Any) -> tuple[np.ndarray, np.nda
     onsets = np.asarray(sorted({f.onset for f in loop.schedule.faults}), dtype=float)
     starts = np.concatenate([[-np.inf], onsets])
     phase = np.searchsorted(onsets, T, side="right")
-    P = np.column_stack([loop.parameters(float(max(s, T[0] if T.size else 0.0)), b) for s in starts])
-    flags = np.array([loop.schedule.mode_flags(float(max(s, 0.0))) for s in starts]).reshape(len(starts), -1)
+    P = np.column_stack(
+        [loop.parameters(float(max(s, T[0] if T.size else 0.0)), b) for s in starts]
+    )
+    flags = np.array([loop.schedule.mode_flags(float(max(s, 0.0))) for s in starts]).reshape(
+        len(starts), -1
+    )
     return P[:, phase], flags[phase]
 
 

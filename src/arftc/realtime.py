@@ -1,0 +1,198 @@
+"""Step-wise (sampled) use of a controller, for real loops and hardware in the loop.
+
+:class:`StepwiseController` takes output samples ``(t, y)`` at any rate and returns
+the actuator commands, integrating its own filters and estimates between samples
+(fixed-step RK4 on the controller's ODE, with ``y`` interpolated linearly between
+the previous and the current sample, so it uses only data already measured).
+:class:`SampledPlant` is the matching plant simulator: it holds the commands
+constant over a sample period (zero-order hold) and integrates plant, actuator
+faults and disturbances exactly between samples, with fault onsets as breakpoints.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ._validation import ConfigError
+from .controllers.base import Controller
+from .faults import FaultSchedule
+from .plant import Plant
+from .reference import Reference
+
+__all__ = ["SampledPlant", "StepwiseController"]
+
+
+class StepwiseController:
+    """A controller driven by output samples.
+
+    Parameters
+    ----------
+    controller : Controller
+        An ARFTC or RAC controller (its state layout, ``init`` and expressions are used).
+    reference : Reference
+        ``y_r(t)`` with its derivatives.
+    substeps : int
+        RK4 steps per sample interval (1 is enough at 1 kHz for the paper's loop).
+    max_step : float
+        Largest RK4 step (s); longer sample gaps are split (a slow or irregular sampler
+        stays stable).
+
+    Examples
+    --------
+    >>> ctl = StepwiseController(controller, reference)            # doctest: +SKIP
+    >>> v = ctl.reset(t0=0.0, y0=y_measured)                       # doctest: +SKIP
+    >>> while running:                                             # doctest: +SKIP
+    ...     v = ctl.step(t_now, y_measured)                        # commands v_k
+    """
+
+    def __init__(
+        self,
+        controller: Controller,
+        reference: Reference,
+        *,
+        substeps: int = 1,
+        max_step: float = 2e-3,
+    ) -> None:
+        if substeps < 1:
+            raise ConfigError("stepwise.substeps", "must be >= 1")
+        if not max_step > 0:
+            raise ConfigError("stepwise.max_step", "must be > 0")
+        self.controller = controller
+        self.reference = reference
+        self.substeps = int(substeps)
+        self.max_step = float(max_step)
+        e = controller.expressions()
+        rho = controller.rho
+        t, s = ca.SX.sym("t"), ca.SX.sym("s", e.state_flat.numel())
+        y0, y1, h = ca.SX.sym("y0"), ca.SX.sym("y1"), ca.SX.sym("h")
+        yr_of = ca.Function("yr", [t], [reference.derivatives(t, rho)])
+        f = ca.Function("f", [e.t, e.y, e.yr, e.state_flat], [e.derivative])
+        out = ca.Function("v", [e.t, e.y, e.yr, e.state_flat], [e.commands, e.u_star])
+
+        def rhs(tau: Any, x: Any) -> Any:  # tau in [0, 1] over one RK4 step
+            tt = t + tau * h
+            return f(tt, y0 + tau * (y1 - y0), yr_of(tt), x)
+
+        k1 = rhs(0.0, s)
+        k2 = rhs(0.5, s + 0.5 * h * k1)
+        k3 = rhs(0.5, s + 0.5 * h * k2)
+        k4 = rhs(1.0, s + h * k3)
+        self._rk4 = ca.Function("rk4", [t, s, y0, y1, h], [s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        self._out = lambda tt, yy, ss: out(tt, yy, yr_of(tt), ss)
+        self.layout = controller.layout()
+        self.state: np.ndarray | None = None
+        self.t: float | None = None
+        self.y: float | None = None
+
+    def reset(self, t0: float, y0: float) -> np.ndarray:
+        """Initialise at the first sample; returns the first commands ``v``."""
+        yr0 = self.reference(t0, self.controller.rho)[:, 0]
+        self.state = self.controller.init(float(t0), float(y0), yr0)
+        self.t, self.y = float(t0), float(y0)
+        return self.commands()
+
+    def step(self, t: float, y: float) -> np.ndarray:
+        """Advance to the sample ``(t, y)`` and return the commands ``v_k`` (q-vector)."""
+        if self.state is None or self.t is None or self.y is None:
+            return self.reset(t, y)
+        dt = float(t) - self.t
+        if dt < 0:
+            raise ValueError(f"samples must be in time order: t = {t} after {self.t}")
+        if not np.isfinite(y):
+            raise ValueError(f"non-finite measurement y = {y} at t = {t}")
+        n = max(self.substeps, int(np.ceil(dt / self.max_step))) if dt > 0 else 0
+        s = self.state
+        for j in range(n):
+            a, b = j / n, (j + 1) / n
+            ya, yb = self.y + a * (y - self.y), self.y + b * (y - self.y)
+            s = np.asarray(self._rk4(self.t + a * dt, s, ya, yb, dt / n)).ravel()
+        self.state, self.t, self.y = s, float(t), float(y)
+        return self.commands()
+
+    def commands(self) -> np.ndarray:
+        """Commands ``v_k = u*/beta_k(y)`` at the current sample."""
+        v, _ = self._out(self.t, self.y, self.state)
+        return np.asarray(v).ravel()
+
+    def estimates(self) -> dict[str, np.ndarray]:
+        """The controller's named state blocks at the current sample."""
+        assert self.state is not None
+        return self.layout.unflatten(self.state)
+
+
+class SampledPlant:
+    """A plant with actuator faults, commands held constant between samples (ZOH).
+
+    Parameters
+    ----------
+    plant : Plant
+    faults : FaultSchedule, optional
+    x0 : array_like
+        Initial state.
+    rtol, atol : float
+        CVODES tolerances for the exact inter-sample integration.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        faults: FaultSchedule | None,
+        x0: Any,
+        *,
+        t0: float = 0.0,
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+    ) -> None:
+        self.plant = plant
+        self.faults = faults or FaultSchedule((), plant.q)
+        n, q = plant.n, plant.q
+        x, v = ca.SX.sym("x", n), ca.SX.sym("v", q)
+        pf = ca.SX.sym("pf", self.faults.n_params)
+        t0s, h, tau = ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
+        t = t0s + h * tau
+        u = self.faults.actuator_outputs(t, v, pf)
+        ode = h * plant.dynamics(t, x, u)
+        p = ca.vertcat(t0s, h, v, pf)
+        self._step = ca.integrator(
+            "plant",
+            "cvodes",
+            {"x": x, "p": p, "t": tau, "ode": ode},
+            0.0,
+            1.0,
+            {
+                "reltol": rtol,
+                "abstol": atol,
+                "linear_multistep_method": "adams",
+                "nonlinear_solver_iteration": "functional",
+            },
+        )
+        self._u = ca.Function("u", [t0s, v, pf], [self.faults.actuator_outputs(t0s, v, pf)])
+        self.x = np.asarray(x0, dtype=float).ravel()
+        self.t = float(t0)
+
+    @property
+    def y(self) -> float:
+        return float(self.x[0])
+
+    def advance(self, t_next: float, v: Any) -> float:
+        """Integrate to ``t_next`` with commands ``v`` held; returns ``y(t_next)``."""
+        v = np.asarray(v, dtype=float).ravel()
+        edges = [self.t, *self.faults.breakpoints(t_next, self.t), float(t_next)]
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            if b - a <= 1e-12 * max(1.0, abs(b)):
+                continue  # a breakpoint within rounding of the sample time
+            pf = self.faults.parameters(0.5 * (a + b))
+            self.x = np.asarray(
+                self._step(x0=self.x, p=np.concatenate([[a, b - a], v, pf]))["xf"]
+            ).ravel()
+        self.t = float(t_next)
+        return self.y
+
+    def actuator_outputs(self, v: Any) -> np.ndarray:
+        """The actual ``u_k`` the actuators deliver now for commands ``v``."""
+        return np.asarray(
+            self._u(self.t, np.asarray(v, dtype=float), self.faults.parameters(self.t))
+        ).ravel()
