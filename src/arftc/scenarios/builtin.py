@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from .gallery import GALLERY
 from .paper import paper_scenario
 from .scenario import Scenario
 
@@ -17,6 +18,10 @@ BUILTIN: dict[str, Callable[[], Scenario]] = {
     "paper-case2-printed-v1": lambda: paper_scenario(2, "printed"),
     "paper-case3-printed-v1": lambda: paper_scenario(3, "printed"),
     "paper-case1-negb-v1": lambda: paper_scenario(1, negate_b=True),
+    "paper-case1-rac-v1": lambda: paper_scenario(1, controller="RAC"),
+    "paper-case2-rac-v1": lambda: paper_scenario(2, controller="RAC"),
+    "paper-case3-rac-v1": lambda: paper_scenario(3, controller="RAC"),
+    **GALLERY,
 }
 
 
