@@ -148,7 +148,7 @@ class Result:
     def save(
         self, path: str | Path, formats: tuple[str, ...] = ("npz", "mat", "csv", "json")
     ) -> list[Path]:
-        """Write the result as ``<path>.npz``, ``.mat``, ``.csv`` and ``.json``.
+        """Write the result as ``<path>.npz``, ``.mat``, ``.csv``, ``.json`` (``.h5`` for "hdf5").
 
         All four open without arftc: NumPy, MATLAB/Octave (or scipy.io), any CSV
         reader (one column per scalar component, ``z_1``, ``u_2``, ...), and JSON
@@ -185,8 +185,18 @@ class Result:
                     w.writerows(data.tolist())
             elif fmt == "json":
                 out.write_text(meta_json)
+            elif fmt == "hdf5":
+                import h5py
+
+                out = base.with_suffix(".h5")
+                with h5py.File(out, "w") as h5:
+                    h5.create_dataset("t", data=self.t)
+                    grp = h5.create_group("signals")
+                    for k, v in self.signals.items():
+                        grp.create_dataset(k, data=v, compression="gzip")
+                    h5.attrs["metadata_json"] = meta_json
             else:
-                raise ValueError(f"unknown format {fmt!r}; use npz, mat, csv or json")
+                raise ValueError(f"unknown format {fmt!r}; use npz, mat, csv, json or hdf5")
             written.append(out)
         return written
 

@@ -1,0 +1,67 @@
+"""CLI commands that work on saved results: ``arftc export`` and ``arftc plot``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from .cli import _fail, main
+
+FORMATS = ("mat", "csv", "npz", "hdf5", "json")
+
+
+def _load(path: str):  # type: ignore[no-untyped-def]
+    from .simulate.result import Result
+
+    p = Path(path)
+    if not p.with_suffix(".npz").exists():
+        _fail(f"{path}: no result here (expected {p.with_suffix('.npz')}, written by `arftc run`)")
+    try:
+        return Result.load(p)
+    except (OSError, ValueError, KeyError) as exc:
+        _fail(f"{path}: not a readable arftc result ({exc})")
+
+
+@main.command()
+@click.argument("result", type=click.Path())
+@click.option(
+    "--format",
+    "formats",
+    multiple=True,
+    type=click.Choice(FORMATS),
+    required=True,
+    help="Target format(s): MATLAB .mat, CSV (one column per scalar), NPZ, HDF5, JSON.",
+)
+@click.option("--out", type=click.Path(), default=None, help="Output path without suffix.")
+def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
+    """Convert a saved RESULT (path with or without .npz) to other formats."""
+    r = _load(result)
+    base = Path(out) if out else Path(result).with_suffix("")
+    for f in r.save(base, formats=formats):
+        click.echo(f"wrote {f}")
+
+
+@main.command()
+@click.argument("result", type=click.Path())
+@click.option(
+    "--signals",
+    default="y,z1,u",
+    show_default=True,
+    help="Comma-separated signal names (y, z1, u, v, u_star, k, N, l, theta_hat, u_2, ...).",
+)
+@click.option(
+    "--out", type=click.Path(), default=None, help="Figure path (.png/.pdf; both if no suffix)."
+)
+def plot(result: str, signals: str, out: str | None) -> None:
+    """Plot signals of a saved RESULT."""
+    from .plots import plot_run
+
+    r = _load(result)
+    names = tuple(s.strip() for s in signals.split(",") if s.strip())
+    path = Path(out) if out else Path(result).with_suffix("").with_name(Path(result).stem + "_plot")
+    try:
+        plot_run(r, path, signals=names)
+    except ValueError as exc:
+        _fail(str(exc))
+    click.echo(f"wrote {path}{'' if path.suffix else '.png, .pdf'}")

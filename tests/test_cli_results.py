@@ -1,0 +1,57 @@
+"""`arftc export` and `arftc plot` on saved results."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.io import loadmat
+
+from arftc.cli import main
+from arftc.scenarios.paper import paper_scenario
+from arftc.simulate.integrate import SimulationOptions
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    d = tmp_path_factory.mktemp("res")
+    r = paper_scenario(2).run(options=SimulationOptions(t_final=31.0, dt=0.05))
+    r.save(d / "run", formats=("npz",))
+    return d, r
+
+
+def test_export_mat_and_hdf5(saved):
+    d, r = saved
+    res = CliRunner().invoke(
+        main, ["export", str(d / "run"), "--format", "mat", "--format", "hdf5"]
+    )
+    assert res.exit_code == 0, res.output
+    mat = loadmat(d / "run.mat")
+    assert np.allclose(mat["theta_hat"], r["theta_hat"]) and "metadata_json" in mat
+    with h5py.File(d / "run.h5") as h5:
+        assert np.allclose(h5["signals/u"][()], r["u"])
+        assert "paper-case2-v1" in h5.attrs["metadata_json"]
+
+
+def test_plot_saved_result(saved):
+    d, _ = saved
+    res = CliRunner().invoke(
+        main, ["plot", str(d / "run.npz"), "--signals", "y,u,k", "--out", str(d / "fig.png")]
+    )
+    assert res.exit_code == 0, res.output
+    assert (d / "fig.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "args", [["export", "/nonexistent/run", "--format", "mat"], ["plot", "/nonexistent/run"]]
+)
+def test_missing_result_exit_2(args):
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2 and "no result here" in res.output and "Traceback" not in res.output
+
+
+def test_unknown_signal_exit_2(saved):
+    d, _ = saved
+    res = CliRunner().invoke(main, ["plot", str(d / "run"), "--signals", "nope"])
+    assert res.exit_code == 2 and "unknown signal 'nope'" in res.output
