@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from math import comb
 from typing import Any
 
 import casadi as ca
@@ -19,23 +18,18 @@ from ..blocks.rbf import RBFNetwork
 from ..blocks.sigma import SwitchingSigma
 from ..plant import KnownModel
 from ..simulate.layout import StateLayout
+from ._common import (
+    alpha_rates,
+    build_filters,
+    gamma_diagonal,
+    initial_state,
+    per_step,
+    theta_vector,
+)
 from .backstepping import assert_independent, known_rate, partial
 from .base import Controller, ControllerExpressions
 
 __all__ = ["ARFTC", "ARFTCParameters"]
-
-
-def _per_step(name: str, value: Any, rho: int, positive: bool = True) -> tuple[float, ...]:
-    arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
-    if arr.size == 1:
-        arr = np.full(rho, arr[0])
-    if arr.size != rho:
-        raise ConfigError(f"controller.{name}", f"expected 1 or rho = {rho} values, got {arr.size}")
-    if not np.all(np.isfinite(arr)) or (positive and np.any(arr <= 0)) or np.any(arr < 0):
-        raise ConfigError(
-            f"controller.{name}", "must be finite and > 0" if positive else "must be >= 0"
-        )
-    return tuple(float(v) for v in arr)
 
 
 @dataclass(frozen=True)
@@ -164,28 +158,6 @@ class ARFTCParameters:
         }
 
 
-def theta_vector(filters: KFilters, spec: Any, field_name: str) -> np.ndarray:
-    """A theta vector from ``None`` (zeros), a full vector, or a dict of blocks."""
-    p = filters.n_theta
-    out = np.zeros(p)
-    if spec is None:
-        return out
-    if isinstance(spec, dict):
-        sl = filters.theta_slices()
-        for key, val in spec.items():
-            if key not in sl:
-                raise ConfigError(
-                    f"{field_name}.{key}", f"unknown theta block; blocks are {list(sl)}"
-                )
-            v = np.broadcast_to(np.asarray(val, dtype=float), (sl[key].stop - sl[key].start,))
-            out[sl[key]] = v
-        return out
-    arr = np.asarray(spec, dtype=float).ravel()
-    if arr.size != p:
-        raise ConfigError(field_name, f"expected {p} entries (the size of theta), got {arr.size}")
-    return arr
-
-
 @dataclass(frozen=True, eq=False)
 class ARFTC(Controller):
     """Adaptive robust fault-tolerant controller (output feedback, unknown control sign).
@@ -223,39 +195,15 @@ class ARFTC(Controller):
     stuck_basis: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.model, KnownModel):
-            raise ConfigError("controller.model", "must be a KnownModel (use plant.known)")
-        rho, n = self.model.rho, self.model.n
-        # default q: coefficients of (s + 1)^n, so A - q c^T has all eigenvalues at -1
-        qg = self.params.q if self.params.q is not None else [comb(n, i) for i in range(1, n + 1)]
+        rho = self.model.rho
+        flt = build_filters(self.model, self.rbf, self.stuck_basis, self.params.q)
+        object.__setattr__(self, "filters", flt)
+        object.__setattr__(self, "_c", per_step("c", self.params.c, rho))
+        object.__setattr__(self, "_d", per_step("d", self.params.d, rho))
+        object.__setattr__(self, "_delta", per_step("delta", self.params.delta, rho))
+        object.__setattr__(self, "_Gamma", gamma_diagonal(flt, self.params))
         object.__setattr__(
-            self,
-            "filters",
-            KFilters(self.model, tuple(self.rbf), tuple(self.stuck_basis), tuple(qg)),
-        )
-        object.__setattr__(self, "_c", _per_step("c", self.params.c, rho))
-        object.__setattr__(self, "_d", _per_step("d", self.params.d, rho))
-        object.__setattr__(self, "_delta", _per_step("delta", self.params.delta, rho))
-        p = self.filters.n_theta  # type: ignore[attr-defined]
-        if self.params.Gamma is not None:
-            G = np.asarray(self.params.Gamma, dtype=float).ravel()
-            if G.size != p or np.any(G < 0) or not np.all(np.isfinite(G)):
-                raise ConfigError("controller.Gamma", f"expected {p} finite entries >= 0")
-        else:
-            tb = self.filters.theta_blocks  # type: ignore[attr-defined]
-            G = np.concatenate(
-                [
-                    np.full(tb["W"], self.params.gamma_W),
-                    np.full(tb["kappa"], self.params.gamma_kappa),
-                    np.full(tb["mu"], self.params.gamma_mu),
-                    np.full(tb["nu"], self.params.gamma_nu),
-                ]
-            )
-        object.__setattr__(self, "_Gamma", G)
-        object.__setattr__(
-            self,
-            "_theta0",
-            theta_vector(self.filters, self.params.theta_hat0, "controller.theta_hat0"),  # type: ignore[attr-defined]
+            self, "_theta0", theta_vector(flt, self.params.theta_hat0, "controller.theta_hat0")
         )
 
     filters: KFilters = field(init=False, repr=False)
@@ -383,12 +331,6 @@ class ARFTC(Controller):
         if dady_all:
             signals["dalpha_dy"] = ca.vertcat(*dady_all)
 
-        def make_rate(a: ca.SX) -> Any:
-            def rate(ydot: ca.SX) -> ca.SX:
-                return partial(a, y) * ydot + known_rate(a, s, rates, yr[: rho + 1], t)
-
-            return rate
-
         return ControllerExpressions(
             t=t,
             y=y,
@@ -399,32 +341,22 @@ class ARFTC(Controller):
             u_star=u_star,
             commands=commands,
             signals=signals,
-            alpha_rates=tuple(make_rate(a) for a in alpha[:-1]),
+            alpha_rates=alpha_rates(alpha, y, s, rates, yr, t),
         )
 
     def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:
         """Initial state: zero filters, the configured estimates, ``l(0)``, ``k(0)``.
 
-        With ``zero_initial_errors`` the ``v_m`` filter rows 2..rho start at
-        ``alpha_1(0), ..., alpha_{rho-1}(0)`` (set in order, since
-        ``alpha_{i-1}`` depends only on rows < i), so ``z_2(0) = ... = 0``.
+        With ``zero_initial_errors`` the ``v_m`` filter starts so that ``z_2(0) = ... = 0``.
         """
-        layout = self.layout()
-        parts: dict[str, Any] = {name: np.zeros(shape) for name, shape in layout.blocks}
-        parts["theta_hat"] = self._theta0.reshape(-1, 1)  # type: ignore[attr-defined]
-        parts["psi_hat"] = np.array([[self.params.psi_hat0]])
-        parts["k"] = np.array([[self.params.k0]])
-        parts["l"] = np.array([[self.params.dynamic_gain.l0]])
-        x = layout.flatten(parts)
-        if self.params.zero_initial_errors and self.rho >= 2:
-            e = self.expressions()
-            fn = ca.Function("alpha", [e.t, e.y, e.yr, e.state_flat], [e.signals["alpha"]])
-            vm_slice = layout.slices()["v_kappa"]
-            yr0 = np.asarray(yr0, dtype=float).ravel()
-            for i in range(2, self.rho + 1):
-                a = np.asarray(fn(t0, y0, yr0, x)).ravel()
-                x[vm_slice.start + i - 1] = a[i - 2]
-        return x
+        values = {
+            "theta_hat": self._theta0,  # type: ignore[attr-defined]
+            "psi_hat": self.params.psi_hat0,
+            "k": self.params.k0,
+            "l": self.params.dynamic_gain.l0,
+        }
+        match = self.expressions() if self.params.zero_initial_errors else None
+        return initial_state(self.layout(), values, match, t0, y0, yr0, lambda i: 0.0)
 
     def to_config(self) -> dict[str, Any]:
         return {

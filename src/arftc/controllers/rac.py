@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from math import comb
 from typing import Any
 
 import casadi as ca
@@ -24,7 +23,14 @@ from ..blocks.kfilters import KFilters
 from ..blocks.rbf import RBFNetwork
 from ..plant import KnownModel
 from ..simulate.layout import StateLayout
-from .arftc import _per_step, theta_vector
+from ._common import (
+    alpha_rates,
+    build_filters,
+    gamma_diagonal,
+    initial_state,
+    per_step,
+    theta_vector,
+)
 from .backstepping import assert_independent, known_rate, partial
 from .base import Controller, ControllerExpressions
 
@@ -138,37 +144,14 @@ class RAC(Controller):
     filters: KFilters = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.model, KnownModel):
-            raise ConfigError("controller.model", "must be a KnownModel (use plant.known)")
-        n, rho = self.model.n, self.model.rho
-        qg = self.params.q if self.params.q is not None else [comb(n, i) for i in range(1, n + 1)]
+        rho = self.model.rho
+        flt = build_filters(self.model, self.rbf, self.stuck_basis, self.params.q)
+        object.__setattr__(self, "filters", flt)
+        object.__setattr__(self, "_c", per_step("c", self.params.c, rho))
+        object.__setattr__(self, "_d", per_step("d", self.params.d, rho))
+        object.__setattr__(self, "_Gamma", gamma_diagonal(flt, self.params))
         object.__setattr__(
-            self,
-            "filters",
-            KFilters(self.model, tuple(self.rbf), tuple(self.stuck_basis), tuple(qg)),
-        )
-        object.__setattr__(self, "_c", _per_step("c", self.params.c, rho))
-        object.__setattr__(self, "_d", _per_step("d", self.params.d, rho))
-        p = self.filters.n_theta
-        if self.params.Gamma is not None:
-            G = np.asarray(self.params.Gamma, dtype=float).ravel()
-            if G.size != p or np.any(G < 0) or not np.all(np.isfinite(G)):
-                raise ConfigError("controller.Gamma", f"expected {p} finite entries >= 0")
-        else:
-            tb = self.filters.theta_blocks
-            G = np.concatenate(
-                [
-                    np.full(tb["W"], self.params.gamma_W),
-                    np.full(tb["kappa"], self.params.gamma_kappa),
-                    np.full(tb["mu"], self.params.gamma_mu),
-                    np.full(tb["nu"], self.params.gamma_nu),
-                ]
-            )
-        object.__setattr__(self, "_Gamma", G)
-        object.__setattr__(
-            self,
-            "_theta0",
-            theta_vector(self.filters, self.params.theta_hat0, "controller.theta_hat0"),
+            self, "_theta0", theta_vector(flt, self.params.theta_hat0, "controller.theta_hat0")
         )
 
     @property
@@ -258,12 +241,6 @@ class RAC(Controller):
             "xhat": flt.state_estimate(s, theta),
         }
 
-        def make_rate(a: ca.SX) -> Any:
-            def rate(ydot: ca.SX) -> ca.SX:
-                return partial(a, y) * ydot + known_rate(a, s, rates, yr[: rho + 1], t)
-
-            return rate
-
         return ControllerExpressions(
             t=t,
             y=y,
@@ -274,25 +251,17 @@ class RAC(Controller):
             u_star=u_star,
             commands=commands,
             signals=signals,
-            alpha_rates=tuple(make_rate(a) for a in alpha[:-1]),
+            alpha_rates=alpha_rates(alpha, y, s, rates, yr, t),
         )
 
     def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:
-        layout = self.layout()
-        parts: dict[str, Any] = {name: np.zeros(shape) for name, shape in layout.blocks}
-        parts["theta_hat"] = self._theta0.reshape(-1, 1)  # type: ignore[attr-defined]
-        parts["rho_hat"] = np.array([[self.params.rho_hat0]])
-        parts["l"] = np.array([[self.params.l]])
-        x = layout.flatten(parts)
-        if self.params.zero_initial_errors and self.rho >= 2:
-            e = self.expressions()
-            fn = ca.Function("alpha", [e.t, e.y, e.yr, e.state_flat], [e.signals["alpha"]])
-            vm = layout.slices()["v_kappa"]
-            yr0 = np.asarray(yr0, dtype=float).ravel()
-            for i in range(2, self.rho + 1):
-                a = np.asarray(fn(t0, y0, yr0, x)).ravel()
-                x[vm.start + i - 1] = a[i - 2] + self.params.rho_hat0 * yr0[i - 1]
-        return x
+        """Initial state; with ``zero_initial_errors``, ``z_i(0) = v_{m,i} - rhohat y_r^(i-1) - alpha_{i-1} = 0``."""
+        values = {"theta_hat": self._theta0, "rho_hat": self.params.rho_hat0, "l": self.params.l}  # type: ignore[attr-defined]
+        match = self.expressions() if self.params.zero_initial_errors else None
+        yr = np.asarray(yr0, dtype=float).ravel()
+        return initial_state(
+            self.layout(), values, match, t0, y0, yr, lambda i: self.params.rho_hat0 * yr[i - 1]
+        )
 
     def to_config(self) -> dict[str, Any]:
         return {"type": "RAC", **self.params.to_config(), **self.filters.to_config()}

@@ -44,21 +44,31 @@ def _controller(plant: Plant) -> ARFTC:
     return ARFTC(plant.known, [RBFNetwork.grid(-3, 3, 9, 1.0)] * 3, prm, stuck_basis=("sin(t)",))
 
 
-def redundant_actuators() -> Scenario:
-    """n = 3, rho = 2 (m = 1, minimum phase: every B_k(s) = b_1 s + b_0 Hurwitz), F(y) != 0,
-    q = 3 redundant actuators: actuator 2 loses 60% effectiveness at 10 s, actuator 1 sticks at
-    0.5 + 0.5 sin t at 20 s. Bound: max |z1| <= 0.01 for t >= 5 s (measured 0.0014)."""
-    plant = _redundant_plant(1.0, "redundant-actuators")
+def _servo_scenario(sign: float, sid: str, name: str, description: str, bound: float) -> Scenario:
+    plant = _redundant_plant(sign, name)
     return Scenario(
-        id="gallery-redundant-q3-v1",
+        id=sid,
         plant=plant,
         controller=_controller(plant),
         reference=Sinusoid(0.5, 0.5),
         faults=_faults(),
         x0=(0.2, 0.0, 0.0),
         options=SimulationOptions(t_final=40.0, dt=0.01),
-        description="Gallery: n=3, rho=2 servo with 3 redundant actuators, LOE then stuck",
-        extra={"bound": {"t_from": 5.0, "max_abs_z1": 0.01}},
+        description=description,
+        extra={"bound": {"t_from": 5.0, "max_abs_z1": bound}},
+    )
+
+
+def redundant_actuators() -> Scenario:
+    """n = 3, rho = 2 (m = 1, minimum phase: every B_k(s) = b_1 s + b_0 Hurwitz), F(y) != 0,
+    q = 3 redundant actuators: actuator 2 loses 60% effectiveness at 10 s, actuator 1 sticks at
+    0.5 + 0.5 sin t at 20 s. Bound: max |z1| <= 0.01 for t >= 5 s (measured 0.0014)."""
+    return _servo_scenario(
+        1.0,
+        "gallery-redundant-q3-v1",
+        "redundant-actuators",
+        "Gallery: n=3, rho=2 servo with 3 redundant actuators, LOE then stuck",
+        0.01,
     )
 
 
@@ -67,17 +77,12 @@ def negative_gain_sequence() -> Scenario:
     identical constants, k(0) = pi on the wrong side): the Nussbaum gain sweeps in the first
     seconds, then actuator 2 loses effectiveness (10 s) and actuator 1 sticks (20 s). Bound:
     max |z1| <= 0.3 for t >= 5 s (measured 0.11, after the stuck failure)."""
-    plant = _redundant_plant(-1.0, "negative-gain")
-    return Scenario(
-        id="gallery-negative-gain-v1",
-        plant=plant,
-        controller=_controller(plant),
-        reference=Sinusoid(0.5, 0.5),
-        faults=_faults(),
-        x0=(0.2, 0.0, 0.0),
-        options=SimulationOptions(t_final=40.0, dt=0.01),
-        description="Gallery: negative control gains, LOE then stuck, Nussbaum sweep",
-        extra={"bound": {"t_from": 5.0, "max_abs_z1": 0.3}},
+    return _servo_scenario(
+        -1.0,
+        "gallery-negative-gain-v1",
+        "negative-gain",
+        "Gallery: negative control gains, LOE then stuck, Nussbaum sweep",
+        0.3,
     )
 
 
