@@ -44,30 +44,99 @@ def list_cmd() -> None:
     help="Directory for the result files and figure.",
 )
 @click.option("--t-final", type=float, default=None, help="Override the horizon (s).")
-def run(scenario: str, out: str, t_final: float | None) -> None:
-    """Run SCENARIO (a built-in ID, see `arftc list`) and write its results and figure."""
-    from dataclasses import replace
-
+@click.option(
+    "--set",
+    "sets",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a key of the scenario, e.g. simulation.t_final=31 or faults[0].eta=0.5.",
+)
+def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -> None:
+    """Run SCENARIO (a built-in ID, see `arftc list`, or a .toml file) and write its results."""
     from .plots import plot_run
-    from .scenarios.builtin import get_builtin
+    from .scenarios.schema import OUTPUT_FORMATS
 
+    extra = {} if t_final is None else {"simulation.t_final": t_final}
+    sc = _load_scenario_or_exit(scenario, sets, extra)
+    outputs = sc.extra.get("outputs") or {}
     try:
-        sc = get_builtin(scenario)
-        if t_final is not None:
-            sc = replace(sc, options=replace(sc.options, t_final=t_final))
-    except (KeyError, ConfigError) as exc:
-        _fail(str(exc).strip("'\""))
+        result = sc.run()
+    except ConfigError as exc:
+        _fail(str(exc))
         return
-    result = sc.run()
     outdir = Path(out)
-    files = result.save(outdir / sc.id)
-    fig_base = outdir / f"{sc.id}_figure"
-    plot_run(result, fig_base)
-    files += [fig_base.with_suffix(".png"), fig_base.with_suffix(".pdf")]
+    try:
+        files = result.save(outdir / sc.id, tuple(outputs.get("formats", OUTPUT_FORMATS)))
+        if outputs.get("figure", True):
+            fig_base = outdir / f"{sc.id}_figure"
+            plot_run(result, fig_base)
+            files += [fig_base.with_suffix(".png"), fig_base.with_suffix(".pdf")]
+    except OSError as exc:
+        _fail(f"{out}: cannot write the results: {exc.strerror or exc}")
+        return
     _summary(sc.id, result)
     click.echo(f"wrote {', '.join(str(f) for f in files)}")
     if not result.ok:
         sys.exit(1)
+
+
+def _load_scenario_or_exit(
+    target: str, sets: tuple[str, ...], extra: dict[str, object] | None = None
+):  # type: ignore[no-untyped-def]
+    """The scenario of a built-in ID or file with ``--set`` overrides; user errors exit 2."""
+    from .scenarios.schema import ScenarioError
+    from .scenarios.toml_io import load_scenario
+
+    try:
+        overrides = {**(extra or {}), **_parse_sets(sets)}
+        return load_scenario(target, overrides)
+    except ScenarioError as exc:
+        for line in exc.lines():
+            click.echo(line, err=True)
+        sys.exit(2)
+    except ConfigError as exc:
+        _fail(str(exc))
+
+
+@main.command()
+@click.argument("scenario")
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the TOML to this file instead of stdout.",
+)
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a key.")
+def show(scenario: str, out: str | None, sets: tuple[str, ...]) -> None:
+    """Print SCENARIO (a built-in ID or a .toml file) fully resolved, defaults filled in, as TOML."""
+    from .scenarios.schema import ScenarioError
+    from .scenarios.toml_io import scenario_toml
+
+    sc = _load_scenario_or_exit(scenario, sets)
+    try:
+        text = scenario_toml(sc)
+    except ScenarioError as exc:
+        for line in exc.lines():
+            click.echo(line, err=True)
+        sys.exit(2)
+    if out is None:
+        click.echo(text, nl=False)
+        return
+    try:
+        Path(out).write_text(text)
+    except OSError as exc:
+        _fail(f"{out}: cannot write: {exc.strerror or exc}")
+    click.echo(f"wrote {out}")
+
+
+@main.command()
+@click.argument("file")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a key.")
+def validate(file: str, sets: tuple[str, ...]) -> None:
+    """Check a scenario FILE (or built-in ID) without simulating: 'ok: FILE' or one line per problem."""
+    _load_scenario_or_exit(file, sets)
+    click.echo(f"ok: {file}")
 
 
 def _parse_sets(items: tuple[str, ...]) -> dict[str, object]:
@@ -151,6 +220,8 @@ def _summary(name: str, result) -> None:  # type: ignore[no-untyped-def]
         info["failure"] = result.failure.to_dict()
     click.echo(json.dumps(info, indent=2))
 
+
+from . import cli_results  # noqa: E402,F401  (registers export, plot)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -68,8 +68,8 @@ from ..reference import (
     ExpressionReference,
     Polynomial,
     Reference,
-    SmoothSteps,
     Sinusoid,
+    SmoothSteps,
     SumOfSinusoids,
 )
 from ..simulate.integrate import SimulationOptions
@@ -79,10 +79,13 @@ __all__ = [
     "OUTPUT_FORMATS",
     "SCHEMA",
     "ScenarioError",
+    "MAX_NESTING",
     "check_structure",
+    "nesting_problem",
     "scenario_from_dict",
     "scenario_to_dict",
     "schema_path_problem",
+    "split_key_path",
 ]
 
 OUTPUT_FORMATS = ("npz", "mat", "csv", "json")
@@ -301,10 +304,7 @@ class Expr(Spec):
             parse(v, names)
         except ExpressionError as exc:
             text = v if len(v) <= 40 else v[:37] + "..."
-            return ctx.bad(
-                path,
-                f"invalid expression {text!r}: {exc} (variables allowed here: {', '.join(names)})",
-            )
+            return ctx.bad(path, f"invalid expression {text!r}: {exc}")
         return v
 
     def child(self, segment: str | int, value: Any) -> Spec | None | str:
@@ -337,6 +337,7 @@ class Array(Spec):
     min_length: int = 0
     default: Any = REQUIRED
     doc: str = ""
+    what: str = ""
 
     def check(self, v: Any, path: str, ctx: _Ctx) -> Any:
         if not isinstance(v, list):
@@ -346,11 +347,13 @@ class Array(Spec):
                 if n is not None:
                     what = f"an array of {n} entries"
             return ctx.bad(path, f"expected {what}, got {_describe(v)}")
+        if isinstance(self.item, Array) and any(not isinstance(x, list) for x in v):
+            return ctx.bad(path, f"expected {self.what or 'an array of arrays'}, got a flat array")
         msg = _length_problem(len(v), self.length, ctx)
         if msg is not None:
             return ctx.bad(path, msg)
         if len(v) < self.min_length:
-            return ctx.bad(path, f"needs at least {self.min_length} entries, got {len(v)}")
+            return ctx.bad(path, f"needs at least {_entries(self.min_length)}, got {len(v)}")
         out = [self.item.check(x, f"{path}[{i}]", ctx) for i, x in enumerate(v)]
         return _BAD if any(x is _BAD for x in out) else out
 
@@ -593,7 +596,7 @@ def _same_length(*keys: str, optional: tuple[str, ...] = ()) -> Callable[..., No
             if len(t[k]) != n:
                 ctx.bad(
                     _join(path, k),
-                    f"expected {n} entries (as many as {keys[0]}), got {len(t[k])}",
+                    f"expected {_entries(n)} (as many as {keys[0]}), got {len(t[k])}",
                 )
 
     return post
@@ -846,13 +849,19 @@ _PLANT = Table(
         "n": Num(integer=True, min=2, doc="the order, >= 2"),
         "rho": Num(integer=True, min=2, doc="the relative degree, 2 <= rho <= n"),
         "q": Num(integer=True, min=1, doc="the number of actuators, >= 1"),
-        "b": Array(Array(Num(), "q"), "m+1", doc="the (m + 1) x q matrix of input gains"),
+        "b": Array(
+            Array(Num(), "q"),
+            "m+1",
+            doc="the (m + 1) x q matrix of input gains",
+            what="an (m + 1) x q matrix: one row per power of s, one column per actuator",
+        ),
         "f": Array(Expr(("y",)), "n", default=_dim("n", lambda n: [0.0] * n)),
         "phi0": Array(Expr(("y",)), "n", default=_dim("n", lambda n: [0.0] * n)),
         "F": Array(
             Array(Expr(("y",)), "n"),
             "n",
             default=_dim("n", lambda n: [[0.0] * n for _ in range(n)]),
+            what="an n x n matrix (an array of n rows)",
         ),
         "beta": Array(Expr(("y",)), "q", default=_dim("q", lambda q: [1.0] * q)),
         "disturbance": Array(
@@ -860,6 +869,39 @@ _PLANT = Table(
         ),
     },
 )
+
+
+def _simulation_fields() -> dict[str, Spec]:
+    """Every field of :class:`SimulationOptions`, with ranges for the known ones."""
+    known: dict[str, Spec] = {
+        "t_final": Num(min=0.0, min_open=True),
+        "dt": Num(min=0.0, min_open=True),
+        "t0": Num(),
+        "method": Str(SimulationOptions.METHODS),
+        "multistep": Str(("adams", "bdf")),
+        "rtol": Num(min=0.0, min_open=True),
+        "atol": Num(min=0.0, min_open=True),
+        "rk_substeps": Num(integer=True, min=1),
+        "chunk": Num(integer=True, min=1),
+        "max_state": Num(min=0.0, min_open=True),
+        "max_num_steps": Num(integer=True, min=1),
+    }
+    out: dict[str, Spec] = {}
+    for name, default in _SIM.items():  # fields added to SimulationOptions are picked up
+        spec = known.get(name)
+        if spec is None:
+            if isinstance(default, bool):
+                spec = Bool()
+            elif isinstance(default, int):
+                spec = Num(integer=True)
+            elif isinstance(default, float):
+                spec = Num()
+            else:
+                spec = Str()
+        spec.default = default
+        out[name] = spec
+    return out
+
 
 SCHEMA = Table(
     {
@@ -875,23 +917,7 @@ SCHEMA = Table(
         "controller": Tagged(
             {"ARFTC": _ARFTC_TABLE, "RAC": _RAC_TABLE}, default_tag="ARFTC", default={}
         ),
-        "simulation": Table(
-            {
-                "t_final": Num(min=0.0, min_open=True, default=_SIM["t_final"]),
-                "dt": Num(min=0.0, min_open=True, default=_SIM["dt"]),
-                "t0": Num(default=_SIM["t0"]),
-                "method": Str(SimulationOptions.METHODS, default=_SIM["method"]),
-                "multistep": Str(("adams", "bdf"), default=_SIM["multistep"]),
-                "rtol": Num(min=0.0, min_open=True, default=_SIM["rtol"]),
-                "atol": Num(min=0.0, min_open=True, default=_SIM["atol"]),
-                "rk_substeps": Num(integer=True, min=1, default=_SIM["rk_substeps"]),
-                "chunk": Num(integer=True, min=1, default=_SIM["chunk"]),
-                "max_state": Num(min=0.0, min_open=True, default=_SIM["max_state"]),
-                "max_num_steps": Num(integer=True, min=1, default=_SIM["max_num_steps"]),
-            },
-            _post_sim,
-            default={},
-        ),
+        "simulation": Table(_simulation_fields(), _post_sim, default={}),
         "x0": Array(Num(), "n", default=_dim("n", lambda n: [0.0] * n)),
         "outputs": Table(
             {
@@ -937,6 +963,9 @@ def check_structure(doc: Any) -> tuple[Any, list[tuple[str, str]], dict[str, int
     The normalised document has every default filled in and ints turned into floats where
     numbers are expected; it is ``None`` if anything is wrong.
     """
+    deep = nesting_problem(doc)
+    if deep is not None:
+        return None, [deep], {}
     out, ctx = _check(doc)
     return (None if ctx.problems or out is _BAD else out), ctx.problems, ctx.dims
 
@@ -947,7 +976,27 @@ def _check(doc: Any) -> tuple[Any, _Ctx]:
     return SCHEMA.check(doc, "", ctx), ctx
 
 
-def _split_path(path: str) -> list[str | int] | None:
+MAX_NESTING = 32
+"""Deepest nesting of tables and arrays accepted in a scenario document."""
+
+
+def nesting_problem(doc: Any) -> tuple[str, str] | None:
+    """``(key path, reason)`` if ``doc`` nests deeper than :data:`MAX_NESTING` (checked
+    without recursion, so a hostile file cannot exhaust the stack)."""
+    stack: list[tuple[Any, str, int]] = [(doc, "", 0)]
+    while stack:
+        node, path, depth = stack.pop()
+        if depth > MAX_NESTING:
+            return path, f"tables and arrays nest deeper than {MAX_NESTING} levels"
+        if isinstance(node, dict):
+            stack.extend((v, _join(path, str(k)), depth + 1) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, f"{path}[{i}]", depth + 1) for i, v in enumerate(node))
+    return None
+
+
+def split_key_path(path: str) -> list[str | int] | None:
+    """``"faults[0].eta"`` -> ``["faults", 0, "eta"]``; None if it is not a key path."""
     segs: list[str | int] = []
     for part in path.split("."):
         m = re.fullmatch(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)", part)
@@ -1177,6 +1226,9 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     by key path. Nothing is simulated.
     """
     source = str(source)
+    deep = nesting_problem(d)
+    if deep is not None:
+        raise ScenarioError(source, [deep])
     norm, ctx = _check(d)
     problems = list(ctx.problems)
     if not isinstance(norm, dict):
@@ -1419,10 +1471,13 @@ def _reference_data(r: Reference) -> dict[str, Any]:
 
 
 def _simulation_data(o: SimulationOptions) -> dict[str, Any]:
+    specs = SCHEMA.fields["simulation"].fields  # type: ignore[attr-defined]
     out: dict[str, Any] = {}
     for k, v in o.to_config().items():
-        spec = SCHEMA.fields["simulation"].fields[k]  # type: ignore[attr-defined]
-        out[k] = v if isinstance(v, str) else int(v) if spec.integer else float(v)
+        spec = specs.get(k)
+        if isinstance(spec, Num):
+            v = int(v) if spec.integer else float(v)
+        out[k] = v
     return out
 
 
