@@ -63,6 +63,12 @@ class SimulationOptions:
         ``~/.cache/arftc``), so repeated runs and campaign workers compile once.
         Measured 3.4x faster per CVODES call on the paper's loop; compiling takes
         about 0.7 s the first time.
+    time_limit : float
+        Wall-clock budget of one run (s), checked between integration chunks;
+        when it is used up the run stops with status TIMEOUT and a failure of
+        signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
+        limit. (A number rather than ``None`` for "no limit", because the
+        scenario-file schema and its TOML writer take every field's default.)
     """
 
     t_final: float = 60.0
@@ -77,6 +83,7 @@ class SimulationOptions:
     max_state: float = 1e8
     max_num_steps: int = 200000
     jit: bool = False
+    time_limit: float = 0.0
     METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk")
 
     def __post_init__(self) -> None:
@@ -94,6 +101,9 @@ class SimulationOptions:
             raise ConfigError("simulation.t_final", "must be greater than t0")
         if self.dt > self.t_final - self.t0:
             raise ConfigError("simulation.dt", "is longer than the horizon")
+        tl = self.time_limit
+        if isinstance(tl, bool) or not isinstance(tl, (int, float)) or not 0 <= tl < np.inf:
+            raise ConfigError("simulation.time_limit", "must be a finite number >= 0 (0: no limit)")
         for k in ("rk_substeps", "chunk", "max_num_steps"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -114,6 +124,7 @@ class SimulationOptions:
 
 _INTEGRATORS: dict[tuple[Any, ...], ca.Function] = {}
 _COMPILED: dict[str, ca.Function] = {}
+_OUTPUT_MAPS: dict[tuple[Any, ...], ca.Function] = {}
 _STATS = {"integrators_built": 0, "integrator_cache_hits": 0, "jit_compiled": 0, "jit_loaded": 0}
 
 
@@ -322,6 +333,15 @@ def simulate(
                 break
             X = Xs[:, -1]
             start = float(chunk[-1])
+            elapsed = time.perf_counter() - wall0
+            if opts.time_limit and elapsed > opts.time_limit and start < opts.t_final:
+                status = Status.TIMEOUT
+                failure = Failure(
+                    float(times[-1]),
+                    "wall_clock",
+                    f"time limit {opts.time_limit:g} s exceeded ({elapsed:.3g} s of wall time)",
+                )
+                break
         if failure is not None:
             break
     T = np.asarray(times)
@@ -376,10 +396,12 @@ def _signals(
     N = T.size
     Ps, flags = _phases(loop, T, b)
     if N:
-        mapped = loop._cache.get(("outputs_map", N, jit))
+        # keyed by structure, not by loop object: a campaign's runs share one mapped function
+        key = (loop.structure_key, N, jit)
+        mapped = _OUTPUT_MAPS.get(key)
         if mapped is None:
             base = compile_function(fn, loop.structure_key) if jit else fn
-            mapped = loop._cache[("outputs_map", N, jit)] = base.map(N)
+            mapped = _OUTPUT_MAPS[key] = base.map(N)
         vals = mapped(T.reshape(1, -1), XX.T, Ps)
     else:
         vals = [np.zeros((1, 0))] * len(names)
