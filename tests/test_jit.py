@@ -15,7 +15,8 @@ from arftc.simulate.integrate import cache_info
 @pytest.fixture(autouse=True)
 def private_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("ARFTC_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(integrate, "_COMPILED", {})
+    for cache in ("_COMPILED", "_OUTPUT_MAPS", "_INTEGRATORS"):
+        monkeypatch.setattr(integrate, cache, {})
 
 
 @pytest.mark.parametrize("sid", list(BUILTIN))
@@ -45,6 +46,7 @@ def test_second_run_does_not_recompile():
     mid = cache_info()["jit_compiled"]
     assert mid == after_first + 2
     # same structure, new objects: loaded from the disk cache, not compiled
-    integrate._COMPILED.clear()
+    for cache in (integrate._COMPILED, integrate._OUTPUT_MAPS, integrate._INTEGRATORS):
+        cache.clear()
     get_builtin("paper-case2-v1").run(options=opts)
     assert cache_info()["jit_compiled"] == mid
