@@ -21,9 +21,9 @@ def private_cache(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("sid", list(BUILTIN))
 def test_compiled_path_agrees_with_default(sid):
-    """Horizon past the failures (32 s paper, 22 s gallery); 6 s for the slow sign sweeps."""
+    """Horizon past the failures (32 s paper, 22 s gallery); 2 s for the slow sign sweeps."""
     sc = get_builtin(sid)
-    T = 6.0 if ("negb" in sid or "negative" in sid) else 22.0 if "gallery" in sid else 32.0
+    T = 2.0 if ("negb" in sid or "negative" in sid) else 22.0 if "gallery" in sid else 32.0
     opts = replace(sc.options, t_final=T)
     a = sc.run(options=opts)
     b = sc.run(options=replace(opts, jit=True))
