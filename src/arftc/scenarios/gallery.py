@@ -13,7 +13,7 @@ from ..reference import Sinusoid
 from ..simulate.integrate import SimulationOptions
 from .scenario import Scenario
 
-__all__ = ["GALLERY", "redundant_actuators", "negative_gain_sequence"]
+__all__ = ["GALLERY", "negative_gain_sequence", "redundant_actuators", "third_order"]
 
 
 def _redundant_plant(sign: float, name: str) -> Plant:
@@ -86,7 +86,53 @@ def negative_gain_sequence() -> Scenario:
     )
 
 
+def third_order() -> Scenario:
+    """n = rho = 3 (m = 0), q = 2: a chain of three integrators with output nonlinearities and a
+    known F(y) (the output-feedback form of Krstic, Kanellakopoulos and Kokotovic's examples,
+    illustrative numbers). Actuator 1 loses half its effectiveness at 8 s, actuator 2 sticks at
+    0.5 + 0.5 sin t at 14 s. rho = 3 backstepping is high-gain (d alpha_2/dy ~ 1e2), so the
+    constants are gentler (k(0) = 2, Gamma_mu = 3, d_3 = 1 turns the fastest mode real) and the
+    integrator is BDF at rtol 1e-8 (tests/test_generality.py explains the stiffness). Bound:
+    max |z1| <= 0.2 for t >= 5 s (measured 0.076, after the stuck failure)."""
+    plant = Plant(
+        n=3,
+        rho=3,
+        q=2,
+        b=[[1.0, 0.5]],
+        f=["0.5*sin(y)", "0.3*y*cos(y)", "-0.2*y^3/(1 + y^2)"],
+        F=[[0, 0, 0], [0, "0.2*sin(y)", 0], [0, "0.3*cos(y)", "-0.5"]],
+        beta=["1 + 0.3*sin(y)^2"] * 2,
+        name="third-order",
+    )
+    prm = ARFTCParameters(
+        c=0.5,
+        d=(0.01, 0.01, 1.0),
+        delta=5.0,
+        gamma_W=0.5,
+        gamma_mu=3.0,
+        gamma_nu=3.0,
+        k0=2.0,
+        q=(3.0, 4.0, 2.0),
+    )
+    ctrl = ARFTC(plant.known, [RBFNetwork.grid(-3, 3, 9, 1.0)] * 3, prm, stuck_basis=("sin(t)",))
+    faults = FaultSchedule(
+        (LossOfEffectiveness(0, 8.0, 0.5), StuckActuator(1, 14.0, 0.5, (0.5,), ("sin(t)",))), 2
+    )
+    return Scenario(
+        id="gallery-third-order-v1",
+        plant=plant,
+        controller=ctrl,
+        reference=Sinusoid(0.5, 0.5),
+        faults=faults,
+        x0=(0.0, 0.0, 0.0),
+        options=SimulationOptions(t_final=30.0, dt=0.01, multistep="bdf", rtol=1e-8, atol=1e-10),
+        description="Gallery: third-order plant, rho = 3, LOE then stuck",
+        extra={"bound": {"t_from": 5.0, "max_abs_z1": 0.2}},
+    )
+
+
 GALLERY = {
+    "gallery-third-order-v1": third_order,
     "gallery-redundant-q3-v1": redundant_actuators,
     "gallery-negative-gain-v1": negative_gain_sequence,
 }
