@@ -1,0 +1,227 @@
+"""Distributions of a campaign's parameters and the seeded draws of each run.
+
+Seeding
+-------
+One integer ``seed`` fixes every draw. Run ``i`` (its draw index, see below) gets the child
+``SeedSequence(seed, spawn_key=(i,))`` -- exactly ``SeedSequence(seed).spawn(n)[i]`` for any
+``n > i`` -- and each drawn key its own grandchild ``SeedSequence(seed, spawn_key=(i,
+crc32(key)))``. So the values of a run depend only on ``(seed, i, key)``: not on the worker
+that runs it, the number of workers, the order of execution, or the other keys of the spec
+(adding a parameter leaves the draws of the others unchanged).
+
+Grids
+-----
+``dist = "grid"`` entries are not random: they span a full-factorial set of *cells*
+(C order, entries in file order). Run ``r`` is draw ``i = r // n_cells`` in cell ``r %
+n_cells``, so every cell sees the same random values for draw ``i`` (paired comparisons
+across the grid) and growing ``runs`` only appends run IDs.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.special import ndtr, ndtri
+
+from ..expressions import parse
+
+__all__ = [
+    "DISTRIBUTIONS",
+    "Distribution",
+    "Draw",
+    "draw_run",
+    "run_seed",
+]
+
+#: The distributions and their parameters (required, optional).
+DISTRIBUTIONS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "uniform": (("low", "high"), ()),
+    "loguniform": (("low", "high"), ()),
+    "normal": (("mean", "std"), ()),
+    "truncnormal": (("mean", "std"), ("low", "high")),
+    "choice": (("values",), ("weights",)),
+    "grid": (("values",), ()),
+}
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, (np.floating, float)):
+        return float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    return v
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One distribution: ``kind`` (a key of :data:`DISTRIBUTIONS`) and its parameters."""
+
+    kind: str
+    low: float | None = None
+    high: float | None = None
+    mean: float | None = None
+    std: float | None = None
+    values: tuple[Any, ...] = ()
+    weights: tuple[float, ...] | None = None
+
+    @property
+    def is_grid(self) -> bool:
+        return self.kind == "grid"
+
+    def sample(self, rng: np.random.Generator) -> Any:
+        """One value; every kind uses a fixed number of draws from ``rng``."""
+        k = self.kind
+        if k == "uniform":
+            assert self.low is not None and self.high is not None
+            return float(self.low + (self.high - self.low) * rng.random())
+        if k == "loguniform":
+            assert self.low is not None and self.high is not None
+            a, b = math.log(self.low), math.log(self.high)
+            return float(math.exp(a + (b - a) * rng.random()))
+        if k == "normal":
+            assert self.mean is not None and self.std is not None
+            return float(self.mean + self.std * rng.standard_normal())
+        if k == "truncnormal":
+            return self._truncnormal(rng.random())
+        if k == "choice":
+            w = np.asarray(self.weights if self.weights else [1.0] * len(self.values), float)
+            cum = np.cumsum(w)
+            j = int(np.searchsorted(cum, rng.random() * cum[-1], side="right"))
+            return self.values[min(j, len(self.values) - 1)]
+        raise ValueError(f"{k!r} values are not drawn at random")
+
+    def _truncnormal(self, u: float) -> float:
+        """Inverse-CDF draw from N(mean, std) restricted to [low, high]."""
+        assert self.mean is not None and self.std is not None
+        lo = -math.inf if self.low is None else (self.low - self.mean) / self.std
+        hi = math.inf if self.high is None else (self.high - self.mean) / self.std
+        flip = lo > 0  # work in the lower tail, where ndtr keeps its precision
+        if flip:
+            lo, hi = -hi, -lo
+        p0, p1 = float(ndtr(lo)), float(ndtr(hi))
+        z = float(ndtri(p0 + u * (p1 - p0)))
+        if flip:
+            z = -z
+        x = self.mean + self.std * z
+        if self.low is not None:
+            x = max(x, self.low)
+        if self.high is not None:
+            x = min(x, self.high)
+        return float(x)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"dist": self.kind}
+        for name in ("low", "high", "mean", "std"):
+            v = getattr(self, name)
+            if v is not None:
+                out[name] = v
+        if self.kind in ("choice", "grid"):
+            out["values"] = list(self.values)
+        if self.weights is not None:
+            out["weights"] = list(self.weights)
+        return out
+
+
+_PLACEHOLDER = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+
+
+def _text(v: Any) -> str:
+    """A drawn value as text inside an expression (negative numbers in parentheses)."""
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, (int, float)):
+        s = repr(float(v)) if isinstance(v, float) else str(v)
+        return f"({s})" if s.startswith("-") else s
+    return str(v)
+
+
+@dataclass(frozen=True)
+class Draw:
+    """One entry of ``[draws]``: the value of scenario key ``key`` in each run.
+
+    Exactly one of ``dist`` (a plain distribution), ``template`` (an expression string with
+    ``{name}`` placeholders, filled with the values of ``vars``; the scenario loader parses
+    it) or ``expr`` (a numeric expression in the names of ``vars``, evaluated to a float,
+    e.g. ``"s*m"`` for a sign times a size).
+    """
+
+    key: str
+    dist: Distribution | None = None
+    template: str | None = None
+    expr: str | None = None
+    vars: Mapping[str, Distribution] = field(default_factory=dict)
+
+    @property
+    def is_grid(self) -> bool:
+        return self.dist is not None and self.dist.is_grid
+
+    @property
+    def stream(self) -> int:
+        """The key's fixed spawn-key component (CRC-32 of the key path)."""
+        return zlib.crc32(self.key.encode("utf-8"))
+
+    def value(self, rng: np.random.Generator) -> tuple[Any, dict[str, Any]]:
+        """The value for the scenario and the named values drawn for it (``{}`` if plain)."""
+        if self.dist is not None:
+            return _plain(self.dist.sample(rng)), {}
+        vals = {name: _plain(d.sample(rng)) for name, d in self.vars.items()}
+        if self.template is not None:
+            return _PLACEHOLDER.sub(lambda m: _text(vals[m.group(1)]), self.template), vals
+        assert self.expr is not None
+        return float(parse(self.expr, list(vals)).evaluate(vals)), vals
+
+    def to_dict(self) -> dict[str, Any]:
+        if self.dist is not None:
+            return self.dist.to_dict()
+        out: dict[str, Any] = {}
+        if self.template is not None:
+            out["template"] = self.template
+        if self.expr is not None:
+            out["expr"] = self.expr
+        out["vars"] = {k: d.to_dict() for k, d in self.vars.items()}
+        return out
+
+
+def grid_shape(draws: Sequence[Draw]) -> tuple[int, ...]:
+    """Number of values of each grid entry, in file order (``()`` without grids)."""
+    return tuple(len(d.dist.values) for d in draws if d.is_grid and d.dist is not None)
+
+
+def n_cells(draws: Sequence[Draw]) -> int:
+    return int(np.prod(grid_shape(draws), dtype=np.int64)) if grid_shape(draws) else 1
+
+
+def run_seed(seed: int, index: int) -> int:
+    """The recorded seed of draw ``index``: 63 bits of its child SeedSequence."""
+    ss = np.random.SeedSequence(seed, spawn_key=(index,))
+    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def draw_run(seed: int, draws: Sequence[Draw], run_id: int) -> dict[str, Any]:
+    """The drawn parameters of run ``run_id``: ``{key: value}``, plus ``{"key:var": value}``
+    for the named values of templates and expressions. Deterministic in ``(seed, run_id)``.
+    """
+    shape = grid_shape(draws)
+    cells = int(np.prod(shape, dtype=np.int64)) if shape else 1
+    index, cell = divmod(int(run_id), cells)
+    cell_idx = np.unravel_index(cell, shape) if shape else ()
+    out: dict[str, Any] = {}
+    g = 0
+    for d in draws:
+        if d.is_grid:
+            assert d.dist is not None
+            out[d.key] = _plain(d.dist.values[int(cell_idx[g])])
+            g += 1
+            continue
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index, d.stream)))
+        value, named = d.value(rng)
+        out[d.key] = value
+        for name, v in named.items():
+            out[f"{d.key}:{name}"] = v
+    return out

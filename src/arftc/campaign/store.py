@@ -1,0 +1,260 @@
+"""The campaign store: one SQLite file per campaign directory.
+
+Why SQLite: it is in the standard library (no server, no extra dependency, one file to copy
+or open in any SQLite client); every write is an atomic transaction, so a campaign killed at
+any moment leaves either all rows of a finished chunk or none of them; the write-ahead log
+(WAL) lets ``arftc summarize`` (or a test) read while the campaign writes; and
+``UNIQUE(run_id, variant)`` makes a duplicate row impossible rather than merely unlikely.
+Only the parent process writes (workers return their rows), so there is never write
+contention.
+
+Tables
+------
+``meta(key, value)``
+    JSON values: ``payload`` (the normalised spec, the base scenario document and the
+    spec digest), ``created``, ``arftc_version``, ``sessions`` (timings of each
+    ``arftc campaign`` invocation).
+``runs``
+    One row per ``(run_id, variant)``: status (``ok``, ``diverged``, ``solver_failure``,
+    ``timeout`` from the simulation; ``error`` for an exception while building or running;
+    ``worker_died`` when the run killed its worker twice), the failure's time, signal and
+    message, the success flag and the peak ``|z1|`` it is judged on, every fault metric
+    (``max_abs_u`` as a JSON array), the fault onset, the last simulated time, the drawn
+    parameters (JSON), the run's seed, attempts and wall time.
+``trajectories``
+    Optional downsampled ``t``, ``z1`` and ``u`` (float32 bytes, ``u`` row-major ``(n, q)``)
+    for the envelope plots.
+
+NaN metrics are stored as NULL (SQLite has no NaN) and read back as NaN; infinities
+(a recovery time that never came) are stored as such.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import time
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..metrics import FaultMetrics
+
+__all__ = ["METRIC_COLUMNS", "RUN_COLUMNS", "STORE_NAME", "Store"]
+
+STORE_NAME = "campaign.sqlite"
+
+#: Scalar metric columns (the fields of FaultMetrics but the per-actuator max_abs_u).
+METRIC_COLUMNS: tuple[str, ...] = tuple(
+    f.name for f in fields(FaultMetrics) if f.name != "max_abs_u"
+)
+
+#: Columns of ``runs`` with their SQL types, in order.
+RUN_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("run_id", "INTEGER NOT NULL"),
+    ("variant", "TEXT NOT NULL"),
+    ("status", "TEXT NOT NULL"),
+    ("failure_time", "REAL"),
+    ("failure_signal", "TEXT"),
+    ("failure_message", "TEXT"),
+    ("success", "INTEGER NOT NULL"),
+    ("success_max_z1", "REAL"),
+    *((m, "REAL") for m in METRIC_COLUMNS),
+    ("max_abs_u", "TEXT"),
+    ("onset", "REAL"),
+    ("t_end", "REAL"),
+    ("params", "TEXT NOT NULL"),
+    ("seed", "INTEGER NOT NULL"),
+    ("attempts", "INTEGER NOT NULL"),
+    ("wall_time", "REAL"),
+)
+_NAMES = tuple(c for c, _ in RUN_COLUMNS)
+_REAL = {c for c, t in RUN_COLUMNS if t.startswith("REAL")}
+
+
+def _sql_value(col: str, v: Any) -> Any:
+    if col in _REAL:
+        if v is None:
+            return None
+        v = float(v)
+        return None if math.isnan(v) else v
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    return v
+
+
+class Store:
+    """A campaign's SQLite store (``DIR/campaign.sqlite``), opened in WAL mode."""
+
+    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+        p = Path(path)
+        if p.is_dir() or p.suffix != ".sqlite":
+            p = p / STORE_NAME
+        if not create and not p.is_file():
+            raise FileNotFoundError(f"{p}: no campaign store here")
+        p.parent.mkdir(parents=True, exist_ok=True)
+        self.path = p
+        self.conn = sqlite3.connect(p, timeout=60.0, isolation_level=None)
+        self.conn.execute("PRAGMA journal_mode=WAL")
+        # WAL + NORMAL: a committed transaction survives a crash of the process (not
+        # necessarily of the machine), at a fraction of the cost of FULL.
+        self.conn.execute("PRAGMA synchronous=NORMAL")
+        self._create()
+
+    # -- schema ---------------------------------------------------------------------------
+    def _create(self) -> None:
+        cols = ",\n  ".join(f"{c} {t}" for c, t in RUN_COLUMNS)
+        with self.transaction():
+            self.conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
+            self.conn.execute(
+                f"CREATE TABLE IF NOT EXISTS runs (\n  {cols},\n  UNIQUE(run_id, variant))"
+            )
+            self.conn.execute(
+                "CREATE TABLE IF NOT EXISTS trajectories (run_id INTEGER NOT NULL, "
+                "variant TEXT NOT NULL, n INTEGER NOT NULL, q INTEGER NOT NULL, "
+                "t BLOB NOT NULL, z1 BLOB NOT NULL, u BLOB NOT NULL, UNIQUE(run_id, variant))"
+            )
+            have = {r[1] for r in self.conn.execute("PRAGMA table_info(runs)")}
+            for c, t in RUN_COLUMNS:  # a store written by an older version: add new metrics
+                if c not in have:
+                    self.conn.execute(
+                        f"ALTER TABLE runs ADD COLUMN {c} {t.replace(' NOT NULL', '')}"
+                    )
+
+    def transaction(self) -> _Transaction:
+        return _Transaction(self.conn)
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- meta -----------------------------------------------------------------------------
+    def get_meta(self, key: str, default: Any = None) -> Any:
+        row = self.conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return default if row is None else json.loads(row[0])
+
+    def set_meta(self, key: str, value: Any) -> None:
+        with self.transaction():
+            self.conn.execute(
+                "INSERT INTO meta(key, value) VALUES (?, ?) "
+                "ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+                (key, json.dumps(value)),
+            )
+
+    def init(self, payload: Mapping[str, Any]) -> None:
+        """Record a new campaign's payload (spec, base document, digest)."""
+        self.set_meta("payload", dict(payload))
+        self.set_meta("created", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        self.set_meta("arftc_version", __version__)
+
+    @property
+    def payload(self) -> dict[str, Any] | None:
+        return self.get_meta("payload")
+
+    # -- runs -----------------------------------------------------------------------------
+    def write(self, records: Iterable[Mapping[str, Any]]) -> int:
+        """Insert finished runs (and their trajectories) in ONE transaction; returns the count.
+
+        A ``(run_id, variant)`` already present is an error (the transaction is rolled back).
+        """
+        recs = list(records)
+        if not recs:
+            return 0
+        marks = ", ".join("?" for _ in _NAMES)
+        sql = f"INSERT INTO runs ({', '.join(_NAMES)}) VALUES ({marks})"
+        with self.transaction():
+            self.conn.executemany(
+                sql, [tuple(_sql_value(c, r.get(c)) for c in _NAMES) for r in recs]
+            )
+            traj = [r for r in recs if r.get("trajectory") is not None]
+            self.conn.executemany(
+                "INSERT INTO trajectories (run_id, variant, n, q, t, z1, u) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                [
+                    (
+                        int(r["run_id"]),
+                        r["variant"],
+                        int(r["trajectory"]["n"]),
+                        int(r["trajectory"]["q"]),
+                        r["trajectory"]["t"],
+                        r["trajectory"]["z1"],
+                        r["trajectory"]["u"],
+                    )
+                    for r in traj
+                ],
+            )
+        return len(recs)
+
+    def done(self) -> set[tuple[int, str]]:
+        """The ``(run_id, variant)`` pairs already recorded."""
+        return {(int(a), b) for a, b in self.conn.execute("SELECT run_id, variant FROM runs")}
+
+    def count(self) -> int:
+        return int(self.conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+
+    def rows(self, variant: str | None = None) -> list[dict[str, Any]]:
+        """Every recorded run as a dict (``params`` and ``max_abs_u`` decoded), by run ID."""
+        where, args = ("WHERE variant = ?", (variant,)) if variant is not None else ("", ())
+        cur = self.conn.execute(
+            f"SELECT {', '.join(_NAMES)} FROM runs {where} ORDER BY run_id, variant", args
+        )
+        out = []
+        for row in cur:
+            d = dict(zip(_NAMES, row, strict=True))
+            for c in _REAL:
+                if d[c] is None:
+                    d[c] = math.nan
+            d["params"] = json.loads(d["params"])
+            d["max_abs_u"] = json.loads(d["max_abs_u"]) if d["max_abs_u"] else []
+            d["success"] = bool(d["success"])
+            out.append(d)
+        return out
+
+    def row(self, run_id: int, variant: str) -> dict[str, Any] | None:
+        for r in self.rows(variant):
+            if r["run_id"] == run_id:
+                return r
+        return None
+
+    def variants(self) -> list[str]:
+        return [r[0] for r in self.conn.execute("SELECT DISTINCT variant FROM runs ORDER BY 1")]
+
+    def trajectories(
+        self, variant: str
+    ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        """``(run_id, t, z1, u)`` of each stored trajectory of ``variant``."""
+        cur = self.conn.execute(
+            "SELECT run_id, n, q, t, z1, u FROM trajectories WHERE variant = ? ORDER BY run_id",
+            (variant,),
+        )
+        for run_id, n, q, t, z1, u in cur:
+            yield (
+                int(run_id),
+                np.frombuffer(t, np.float32).astype(float),
+                np.frombuffer(z1, np.float32).astype(float),
+                np.frombuffer(u, np.float32).astype(float).reshape(n, q),
+            )
+
+
+class _Transaction:
+    """``BEGIN IMMEDIATE`` ... ``COMMIT`` (``ROLLBACK`` on an exception)."""
+
+    def __init__(self, conn: sqlite3.Connection) -> None:
+        self.conn = conn
+
+    def __enter__(self) -> sqlite3.Connection:
+        self.conn.execute("BEGIN IMMEDIATE")
+        return self.conn
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        self.conn.execute("ROLLBACK" if exc_type is not None else "COMMIT")

@@ -1,0 +1,509 @@
+"""Campaigns: spec validation, seeded draws, store, pool/Dask determinism, resume, faults."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from arftc.campaign.draws import Distribution, Draw, draw_run, run_seed
+from arftc.campaign.runner import run_campaign
+from arftc.campaign.spec import CampaignError, load_spec
+from arftc.campaign.store import Store
+from arftc.campaign.summary import quantiles, summarize, wilson
+from arftc.cli import main
+from arftc.scenarios.schema import ScenarioError
+
+RUNS = 4
+
+#: Case 2 family on a short horizon: the stuck failure at a drawn time in [5, 10], t_final 12.
+SPEC = """
+[campaign]
+name = "t-case2"
+base = "paper-case2-v1"
+seed = 1234
+runs = {runs}
+chunk_size = {chunk}
+
+[set]
+"simulation.t_final" = 12.0
+
+[draws."faults[0].onset"]
+dist = "uniform"
+low = 5.0
+high = 10.0
+
+[draws."faults[0].value"]
+dist = "truncnormal"
+mean = 6.0
+std = 1.5
+low = 3.0
+high = 9.0
+
+[draws."plant.b[0][1]"]
+expr = "s*m"
+vars = {{ s = {{ dist = "choice", values = [1] }}, m = {{ dist = "uniform", low = 0.2, high = 0.4 }} }}
+
+{variants}
+{extra}
+"""
+
+TWO_VARIANTS = """
+[variants.ARFTC]
+
+[variants.RAC]
+"controller.type" = "RAC"
+"""
+
+
+def write_spec(
+    path: Path, *, runs: int = RUNS, chunk: int = 1, variants: str = TWO_VARIANTS, extra: str = ""
+) -> Path:
+    path.write_text(SPEC.format(runs=runs, chunk=chunk, variants=variants, extra=extra))
+    return path
+
+
+def table(out: Path, *, skip: tuple[str, ...] = ("wall_time", "attempts")) -> list[tuple]:
+    """Every stored row (runs, then trajectories) without wall times and attempt counts."""
+    con = sqlite3.connect(out / "campaign.sqlite")
+    try:
+        cols = [r[1] for r in con.execute("PRAGMA table_info(runs)") if r[1] not in skip]
+        runs = con.execute(
+            f"SELECT {', '.join(cols)} FROM runs ORDER BY run_id, variant"
+        ).fetchall()
+        traj = con.execute("SELECT * FROM trajectories ORDER BY run_id, variant").fetchall()
+    finally:
+        con.close()
+    return runs + traj
+
+
+def count(out: Path) -> int:
+    p = out / "campaign.sqlite"
+    if not p.exists():
+        return 0
+    try:
+        con = sqlite3.connect(p, timeout=1.0)
+        try:
+            return con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie waiting for a reaper does not count)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, Path]:
+    """An uninterrupted campaign on the local pool with 2 workers: (spec file, directory)."""
+    d = tmp_path_factory.mktemp("reference")
+    spec = write_spec(d / "spec.toml")
+    out = d / "out"
+    rep = run_campaign(load_spec(spec), out, workers=2, progress=False)
+    assert rep.done_now == 2 * RUNS
+    return spec, out
+
+
+# ---------------------------------------------------------------------------------------------
+# Spec validation
+# ---------------------------------------------------------------------------------------------
+
+
+def _problems(tmp_path: Path, text: str) -> list[tuple[str, str]]:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_spec(p)
+    return info.value.problems
+
+
+def test_spec_refuses_unknown_keys_and_wrong_types(tmp_path):
+    probs = _problems(
+        tmp_path,
+        """
+[campaign]
+base = "paper-case2-v1"
+seed = "seven"
+runz = 3
+[draws."faults[0].onset"]
+dist = "uniform"
+low = 5.0
+[draws."faults[0].value"]
+dist = "gaussian"
+[variants.A]
+[extra]
+""",
+    )
+    paths = {p for p, _ in probs}
+    text = "\n".join(f"{p}: {r}" for p, r in probs)
+    assert "campaign.seed" in paths and "expected an integer" in text
+    assert "campaign.runz" in paths and "did you mean 'runs'" in text
+    assert '"faults[0].onset".high' in text and "missing" in text
+    assert "unknown value 'gaussian'" in text
+    assert "extra" in paths
+
+
+def test_spec_refuses_bad_key_paths_and_values_before_running(tmp_path):
+    probs = _problems(
+        tmp_path,
+        """
+[campaign]
+base = "paper-case2-v1"
+seed = 1
+[draws."faults[0].onsett"]
+dist = "uniform"
+low = 5.0
+high = 10.0
+[variants.RAC]
+"controller.type" = "RAC"
+"controller.k0" = 2.0
+""",
+    )
+    text = "\n".join(f"{p}: {r}" for p, r in probs)
+    assert "onsett" in text and "did you mean 'onset'" in text
+    assert "k0" in text  # an ARFTC-only constant given to RAC
+
+
+def test_spec_cli_exit_code_2(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('[campaign]\nbase = "no-such-scenario"\nseed = 1\n')
+    res = CliRunner().invoke(main, ["campaign", str(p), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert "campaign.base" in res.output
+
+
+def test_spec_distribution_checks(tmp_path):
+    probs = _problems(
+        tmp_path,
+        """
+[campaign]
+base = "paper-case2-v1"
+seed = 1
+[draws."faults[0].onset"]
+dist = "uniform"
+low = 10.0
+high = 5.0
+[draws."faults[0].value"]
+dist = "truncnormal"
+mean = 1.0
+std = 1.0
+[draws."plant.disturbance[0]"]
+template = "{A}*sin({w}*t)"
+vars = { A = { dist = "uniform", low = 0.0, high = 1.0 } }
+""",
+    )
+    text = "\n".join(f"{p}: {r}" for p, r in probs)
+    assert "must be greater than low" in text
+    assert "needs low, high or both" in text
+    assert "placeholder {w} is not in vars" in text
+
+
+# ---------------------------------------------------------------------------------------------
+# Draws
+# ---------------------------------------------------------------------------------------------
+
+
+def test_draws_are_seeded_per_run_and_per_key():
+    a = Draw("faults[0].onset", Distribution("uniform", low=5.0, high=10.0))
+    b = Draw("faults[0].value", Distribution("normal", mean=6.0, std=1.0))
+    c = Draw("plant.b[0][1]", Distribution("choice", values=(-0.3, 0.3)))
+    one = [draw_run(7, [a, b], i) for i in range(20)]
+    assert one == [draw_run(7, [a, b], i) for i in range(20)]  # reproducible
+    # adding a key leaves the other keys' draws unchanged
+    two = [draw_run(7, [a, c, b], i) for i in range(20)]
+    assert [d["faults[0].onset"] for d in one] == [d["faults[0].onset"] for d in two]
+    assert [d["faults[0].value"] for d in one] == [d["faults[0].value"] for d in two]
+    assert {d["plant.b[0][1]"] for d in two} == {-0.3, 0.3}
+    assert draw_run(8, [a], 0) != draw_run(7, [a], 0)
+    # the run's child is SeedSequence(seed).spawn(n)[i]
+    kids = np.random.SeedSequence(7).spawn(5)
+    for i, k in enumerate(kids):
+        assert int(k.generate_state(1, np.uint64)[0] >> np.uint64(1)) == run_seed(7, i)
+
+
+def test_grid_multiplies_runs_and_shares_random_values():
+    g = Draw("controller.type", Distribution("grid", values=("ARFTC", "RAC")))
+    h = Draw("faults[0].eta", Distribution("grid", values=(0.2, 0.5, 0.8)))
+    u = Draw("faults[0].onset", Distribution("uniform", low=0.0, high=1.0))
+    rows = [draw_run(3, [g, h, u], r) for r in range(12)]
+    cells = {(d["controller.type"], d["faults[0].eta"]) for d in rows[:6]}
+    assert len(cells) == 6  # first draw index in every cell
+    assert len({d["faults[0].onset"] for d in rows[:6]}) == 1  # same random value per draw
+    assert rows[6]["faults[0].onset"] != rows[0]["faults[0].onset"]
+
+
+def test_distributions_stay_in_range():
+    rng = np.random.default_rng(0)
+    tn = Distribution("truncnormal", mean=0.0, std=1.0, low=2.5, high=3.0)
+    xs = [tn.sample(rng) for _ in range(500)]
+    assert min(xs) >= 2.5 and max(xs) <= 3.0
+    lu = Distribution("loguniform", low=1e-3, high=1e2)
+    ys = [lu.sample(rng) for _ in range(500)]
+    assert min(ys) >= 1e-3 and max(ys) <= 1e2
+    ch = Distribution("choice", values=({"type": "stuck"}, 2), weights=(0.0, 1.0))
+    assert all(ch.sample(rng) == 2 for _ in range(50))
+
+
+def test_template_and_expr_values():
+    t = Draw(
+        "plant.disturbance[0]",
+        template="{A}*sin({w}*t)",
+        vars={
+            "A": Distribution("uniform", low=-1.0, high=-0.5),
+            "w": Distribution("choice", values=(2,)),
+        },
+    )
+    e = Draw(
+        "plant.b[0][1]",
+        expr="s*m",
+        vars={
+            "s": Distribution("choice", values=(-1,)),
+            "m": Distribution("uniform", low=0.2, high=0.4),
+        },
+    )
+    d = draw_run(1, [t, e], 0)
+    A = d["plant.disturbance[0]:A"]
+    assert d["plant.disturbance[0]"] == f"({A!r})*sin(2*t)"
+    assert d["plant.b[0][1]"] == -d["plant.b[0][1]:m"]
+
+
+def test_stats_helpers():
+    lo, hi = wilson(9, 10)
+    assert 0.5 < lo < 0.9 < hi <= 1.0
+    assert quantiles(np.array([1.0, 2.0, math.inf]), (0.0, 1.0)) == [1.0, math.inf]
+
+
+# ---------------------------------------------------------------------------------------------
+# Store
+# ---------------------------------------------------------------------------------------------
+
+
+def test_store_writes_are_atomic_and_unique(tmp_path):
+    s = Store(tmp_path)
+    rec = {
+        "run_id": 0,
+        "variant": "A",
+        "status": "ok",
+        "success": True,
+        "params": "{}",
+        "seed": 1,
+        "attempts": 1,
+        "post_fault_peak": math.nan,
+        "recovery_time": math.inf,
+    }
+    assert s.write([rec]) == 1
+    with pytest.raises(sqlite3.IntegrityError):
+        s.write([{**rec, "run_id": 1}, rec])  # the duplicate rolls back the whole chunk
+    assert s.done() == {(0, "A")}
+    row = s.rows()[0]
+    assert math.isnan(row["post_fault_peak"]) and row["recovery_time"] == math.inf
+    s.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# Campaigns
+# ---------------------------------------------------------------------------------------------
+
+
+def test_reference_campaign_and_summary(reference):
+    spec, out = reference
+    rows = Store(out, create=False).rows()
+    assert len(rows) == 2 * RUNS
+    assert {r["variant"] for r in rows} == {"ARFTC", "RAC"}
+    assert all(r["status"] == "ok" for r in rows)
+    for r in rows:  # both variants ran on the same draws
+        assert 5.0 <= r["params"]["faults[0].onset"] <= 10.0
+        assert r["onset"] == r["params"]["faults[0].onset"]
+    by = {(r["run_id"], r["variant"]): r for r in rows}
+    for i in range(RUNS):
+        assert by[(i, "ARFTC")]["params"] == by[(i, "RAC")]["params"]
+        assert by[(i, "ARFTC")]["seed"] == by[(i, "RAC")]["seed"]
+    s = summarize(out)
+    assert set(s.variants) == {"ARFTC", "RAC"}
+    assert all(v.n == RUNS for v in s.variants.values())
+    names = {p.name for p in s.plots}
+    for stem in ("ecdf", "envelope", "scatter_post_fault_peak"):
+        assert {f"{stem}.png", f"{stem}.pdf"} <= names
+    md = (out / "summary.md").read_text()
+    assert "## Success rates" in md and "worst runs" in md and "95%" in md
+
+
+def test_same_store_on_one_and_two_workers(reference, tmp_path):
+    spec, out = reference
+    one = tmp_path / "one"
+    run_campaign(load_spec(spec), one, workers=1, progress=False)
+    assert table(one) == table(out)
+
+
+def test_existing_store_needs_resume_and_the_same_spec(reference, tmp_path):
+    spec, out = reference
+    with pytest.raises(CampaignError, match="--resume"):
+        run_campaign(load_spec(spec), out, workers=1, progress=False)
+    other = write_spec(tmp_path / "other.toml", extra="[success]\nbound = 0.2\n")
+    with pytest.raises(CampaignError, match="another campaign"):
+        run_campaign(load_spec(other), out, workers=1, resume=True, progress=False)
+    rep = run_campaign(load_spec(spec), out, workers=1, resume=True, progress=False)
+    assert rep.done_now == 0  # nothing left to do, nothing repeated
+
+
+def test_resume_after_sigkill_of_the_parent(reference, tmp_path):
+    spec_file, ref = reference
+    spec = tmp_path / "spec.toml"
+    spec.write_text(spec_file.read_text())
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "arftc.cli", "campaign", str(spec), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--workers", "2", "--no-progress"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while count(out) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the campaign finished before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    n_killed = count(out)
+    assert 2 <= n_killed < 2 * RUNS
+    # the orphaned workers notice and exit (their pids name their log files)
+    pids = [int(f.stem) for f in (out / ".workers").glob("*.log")]
+    assert pids
+    deadline = time.monotonic() + 15
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(alive(p) for p in pids), "workers outlived the killed campaign"
+    res = subprocess.run(
+        [*cmd, "--workers", "2", "--resume", "--no-progress"], capture_output=True, text=True
+    )
+    assert res.returncode == 0, res.stderr
+    rows = Store(out, create=False).rows()
+    pairs = [(r["run_id"], r["variant"]) for r in rows]
+    assert len(pairs) == len(set(pairs)) == 2 * RUNS
+    for v in ("ARFTC", "RAC"):
+        assert sorted(r for r, vv in pairs if vv == v) == list(range(RUNS))
+    assert table(out) == table(ref)
+
+
+def test_worker_killed_on_first_attempt_is_retried(reference, tmp_path):
+    spec_file, ref = reference
+    spec = write_spec(tmp_path / "spec.toml", extra="[debug]\nkill_worker_on_run = 1\n")
+    out = tmp_path / "out"
+    rep = run_campaign(load_spec(spec), out, workers=2, progress=False)
+    assert rep.pool_restarts >= 1
+    rows = Store(out, create=False).rows()
+    assert all(r["status"] == "ok" for r in rows) and len(rows) == 2 * RUNS
+    assert {r["attempts"] for r in rows if r["run_id"] == 1} == {2}
+    assert {r["attempts"] for r in rows if r["run_id"] != 1} == {1}
+    assert table(out) == table(ref)  # the debug section does not change the results
+
+
+def test_worker_killed_every_time_is_recorded(reference, tmp_path):
+    spec_file, ref = reference
+    extra = '[debug]\nkill_worker_on_run = 2\nkill_worker_attempts = "always"\n'
+    spec = write_spec(tmp_path / "spec.toml", runs=3, extra=extra)
+    out = tmp_path / "out"
+    run_campaign(load_spec(spec), out, workers=2, progress=False)
+    rows = Store(out, create=False).rows()
+    assert len(rows) == 2 * 3
+    died = [r for r in rows if r["run_id"] == 2]
+    assert {r["status"] for r in died} == {"worker_died"}
+    assert all(r["attempts"] == 2 and not r["success"] for r in died)
+    assert "worker process died" in died[0]["failure_message"]
+    assert all(r["status"] == "ok" for r in rows if r["run_id"] != 2)
+
+
+def test_dask_gives_the_same_store(reference, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec_file, ref = reference
+    out = tmp_path / "dask"
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        rep = run_campaign(
+            load_spec(spec_file), out, dask=cluster.scheduler_address, progress=False
+        )
+    assert rep.backend == "dask"
+    assert table(out) == table(ref)
+
+
+def test_diverging_variant_is_recorded_and_the_other_is_unaffected(reference, tmp_path):
+    spec_file, ref = reference
+    variants = """
+[variants.ARFTC]
+
+[variants.RAC-wrong-sign]
+"controller.type" = "RAC"
+"controller.sign" = -1
+"simulation.max_num_steps" = 5000
+"""
+    spec = write_spec(tmp_path / "spec.toml", runs=2, variants=variants)
+    out = tmp_path / "out"
+    run_campaign(load_spec(spec), out, workers=2, progress=False)
+    rows = Store(out, create=False).rows()
+    bad = [r for r in rows if r["variant"] == "RAC-wrong-sign"]
+    assert len(bad) == 2
+    for r in bad:
+        assert r["status"] in ("diverged", "solver_failure")
+        assert math.isfinite(r["failure_time"]) and r["failure_time"] < 12.0
+        assert r["failure_signal"] and r["failure_message"]
+        assert not r["success"]
+    good = {r["run_id"]: r for r in rows if r["variant"] == "ARFTC"}
+    ref_rows = {r["run_id"]: r for r in Store(ref, create=False).rows("ARFTC")}
+    for i, r in good.items():
+        for k in ("status", "success_max_z1", "post_fault_peak", "iae", "params", "seed"):
+            assert r[k] == ref_rows[i][k], k
+
+
+def test_time_limit_stops_runs(tmp_path):
+    variants = "[variants.ARFTC]\n"
+    spec = write_spec(tmp_path / "spec.toml", runs=2, variants=variants)
+    text = spec.read_text().replace("chunk_size = 1", "chunk_size = 1\ntime_limit = 0.01")
+    spec.write_text(text)
+    out = tmp_path / "out"
+    run_campaign(load_spec(spec), out, workers=1, progress=False)
+    rows = Store(out, create=False).rows()
+    assert [r["status"] for r in rows] == ["timeout", "timeout"]
+    assert all(r["failure_signal"] == "wall_clock" for r in rows)
+    assert all(r["failure_time"] < 12.0 and r["t_end"] == r["failure_time"] for r in rows)
+
+
+def test_summarize_and_rerun_cli(reference, tmp_path):
+    spec_file, out = reference
+    runner = CliRunner()
+    res = runner.invoke(main, ["summarize", str(out), "--no-plots"])
+    assert res.exit_code == 0, res.output
+    assert "Success rates" in res.output
+    dest = tmp_path / "rerun"
+    res = runner.invoke(main, ["rerun", str(out), "2", "--variant", "RAC", "--out", str(dest)])
+    assert res.exit_code == 0, res.output
+    assert "matches the stored metrics" in res.output
+    files = {p.name for p in dest.iterdir()}
+    assert {"t-case2-run2-RAC.npz", "t-case2-run2-RAC.json", "t-case2-run2-RAC.csv"} <= files
+    meta = json.loads((dest / "t-case2-run2-RAC.json").read_text())
+    stored = Store(out, create=False).row(2, "RAC")
+    assert meta["seed"] == stored["seed"]
+    res = runner.invoke(main, ["rerun", str(out), "99"])
+    assert res.exit_code == 2 and "not in this campaign" in res.output
+    res = runner.invoke(main, ["summarize", str(tmp_path / "nothing")])
+    assert res.exit_code == 2
