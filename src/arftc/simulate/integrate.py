@@ -128,6 +128,17 @@ _OUTPUT_MAPS: dict[tuple[Any, ...], ca.Function] = {}
 _STATS = {"integrators_built": 0, "integrator_cache_hits": 0, "jit_compiled": 0, "jit_loaded": 0}
 
 
+#: Entries kept per in-process cache; drawn fault times make chunk shapes (keys) unique.
+CACHE_LIMIT = 128
+
+
+def _bounded_put(cache: dict[Any, Any], key: Any, value: Any) -> None:
+    """Insert, dropping the oldest entries beyond :data:`CACHE_LIMIT` (memory stays flat)."""
+    cache[key] = value
+    while len(cache) > CACHE_LIMIT:
+        cache.pop(next(iter(cache)))
+
+
 def cache_info() -> dict[str, int]:
     """Counters of the integrator and compiled-code caches (built vs reused)."""
     return {**_STATS, "cached": len(_INTEGRATORS)}
@@ -208,7 +219,7 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
         # norm points are equally spaced for the chunks that use RK
         io = {"number_of_finite_elements": opts.rk_substeps * len(norm)}
     fn = ca.integrator("closed_loop", opts.method, dae, 0.0, list(norm), io)
-    _INTEGRATORS[key] = fn
+    _bounded_put(_INTEGRATORS, key, fn)
     _STATS["integrators_built"] += 1
     return fn
 
@@ -401,7 +412,8 @@ def _signals(
         mapped = _OUTPUT_MAPS.get(key)
         if mapped is None:
             base = compile_function(fn, loop.structure_key) if jit else fn
-            mapped = _OUTPUT_MAPS[key] = base.map(N)
+            mapped = base.map(N)
+            _bounded_put(_OUTPUT_MAPS, key, mapped)
         vals = mapped(T.reshape(1, -1), XX.T, Ps)
     else:
         vals = [np.zeros((1, 0))] * len(names)
