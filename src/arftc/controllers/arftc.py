@@ -20,10 +20,12 @@ from ..plant import KnownModel
 from ..simulate.layout import StateLayout
 from ._common import (
     alpha_rates,
+    as_list,
     build_filters,
     gamma_diagonal,
     initial_state,
     per_step,
+    theta_config,
     theta_vector,
 )
 from .backstepping import assert_independent, known_rate, partial
@@ -125,23 +127,16 @@ class ARFTCParameters:
                 raise ConfigError(f"controller.{key}", f"must be a {typ.__name__}")
 
     def to_config(self) -> dict[str, Any]:
-        def lst(v: Any) -> Any:
-            return None if v is None else np.asarray(v, dtype=float).tolist()
-
-        th0 = self.theta_hat0
-        if isinstance(th0, dict):
-            th0 = {k: lst(v) for k, v in th0.items()}
-        else:
-            th0 = lst(th0)
+        th0 = theta_config(self.theta_hat0)
         return {
-            "c": lst(self.c),
-            "d": lst(self.d),
-            "delta": lst(self.delta),
+            "c": as_list(self.c),
+            "d": as_list(self.d),
+            "delta": as_list(self.delta),
             "gamma_W": self.gamma_W,
             "gamma_kappa": self.gamma_kappa,
             "gamma_mu": self.gamma_mu,
             "gamma_nu": self.gamma_nu,
-            "Gamma": lst(self.Gamma),
+            "Gamma": as_list(self.Gamma),
             "r_psi": self.r_psi,
             "sigma_psi": self.sigma_psi,
             "sigma0": self.sigma.sigma0,
@@ -149,7 +144,7 @@ class ARFTCParameters:
             "sigma_smooth": self.sigma.smooth,
             "nussbaum": self.nussbaum.kind,
             "dynamic_gain": self.dynamic_gain.to_config(),
-            "q": lst(self.q),
+            "q": as_list(self.q),
             "k0": self.k0,
             "psi_hat0": self.psi_hat0,
             "theta_hat0": th0,

@@ -25,10 +25,12 @@ from ..plant import KnownModel
 from ..simulate.layout import StateLayout
 from ._common import (
     alpha_rates,
+    as_list,
     build_filters,
     gamma_diagonal,
     initial_state,
     per_step,
+    theta_config,
     theta_vector,
 )
 from .backstepping import assert_independent, known_rate, partial
@@ -95,24 +97,20 @@ class RACParameters:
             raise ConfigError("controller.l", "must be >= 1")
 
     def to_config(self) -> dict[str, Any]:
-        def lst(v: Any) -> Any:
-            return None if v is None else np.asarray(v, dtype=float).tolist()
-
-        th0 = self.theta_hat0
-        th0 = {k: lst(v) for k, v in th0.items()} if isinstance(th0, dict) else lst(th0)
+        th0 = theta_config(self.theta_hat0)
         return {
-            "c": lst(self.c),
-            "d": lst(self.d),
+            "c": as_list(self.c),
+            "d": as_list(self.d),
             "gamma_W": self.gamma_W,
             "gamma_kappa": self.gamma_kappa,
             "gamma_mu": self.gamma_mu,
             "gamma_nu": self.gamma_nu,
-            "Gamma": lst(self.Gamma),
+            "Gamma": as_list(self.Gamma),
             "gamma_rho": self.gamma_rho,
             "sign": self.sign,
             "rho_hat0": self.rho_hat0,
             "l": self.l,
-            "q": lst(self.q),
+            "q": as_list(self.q),
             "theta_hat0": th0,
             "zero_initial_errors": self.zero_initial_errors,
         }

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from ..plots import (
     DOUBLE_COLUMN,
     SINGLE_COLUMN,
@@ -100,6 +98,3 @@ def figure_comparison(
             ax.set_title(f"({tag})", fontsize=8)
             _mark_faults(ax, _onsets(first), label=ax is ax_e)
         return save_figure(fig, path)
-
-
-_ = np
