@@ -254,14 +254,22 @@ class ARFTC(Controller):
         Fvm = ca.mtimes(Fv, vm)
         u_rows = [s["v_kappa"][model.input_row(m - j), j] for j in range(m + 1)]
 
+        T = self._term
         z1 = y - yr[0]
-        taubar1 = (c[0] + d[0]) * z1 + omega0 + ca.dot(omegabar, theta) - yr[1]
-        taubar1 += robust * psi * ca.tanh(z1 / delta[0])
+        taubar1 = (
+            T("taubar1.damping", (c[0] + d[0]) * z1)
+            + T("taubar1.omega0", omega0)
+            + T("taubar1.regressor", ca.dot(omegabar, theta))
+            + T("taubar1.reference", -yr[1])
+            + T("taubar1.robust", robust * psi * ca.tanh(z1 / delta[0]))
+        )
         N = prm.nussbaum(k)
-        alpha = [N * taubar1]
-        k_dot = z1 * taubar1
-        tau = omegabar * z1 - sigma * theta
-        tau_psi = robust * z1 * ca.tanh(z1 / delta[0]) - prm.sigma_psi * psi
+        alpha = [T("alpha1.nussbaum", N * taubar1)]
+        k_dot = T("k_dot", z1 * taubar1)
+        tau = T("tau1.regressor", omegabar * z1) + T("tau1.leakage", -sigma * theta)
+        tau_psi = T("tau_psi1.robust", robust * z1 * ca.tanh(z1 / delta[0])) + T(
+            "tau_psi1.leakage", -prm.sigma_psi * psi
+        )
         z = [z1]
         dtheta: list[ca.SX] = []  # d alpha_{i-1} / d thetahat, per earlier step
         dpsi: list[ca.SX] = []
@@ -274,10 +282,11 @@ class ARFTC(Controller):
             dady_all.append(dady)
             w = zi * dady
             th_i = ca.tanh(w / delta[i - 1])
-            tau = tau - omega * dady * zi
+            tau = tau + T(f"tau{i}.regressor", -omega * dady * zi)
             if i == 2:
-                tau[km] += z1 * zi  # kappa_m z_1 z_2 cross term, adapted (guide sect. 7)
-            tau_psi = tau_psi + robust * w * th_i
+                # kappa_m z_1 z_2 cross term, adapted (guide sect. 7)
+                tau[km] += T("tau2.kappa_m", z1 * zi)
+            tau_psi = tau_psi + T(f"tau_psi{i}.robust", robust * w * th_i)
             rates = {name: filt0[name] for name in filt0}
             rates.update(
                 {"theta_hat": G * tau, "psi_hat": prm.r_psi * tau_psi, "k": k_dot, "l": l_dot}
@@ -285,27 +294,28 @@ class ARFTC(Controller):
             B = known_rate(a_prev, s, rates, yr[: i + 1], t)
             coupling = theta[km] * z1 if i == 2 else z[-1]
             # tuning-function cross terms from the earlier steps' estimate derivatives
-            T = ca.SX(0.0)
+            cross_theta, cross_psi = ca.SX(0.0), ca.SX(0.0)
             for j, (dth, dps) in enumerate(zip(dtheta, dpsi, strict=True)):
                 zj = z[j + 1]
-                T -= zj * ca.mtimes(dth, G * omega) * dady
-                T += robust * zj * dps * prm.r_psi * dady * th_i
+                cross_theta -= zj * ca.mtimes(dth, G * omega) * dady
+                cross_psi += robust * zj * dps * prm.r_psi * dady * th_i
             dtheta.append(partial(a_prev, theta))
             dpsi.append(partial(a_prev, psi))
             row = i - 1
             alpha_i = (
-                -coupling
-                - (c[i - 1] + d[i - 1] * dady**2) * zi
-                + flt.q_gain[row] * l ** (row + 1) * vm[0]
-                - Fvm[row]
-                + dady * (omega0 + ca.dot(omega, theta))
-                + B
-                - robust * psi * dady * th_i
-                + T
+                T(f"alpha{i}.coupling", -coupling)
+                - T(f"alpha{i}.damping", (c[i - 1] + d[i - 1] * dady**2) * zi)
+                + T(f"alpha{i}.filter_q", flt.q_gain[row] * l ** (row + 1) * vm[0])
+                - T(f"alpha{i}.filter_F", Fvm[row])
+                + T(f"alpha{i}.regressor", dady * (omega0 + ca.dot(omega, theta)))
+                + T(f"alpha{i}.known_rate", B)
+                - T(f"alpha{i}.robust", robust * psi * dady * th_i)
+                + T(f"alpha{i}.tuning_theta", cross_theta)
+                + T(f"alpha{i}.tuning_psi", cross_psi)
             )
             z.append(zi)
             alpha.append(alpha_i)
-        u_star = alpha[-1] - (vm[rho] if rho < n else 0.0)
+        u_star = alpha[-1] - T("u_star.next_filter", vm[rho] if rho < n else ca.SX(0.0))
 
         filt = flt.derivative(s, y, l, u_star, t)
         rates = dict(filt)

@@ -84,6 +84,16 @@ class Controller(abc.ABC):
     def to_config(self) -> dict[str, Any]:
         """JSON-serialisable description of the design."""
 
+    def _term(self, name: str, value: Any) -> Any:
+        """Every named term of the law passes through here on its way into the sum.
+
+        The identity of the design is exact term by term; subclasses may override
+        this to remove or alter one named term (ablations, and the tests that show a
+        wrong sign of any single term breaks the Lyapunov identity). Names are
+        ``"<quantity>.<term>"`` with the step number, e.g. ``"alpha3.robust"``.
+        """
+        return value
+
     def derivative(
         self, t: float, y: float, state: np.ndarray, yr: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -192,42 +192,55 @@ class RAC(Controller):
         vm = s["v_kappa"][:, 0]
         u_rows = [s["v_kappa"][model.input_row(m - j), j] for j in range(m + 1)]
 
+        T = self._term
         z1 = y - yr[0]
-        abar1 = -(c[0] + d[0]) * z1 - omega0 - ca.dot(omegabar, theta)
-        alpha = [rhat * abar1]
-        rhat_dot = -prm.gamma_rho * prm.sign * (yr[1] + abar1) * z1
+        abar1 = (
+            T("abar1.damping", -(c[0] + d[0]) * z1)
+            + T("abar1.omega0", -omega0)
+            + T("abar1.regressor", -ca.dot(omegabar, theta))
+        )
+        alpha = [T("alpha1.rho_hat", rhat * abar1)]
+        rhat_dot = T("rho_hat_dot", -prm.gamma_rho * prm.sign * (yr[1] + abar1) * z1)
         e_km = ca.DM.zeros(flt.n_theta)
         e_km[km] = 1.0
-        tau = (omega - rhat * (yr[1] + abar1) * e_km) * z1
+        tau = T("tau1.regressor", omega * z1) + T(
+            "tau1.kappa_m", -rhat * (yr[1] + abar1) * e_km * z1
+        )
         z = [z1]
         dtheta: list[ca.SX] = []
         for i in range(2, rho + 1):
             a_prev = alpha[-1]
             assert_independent(a_prev, u_rows, f"alpha_{i - 1}")
-            zi = vm[i - 1] - rhat * yr[i - 1] - a_prev
+            zi = vm[i - 1] - T(f"z{i}.reference", rhat * yr[i - 1]) - a_prev
             dady = partial(a_prev, y)
-            tau = tau - omega * dady * zi
+            tau = tau + T(f"tau{i}.regressor", -omega * dady * zi)
             rates = dict(filt0)
             rates.update({"theta_hat": G * tau, "rho_hat": rhat_dot, "l": 0 * l})
-            B = known_rate(a_prev, s, rates, yr[: i + 1], t) + yr[i - 1] * rhat_dot
+            B = known_rate(a_prev, s, rates, yr[: i + 1], t)
+            B_rho = yr[i - 1] * rhat_dot
             coupling = theta[km] * z1 if i == 2 else z[-1]
-            T = ca.SX(0.0)
+            cross_theta = ca.SX(0.0)
             for j, dth in enumerate(dtheta):
-                T -= z[j + 1] * ca.mtimes(dth, G * omega) * dady
+                cross_theta -= z[j + 1] * ca.mtimes(dth, G * omega) * dady
             dtheta.append(partial(a_prev, theta))
             row = i - 1
             alpha_i = (
-                -coupling
-                - (c[i - 1] + d[i - 1] * dady**2) * zi
-                + flt.q_gain[row] * l ** (row + 1) * vm[0]
-                - Fvm[row]
-                + dady * (omega0 + ca.dot(omega, theta))
-                + B
-                + T
+                T(f"alpha{i}.coupling", -coupling)
+                - T(f"alpha{i}.damping", (c[i - 1] + d[i - 1] * dady**2) * zi)
+                + T(f"alpha{i}.filter_q", flt.q_gain[row] * l ** (row + 1) * vm[0])
+                - T(f"alpha{i}.filter_F", Fvm[row])
+                + T(f"alpha{i}.regressor", dady * (omega0 + ca.dot(omega, theta)))
+                + T(f"alpha{i}.known_rate", B)
+                + T(f"alpha{i}.reference_rate", B_rho)
+                + T(f"alpha{i}.tuning_theta", cross_theta)
             )
             z.append(zi)
             alpha.append(alpha_i)
-        u_star = alpha[-1] - (vm[rho] if rho < n else 0.0) + rhat * yr[rho]
+        u_star = (
+            alpha[-1]
+            - T("u_star.next_filter", vm[rho] if rho < n else ca.SX(0.0))
+            + T("u_star.reference", rhat * yr[rho])
+        )
         rates = dict(flt.derivative(s, y, l, u_star, t))
         rates.update({"theta_hat": G * tau, "rho_hat": rhat_dot, "l": 0 * l})
         beta = model.beta(y)
