@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .._validation import ConfigError
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum

@@ -20,7 +20,7 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .._validation import ConfigError
 from .closed_loop import ClosedLoop
 from .result import Failure, Result, Status

@@ -6,13 +6,13 @@ from pathlib import Path
 
 import click
 
-from .cli import _fail, main
+from ._common import _fail, main
 
 FORMATS = ("mat", "csv", "npz", "hdf5", "json")
 
 
 def _load(path: str):  # type: ignore[no-untyped-def]
-    from .simulate.result import Result
+    from ..simulate.result import Result
 
     p = Path(path)
     if not p.with_suffix(".npz").exists():
@@ -55,7 +55,7 @@ def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
 )
 def plot(result: str, signals: str, out: str | None) -> None:
     """Plot signals of a saved RESULT."""
-    from .plots import plot_run
+    from ..plots import plot_run
 
     r = _load(result)
     names = tuple(s.strip() for s in signals.split(",") if s.strip())

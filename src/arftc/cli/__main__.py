@@ -1,0 +1,5 @@
+"""``python -m arftc.cli``."""
+
+from . import main
+
+main()
