@@ -22,7 +22,7 @@ from arftc.campaign.spec import CampaignError, load_spec
 from arftc.campaign.store import Store
 from arftc.campaign.summary import quantiles, summarize, wilson
 from arftc.cli import main
-from arftc.scenarios.schema import ScenarioError
+from arftc.config import ScenarioError
 
 RUNS = 4
 

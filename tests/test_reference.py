@@ -134,7 +134,7 @@ def test_sum_of_sinusoids_default_phases_zero():
 def test_sum_of_sinusoids_length_mismatch(a, w, p):
     with pytest.raises(ConfigError) as exc:
         SumOfSinusoids(a, w, p)
-    assert exc.value.field == "reference"
+    assert exc.value.field.startswith("reference.")  # names the key: amplitudes, omegas, phases
 
 
 # ---------------------------------------------------------------------------
@@ -164,7 +164,7 @@ def test_smooth_step_midpoint_and_limits():
 def test_smooth_steps_validation():
     with pytest.raises(ConfigError) as exc:
         SmoothSteps((1.0, 2.0), (1.0,))
-    assert exc.value.field == "reference"
+    assert exc.value.field == "reference.heights"
     with pytest.raises(ConfigError) as exc:
         SmoothSteps((1.0,), (1.0,), tau=0.0)
     assert exc.value.field == "reference.tau"

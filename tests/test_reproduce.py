@@ -16,7 +16,8 @@ from arftc.plots import DOUBLE_COLUMN, DPI, SINGLE_COLUMN
 def repro(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
     res = CliRunner().invoke(
-        main, ["reproduce", "--out", str(out), "--t-final", "33", "--set", "rac.gamma_rho=1.0"]
+        main,
+        ["reproduce", "--out", str(out), "--t-final", "33", "--set", "controller.gamma_rho=1.0"],
     )
     assert res.exit_code == 0, res.output
     return out, res.output
@@ -55,7 +56,7 @@ def test_report_embeds_figures_and_states_claims(repro):
     for name in ("fig1_output.png", "fig2_case1.png", "fig3_case2.png", "fig4_case3.png"):
         assert f"figures/{name}" in text
     assert text.count("Criterion:") == 3
-    assert "Fairness rule" in text and "rac.gamma_rho = 1.0" in text
+    assert "Fairness rule" in text and "controller.gamma_rho = 1.0" in text
     assert "holds" in output
 
 
@@ -68,6 +69,8 @@ def test_figures_have_the_stated_size(repro):
 
 
 def test_bad_override_exits_2():
-    res = CliRunner().invoke(main, ["reproduce", "--out", "/tmp/never", "--set", "arftc.nope=1"])
+    res = CliRunner().invoke(
+        main, ["reproduce", "--out", "/tmp/never", "--set", "controller.nope=1"]
+    )
     assert res.exit_code == 2
-    assert "arftc.nope" in res.output and "Traceback" not in res.output
+    assert "controller.nope" in res.output and "Traceback" not in res.output

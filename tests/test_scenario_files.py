@@ -17,10 +17,16 @@ import pytest
 from click.testing import CliRunner
 
 from arftc.cli import main
+from arftc.config import (
+    ScenarioError,
+    apply_overrides,
+    dump_toml,
+    load_scenario,
+    scenario_from_dict,
+    scenario_to_dict,
+)
 from arftc.plant import Plant
 from arftc.scenarios.builtin import BUILTIN, get_builtin
-from arftc.scenarios.schema import ScenarioError, scenario_from_dict, scenario_to_dict
-from arftc.scenarios.toml_io import apply_overrides, dump_toml, load_scenario
 
 DATA = Path(__file__).parent / "invalid_scenarios"
 
@@ -288,7 +294,8 @@ CASES: list[tuple[str, Any, str]] = [
     ("missing plant.n", _delete("plant.n"), "plant.n"),
     ("missing fault type", _delete("faults[0].type"), "faults[0].type"),
     ("missing fault actuator", _delete("faults[0].actuator"), "faults[0].actuator"),
-    ("missing LoE eta", _fault(type="loss_of_effectiveness", actuator=2), "faults[1].eta"),
+    # (eta has a default, 1.0, in LossOfEffectiveness; the onset has none)
+    ("missing LoE onset", _fault(type="loss_of_effectiveness", actuator=2), "faults[1].onset"),
     (
         "missing polynomial coefficients",
         _set("reference", {"type": "polynomial"}),

@@ -240,4 +240,4 @@ def test_rejects_bad_sigma0(sigma0):
 def test_rejects_bad_M(m):
     with pytest.raises(ConfigError) as exc:
         SwitchingSigma(SIGMA0, m)
-    assert exc.value.field == "M_theta"
+    assert exc.value.field == "M"

@@ -4,7 +4,6 @@ The curated public API; everything else lives in its own module.
 """
 
 from ._version import __version__
-
 from .blocks import DynamicGain, KFilters, Nussbaum, RBFNetwork, SwitchingSigma
 from .controllers import ARFTC, ARFTCParameters, Controller
 from .faults import FaultSchedule, Healthy, LossOfEffectiveness, StuckActuator

@@ -4,15 +4,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
+from ._fields import CONFIG, Expr, Finite, Positive
 from ._functions import SymbolicFunction
 from ._validation import ConfigError
 
 __all__ = [
+    "REFERENCE_TYPES",
     "ExpressionReference",
     "Polynomial",
     "Reference",
@@ -59,10 +62,12 @@ def _finite(name: str, v: float) -> float:
 class Sinusoid(Reference):
     """``y_r = offset + amplitude sin(omega t + phase)``; the paper's is ``sin(0.5 t)``."""
 
-    amplitude: float = 1.0
-    omega: float = 0.5
-    phase: float = 0.0
-    offset: float = 0.0
+    __pydantic_config__ = CONFIG
+    kind: ClassVar[str] = "sinusoid"
+    amplitude: Finite = 1.0
+    omega: Finite = 0.5
+    phase: Finite = 0.0
+    offset: Finite = 0.0
 
     def __post_init__(self) -> None:
         for k in ("amplitude", "omega", "phase", "offset"):
@@ -85,18 +90,23 @@ class Sinusoid(Reference):
 class SumOfSinusoids(Reference):
     """``y_r = offset + sum_j a_j sin(omega_j t + phase_j)``."""
 
-    amplitudes: tuple[float, ...]
-    omegas: tuple[float, ...]
-    phases: tuple[float, ...] = ()
-    offset: float = 0.0
+    __pydantic_config__ = CONFIG
+    kind: ClassVar[str] = "sum_of_sinusoids"
+    amplitudes: Annotated[tuple[Finite, ...], Field(min_length=1)]
+    omegas: Annotated[tuple[Finite, ...], Field(min_length=1)]
+    phases: tuple[Finite, ...] = ()
+    offset: Finite = 0.0
 
     def __post_init__(self) -> None:
         a, w = tuple(map(float, self.amplitudes)), tuple(map(float, self.omegas))
         p = tuple(map(float, self.phases)) or (0.0,) * len(a)
-        if not (len(a) == len(w) == len(p)) or not a:
-            raise ConfigError(
-                "reference", "amplitudes, omegas and phases need the same length >= 1"
-            )
+        if not a:
+            raise ConfigError("reference.amplitudes", "needs at least 1 entry")
+        for name, v in (("omegas", w), ("phases", p)):
+            if len(v) != len(a):
+                raise ConfigError(
+                    f"reference.{name}", f"expected {len(a)} entries (as many as amplitudes)"
+                )
         if not all(np.isfinite(a + w + p)):
             raise ConfigError("reference", "must be finite")
         object.__setattr__(self, "amplitudes", a)
@@ -124,15 +134,17 @@ class SumOfSinusoids(Reference):
 class SmoothSteps(Reference):
     """Steps smoothed by ``tanh``: ``y_r = offset + sum_j h_j (1 + tanh((t - T_j)/tau))/2``."""
 
-    times: tuple[float, ...]
-    heights: tuple[float, ...]
-    tau: float = 0.5
-    offset: float = 0.0
+    __pydantic_config__ = CONFIG
+    kind: ClassVar[str] = "smooth_steps"
+    times: Annotated[tuple[Finite, ...], Field(min_length=1)]
+    heights: Annotated[tuple[Finite, ...], Field(min_length=1)]
+    tau: Positive = 0.5
+    offset: Finite = 0.0
 
     def __post_init__(self) -> None:
         t, h = tuple(map(float, self.times)), tuple(map(float, self.heights))
         if len(t) != len(h) or not t:
-            raise ConfigError("reference", "times and heights need the same length >= 1")
+            raise ConfigError("reference.heights", "times and heights need the same length >= 1")
         if not self.tau > 0:
             raise ConfigError("reference.tau", "must be > 0")
         object.__setattr__(self, "times", t)
@@ -159,7 +171,9 @@ class SmoothSteps(Reference):
 class Polynomial(Reference):
     """``y_r = sum_j c_j t^j`` (coefficients lowest order first)."""
 
-    coefficients: tuple[float, ...]
+    __pydantic_config__ = CONFIG
+    kind: ClassVar[str] = "polynomial"
+    coefficients: Annotated[tuple[Finite, ...], Field(min_length=1)]
 
     def __post_init__(self) -> None:
         c = tuple(map(float, self.coefficients))
@@ -178,7 +192,9 @@ class Polynomial(Reference):
 class ExpressionReference(Reference):
     """A reference written as an expression in ``t`` (string, parsed safely) or a callable."""
 
-    spec: Any
+    __pydantic_config__ = CONFIG
+    kind: ClassVar[str] = "expression"
+    spec: Annotated[Expr, Field(alias="expression")]
 
     def __post_init__(self) -> None:
         fn = SymbolicFunction([self.spec], (1, 1), ("t",), "reference.expression")
@@ -191,3 +207,10 @@ class ExpressionReference(Reference):
     def to_config(self) -> dict[str, Any]:
         cfg = self._fn.to_config()  # type: ignore[attr-defined]
         return {"type": "expression", "expression": cfg[0] if isinstance(cfg, Sequence) else cfg}
+
+
+REFERENCE_TYPES: dict[str, type[Reference]] = {
+    cls.kind: cls
+    for cls in (Sinusoid, SumOfSinusoids, SmoothSteps, Polynomial, ExpressionReference)
+}
+"""The reference types by the ``type`` of configuration files."""

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
+from .._fields import CONFIG, Expr, Positive
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
 
@@ -44,10 +46,11 @@ class DynamicGain:
     Eq. (14); reading guide sect. 4.
     """
 
-    law: str = "bounded"
-    kappa: float = 0.5
-    gamma: Any = "y^2"
-    l0: float = 1.0
+    __pydantic_config__ = CONFIG
+    law: Literal["bounded", "literal", "constant"] = "bounded"
+    kappa: Positive = 0.5
+    gamma: Expr = "y^2"
+    l0: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 1.0
     LAWS: ClassVar[tuple[str, ...]] = ("bounded", "literal", "constant")
 
     def __post_init__(self) -> None:

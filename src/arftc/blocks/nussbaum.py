@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import casadi as ca
 import numpy as np
 
+from .._fields import CONFIG
 from .._validation import ConfigError
 
 __all__ = ["Nussbaum"]
@@ -35,7 +36,8 @@ class Nussbaum:
     Eq. (5) and Lemma 4; step 1 of sect. 3.3, eq. (35).
     """
 
-    kind: str = "k2cos"
+    __pydantic_config__ = CONFIG
+    kind: Literal["k2cos", "k2sin", "exp_cos"] = "k2cos"
     KINDS: ClassVar[tuple[str, ...]] = ("k2cos", "k2sin", "exp_cos")
 
     def __post_init__(self) -> None:

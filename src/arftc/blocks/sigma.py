@@ -8,6 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._fields import CONFIG, NonNegative, Positive
 from .._validation import ConfigError
 
 __all__ = ["SwitchingSigma"]
@@ -37,15 +38,16 @@ class SwitchingSigma:
     Eqs. (27)-(30); Ioannou's switching sigma.
     """
 
-    sigma0: float = 0.1
-    M: float = 30.0
+    __pydantic_config__ = CONFIG
+    sigma0: NonNegative = 0.1
+    M: Positive = 30.0
     smooth: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.sigma0) and self.sigma0 >= 0):
             raise ConfigError("sigma0", "must be finite and >= 0")
         if not (np.isfinite(self.M) and self.M > 0):
-            raise ConfigError("M_theta", "must be finite and > 0")
+            raise ConfigError("M", "must be finite and > 0")
 
     def __call__(self, s: Any) -> Any:
         """sigma as a function of the norm ``s = ||thetahat||``."""

@@ -44,11 +44,10 @@ from typing import Any
 
 import numpy as np
 
+from ..config import ScenarioError, apply_overrides, read_scenario_dict, scenario_from_dict
 from ..expressions import ExpressionError, parse
 from ..metrics import FaultMetrics
 from ..scenarios.scenario import Scenario
-from ..scenarios.schema import ScenarioError, scenario_from_dict
-from ..scenarios.toml_io import apply_overrides, read_scenario_dict
 from .draws import (
     DISTRIBUTIONS,
     Distribution,

@@ -1,8 +1,11 @@
-"""What every command shares: the click group, ``_fail``, ``--set`` parsing and loading."""
+"""What every command shares: the click group, ``_fail``, the ``--set`` option, error exits."""
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import click
 
@@ -21,16 +24,24 @@ def main() -> None:
     """Adaptive robust fault-tolerant control (ARFTC): simulate, reproduce, compare."""
 
 
-def _load_scenario_or_exit(
-    target: str, sets: tuple[str, ...], extra: dict[str, object] | None = None
-):  # type: ignore[no-untyped-def]
-    """The scenario of a built-in ID or file with ``--set`` overrides; user errors exit 2."""
-    from ..scenarios.schema import ScenarioError
-    from ..scenarios.toml_io import load_scenario
+SETS_HELP = (
+    "Override a key of the scenario file, KEY=VALUE with KEY its key path and VALUE a TOML "
+    "value, e.g. simulation.t_final=31, faults[0].eta=0.5, controller.c=[2.0,12.0] (repeatable)."
+)
+
+
+def sets_option(fn: Any) -> Any:
+    """``--set KEY=VALUE`` (repeatable): the one override grammar of every command."""
+    return click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help=SETS_HELP)(fn)
+
+
+@contextmanager
+def user_errors() -> Iterator[None]:
+    """Print a ScenarioError's lines (or a ConfigError) on stderr and exit 2: no traceback."""
+    from ..config import ScenarioError
 
     try:
-        overrides = {**(extra or {}), **_parse_sets(sets)}
-        return load_scenario(target, overrides)
+        yield
     except ScenarioError as exc:
         for line in exc.lines():
             click.echo(line, err=True)
@@ -39,18 +50,18 @@ def _load_scenario_or_exit(
         _fail(str(exc))
 
 
-def _parse_sets(items: tuple[str, ...]) -> dict[str, object]:
-    """``key=value`` pairs; values are TOML literals (numbers, arrays, strings, booleans), never code."""
-    import tomllib
+def parse_sets(sets: tuple[str, ...]) -> dict[str, Any]:
+    from ..config import parse_sets as parse
 
-    out: dict[str, object] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ConfigError("--set", f"expected key=value, got {item!r}")
-        try:
-            out[key] = tomllib.loads(f"v = {raw.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key] = raw.strip()  # a bare word: keep as string (e.g. law=literal)
-    return out
+    with user_errors():
+        return parse(sets)
+    raise AssertionError  # pragma: no cover
+
+
+def load_scenario_or_exit(target: str, sets: tuple[str, ...], extra: dict[str, Any] | None = None):  # type: ignore[no-untyped-def]
+    """The scenario of a built-in ID or file with ``--set`` overrides; user errors exit 2."""
+    from ..config import load_scenario
+
+    overrides = {**(extra or {}), **parse_sets(sets)}
+    with user_errors():
+        return load_scenario(target, overrides)

@@ -60,7 +60,7 @@ def campaign(
     from ..campaign.runner import run_campaign
     from ..campaign.spec import CampaignError, load_spec
     from ..campaign.summary import summarize
-    from ..scenarios.schema import ScenarioError
+    from ..config import ScenarioError
 
     try:
         sp = load_spec(spec, runs=runs)

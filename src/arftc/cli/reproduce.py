@@ -6,8 +6,7 @@ from pathlib import Path
 
 import click
 
-from .._validation import ConfigError
-from ._common import _fail, _parse_sets, main
+from ._common import main, parse_sets, user_errors
 
 
 @main.command()
@@ -33,14 +32,15 @@ from ._common import _fail, _parse_sets, main
     "sets",
     multiple=True,
     metavar="KEY=VALUE",
-    help="Override a design constant, e.g. arftc.c=[2.0,12.0] or rac.l=2.0 (repeatable).",
+    help="Override a key of every run's scenario that has it, e.g. controller.c=[2.0,12.0] "
+    "(both controllers), controller.l=2.0 (RAC only: ARFTC has no l), simulation.rtol=1e-7.",
 )
 def reproduce(out: str, t_final: float, presets: tuple[str, ...], sets: tuple[str, ...]) -> None:
     """Reproduce the paper: Cases 1-3 with ARFTC and RAC, Figs. 1-4, metrics table and report.md."""
     from ..report import reproduce as run_reproduction
 
-    try:
-        overrides = _parse_sets(sets)
+    overrides = parse_sets(sets)
+    with user_errors():
         rep = run_reproduction(
             out,
             t_final=t_final,
@@ -48,9 +48,6 @@ def reproduce(out: str, t_final: float, presets: tuple[str, ...], sets: tuple[st
             overrides=overrides,
             progress=click.echo,
         )
-    except ConfigError as exc:
-        _fail(str(exc))
-        return
     click.echo((Path(out) / "metrics.md").read_text())
     for c in rep.claims:
         click.echo(f"[{'holds' if c['holds'] else 'does not hold'}] {c['claim']} {c['numbers']}")

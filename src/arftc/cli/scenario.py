@@ -10,7 +10,7 @@ import click
 import numpy as np
 
 from .._validation import ConfigError
-from ._common import _fail, _load_scenario_or_exit, main
+from ._common import _fail, load_scenario_or_exit, main, sets_option, user_errors
 
 
 @main.command("list")
@@ -33,20 +33,14 @@ def list_cmd() -> None:
     help="Directory for the result files and figure.",
 )
 @click.option("--t-final", type=float, default=None, help="Override the horizon (s).")
-@click.option(
-    "--set",
-    "sets",
-    multiple=True,
-    metavar="KEY=VALUE",
-    help="Override a key of the scenario, e.g. simulation.t_final=31 or faults[0].eta=0.5.",
-)
+@sets_option
 def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -> None:
     """Run SCENARIO (a built-in ID, see `arftc list`, or a .toml file) and write its results."""
+    from ..config import OUTPUT_FORMATS
     from ..plots import plot_run
-    from ..scenarios.schema import OUTPUT_FORMATS
 
     extra = {} if t_final is None else {"simulation.t_final": t_final}
-    sc = _load_scenario_or_exit(scenario, sets, extra)
+    sc = load_scenario_or_exit(scenario, sets, extra)
     outputs = sc.extra.get("outputs") or {}
     try:
         result = sc.run()
@@ -78,19 +72,14 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
     default=None,
     help="Write the TOML to this file instead of stdout.",
 )
-@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a key.")
+@sets_option
 def show(scenario: str, out: str | None, sets: tuple[str, ...]) -> None:
     """Print SCENARIO (a built-in ID or a .toml file) fully resolved, defaults filled in, as TOML."""
-    from ..scenarios.schema import ScenarioError
-    from ..scenarios.toml_io import scenario_toml
+    from ..config import scenario_toml
 
-    sc = _load_scenario_or_exit(scenario, sets)
-    try:
+    sc = load_scenario_or_exit(scenario, sets)
+    with user_errors():
         text = scenario_toml(sc)
-    except ScenarioError as exc:
-        for line in exc.lines():
-            click.echo(line, err=True)
-        sys.exit(2)
     if out is None:
         click.echo(text, nl=False)
         return
@@ -103,11 +92,29 @@ def show(scenario: str, out: str | None, sets: tuple[str, ...]) -> None:
 
 @main.command()
 @click.argument("file")
-@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a key.")
+@sets_option
 def validate(file: str, sets: tuple[str, ...]) -> None:
     """Check a scenario FILE (or built-in ID) without simulating: 'ok: FILE' or one line per problem."""
-    _load_scenario_or_exit(file, sets)
+    load_scenario_or_exit(file, sets)
     click.echo(f"ok: {file}")
+
+
+@main.command()
+@click.argument("kind", type=click.Choice(["scenario", "campaign"]), default="scenario")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write to this file.")
+def schema(kind: str, out: str | None) -> None:
+    """Print the JSON Schema of scenario (default) or campaign files, for editors (see docs/scenarios.md)."""
+    from ..config import campaign_schema, scenario_schema
+
+    text = json.dumps(scenario_schema() if kind == "scenario" else campaign_schema(), indent=2)
+    if out is None:
+        click.echo(text)
+        return
+    try:
+        Path(out).write_text(text + "\n")
+    except OSError as exc:
+        _fail(f"{out}: cannot write: {exc.strerror or exc}")
+    click.echo(f"wrote {out}")
 
 
 def _summary(name: str, result) -> None:  # type: ignore[no-untyped-def]

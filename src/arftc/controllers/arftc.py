@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -10,6 +9,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit
 from .._validation import ConfigError
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.kfilters import KFilters
@@ -78,23 +78,24 @@ class ARFTCParameters:
     Eqs. (28)-(29), (35), (43), (48), (52)-(53), (64); reading guide sects. 6, 7, 9.
     """
 
-    c: Any = (1.0, 12.0)
-    d: Any = 0.5
-    delta: Any = 0.5
-    gamma_W: float = 0.5
-    gamma_kappa: float = 1.0
-    gamma_mu: float = 55.0
-    gamma_nu: float = 55.0
-    Gamma: Sequence[float] | None = None
-    r_psi: float = 1.5
-    sigma_psi: float = 0.05
+    __pydantic_config__ = CONFIG
+    c: PerStep = (1.0, 12.0)
+    d: PerStep = 0.5
+    delta: PerStep = 0.5
+    gamma_W: NonNegative = 0.5
+    gamma_kappa: NonNegative = 1.0
+    gamma_mu: NonNegative = 55.0
+    gamma_nu: NonNegative = 55.0
+    Gamma: tuple[NonNegative, ...] | None = None
+    r_psi: NonNegative = 1.5
+    sigma_psi: NonNegative = 0.05
     sigma: SwitchingSigma = field(default_factory=SwitchingSigma)
     nussbaum: Nussbaum = field(default_factory=Nussbaum)
     dynamic_gain: DynamicGain = field(default_factory=DynamicGain)
-    q: Sequence[float] | None = None
-    k0: float = float(np.pi)
-    psi_hat0: float = 0.0
-    theta_hat0: Any = None
+    q: tuple[Finite, ...] | None = None
+    k0: Finite = float(np.pi)
+    psi_hat0: NonNegative = 0.0
+    theta_hat0: ThetaInit | None = None
     zero_initial_errors: bool = True
     robust: bool = True
 

@@ -10,14 +10,15 @@ K-filters and the same AD machinery as :class:`~arftc.controllers.ARFTC`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
+from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit
 from .._validation import ConfigError
 from ..blocks.kfilters import KFilters
 from ..blocks.rbf import RBFNetwork
@@ -64,19 +65,20 @@ class RACParameters:
         Start ``v_m`` so that ``z_2(0) = ... = z_rho(0) = 0``.
     """
 
-    c: Any = (1.0, 12.0)
-    d: Any = 0.5
-    gamma_W: float = 0.5
-    gamma_kappa: float = 1.0
-    gamma_mu: float = 55.0
-    gamma_nu: float = 55.0
-    Gamma: Sequence[float] | None = None
-    gamma_rho: float = 1.0
-    sign: int = 1
-    rho_hat0: float = 0.77
-    l: float = 3.0
-    q: Sequence[float] | None = None
-    theta_hat0: Any = None
+    __pydantic_config__ = CONFIG
+    c: PerStep = (1.0, 12.0)
+    d: PerStep = 0.5
+    gamma_W: NonNegative = 0.5
+    gamma_kappa: NonNegative = 1.0
+    gamma_mu: NonNegative = 55.0
+    gamma_nu: NonNegative = 55.0
+    Gamma: tuple[NonNegative, ...] | None = None
+    gamma_rho: NonNegative = 1.0
+    sign: Literal[1, -1] = 1
+    rho_hat0: Finite = 0.77
+    l: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
+    q: tuple[Finite, ...] | None = None
+    theta_hat0: ThetaInit | None = None
     zero_initial_errors: bool = True
 
     def __post_init__(self) -> None:

@@ -5,26 +5,24 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._version import __version__
-from .._validation import ConfigError
-from ..blocks.dynamic_gain import DynamicGain
-from ..blocks.nussbaum import Nussbaum
-from ..blocks.sigma import SwitchingSigma
-from ..controllers.arftc import ARFTCParameters
+from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
+from ..config.errors import split_key_path, walk
 from ..controllers.rac import RACParameters
 from ..metrics import fault_metrics
-from ..scenarios.paper import paper_arftc_parameters, paper_rac_parameters, paper_scenario
+from ..scenarios.paper import paper_scenario
+from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
 from .figures import figure1, figure2, figure_comparison
 
-__all__ = ["Reproduction", "apply_overrides", "reproduce"]
+__all__ = ["Reproduction", "reproduce", "scenarios"]
 
 CONTROLLERS = ("ARFTC", "RAC")
 CASES = (1, 2, 3)
@@ -52,49 +50,32 @@ COLUMNS = (
     ("wall_time", "wall (s)", "{:.2f}"),
 )
 
-_ARFTC_SPECIAL = {"sigma0", "M_theta", "sigma_smooth", "nussbaum", "law", "kappa", "gamma", "l0"}
+
+def scenarios(
+    presets: tuple[str, ...], options: SimulationOptions, overrides: dict[str, Any]
+) -> dict[tuple[str, int, str], Scenario]:
+    """The runs' scenarios; each override (a scenario key path) applies to every run whose
+    scenario has that key (``controller.l`` only to RAC, ``controller.c`` to both)."""
+    root, out, used = scenario_schema(), {}, set()
+    for preset in presets:
+        for case in CASES:
+            for ctrl in CONTROLLERS:
+                sc = paper_scenario(case, preset, controller=ctrl, options=options)
+                if overrides:
+                    doc = scenario_to_dict(sc)
+                    mine = {k: v for k, v in overrides.items() if _names_key(k, doc, root)}
+                    used |= set(mine)
+                    sc = scenario_from_dict(apply_overrides(doc, mine), source=f"--set ({sc.id})")
+                out[(preset, case, ctrl)] = sc
+    unused = {k: v for k, v in overrides.items() if k not in used}
+    if unused:  # names no key of any run: the reason is that of the first run
+        apply_overrides(scenario_to_dict(next(iter(out.values()))), unused)
+    return out
 
 
-def apply_overrides(params: Any, overrides: dict[str, Any], prefix: str) -> Any:
-    """``params`` with ``overrides`` (field -> value) applied; unknown fields are refused."""
-    if not overrides:
-        return params
-    names = {f.name for f in fields(params)}
-    plain = {k: v for k, v in overrides.items() if k in names}
-    special = {k: v for k, v in overrides.items() if k not in names}
-    if isinstance(params, ARFTCParameters):
-        bad = set(special) - _ARFTC_SPECIAL
-    else:
-        bad = set(special)
-    if bad:
-        allowed = sorted(names | (_ARFTC_SPECIAL if isinstance(params, ARFTCParameters) else set()))
-        raise ConfigError(
-            f"{prefix}.{sorted(bad)[0]}", f"unknown design constant; known: {', '.join(allowed)}"
-        )
-    try:
-        new = replace(params, **plain)
-        if special:
-            s, g = new.sigma, new.dynamic_gain
-            new = replace(
-                new,
-                sigma=SwitchingSigma(
-                    special.get("sigma0", s.sigma0),
-                    special.get("M_theta", s.M),
-                    special.get("sigma_smooth", s.smooth),
-                ),
-                nussbaum=Nussbaum(special.get("nussbaum", new.nussbaum.kind)),
-                dynamic_gain=DynamicGain(
-                    special.get("law", g.law),
-                    special.get("kappa", g.kappa),
-                    special.get("gamma", g.gamma),
-                    special.get("l0", g.l0),
-                ),
-            )
-    except ConfigError as exc:
-        raise ConfigError(f"{prefix}.{exc.field.split('.')[-1]}", exc.reason) from None
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(prefix, str(exc)) from None
-    return new
+def _names_key(key: str, doc: dict[str, Any], root: dict[str, Any]) -> bool:
+    segs = split_key_path(key)
+    return bool(segs) and walk(segs, doc, root)[0] is not None
 
 
 @dataclass
@@ -151,35 +132,21 @@ def reproduce(
     presets : tuple of str
         Parameter sets: ``"default"`` (tuned) and ``"printed"`` (eq. 64 where usable).
     overrides : dict
-        ``{"arftc.c": [2, 12], "rac.l": 2.0, ...}``: design constants for both presets.
+        Scenario key paths -> values (``{"controller.c": [2, 12], "controller.l": 2.0}``),
+        applied to every run whose scenario has the key (see :func:`scenarios`).
     """
     wall0 = time.perf_counter()
     out = Path(out)
     (out / "results").mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     ov = overrides or {}
-    groups: dict[str, dict[str, Any]] = {"arftc": {}, "rac": {}}
-    for key, val in ov.items():
-        head, _, rest = key.partition(".")
-        if head not in groups or not rest:
-            raise ConfigError(key, "override keys are arftc.<constant> or rac.<constant>")
-        groups[head][rest] = val
     rep = Reproduction(out)
-    opts = SimulationOptions(t_final=t_final, dt=0.01)
-    params: dict[tuple[str, str], Any] = {}
-    for preset in presets:
-        params[(preset, "ARFTC")] = apply_overrides(
-            paper_arftc_parameters(preset), groups["arftc"], "arftc"
-        )
-        params[(preset, "RAC")] = apply_overrides(
-            paper_rac_parameters(preset), groups["rac"], "rac"
-        )
+    runs = scenarios(presets, SimulationOptions(t_final=t_final, dt=0.01), ov)
+    params = {(p, c): runs[(p, 1, c)].controller.params for p in presets for c in CONTROLLERS}
     for preset in presets:
         for case in CASES:
             for ctrl in CONTROLLERS:
-                sc = paper_scenario(
-                    case, preset, controller=ctrl, params=params[(preset, ctrl)], options=opts
-                )
+                sc = runs[(preset, case, ctrl)]
                 r = sc.run()
                 rep.results[(preset, case, ctrl)] = r
                 rep.files += r.save(out / "results" / sc.id)
@@ -425,7 +392,7 @@ its known control sign (+1), rhohat(0) = 0.77 = 1/(b1 + b2) (the healthy 1/kappa
 gamma_rho = 1 and a constant observer gain l = 3 (with l = 1 the RAC loop was poorly damped). Before the
 failure the two control profiles are of the same size (Case 1: max |u| ARFTC {g("default", 1, "ARFTC", "max_abs_u1"):.3g},
 RAC {g("default", 1, "RAC", "max_abs_u1"):.3g}, both dominated by the start-up). Change any constant with
-`arftc reproduce --set arftc.c=[2.0,12.0] --set rac.l=2.0`.
+`arftc reproduce --set controller.c=[2.0,12.0] --set controller.l=2.0` (a key applies to every run whose\nscenario has it: `controller.l` only to RAC).
 
 **Why two parameter sets.** `printed` uses eq. (64) where it can be used: k(0) = 0, delta2 = 5, gamma(y) =
 16 y^2 (the printed "16y" would be negative for y < 0), Gamma's trailing 1s for the failure parameters and

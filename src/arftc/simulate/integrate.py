@@ -15,13 +15,15 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
-from .._version import __version__
+from .._fields import CONFIG, Finite, NonNegative, Positive
 from .._validation import ConfigError
+from .._version import __version__
 from .closed_loop import ClosedLoop
 from .result import Failure, Result, Status
 
@@ -71,19 +73,20 @@ class SimulationOptions:
         scenario-file schema and its TOML writer take every field's default.)
     """
 
-    t_final: float = 60.0
-    dt: float = 0.01
-    t0: float = 0.0
-    method: str = "cvodes"
-    multistep: str = "adams"
-    rtol: float = 1e-6
-    atol: float = 1e-8
-    rk_substeps: int = 4
-    chunk: int = 200
-    max_state: float = 1e8
-    max_num_steps: int = 200000
+    __pydantic_config__ = CONFIG
+    t_final: Positive = 60.0
+    dt: Positive = 0.01
+    t0: Finite = 0.0
+    method: Literal["cvodes", "rk"] = "cvodes"
+    multistep: Literal["adams", "bdf"] = "adams"
+    rtol: Positive = 1e-6
+    atol: Positive = 1e-8
+    rk_substeps: Annotated[int, Field(ge=1)] = 4
+    chunk: Annotated[int, Field(ge=1)] = 200
+    max_state: Positive = 1e8
+    max_num_steps: Annotated[int, Field(ge=1)] = 200000
     jit: bool = False
-    time_limit: float = 0.0
+    time_limit: NonNegative = 0.0
     METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk")
 
     def __post_init__(self) -> None:

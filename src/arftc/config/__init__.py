@@ -1,0 +1,47 @@
+"""Configuration files: one pydantic model per concept, built from the domain classes.
+
+* :mod:`.scenario` -- the scenario file (models, dict <-> :class:`~arftc.Scenario`, JSON Schema);
+* :mod:`.files` -- reading TOML, the one ``--set KEY=VALUE`` grammar, writing TOML;
+* :mod:`.campaign` -- the campaign file;
+* :mod:`.errors` -- :class:`ScenarioError` and the ``FILE: key.path: reason`` lines.
+"""
+
+from .errors import ScenarioError, split_key_path
+from .files import (
+    apply_overrides,
+    dump_toml,
+    load_scenario,
+    parse_sets,
+    read_scenario_dict,
+    read_toml,
+    scenario_toml,
+)
+from .scenario import (
+    OUTPUT_FORMATS,
+    scenario_from_dict,
+    scenario_schema,
+    scenario_to_dict,
+)
+
+__all__ = [
+    "OUTPUT_FORMATS",
+    "ScenarioError",
+    "apply_overrides",
+    "dump_toml",
+    "load_scenario",
+    "parse_sets",
+    "read_scenario_dict",
+    "read_toml",
+    "scenario_from_dict",
+    "scenario_schema",
+    "scenario_to_dict",
+    "scenario_toml",
+    "split_key_path",
+]
+
+
+def campaign_schema() -> dict:
+    """The JSON Schema of a campaign file."""
+    from .campaign import campaign_schema as schema
+
+    return schema()

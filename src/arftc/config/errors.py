@@ -1,0 +1,287 @@
+"""Problems in configuration files: key paths, the JSON Schema walk and pydantic's errors as lines.
+
+Every problem is ``(key path, reason)``; :class:`ScenarioError` prints one per line as
+``SOURCE: key.path: reason``. Key paths use 0-based list indices (``faults[0].eta``) and
+quote keys that are not bare (``draws."faults[0].onset".high``).
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import re
+from collections.abc import Mapping
+from typing import Any
+
+from pydantic import ValidationError
+
+from .._validation import ConfigError
+
+__all__ = ["ScenarioError", "child", "describe", "join", "problems_of", "split_key_path"]
+
+_BARE = re.compile(r"[A-Za-z0-9_-]+")
+
+
+class ScenarioError(ValueError):
+    """Problems found in a document: ``problems`` is a list of ``(key_path, reason)``.
+
+    ``str()`` gives one line per problem, ``SOURCE: key.path: reason`` (``SOURCE: reason``
+    for problems of the whole file, whose key path is empty).
+    """
+
+    def __init__(self, source: str, problems: list[tuple[str, str]]) -> None:
+        self.source = str(source)
+        self.problems = list(dict.fromkeys(problems))
+        super().__init__("\n".join(self.lines()))
+
+    def lines(self) -> list[str]:
+        return [
+            f"{self.source}: {p}: {r}" if p else f"{self.source}: {r}" for p, r in self.problems
+        ]
+
+    def __str__(self) -> str:
+        return "\n".join(self.lines())
+
+
+def join(path: str, seg: str | int) -> str:
+    if isinstance(seg, int):
+        return f"{path}[{seg}]"
+    key = seg if _BARE.fullmatch(seg) else json.dumps(seg)
+    return f"{path}.{key}" if path else key
+
+
+def split_key_path(path: str) -> list[str | int] | None:
+    """``"faults[0].eta"`` -> ``["faults", 0, "eta"]``; None if it is not a key path."""
+    segs: list[str | int] = []
+    for part in path.split("."):
+        m = re.fullmatch(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)", part)
+        if m is None:
+            return None
+        segs.append(m.group(1))
+        segs.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return segs
+
+
+def describe(v: Any) -> str:
+    if isinstance(v, list):
+        return f"an array of {len(v)} entries"
+    if isinstance(v, dict):
+        return "a table"
+    kinds = {bool: "a boolean", int: "an integer", float: "a float", str: "a string"}
+    kind = kinds.get(type(v), f"a {type(v).__name__}")
+    text = repr(v)
+    return f"{kind} ({text if len(text) <= 40 else text[:37] + '...'})"
+
+
+def hint(word: Any, choices: list[Any]) -> str:
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], 1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+# ---------------------------------------------------------------------------------------------
+# Walking the JSON Schema (for --set paths, known keys and integer-vs-float output)
+# ---------------------------------------------------------------------------------------------
+
+
+def variants(node: dict[str, Any], root: dict[str, Any]) -> list[dict[str, Any]]:
+    """The alternatives of a schema node (refs followed, unions flattened, null dropped)."""
+    out, stack = [], [node]
+    while stack:
+        n = stack.pop(0)
+        while "$ref" in n:
+            n = root["$defs"][n["$ref"].rsplit("/", 1)[-1]]
+        subs = n.get("oneOf") or n.get("anyOf")
+        if subs:
+            stack = list(subs) + stack
+        elif n.get("type") != "null":
+            out.append(n)
+    return out
+
+
+def tables(node: dict[str, Any], root: dict[str, Any], value: Any) -> list[dict[str, Any]]:
+    """The table alternatives of ``node`` for ``value`` (its ``type`` picks among tagged ones)."""
+    ts = [v for v in variants(node, root) if v.get("type") == "object"]
+    tagged = [t for t in ts if "const" in t.get("properties", {}).get("type", {})]
+    if tagged and isinstance(value, Mapping):
+        tag = value.get("type")
+        pick = (
+            tagged[:1]
+            if tag is None
+            else [t for t in tagged if t["properties"]["type"]["const"] == tag]
+        )
+        if pick:
+            return pick + [t for t in ts if t not in tagged]
+    return ts
+
+
+def child(node: dict[str, Any], seg: str | int, value: Any, root: dict[str, Any]) -> Any:
+    """The schema of ``value[seg]``, or a string saying why there is none."""
+    vs = variants(node, root)
+    if not vs or any(not ({"type", "properties", "items"} & set(v)) for v in vs):
+        return {}  # any value
+    if isinstance(seg, int):
+        items = [v["items"] for v in vs if v.get("type") == "array" and "items" in v]
+        return items[0] if items else "is not an array"
+    ts = tables(node, root, value)
+    if not ts:
+        arr = any(v.get("type") == "array" for v in vs)
+        return "is an array: use an index, e.g. [0]" if arr else "is not a table"
+    for t in ts:
+        if seg in t.get("properties", {}):
+            return t["properties"][seg]
+    for t in ts:
+        extra = t.get("additionalProperties", not t.get("properties"))
+        if extra is not False:
+            return extra if isinstance(extra, dict) else {}
+    known = list(dict.fromkeys(k for t in ts for k in t.get("properties", {})))
+    return f"unknown key{hint(seg, known)} (known keys: {', '.join(known)})"
+
+
+def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, str]:
+    """``(schema node, "")`` of a key path, or ``(None, reason)`` if it names no key."""
+    node: Any = root
+    value, done = doc, ""
+    for seg in segs:
+        nxt = child(node, seg, value, root)
+        if isinstance(nxt, str):
+            if nxt.startswith("unknown key"):
+                where = f"in {done}" if done else "at the top level"
+                return None, nxt.replace("unknown key", f"unknown key {seg!r} {where}", 1)
+            return None, f"{done} {nxt}"
+        node, done = nxt, join(done, seg)
+        if isinstance(value, Mapping) and isinstance(seg, str):
+            value = value.get(seg)
+        elif isinstance(value, list) and isinstance(seg, int) and seg < len(value):
+            value = value[seg]
+        else:
+            value = None
+    return node, ""
+
+
+# ---------------------------------------------------------------------------------------------
+# pydantic's errors as (key path, reason)
+# ---------------------------------------------------------------------------------------------
+
+_KIND = {
+    "int_type": "an integer",
+    "int_from_float": "an integer",
+    "float_type": "a number",
+    "bool_type": "true or false",
+    "string_type": "a string",
+    "list_type": "an array",
+    "tuple_type": "an array",
+    "dict_type": "a table",
+    "model_type": "a table",
+    "dataclass_type": "a table",
+    "model_attributes_type": "a table",
+}
+_BOUND = {
+    "greater_than": ">",
+    "greater_than_equal": ">=",
+    "less_than": "<",
+    "less_than_equal": "<=",
+}
+_OWN = {"controller", "plant", "simulation", "reference", "fault", "faults", "rbf"}
+
+
+def remap(base: str, field: str) -> str:
+    """A domain object's name of a key (``fault.eta``, ``rbf.widths``) as the file's key path."""
+    m = re.match(r"[^.\[]+", field)
+    last = re.split(r"[.\[]", base.rsplit(".", 1)[-1])[0] if base else ""
+    if m and (m.group(0) in _OWN or m.group(0) == last) and base:
+        field = field[m.end() :].lstrip(".")
+    if not field:
+        return base
+    return f"{base}{field}" if field.startswith("[") or not base else f"{base}.{field}"
+
+
+def _choices(text: str) -> list[str]:
+    return [a or int(b) for a, b in re.findall(r"'([^']*)'|(-?\d+)", text)]
+
+
+def _reason(
+    e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any] | None
+) -> tuple[str, str]:
+    t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
+    path = ""
+    for seg in segs:
+        path = join(path, seg)
+    if t in _KIND:
+        return path, f"expected {_KIND[t]}, got {describe(got)}"
+    if t == "missing":
+        return path, "missing: this key is required"
+    if t in ("extra_forbidden", "unexpected_keyword_argument"):
+        known = ""
+        if root is not None:
+            node, _ = walk(segs[:-1], doc, root)
+            ts = tables(node, root, _at(doc, segs[:-1])) if node else []
+            names = [k for t_ in ts for k in t_.get("properties", {})]
+            if names:
+                known = f"{hint(segs[-1], names)} (known keys: {', '.join(names)})"
+        return path, f"unknown key{known}"
+    if t in ("literal_error", "union_tag_invalid", "enum"):
+        if t == "union_tag_invalid":
+            path, got = join(path, "type"), ctx.get("tag")
+        opts = _choices(ctx.get("expected") or ctx.get("expected_tags") or "")
+        return (
+            path,
+            f"unknown value {got!r}; choose one of {', '.join(map(repr, opts))}{hint(got, opts)}",
+        )
+    if t == "union_tag_not_found":
+        return join(path, "type"), "missing: this key is required"
+    if t in _BOUND:
+        lim = next(iter(ctx.values()))
+        return path, f"must be {_BOUND[t]} {lim:g}, got {got:g}"
+    if t == "finite_number":
+        return path, f"must be finite, got {got}"
+    if t == "too_short":
+        return (
+            path,
+            f"needs at least {ctx.get('min_length')} entries, got {ctx.get('actual_length')}",
+        )
+    if t == "string_pattern_mismatch":
+        return path, f"{got!r} is not allowed: use letters, digits, '.', '_' and '-'"
+    err = ctx.get("error")
+    if isinstance(err, ConfigError):
+        return remap(path, err.field), err.reason
+    if t == "value_error":
+        return path, str(err)
+    return path, e["msg"]
+
+
+def _at(value: Any, segs: list[str | int]) -> Any:
+    for seg in segs:
+        if isinstance(value, Mapping) and isinstance(seg, str):
+            value = value.get(seg)
+        elif isinstance(value, list) and isinstance(seg, int) and seg < len(value):
+            value = value[seg]
+        else:
+            return None
+    return value
+
+
+def problems_of(
+    exc: ValidationError,
+    prefix: list[str | int],
+    doc: Any,
+    root: dict[str, Any] | None = None,
+) -> list[tuple[str, str]]:
+    """``exc``'s errors (of validating ``doc`` at ``prefix``) as ``(key path, reason)``.
+
+    Union tags in ``loc`` are dropped by walking the document alongside; ``root`` (the
+    document's JSON Schema) lists the known keys in unknown-key messages."""
+    out = []
+    for e in exc.errors(include_url=False):
+        cur, segs, loc = _at(doc, prefix), list(prefix), e["loc"]
+        for i, seg in enumerate(loc):
+            if isinstance(cur, Mapping) and isinstance(seg, str) and seg in cur:
+                cur = cur[seg]
+            elif isinstance(cur, list) and isinstance(seg, int) and 0 <= seg < len(cur):
+                cur = cur[seg]
+            elif i == len(loc) - 1:
+                cur = None
+            else:
+                continue  # a union tag, not a key of the file
+            segs.append(seg)
+        out.append(_reason(e, segs, doc, root))
+    return out

@@ -1,0 +1,238 @@
+"""Configuration files on disk: reading TOML, ``--set KEY=VALUE`` overrides, writing TOML.
+
+One override grammar for every command: ``KEY`` is a key path of the scenario file
+(``simulation.t_final``, ``faults[0].eta``, ``plant.b[0][1]``, ``controller.sigma.M``) and
+``VALUE`` a TOML value (``31``, ``[2.0, 12.0]``, ``"RAC"``; a bare word is a string).
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from .._validation import ConfigError
+from .._version import __version__
+from ..scenarios.builtin import BUILTIN, get_builtin
+from ..scenarios.scenario import Scenario
+from .errors import ScenarioError, split_key_path, tables, walk
+from .scenario import scenario_from_dict, scenario_schema, scenario_to_dict
+
+__all__ = [
+    "MAX_NESTING",
+    "apply_overrides",
+    "dump_toml",
+    "load_scenario",
+    "parse_sets",
+    "read_scenario_dict",
+    "read_toml",
+    "scenario_toml",
+]
+
+MAX_NESTING = 32
+"""Deepest nesting of tables and arrays accepted in a document."""
+
+
+def nesting_problem(doc: Any, path: str = "") -> tuple[str, str] | None:
+    """``(key path, reason)`` if ``doc`` nests deeper than :data:`MAX_NESTING` (no recursion)."""
+    stack: list[tuple[Any, str, int]] = [(doc, path, 0)]
+    while stack:
+        node, where, depth = stack.pop()
+        if depth > MAX_NESTING:
+            return where, f"tables and arrays nest deeper than {MAX_NESTING} levels"
+        if isinstance(node, dict):
+            stack.extend(
+                (v, f"{where}.{k}" if where else str(k), depth + 1) for k, v in node.items()
+            )
+        elif isinstance(node, list):
+            stack.extend((v, f"{where}[{i}]", depth + 1) for i, v in enumerate(node))
+    return None
+
+
+def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
+    """A TOML document; every way of failing is a :class:`ScenarioError` naming the file."""
+    src, p = str(path), Path(path)
+    try:
+        with p.open("rb") as fh:
+            doc = tomllib.load(fh)
+    except RecursionError:
+        raise ScenarioError(src, [("", "not valid TOML: nested too deeply")]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(src, [("", f"not valid TOML: {exc}")]) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(src, [("", f"not UTF-8 text: {exc.reason}")]) from None
+    except IsADirectoryError:
+        raise ScenarioError(src, [("", f"is a directory, not a {what}")]) from None
+    except OSError as exc:
+        raise ScenarioError(src, [("", f"cannot read the file: {exc.strerror or exc}")]) from None
+    deep = nesting_problem(doc)
+    if deep is not None:
+        raise ScenarioError(src, [deep])
+    return doc
+
+
+def read_scenario_dict(path_or_id: str | Path) -> tuple[dict[str, Any], str]:
+    """The raw document of a built-in ID (resolved) or a TOML file, and its source name."""
+    src = str(path_or_id)
+    if src in BUILTIN:
+        return scenario_to_dict(get_builtin(src)), src
+    if not Path(src).exists():
+        reason = f"no such file, and not a built-in scenario ID (built-in: {', '.join(BUILTIN)})"
+        raise ScenarioError(src, [("", reason)])
+    return read_toml(src, "scenario file"), src
+
+
+def parse_sets(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs; values are TOML values (a bare word is a string), never code."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ScenarioError("--set", [("", f"expected KEY=VALUE, got {item!r}")])
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = raw.strip()
+    return out
+
+
+def apply_overrides(
+    doc: dict[str, Any], overrides: Mapping[str, object], schema: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """A copy of ``doc`` with ``overrides`` (key path -> value) applied.
+
+    Missing tables on the way are created. A ``type`` change comes first and drops the keys
+    the new type does not have. A path that names no key of the schema, or an index past
+    the end of an array, raises :class:`ScenarioError` (source ``--set``).
+    """
+    root = schema or scenario_schema()
+    out = copy.deepcopy(doc)
+    problems: list[tuple[str, str]] = []
+    for key, value in overrides.items():
+        deep = nesting_problem(value)
+        if deep is not None:
+            raise ScenarioError("--set", [(key, deep[1])])
+    for key, value in sorted(overrides.items(), key=lambda kv: not _is_type(kv[0])):
+        segs = split_key_path(key)
+        if not segs or not isinstance(segs[0], str):
+            problems.append((key, "not a key path (use e.g. plant.b, faults[0].eta)"))
+            continue
+        node, why = walk(segs, out, root)
+        why = why or _assign(out, segs, copy.deepcopy(value))
+        if why:
+            problems.append((key, why))
+        elif segs[-1] == "type":
+            table = _at(out, segs[:-1])
+            parent, _ = walk(segs[:-1], out, root)
+            known = {k for t in tables(parent, root, table) for k in t.get("properties", {})}
+            for k in [k for k in table if known and k not in known]:
+                del table[k]
+    if problems:
+        raise ScenarioError("--set", problems)
+    return out
+
+
+def _is_type(key: str) -> bool:
+    return key == "type" or key.endswith(".type")
+
+
+def _at(doc: Any, segs: list[str | int]) -> Any:
+    for s in segs:
+        doc = doc[s]
+    return doc
+
+
+def _assign(doc: dict[str, Any], segs: list[str | int], value: Any) -> str:
+    node: Any = doc
+    where = ""
+    for i, seg in enumerate(segs):
+        last = i == len(segs) - 1
+        if isinstance(seg, int):
+            if not isinstance(node, list):
+                return f"{where} is not an array in this scenario"
+            if seg >= len(node):
+                n = len(node)
+                return (
+                    f"index {seg} is out of range: {where} has {n} entr{'y' if n == 1 else 'ies'}"
+                )
+            where = f"{where}[{seg}]"
+        else:
+            if not isinstance(node, dict):
+                return f"{where} is not a table in this scenario"
+            if not last and seg not in node:
+                node[seg] = [] if isinstance(segs[i + 1], int) else {}
+            where = f"{where}.{seg}" if where else seg
+        if last:
+            node[seg] = value
+            return ""
+        node = node[seg]
+    return ""
+
+
+def load_scenario(
+    path_or_id: str | Path, overrides: Mapping[str, object] | None = None
+) -> Scenario:
+    """The scenario of a built-in ID or a file, with ``overrides`` applied before validation.
+
+    Every problem raises one :class:`ScenarioError` whose lines name the file, the key path
+    and the reason; nothing is simulated.
+    """
+    src, overrides = str(path_or_id), dict(overrides or {})
+    if src in BUILTIN and not overrides:
+        return get_builtin(src)
+    doc, source = read_scenario_dict(src)
+    doc = apply_overrides(doc, overrides)
+    try:
+        sc = scenario_from_dict(doc, source=source)
+    except ScenarioError as exc:
+        marked = [
+            (p, f"{r} (set on the command line)" if _hit(p, overrides) else r)
+            for p, r in exc.problems
+        ]
+        raise ScenarioError(exc.source, marked) from None
+    if overrides:
+        sc.extra["overrides"] = {k: _jsonable(v) for k, v in overrides.items()}
+    return sc
+
+
+def _hit(path: str, overrides: Mapping[str, object]) -> bool:
+    return any(path == k or path.startswith((k + ".", k + "[")) for k in overrides)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_jsonable(x) for x in v]
+    return v if isinstance(v, (str, int, float, bool)) or v is None else str(v)
+
+
+def dump_toml(d: Mapping[str, Any]) -> str:
+    """``d`` as a TOML document (``tomllib.loads(dump_toml(d)) == d``); TypeError for values
+    TOML cannot hold."""
+    try:
+        return tomli_w.dumps(d)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(str(exc)) from None
+
+
+def scenario_toml(scenario: Scenario) -> str:
+    """The fully resolved scenario as a TOML document with a short explanatory header."""
+    header = (
+        "#:schema ./scenario.schema.json\n"
+        f"# Scenario {scenario.id}, fully resolved (every default filled in) by arftc "
+        f"{__version__}.\n"
+        "# Actuators are numbered 1..q (faults.actuator = 1 is u_1); key paths in messages\n"
+        "# use 0-based list indices (faults[0] is the first [[faults]] table).\n"
+        "# Expressions: f, phi0, F, beta, dynamic_gain.gamma in y; disturbance in t, y, x1..xn;\n"
+        "# fault signals, stuck_basis and reference.expression in t.\n\n"
+    )
+    return header + dump_toml(scenario_to_dict(scenario))
+
+
+def config_error(exc: ConfigError) -> ScenarioError:
+    return ScenarioError(exc.field, [("", exc.reason)])
