@@ -31,166 +31,41 @@ wins over a drawn one).
 from __future__ import annotations
 
 import copy
-import difflib
 import hashlib
 import json
-import math
 import re
-import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import TypeAdapter, ValidationError
 
-from ..config import ScenarioError, apply_overrides, read_scenario_dict, scenario_from_dict
-from ..expressions import ExpressionError, parse
-from ..metrics import FaultMetrics
-from ..scenarios.scenario import Scenario
-from .draws import (
-    DISTRIBUTIONS,
-    Distribution,
-    Draw,
-    draw_run,
-    grid_shape,
-    n_cells,
-    run_seed,
+from ..config import (
+    ScenarioError,
+    apply_overrides,
+    read_scenario_dict,
+    read_toml,
+    scenario_from_dict,
 )
+from ..config.campaign import DRAW_FORMS, METRIC_NAMES, CampaignDoc, campaign_schema, draw_form
+from ..config.errors import join, problems_of, validate_tables
+from ..scenarios.scenario import Scenario
+from .draws import Distribution, Draw, draw_run, grid_shape, n_cells, run_seed
 
-__all__ = ["CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
+__all__ = ["METRIC_NAMES", "CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
 
 
 class CampaignError(ValueError):
     """A user error about a campaign that is not a key of its file (e.g. a store mismatch)."""
 
 
-#: Metrics a summary can scatter against the drawn parameters.
-METRIC_NAMES: tuple[str, ...] = tuple(
-    f for f in FaultMetrics.__dataclass_fields__ if f != "max_abs_u"
-) + ("success_max_z1",)
-
-_REQUIRED = object()
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
-_BARE = re.compile(r"[A-Za-z0-9_-]+")
 
 
 def _q(key: str) -> str:
-    """A key as it appears in a TOML key path (quoted unless bare)."""
-    return key if _BARE.fullmatch(key) else json.dumps(key)
-
-
-def _join(path: str, key: str) -> str:
-    return f"{path}.{_q(key)}" if path else _q(key)
-
-
-def _describe(v: Any) -> str:
-    if isinstance(v, bool):
-        return f"a boolean ({v!r})"
-    if isinstance(v, int):
-        return f"an integer ({v!r})"
-    if isinstance(v, float):
-        return f"a float ({v!r})"
-    if isinstance(v, str):
-        text = repr(v) if len(v) <= 40 else repr(v[:37] + "...")
-        return f"a string ({text})"
-    if isinstance(v, list):
-        return f"an array of {len(v)} entries"
-    if isinstance(v, dict):
-        return "a table"
-    return f"a {type(v).__name__}"
-
-
-class _Checker:
-    """Collects ``(key path, reason)`` problems while reading a campaign document."""
-
-    def __init__(self) -> None:
-        self.problems: list[tuple[str, str]] = []
-
-    def bad(self, path: str, reason: str) -> None:
-        self.problems.append((path, reason))
-
-    def table(
-        self, v: Any, path: str, known: tuple[str, ...] | None, what: str = ""
-    ) -> dict[str, Any]:
-        """``v`` as a table; unknown keys (when ``known`` is given) are reported."""
-        if not isinstance(v, dict):
-            self.bad(path or "(document)", f"expected a table, got {_describe(v)}")
-            return {}
-        if known is not None:
-            for k in v:
-                if k not in known:
-                    hint = difflib.get_close_matches(k, list(known), 1)
-                    extra = f"; did you mean {hint[0]!r}?" if hint else ""
-                    where = f" {what}" if what else ""
-                    self.bad(
-                        _join(path, k),
-                        f"unknown key{where}{extra} (known keys: {', '.join(known)})",
-                    )
-        return v
-
-    def get(
-        self,
-        t: Mapping[str, Any],
-        key: str,
-        path: str,
-        check: Callable[[Any, str], Any],
-        default: Any = _REQUIRED,
-    ) -> Any:
-        if key not in t:
-            if default is _REQUIRED:
-                self.bad(_join(path, key), "missing: this key is required")
-            return default
-        return check(t[key], _join(path, key))
-
-    # -- scalar checks (return the normalised value, or None after reporting) ------------
-    def number(
-        self,
-        *,
-        integer: bool = False,
-        min: float | None = None,
-        min_open: bool = False,
-        max: float | None = None,
-    ) -> Callable[[Any, str], Any]:
-        def check(v: Any, path: str) -> Any:
-            want = "an integer" if integer else "a number"
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                return self.bad(path, f"expected {want}, got {_describe(v)}")
-            if integer and not isinstance(v, int):
-                return self.bad(path, f"expected an integer, got {_describe(v)}")
-            if not integer:
-                v = float(v)
-                if not math.isfinite(v):
-                    return self.bad(path, f"must be finite, got {v}")
-            if min is not None and (v <= min if min_open else v < min):
-                return self.bad(path, f"must be {'>' if min_open else '>='} {min:g}, got {v:g}")
-            if max is not None and v > max:
-                return self.bad(path, f"must be <= {max:g}, got {v:g}")
-            return v
-
-        return check
-
-    def string(
-        self, choices: tuple[str, ...] | None = None, pattern: re.Pattern[str] | None = None
-    ) -> Callable[[Any, str], Any]:
-        def check(v: Any, path: str) -> Any:
-            if not isinstance(v, str):
-                return self.bad(path, f"expected a string, got {_describe(v)}")
-            if choices is not None and v not in choices:
-                hint = difflib.get_close_matches(v, choices, 1)
-                extra = f"; did you mean {hint[0]!r}?" if hint else ""
-                opts = ", ".join(repr(c) for c in choices)
-                return self.bad(path, f"unknown value {v!r}; choose one of {opts}{extra}")
-            if pattern is not None and not pattern.fullmatch(v):
-                return self.bad(path, f"{v!r} is not allowed: use letters, digits, '.', '_', '-'")
-            return v
-
-        return check
-
-    def boolean(self, v: Any, path: str) -> Any:
-        if not isinstance(v, bool):
-            return self.bad(path, f"expected true or false, got {_describe(v)}")
-        return v
+    return join("", key)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -351,38 +226,19 @@ def _layer_path(where: str, path: str) -> str:
 # Reading
 # ---------------------------------------------------------------------------------------------
 
-_SECTIONS = ("campaign", "set", "draws", "variants", "metrics", "success", "summary", "debug")
-_CAMPAIGN_KEYS = (
-    "name",
-    "base",
-    "seed",
-    "runs",
-    "chunk_size",
-    "time_limit",
-    "jit",
-    "trajectories",
-    "trajectory_dt",
-)
+_DRAWS = {k: TypeAdapter(t) for k, t in DRAW_FORMS.items()}
 
 
 def load_spec(path: str | Path, *, runs: int | None = None, probe: bool = True) -> CampaignSpec:
     """Read and validate a campaign file (``runs`` overrides ``campaign.runs``).
 
-    Raises :class:`~arftc.scenarios.schema.ScenarioError` listing every problem.
+    Raises :class:`~arftc.config.ScenarioError` listing every problem.
     """
-    src = str(path)
-    p = Path(src)
-    if not p.is_file():
+    src, p = str(path), Path(path)
+    if not p.exists():
         raise ScenarioError(src, [("", "no such campaign file")])
-    try:
-        with p.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(src, [("", f"not valid TOML: {exc}")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(src, [("", f"cannot read the file: {exc}")]) from None
-    spec = spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe)
-    return spec.with_runs(runs)
+    doc = read_toml(p, "campaign file")
+    return spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe).with_runs(runs)
 
 
 def spec_from_dict(
@@ -398,103 +254,69 @@ def spec_from_dict(
     ``base_doc`` (the stored base document) skips reading ``campaign.base`` from disk;
     ``probe`` builds each variant's scenario for the first draw of every grid cell.
     """
-    ck = _Checker()
-    top = ck.table(doc, "", _SECTIONS, "at the top level")
-    camp = ck.table(top.get("campaign", {}), "campaign", _CAMPAIGN_KEYS, "in [campaign]")
-    if "campaign" not in top:
-        ck.bad("campaign", "missing: this table is required (with base, seed and runs)")
-    num = ck.number
-    name = ck.get(camp, "name", "campaign", ck.string(pattern=_NAME), "campaign")
-    base = ck.get(camp, "base", "campaign", ck.string())
-    seed = ck.get(camp, "seed", "campaign", num(integer=True, min=0))
-    nruns = ck.get(camp, "runs", "campaign", num(integer=True, min=1), 100)
-    chunk = ck.get(camp, "chunk_size", "campaign", num(integer=True, min=0), 0)
-    tlim = ck.get(camp, "time_limit", "campaign", num(min=0.0), 0.0)
-    jit = ck.get(camp, "jit", "campaign", ck.boolean, True)
-    traj = ck.get(camp, "trajectories", "campaign", ck.boolean, True)
-    tdt = ck.get(camp, "trajectory_dt", "campaign", num(min=0.0, min_open=True), 0.1)
-
-    fixed = _overrides(ck, top.get("set", {}), "set")
-    draws = _draws(ck, top.get("draws", {}))
-    variants: dict[str, dict[str, Any]] = {}
-    vt = ck.table(top.get("variants", {"default": {}}), "variants", None)
-    if isinstance(vt, dict) and not vt and "variants" in top:
-        ck.bad("variants", "needs at least one variant (e.g. [variants.ARFTC])")
-    for vname, vdoc in vt.items():
-        vpath = _join("variants", vname)
-        if not _NAME.fullmatch(vname):
-            ck.bad(
-                vpath, f"variant name {vname!r} is not allowed: use letters, digits, '.', '_', '-'"
+    root = campaign_schema()
+    top = {k: v for k, v in doc.items() if k != "draws"} if isinstance(doc, dict) else doc
+    v, problems = validate_tables(CampaignDoc, top, root)
+    problems = [
+        (p, "missing: this table is required (with base, seed and runs)" if p == "campaign" else r)
+        for p, r in problems
+    ]
+    raw = doc.get("draws", {}) if isinstance(doc, dict) else {}
+    draws: list[Draw] = []
+    for key, entry in raw.items() if isinstance(raw, dict) else [("", raw)]:
+        path, form = join("draws", key), draw_form(entry)
+        if form is None:
+            reason = "needs exactly one of dist, template (a string) or expr (a number)"
+            problems.append(
+                (path, f"expected a table: {reason}" if not isinstance(entry, dict) else reason)
             )
-        variants[vname] = _overrides(ck, vdoc, vpath)
-
-    mt = ck.table(
-        top.get("metrics", {}), "metrics", ("settle", "peak_window", "recovery_threshold")
-    )
-    metrics = {
-        "settle": ck.get(mt, "settle", "metrics", num(), 5.0),
-        "peak_window": ck.get(mt, "peak_window", "metrics", num(min=0.0), 10.0),
-        "recovery_threshold": ck.get(mt, "recovery_threshold", "metrics", num(min=0.0), 0.05),
-    }
-    st = ck.table(top.get("success", {}), "success", ("bound", "settle", "recovery"))
-    success = {
-        "bound": ck.get(st, "bound", "success", num(min=0.0, min_open=True), 0.1),
-        "settle": ck.get(st, "settle", "success", num(), 5.0),
-        "recovery": ck.get(st, "recovery", "success", num(min=0.0), 0.0),
-    }
-    sm = ck.table(top.get("summary", {}), "summary", ("worst", "scatter_metric"))
-    summary = {
-        "worst": ck.get(sm, "worst", "summary", num(integer=True, min=0), 10),
-        "scatter_metric": ck.get(
-            sm, "scatter_metric", "summary", ck.string(METRIC_NAMES), "post_fault_peak"
-        ),
-    }
-    dbg = ck.table(top.get("debug", {}), "debug", ("kill_worker_on_run", "kill_worker_attempts"))
-    kill = dbg.get("kill_worker_on_run", [])
-    if isinstance(kill, int) and not isinstance(kill, bool):
-        kill = [kill]
-    if not isinstance(kill, list) or not all(
-        isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in kill
-    ):
-        ck.bad("debug.kill_worker_on_run", "expected a run ID or an array of run IDs (>= 0)")
-        kill = []
-    debug = {
-        "kill_worker_on_run": sorted(set(kill)),
-        "kill_worker_attempts": ck.get(
-            dbg, "kill_worker_attempts", "debug", ck.string(("first", "always")), "first"
-        ),
-    }
-    if ck.problems:
-        raise ScenarioError(source, ck.problems)
-
+            continue
+        try:
+            d = _DRAWS[form].validate_json(json.dumps(entry, default=str), strict=True)
+        except ValidationError as exc:
+            problems += problems_of(exc, ["draws", key], doc, root)
+            continue
+        if form == "dist":
+            draws.append(Draw(key, dist=_dist(d)))
+        else:
+            dists = {n: _dist(x) for n, x in d.vars.items()}
+            draws.append(Draw(key, **{form: getattr(d, form)}, vars=dists))
+    for name in v.get("variants") or {}:
+        if not _NAME.fullmatch(name):
+            reason = f"variant name {name!r} is not allowed: use letters, digits, '.', '_', '-'"
+            problems.append((join("variants", name), reason))
+    if problems:
+        raise ScenarioError(source, problems)
+    camp, dbg = v["campaign"], v["debug"]
     if base_doc is None:
-        base_path = base
-        if base_dir is not None and base.endswith(".toml") and not Path(base).is_absolute():
-            base_path = str(Path(base_dir) / base)
+        base_path = camp.base
+        if (
+            base_dir is not None
+            and base_path.endswith(".toml")
+            and not Path(base_path).is_absolute()
+        ):
+            base_path = str(Path(base_dir) / base_path)
         try:
             base_doc, _ = read_scenario_dict(base_path)
         except ScenarioError as exc:
             raise ScenarioError(
                 source, [("campaign.base", r) for _, r in exc.problems[:1]]
             ) from None
+    kill = dbg.kill_worker_on_run
     spec = CampaignSpec(
-        name=name,
-        base=base,
-        seed=seed,
-        runs=nruns,
+        **{k: getattr(camp, k) for k in ("name", "base", "seed", "runs", "chunk_size")},
+        **{k: getattr(camp, k) for k in ("time_limit", "jit", "trajectories", "trajectory_dt")},
         base_doc=copy.deepcopy(base_doc),
-        draws=draws,
-        fixed=fixed,
-        variants=variants,
-        chunk_size=chunk,
-        time_limit=tlim,
-        jit=jit,
-        trajectories=traj,
-        trajectory_dt=tdt,
-        metrics=metrics,
-        success=success,
-        summary=summary,
-        debug=debug,
+        draws=tuple(draws),
+        fixed=_flat(v["set"]),
+        variants={k: _flat(x) for k, x in v["variants"].items()},
+        metrics=v["metrics"].model_dump(),
+        success=v["success"].model_dump(),
+        summary=v["summary"].model_dump(),
+        debug={
+            "kill_worker_on_run": sorted({kill} if isinstance(kill, int) else set(kill)),
+            "kill_worker_attempts": dbg.kill_worker_attempts,
+        },
         source=source,
     )
     if probe:
@@ -502,127 +324,21 @@ def spec_from_dict(
     return spec
 
 
-def _overrides(ck: _Checker, v: Any, path: str) -> dict[str, Any]:
-    t = ck.table(v, path, None)
+def _dist(d: Any) -> Distribution:
+    kw = {k: x for k, x in d if k != "dist" and x is not None}
+    kw |= {k: tuple(kw[k]) for k in ("values", "weights") if k in kw}
+    return Distribution(d.dist, **kw)
+
+
+def _flat(t: dict[str, Any]) -> dict[str, Any]:
+    """A TOML sub-table such as ``[set.simulation]`` as dotted keys."""
     out: dict[str, Any] = {}
     for key, val in t.items():
         if isinstance(val, dict) and not any(c in key for c in ".["):
-            # a TOML sub-table such as [set.simulation]: flatten to dotted keys
-            for k2, v2 in _overrides(ck, val, _join(path, key)).items():
-                out[f"{key}.{k2}"] = v2
+            out |= {f"{key}.{k}": x for k, x in _flat(val).items()}
         else:
             out[key] = copy.deepcopy(val)
     return out
-
-
-def _dist(ck: _Checker, v: Any, path: str) -> Distribution | None:
-    t = ck.table(v, path, None)
-    if not t:
-        return None
-    kind = ck.get(t, "dist", path, ck.string(tuple(DISTRIBUTIONS)))
-    if kind is None:
-        return None
-    req, opt = DISTRIBUTIONS[kind]
-    ck.table(t, path, ("dist", *req, *opt), f"for dist = {kind!r}")
-    n0 = len(ck.problems)
-    vals: dict[str, Any] = {}
-    for key in req + opt:
-        if key in ("values", "weights"):
-            continue
-        vals[key] = ck.get(t, key, path, ck.number(), _REQUIRED if key in req else None)
-    values: tuple[Any, ...] = ()
-    weights = None
-    if "values" in req:
-        raw = ck.get(t, "values", path, lambda x, p: x)
-        if raw is not None and (not isinstance(raw, list) or not raw):
-            ck.bad(_join(path, "values"), f"expected a non-empty array, got {_describe(raw)}")
-        elif raw is not None:
-            values = tuple(copy.deepcopy(raw))
-    if "weights" in opt and "weights" in t:
-        w = t["weights"]
-        ok = (
-            isinstance(w, list)
-            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in w)
-            and all(math.isfinite(x) and x >= 0 for x in w)
-            and sum(w) > 0
-        )
-        if not ok:
-            ck.bad(_join(path, "weights"), "expected an array of numbers >= 0 with a positive sum")
-        elif len(w) != len(values):
-            ck.bad(
-                _join(path, "weights"),
-                f"expected {len(values)} weights (one per value), got {len(w)}",
-            )
-        else:
-            weights = tuple(float(x) for x in w)
-    if len(ck.problems) > n0:
-        return None
-    lo, hi = vals.get("low"), vals.get("high")
-    if kind in ("uniform", "loguniform") and not lo < hi:
-        ck.bad(_join(path, "high"), f"must be greater than low = {lo:g}, got {hi:g}")
-    if kind == "loguniform" and lo <= 0:
-        ck.bad(_join(path, "low"), f"must be > 0 for a log-uniform distribution, got {lo:g}")
-    if kind in ("normal", "truncnormal") and not vals["std"] > 0:
-        ck.bad(_join(path, "std"), f"must be > 0, got {vals['std']:g}")
-    if kind == "truncnormal":
-        if lo is None and hi is None:
-            ck.bad(path, "a truncated normal needs low, high or both")
-        elif lo is not None and hi is not None and not lo < hi:
-            ck.bad(_join(path, "high"), f"must be greater than low = {lo:g}, got {hi:g}")
-    if len(ck.problems) > n0:
-        return None
-    return Distribution(kind, values=values, weights=weights, **vals)
-
-
-def _draws(ck: _Checker, v: Any) -> tuple[Draw, ...]:
-    t = ck.table(v, "draws", None)
-    out: list[Draw] = []
-    for key, entry in t.items():
-        path = _join("draws", key)
-        e = ck.table(entry, path, None)
-        if not e:
-            if isinstance(entry, dict):
-                ck.bad(path, "expected a distribution table (dist = ...), a template or an expr")
-            continue
-        forms = [k for k in ("dist", "template", "expr") if k in e]
-        if len(forms) != 1:
-            ck.bad(path, "needs exactly one of dist, template (a string) or expr (a number)")
-            continue
-        if forms[0] == "dist":
-            d = _dist(ck, e, path)
-            if d is not None:
-                out.append(Draw(key, dist=d))
-            continue
-        form = forms[0]
-        ck.table(e, path, (form, "vars"), f"for a {form}")
-        text = ck.get(e, form, path, ck.string())
-        vt = ck.get(e, "vars", path, lambda x, p: ck.table(x, p, None))
-        if text is None or not isinstance(vt, dict):
-            continue
-        dists: dict[str, Distribution] = {}
-        for vname, vdist in vt.items():
-            vpath = _join(_join(path, "vars"), vname)
-            if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", vname):
-                ck.bad(vpath, "a variable name is a letter or '_' then letters, digits, '_'")
-                continue
-            dd = _dist(ck, vdist, vpath)
-            if dd is not None and dd.is_grid:
-                ck.bad(_join(vpath, "dist"), "a grid cannot be a template variable")
-            elif dd is not None:
-                dists[vname] = dd
-        if form == "template":
-            names = set(re.findall(r"\{([A-Za-z_][A-Za-z0-9_]*)\}", text))
-            for missing in sorted(names - set(vt)):
-                ck.bad(_join(path, "template"), f"placeholder {{{missing}}} is not in vars")
-            out.append(Draw(key, template=text, vars=dists))
-        else:
-            try:
-                parse(text, list(vt))
-            except ExpressionError as exc:
-                ck.bad(_join(path, "expr"), f"invalid expression {text!r}: {exc}")
-                continue
-            out.append(Draw(key, expr=text, vars=dists))
-    return tuple(out)
 
 
 def _probe(spec: CampaignSpec) -> None:

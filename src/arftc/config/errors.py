@@ -11,13 +11,21 @@ import difflib
 import json
 import re
 from collections.abc import Mapping
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import ValidationError
+from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from .._validation import ConfigError
 
-__all__ = ["ScenarioError", "child", "describe", "join", "problems_of", "split_key_path"]
+__all__ = [
+    "ScenarioError",
+    "child",
+    "describe",
+    "join",
+    "problems_of",
+    "split_key_path",
+    "validate_tables",
+]
 
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
 
@@ -221,14 +229,16 @@ def _reason(
         return path, f"unknown key{known}"
     if t in ("literal_error", "union_tag_invalid", "enum"):
         if t == "union_tag_invalid":
-            path, got = join(path, "type"), ctx.get("tag")
+            path, got = join(path, _tag_key(ctx)), ctx.get("tag")
         opts = _choices(ctx.get("expected") or ctx.get("expected_tags") or "")
         return (
             path,
             f"unknown value {got!r}; choose one of {', '.join(map(repr, opts))}{hint(got, opts)}",
         )
     if t == "union_tag_not_found":
-        return join(path, "type"), "missing: this key is required"
+        return join(
+            path, ctx.get("discriminator", "'type'").strip("'")
+        ), "missing: this key is required"
     if t in _BOUND:
         lim = next(iter(ctx.values()))
         return path, f"must be {_BOUND[t]} {lim:g}, got {got:g}"
@@ -247,6 +257,12 @@ def _reason(
     if t == "value_error":
         return path, str(err)
     return path, e["msg"]
+
+
+def _tag_key(ctx: dict[str, Any]) -> str:
+    """The key naming the variant: ``'dist'`` for a field discriminator, else ``type``."""
+    name = str(ctx.get("discriminator", ""))
+    return name.strip("'") if name.startswith("'") else "type"
 
 
 def _at(value: Any, segs: list[str | int]) -> Any:
@@ -278,10 +294,54 @@ def problems_of(
                 cur = cur[seg]
             elif isinstance(cur, list) and isinstance(seg, int) and 0 <= seg < len(cur):
                 cur = cur[seg]
-            elif i == len(loc) - 1:
+            elif i == len(loc) - 1 and e["type"] == "missing":
                 cur = None
             else:
                 continue  # a union tag, not a key of the file
             segs.append(seg)
         out.append(_reason(e, segs, doc, root))
     return out
+
+
+def validate_tables(
+    model: type[BaseModel], doc: Any, root: dict[str, Any], ctx: dict[str, Any] | None = None
+) -> tuple[dict[str, Any], list[tuple[str, str]]]:
+    """Validate each top-level table of ``doc`` on its own against ``model``'s fields (so the
+    problems of every table are found), defaults filled in: ``(values, problems)``."""
+    problems: list[tuple[str, str]] = []
+    if not isinstance(doc, dict):
+        return {}, [("(document)", f"expected a table, got {describe(doc)}")]
+    known = list(model.model_fields)
+    for key in doc:
+        if key not in known:
+            reason = (
+                f"unknown key at the top level{hint(key, known)} (known keys: {', '.join(known)})"
+            )
+            problems.append((join("", key), reason))
+    out: dict[str, Any] = {}
+    for key, info in model.model_fields.items():
+        if key not in doc and info.is_required():
+            problems.append((key, "missing: this key is required"))
+            continue
+        value = doc[key] if key in doc else info.get_default(call_default_factory=True)
+        if key not in doc and not isinstance(value, dict):
+            out[key] = value
+            continue
+        try:
+            text = json.dumps(value, default=str)
+            out[key] = _adapter(model, key).validate_json(text, strict=True, context=ctx)
+        except ValidationError as exc:
+            problems += problems_of(exc, [key], doc if key in doc else {key: value}, root)
+        except (ValueError, RecursionError):
+            problems.append((key, "nests too deeply"))
+    return out, problems
+
+
+_ADAPTERS: dict[tuple[type, str], TypeAdapter] = {}
+
+
+def _adapter(model: type[BaseModel], key: str) -> TypeAdapter:
+    if (model, key) not in _ADAPTERS:
+        info = model.model_fields[key]
+        _ADAPTERS[(model, key)] = TypeAdapter(Annotated[info.annotation, info])
+    return _ADAPTERS[(model, key)]

@@ -13,7 +13,6 @@ mapped onto key paths. :func:`scenario_to_dict` is the inverse, every default fi
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import MISSING, fields, is_dataclass, replace
 from functools import cache
@@ -28,8 +27,6 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
-    TypeAdapter,
-    ValidationError,
     ValidationInfo,
     create_model,
     model_validator,
@@ -46,7 +43,7 @@ from ..plant import Plant
 from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
-from .errors import ScenarioError, child, hint, join, problems_of, remap, variants
+from .errors import ScenarioError, child, join, remap, validate_tables, variants
 
 __all__ = [
     "CONTROLLER_TYPES",
@@ -217,7 +214,6 @@ SECTIONS: dict[str, Any] = {
     "outputs": (Outputs, Field(default_factory=Outputs)),
 }
 ScenarioDoc = create_model("Scenario", __config__=DOC, **SECTIONS)
-_ADAPTERS = {k: TypeAdapter(t) for k, (t, _) in SECTIONS.items()}
 
 
 @cache
@@ -237,17 +233,6 @@ def _dims(doc: Any) -> dict[str, int]:
         return {}
     out = {k: plant[k] for k in ("n", "rho", "q") if type(plant.get(k)) is int}
     return {k: v for k, v in out.items() if v >= (1 if k == "q" else 2)}
-
-
-def _validate(name: str, value: Any, doc: Any, ctx: dict[str, Any], problems: list) -> Any:
-    try:
-        text = json.dumps(value, default=str)
-        return _ADAPTERS[name].validate_json(text, strict=True, context=ctx)
-    except ValidationError as exc:
-        problems += problems_of(exc, [name], doc, scenario_schema())
-    except (ValueError, RecursionError):
-        problems.append((name, "nests too deeply"))
-    return None
 
 
 class _Builder:
@@ -319,25 +304,8 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     own constructor) and raised in one :class:`ScenarioError`, named by key path.
     """
     source = str(source)
-    if not isinstance(d, dict):
-        raise ScenarioError(source, [("(document)", f"expected a table, got {type(d).__name__}")])
-    problems: list[tuple[str, str]] = []
-    for key in d:
-        if key not in SECTIONS:
-            problems += [(join("", key), p) for p in _unknown(key)]
     dims = _dims(d)
-    ctx = {"q": dims.get("q")}
-    docs = {k: _validate(k, d[k], d, ctx, problems) for k in SECTIONS if k in d}
-    for k, info in ScenarioDoc.model_fields.items():
-        if k in d:
-            continue
-        if info.is_required():
-            problems.append((k, "missing: this key is required"))
-            continue
-        default = info.get_default(call_default_factory=True)
-        docs[k] = (
-            _validate(k, default, {k: default}, ctx, []) if isinstance(default, dict) else default
-        )
+    docs, problems = validate_tables(ScenarioDoc, d, scenario_schema(), {"q": dims.get("q")})
     x0 = docs.get("x0")
     if x0 is not None and "n" in dims and len(x0) != dims["n"]:
         problems.append(("x0", f"expected {dims['n']} entries (n = {dims['n']}), got {len(x0)}"))
@@ -383,11 +351,6 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     if problems:
         raise ScenarioError(source, problems)
     return sc
-
-
-def _unknown(key: str) -> list[str]:
-    known = ", ".join(SECTIONS)
-    return [f"unknown key at the top level{hint(key, list(SECTIONS))} (known keys: {known})"]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,178 @@
+"""The campaign file: a base scenario, distributions over its key paths, variants to compare.
+
+``[set]``, ``[draws]`` and ``[variants.NAME]`` are keyed by the scenario file's key paths
+(those of ``--set``); their values are checked by building the scenarios (see
+:mod:`arftc.campaign.spec`). The distributions are generated from
+:data:`~arftc.campaign.draws.DISTRIBUTIONS` (one model per ``dist``).
+"""
+
+from __future__ import annotations
+
+import re
+from functools import cache
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, Field, create_model, model_validator
+
+from .._fields import Finite, NonNegative, Positive
+from ..campaign.draws import DISTRIBUTIONS
+from ..expressions import ExpressionError, parse
+from ..metrics import FaultMetrics
+from .scenario import DOC
+
+__all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema", "draw_form"]
+
+#: Metrics a summary can scatter against the drawn parameters.
+METRIC_NAMES: tuple[str, ...] = tuple(
+    f for f in FaultMetrics.__dataclass_fields__ if f != "max_abs_u"
+) + ("success_max_z1",)
+Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
+VarName = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+
+
+class Campaign(BaseModel):
+    model_config = DOC
+    name: Name = "campaign"
+    base: str = Field(
+        description="a built-in scenario ID or a scenario .toml (relative to this file)"
+    )
+    seed: Annotated[int, Field(ge=0)]
+    runs: Annotated[int, Field(ge=1)] = 100
+    chunk_size: Annotated[int, Field(ge=0)] = 0
+    time_limit: NonNegative = 0.0
+    jit: bool = True
+    trajectories: bool = True
+    trajectory_dt: Positive = 0.1
+
+
+def _check_dist(d: Any) -> Any:
+    lo, hi, kind = getattr(d, "low", None), getattr(d, "high", None), d.dist
+    if kind in ("uniform", "loguniform", "truncnormal") and None not in (lo, hi) and not lo < hi:
+        raise ValueError(f"high must be greater than low = {lo:g}, got {hi:g}")
+    if kind == "loguniform" and lo <= 0:
+        raise ValueError(f"low must be > 0 for a log-uniform distribution, got {lo:g}")
+    if kind in ("normal", "truncnormal") and not d.std > 0:
+        raise ValueError(f"std must be > 0, got {d.std:g}")
+    if kind == "truncnormal" and lo is None and hi is None:
+        raise ValueError("a truncated normal needs low, high or both")
+    w = getattr(d, "weights", None)
+    if w is not None and (len(w) != len(d.values) or not sum(w) > 0):
+        raise ValueError(
+            f"weights: expected {len(d.values)} numbers >= 0 (one per value) with a positive sum"
+        )
+    return d
+
+
+def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[BaseModel]:
+    types = {"values": Annotated[list[Any], Field(min_length=1)], "weights": list[NonNegative]}
+    own: dict[str, Any] = {k: (types.get(k, Finite), ...) for k in req}
+    own |= {k: (types.get(k, Finite) | None, None) for k in opt}
+    check = model_validator(mode="after")(lambda self: _check_dist(self))
+    return create_model(
+        kind, __config__=DOC, __validators__={"_check": check}, dist=(Literal[kind], ...), **own
+    )
+
+
+Dist = Annotated[
+    Union[tuple(_dist_model(k, *v) for k, v in DISTRIBUTIONS.items())],  # noqa: UP007
+    Field(discriminator="dist"),
+]
+
+
+class Template(BaseModel):
+    """A string with ``{name}`` placeholders, each drawn from ``vars``."""
+
+    model_config = DOC
+    template: str
+    vars: dict[VarName, Dist]
+
+    @model_validator(mode="after")
+    def _placeholders(self) -> Template:
+        names = set(re.findall(r"\{([A-Za-z_][A-Za-z0-9_]*)\}", self.template))
+        for missing in sorted(names - set(self.vars)):
+            raise ValueError(f"template: placeholder {{{missing}}} is not in vars")
+        return _no_grid(self)
+
+
+class Expr(BaseModel):
+    """A number: an expression of ``vars``, each drawn."""
+
+    model_config = DOC
+    expr: str
+    vars: dict[VarName, Dist]
+
+    @model_validator(mode="after")
+    def _parses(self) -> Expr:
+        try:
+            parse(self.expr, list(self.vars))
+        except ExpressionError as exc:
+            raise ValueError(f"expr: invalid expression {self.expr!r}: {exc}") from None
+        return _no_grid(self)
+
+
+def _no_grid(d: Any) -> Any:
+    if any(v.dist == "grid" for v in d.vars.values()):
+        raise ValueError("a grid cannot be a template variable")
+    return d
+
+
+def draw_form(v: Any) -> str | None:
+    """``dist``, ``template`` or ``expr``: the one form of a draw (None if not exactly one)."""
+    forms = [k for k in ("dist", "template", "expr") if isinstance(v, dict) and k in v]
+    return forms[0] if len(forms) == 1 else None
+
+
+DRAW_FORMS = {"dist": Dist, "template": Template, "expr": Expr}
+
+
+class Metrics(BaseModel):
+    """Arguments of :func:`arftc.metrics.fault_metrics`."""
+
+    model_config = DOC
+    settle: Finite = 5.0
+    peak_window: NonNegative = 10.0
+    recovery_threshold: NonNegative = 0.05
+
+
+class Success(BaseModel):
+    """ok AND max|z1| <= bound on t >= settle, not counting [onset, onset + recovery)."""
+
+    model_config = DOC
+    bound: Positive = 0.1
+    settle: Finite = 5.0
+    recovery: NonNegative = 0.0
+
+
+class Summary(BaseModel):
+    model_config = DOC
+    worst: Annotated[int, Field(ge=0)] = 10
+    scatter_metric: Literal[METRIC_NAMES] = "post_fault_peak"  # type: ignore[valid-type]
+
+
+class Debug(BaseModel):
+    """Test hooks: kill a worker on these runs."""
+
+    model_config = DOC
+    kill_worker_on_run: Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]] = []
+    kill_worker_attempts: Literal["first", "always"] = "first"
+
+
+Overrides = dict[str, Any]
+CampaignDoc = create_model(
+    "CampaignFile",
+    __config__=DOC,
+    campaign=(Campaign, ...),
+    set=(Overrides, Field({}, description="scenario key path -> value")),
+    draws=(dict[str, Union[Dist, Template, Expr]], Field({}, description="key path -> draw")),  # noqa: UP007
+    variants=(dict[str, Overrides], Field({"default": {}}, min_length=1)),
+    metrics=(Metrics, Field(default_factory=Metrics)),
+    success=(Success, Field(default_factory=Success)),
+    summary=(Summary, Field(default_factory=Summary)),
+    debug=(Debug, Field(default_factory=Debug)),
+)
+
+
+@cache
+def campaign_schema() -> dict[str, Any]:
+    """The JSON Schema of a campaign file."""
+    return CampaignDoc.model_json_schema()
