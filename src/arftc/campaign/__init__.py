@@ -2,7 +2,7 @@
 
 One concept per module:
 
-* :mod:`~arftc.campaign.spec` -- the campaign file (TOML): validation and the resolved spec;
+* :mod:`~arftc.campaign.spec` -- the resolved campaign file (validated by :mod:`arftc.config.campaign`);
 * :mod:`~arftc.campaign.draws` -- distributions and the seeded draws of each run;
 * :mod:`~arftc.campaign.store` -- the SQLite store of finished runs (and trajectories);
 * :mod:`~arftc.campaign.runner` -- running one run, and many on a process pool or Dask;
@@ -11,6 +11,13 @@ One concept per module:
 See ``docs/campaigns.md``.
 """
 
-from .spec import CampaignError, CampaignSpec, load_spec
-
 __all__ = ["CampaignError", "CampaignSpec", "load_spec"]
+
+
+def __getattr__(name: str):  # type: ignore[no-untyped-def]
+    # lazily: arftc.config.campaign imports .draws, and .spec imports arftc.config.campaign
+    if name in __all__:
+        from . import spec
+
+        return getattr(spec, name)
+    raise AttributeError(name)

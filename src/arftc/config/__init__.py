@@ -42,7 +42,6 @@ __all__ = [
 
 def campaign_schema() -> dict:
     """The JSON Schema of a campaign file."""
-    from ..campaign import spec  # noqa: F401  (arftc.campaign first: it imports this package)
     from .campaign import campaign_schema as schema
 
     return schema()

@@ -15,7 +15,6 @@ from typing import Any
 
 import tomli_w
 
-from .._validation import ConfigError
 from .._version import __version__
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
@@ -223,16 +222,13 @@ def dump_toml(d: Mapping[str, Any]) -> str:
 def scenario_toml(scenario: Scenario) -> str:
     """The fully resolved scenario as a TOML document with a short explanatory header."""
     header = (
-        "#:schema ./scenario.schema.json\n"
         f"# Scenario {scenario.id}, fully resolved (every default filled in) by arftc "
         f"{__version__}.\n"
         "# Actuators are numbered 1..q (faults.actuator = 1 is u_1); key paths in messages\n"
         "# use 0-based list indices (faults[0] is the first [[faults]] table).\n"
         "# Expressions: f, phi0, F, beta, dynamic_gain.gamma in y; disturbance in t, y, x1..xn;\n"
-        "# fault signals, stuck_basis and reference.expression in t.\n\n"
+        "# fault signals, stuck_basis and reference.expression in t.\n"
+        "# Editors: `arftc schema --out scenario.schema.json` and a first line\n"
+        "# `#:schema ./scenario.schema.json` (docs/scenarios.md).\n\n"
     )
     return header + dump_toml(scenario_to_dict(scenario))
-
-
-def config_error(exc: ConfigError) -> ScenarioError:
-    return ScenarioError(exc.field, [("", exc.reason)])

@@ -1,0 +1,86 @@
+"""The configuration layer: JSON Schema, one --set grammar, one definition per parameter."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import jsonschema
+import pytest
+from click.testing import CliRunner
+
+from arftc.cli import main
+from arftc.config import ScenarioError, load_scenario, scenario_to_dict
+from arftc.config.campaign import CampaignDoc
+from arftc.config.scenario import FAULT_TYPES, ScenarioDoc
+from arftc.report.reproduce import scenarios
+from arftc.scenarios.builtin import BUILTIN
+from arftc.simulate.integrate import SimulationOptions
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+def schema(kind: str) -> dict:
+    res = CliRunner().invoke(main, ["schema", kind])
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)
+
+
+@pytest.mark.parametrize("sid", list(BUILTIN))
+def test_schema_validates_every_builtin_show_output(sid: str) -> None:
+    res = CliRunner().invoke(main, ["show", sid])
+    assert res.exit_code == 0
+    jsonschema.validate(tomllib.loads(res.stdout), schema("scenario"))
+
+
+def test_schema_refuses_what_validate_refuses() -> None:
+    doc = tomllib.loads(CliRunner().invoke(main, ["show", "paper-case2-v1"]).stdout)
+    doc["controller"]["sigma"]["M"] = 0.0
+    doc["faults"][0]["valeu"] = 1.0
+    errors = list(jsonschema.Draft202012Validator(schema("scenario")).iter_errors(doc))
+    assert len(errors) >= 2
+
+
+def test_campaign_schema_validates_the_example(tmp_path: Path) -> None:
+    doc = tomllib.loads((EXAMPLES / "campaign_case2.toml").read_text())
+    jsonschema.validate(doc, schema("campaign"))
+    out = tmp_path / "c.json"
+    assert CliRunner().invoke(main, ["schema", "campaign", "--out", str(out)]).exit_code == 0
+    assert json.loads(out.read_text()) == CampaignDoc.model_json_schema()
+
+
+def test_one_definition_per_parameter() -> None:
+    """Every field of the parameter dataclasses is a key of the file and of the schema."""
+    from dataclasses import fields
+
+    from arftc.controllers.arftc import ARFTCParameters
+    from arftc.controllers.rac import RACParameters
+
+    s = ScenarioDoc.model_json_schema()
+    for name, cls in (
+        ("ARFTCParameters_ARFTC", ARFTCParameters),
+        ("RACParameters_RAC", RACParameters),
+    ):
+        props = s["$defs"][name]["properties"]
+        assert {f.name for f in fields(cls)} <= set(props)
+    for kind in FAULT_TYPES:
+        assert kind in json.dumps(s)
+
+
+def test_reproduce_overrides_use_scenario_key_paths() -> None:
+    opts = SimulationOptions(t_final=1.0, dt=0.1)
+    runs = scenarios(("default",), opts, {"controller.c": [2.0, 12.0], "controller.l": 2.0})
+    for (_, _, ctrl), sc in runs.items():
+        assert tuple(sc.controller.params.c) == (2.0, 12.0)  # shared: both controllers
+        if ctrl == "RAC":
+            assert sc.controller.params.l == 2.0  # RAC only
+    with pytest.raises(ScenarioError, match="controller.nope"):
+        scenarios(("default",), opts, {"controller.nope": 1})
+
+
+def test_same_grammar_for_show_and_run() -> None:
+    sc = load_scenario("paper-case1-v1", {"controller.sigma.M": 40.0, "controller.type": "ARFTC"})
+    assert scenario_to_dict(sc)["controller"]["sigma"]["M"] == 40.0
+    res = CliRunner().invoke(main, ["show", "paper-case1-v1", "--set", "controller.sigma.M=40"])
+    assert res.exit_code == 0 and "M = 40.0" in res.stdout
