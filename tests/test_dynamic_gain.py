@@ -200,3 +200,16 @@ def test_rejects_unknown_law():
 def test_to_config():
     cfg = DynamicGain("literal", 0.7, "16*y^2", 2.0).to_config()
     assert cfg == {"law": "literal", "kappa": 0.7, "gamma": "16*y^2", "l0": 2.0}
+
+
+# ---------------------------------------------------------------------------
+# added for mutation testing (docs/mutation-report.md)
+# ---------------------------------------------------------------------------
+
+
+def test_to_config_of_a_callable_gamma_names_the_callable():
+    def gamma(y):
+        return y**2
+
+    cfg = DynamicGain(gamma=gamma).to_config()
+    assert cfg["gamma"].startswith("<python callable") and "gamma" in cfg["gamma"]

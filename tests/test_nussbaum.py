@@ -221,3 +221,40 @@ def test_unknown_kind_rejected(kind):
         Nussbaum(kind)
     assert exc.value.field == "nussbaum"
     assert repr(kind) in exc.value.reason
+
+
+# ---------------------------------------------------------------------------
+# added for mutation testing (docs/mutation-report.md)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["k2cos", "k2sin", "exp_cos"])
+def test_casadi_values_stay_in_casadi(kind):
+    """CasADi in, CasADi out, without NumPy's dispatch of CasADi values.
+
+    NumPy functions on CasADi values are deprecated by CasADi (its issue #2959, a
+    FutureWarning) and turn a DM into a plain array; the gain must use CasADi's own
+    functions for SX, MX and DM arguments.
+    """
+    import warnings
+
+    nus = Nussbaum(kind)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FutureWarning)
+        for sym in (ca.SX.sym("k"), ca.MX.sym("k")):
+            out = nus(sym)
+            assert isinstance(out, type(sym))
+            fn = ca.Function("N", [sym], [out])
+            assert float(fn(1.3)) == pytest.approx(FORMULAS[kind](1.3), rel=1e-14)
+            if kind in CLOSED_FORM:
+                anti = nus.antiderivative(sym)
+                assert isinstance(anti, type(sym))
+                fn = ca.Function("A", [sym], [anti])
+                assert float(fn(1.3)) == pytest.approx(CLOSED_FORM[kind](1.3), rel=1e-14)
+        out = nus(ca.DM(1.3))
+        assert isinstance(out, ca.DM)
+        assert float(out) == pytest.approx(FORMULAS[kind](1.3), rel=1e-14)
+        if kind in CLOSED_FORM:
+            anti = nus.antiderivative(ca.DM(1.3))
+            assert isinstance(anti, ca.DM)
+            assert float(anti) == pytest.approx(CLOSED_FORM[kind](1.3), rel=1e-14)

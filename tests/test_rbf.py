@@ -278,3 +278,40 @@ def test_rejects_widths_of_wrong_length():
     with pytest.raises(ConfigError) as exc:
         RBFNetwork([0.0, 1.0, 2.0], [1.0, 2.0])
     assert exc.value.field == "rbf.widths"
+
+
+# ---------------------------------------------------------------------------
+# added for mutation testing (docs/mutation-report.md)
+# ---------------------------------------------------------------------------
+
+
+def test_constructor_default_width_is_one():
+    """The paper's width (sect. 4) is the default of the constructor too, not only of grid()."""
+    net = RBFNetwork([-1.0, 0.0, 2.0])
+    assert net.widths == (1.0, 1.0, 1.0)
+    np.testing.assert_allclose(net.basis(0.5), hand_basis(0.5, net.centers, (1.0, 1.0, 1.0)))
+
+
+@pytest.mark.parametrize("nodes", [2, 3, 7])
+def test_grid_rejects_empty_interval_for_any_node_count_above_one(nodes):
+    with pytest.raises(ConfigError) as exc:
+        RBFNetwork.grid(1.0, 1.0, nodes)
+    assert exc.value.field == "rbf.high"
+
+
+def test_exact_number_types_are_coerced_to_float():
+    """Centres, widths, inputs and targets given as Fractions act as the equal floats."""
+    from fractions import Fraction
+
+    exact = RBFNetwork([Fraction(-3, 2), Fraction(1, 5), Fraction(2)], [Fraction(1, 2)])
+    floats = RBFNetwork([-1.5, 0.2, 2.0], 0.5)
+    assert exact == floats
+    assert all(type(v) is float for v in exact.centers + exact.widths)
+    ys = [Fraction(-1, 3), Fraction(0), Fraction(7, 4)]
+    yf = [float(v) for v in ys]
+    np.testing.assert_array_equal(exact.basis(ys), floats.basis(yf))
+    np.testing.assert_array_equal(exact.gradient(ys), floats.gradient(yf))
+    targets = [Fraction(1, 7), Fraction(-2), Fraction(5, 3)]
+    np.testing.assert_allclose(
+        exact.fit(ys, targets), floats.fit(yf, [float(v) for v in targets]), rtol=1e-12
+    )

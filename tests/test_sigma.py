@@ -241,3 +241,53 @@ def test_rejects_bad_M(m):
     with pytest.raises(ConfigError) as exc:
         SwitchingSigma(SIGMA0, m)
     assert exc.value.field == "M_theta"
+
+
+# ---------------------------------------------------------------------------
+# added for mutation testing (docs/mutation-report.md)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("radius", [0.25, 0.5, 1.0, 30.0])
+@pytest.mark.parametrize("smooth", [True, False])
+def test_radius_scaling(radius, smooth):
+    """sigma depends on s only through s/M: sigma_M(s) = sigma_1(s/M), for any M > 0."""
+    unit = SwitchingSigma(SIGMA0, 1.0, smooth)
+    sig = SwitchingSigma(SIGMA0, radius, smooth)
+    ratios = np.linspace(0.0, 3.0, 61)
+    np.testing.assert_allclose(sig(radius * ratios), unit(ratios), rtol=1e-13, atol=1e-16)
+    fn = symbolic(sig)
+    for r in ratios:
+        assert float(fn(radius * r)[0]) == pytest.approx(float(unit(r)), rel=1e-13, abs=1e-16)
+
+
+@pytest.mark.parametrize("radius", [0.25, 1.0, 30.0])
+@pytest.mark.parametrize("smooth", [True, False])
+def test_of_vector_equals_sigma_of_norm_for_any_radius(radius, smooth):
+    """The AD floor on ||theta|| never changes sigma or its gradient, whatever M is."""
+    sig = SwitchingSigma(SIGMA0, radius, smooth)
+    theta = ca.SX.sym("theta", 3)
+    expr = sig.of_vector(theta)
+    fn = ca.Function("sv", [theta], [expr, ca.gradient(expr, theta)])
+    direction = np.array([0.6, -0.8, 0.0])
+    for norm in radius * np.linspace(0.05, 2.95, 59):
+        val, grad = (np.array(v).ravel() for v in fn(norm * direction))
+        assert val[0] == pytest.approx(
+            hand_sigma(norm, smooth, SIGMA0, radius), rel=1e-12, abs=1e-15
+        )
+        expect = hand_dsigma(norm, smooth, SIGMA0, radius) * direction
+        np.testing.assert_allclose(grad, expect, rtol=1e-10, atol=1e-14)
+
+
+def test_scalar_in_float_out_and_exact_number_types():
+    from decimal import Decimal
+    from fractions import Fraction
+
+    sig = SwitchingSigma(SIGMA0, M)
+    for s in (4.5, Fraction(9, 2), Decimal("4.5"), np.float32(4.5)):
+        out = sig(s)
+        assert type(out) is float
+        assert out == pytest.approx(hand_sigma(4.5, True), rel=1e-15)
+    arr = sig([Decimal("1"), Decimal("4.5"), Decimal("7")])
+    assert isinstance(arr, np.ndarray) and arr.dtype == float and arr.shape == (3,)
+    np.testing.assert_allclose(arr, [hand_sigma(v, True) for v in (1.0, 4.5, 7.0)], rtol=1e-15)
