@@ -64,7 +64,7 @@ def hand_outputs(t: float, v: np.ndarray) -> np.ndarray:
 
 def test_faults_sorted_by_onset(schedule):
     assert [f.onset for f in schedule.faults] == [10.0, 30.0]
-    assert schedule.stuck_faults == (stuck(),)
+    assert [f for f in schedule.faults if isinstance(f, StuckActuator)] == [stuck()]
 
 
 def test_breakpoints(schedule):
@@ -93,20 +93,20 @@ def test_mode_flags(schedule):
 
 
 def test_parameters(schedule):
-    # layout: eta_1..eta_q, then per stuck fault (active, ubar, dbar_1, dbar_2)
-    assert schedule.n_params == 3 + 2 + 2
-    np.testing.assert_array_equal(schedule.parameters(0.0), [1, 1, 1, 0, UBAR, *DBAR])
-    np.testing.assert_array_equal(schedule.parameters(10.0), [1, ETA, 1, 0, UBAR, *DBAR])
-    np.testing.assert_array_equal(schedule.parameters(30.0), [1, ETA, 1, 1, UBAR, *DBAR])
-    np.testing.assert_array_equal(schedule.parameters(45.0), [1, ETA, 1, 1, UBAR, *DBAR])
+    # layout: per fault in onset order (active, *values): LOE (eta), stuck (ubar, dbar_1, dbar_2)
+    assert schedule.n_params == 2 + 4
+    np.testing.assert_array_equal(schedule.parameters(0.0), [0, ETA, 0, UBAR, *DBAR])
+    np.testing.assert_array_equal(schedule.parameters(10.0), [1, ETA, 0, UBAR, *DBAR])
+    np.testing.assert_array_equal(schedule.parameters(30.0), [1, ETA, 1, UBAR, *DBAR])
+    np.testing.assert_array_equal(schedule.parameters(45.0), [1, ETA, 1, UBAR, *DBAR])
 
 
 def test_no_faults():
     s = FaultSchedule((), 2)
     assert s.breakpoints(60.0) == []
     assert s.active(10.0) == {}
-    assert s.n_params == 2
-    np.testing.assert_array_equal(s.parameters(5.0), [1.0, 1.0])
+    assert s.n_params == 0
+    assert s.parameters(5.0).shape == (0,)
     np.testing.assert_array_equal(s.mode_flags(5.0), [0.0, 0.0])
 
 
@@ -121,10 +121,11 @@ def test_latest_onset_wins_and_repair():
     np.testing.assert_array_equal(s.mode_flags(16.0), [2, 0])
     np.testing.assert_array_equal(s.mode_flags(26.0), [0, 0])
     assert s.active(26.0) == {}
-    # stuck parameter block is off again after the repair
-    np.testing.assert_array_equal(s.parameters(16.0), [1.0, 1.0, 1.0, -1.0])
-    np.testing.assert_array_equal(s.parameters(26.0), [1.0, 1.0, 0.0, -1.0])
-    np.testing.assert_array_equal(s.parameters(6.0), [0.5, 1.0, 0.0, -1.0])
+    # layout (active, eta), (active, ubar), (active,): at most one block on per actuator;
+    # after the repair no block is on (healthy: u = v)
+    np.testing.assert_array_equal(s.parameters(16.0), [0.0, 0.5, 1.0, -1.0, 0.0])
+    np.testing.assert_array_equal(s.parameters(26.0), [0.0, 0.5, 0.0, -1.0, 0.0])
+    np.testing.assert_array_equal(s.parameters(6.0), [1.0, 0.5, 0.0, -1.0, 0.0])
 
 
 # ---------------------------------------------------------------------------
@@ -171,7 +172,7 @@ def test_paper_stuck_fault_output():
 
 def test_stuck_without_signals_is_constant():
     s = FaultSchedule((StuckActuator(actuator=1, onset=0.0, value=-3.5),), 2)
-    assert s.n_params == 2 + 2
+    assert s.n_params == 2  # (active, ubar)
     fn = outputs_fn(s)
     got = np.array(fn(7.0, [1.5, 9.0], s.parameters(7.0))).ravel()
     np.testing.assert_allclose(got, [1.5, -3.5], rtol=0, atol=0)
@@ -262,7 +263,7 @@ def test_too_many_stuck_actuators():
     assert exc.value.field == "faults"
     assert "Assumption 1" in exc.value.reason
     # two of three stuck is allowed
-    assert len(FaultSchedule(faults[:2], 3).stuck_faults) == 2
+    assert len(FaultSchedule(faults[:2], 3).faults) == 2
 
 
 def test_all_stuck_at_time_zero():
@@ -302,7 +303,7 @@ def test_same_onset_on_different_actuators_is_fine():
     )
     s = FaultSchedule(faults, 3)
     assert s.breakpoints(60.0) == [10.0]
-    np.testing.assert_array_equal(s.parameters(10.0), [0.5, 0.7, 1.0])
+    np.testing.assert_array_equal(s.parameters(10.0), [1.0, 0.5, 1.0, 0.7])
 
 
 @pytest.mark.parametrize("onset", [-1.0, -1e-9, np.inf, np.nan])
@@ -332,3 +333,37 @@ def test_stuck_non_finite_value():
 
 def test_base_class_is_shared():
     assert all(isinstance(f, ActuatorFault) for f in (loe(), stuck(), Healthy(0, 0.0)))
+
+
+# ---------------------------------------------------------------------------
+# the fault protocol and registry
+# ---------------------------------------------------------------------------
+
+
+def test_registry_holds_every_type_once_with_distinct_modes():
+    from arftc.faults import FAULT_TYPES, ActuatorFault
+
+    assert {"healthy", "loss_of_effectiveness", "stuck"} <= set(FAULT_TYPES)
+    for kind, cls in FAULT_TYPES.items():
+        assert issubclass(cls, ActuatorFault) and cls.kind == kind
+    modes = [cls.mode for cls in FAULT_TYPES.values()]
+    assert len(set(modes)) == len(modes)
+
+
+def test_to_config_rebuilds_every_type():
+    from arftc.faults import FAULT_TYPES
+
+    examples = [Healthy(0, 3.0), loe(), stuck()]
+    assert {type(f) for f in examples} <= set(FAULT_TYPES.values())
+    for f in examples:
+        cfg = f.to_config()
+        cls = FAULT_TYPES[cfg.pop("type")]
+        assert cls(**cfg) == f
+
+
+def test_effects_give_the_true_theta_inputs(schedule):
+    """gain enters kappa, offset mu, amplitudes nu (eq. 33)."""
+    e = schedule.effects(45.0)
+    assert (e[0].gain, e[0].offset, e[0].amplitudes) == (0.0, UBAR, DBAR)
+    assert (e[1].gain, e[1].offset) == (ETA, 0.0) and e[2].gain == 1.0
+    assert [x.removes_actuator for x in e] == [True, False, False]

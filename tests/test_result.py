@@ -55,7 +55,7 @@ def test_roundtrip_all_formats(result, tmp_path):
     for k, v in result.signals.items():
         assert np.array_equal(back.signals[k], v), k
     assert back.config == json.loads(json.dumps(back.config))
-    assert back.config["faults"][0]["type"] == "StuckActuator"
+    assert back.config["faults"][0]["type"] == "stuck"
     mat = loadmat(tmp_path / "run.mat")
     assert np.allclose(mat["u"], result["u"])
     meta = json.loads((tmp_path / "run.json").read_text())

@@ -217,27 +217,18 @@ class KFilters:
         ``weights`` gives the ideal RBF weights per f_i (ignored entries for None networks).
         Needs the schedule's stuck signals to match ``stuck_basis`` one to one.
         """
-        from ..faults import LossOfEffectiveness, StuckActuator
-
         m, q, h = self.model.m, self.model.q, self.h
         b = np.asarray(b, dtype=float)
-        act = schedule.active(t) if schedule is not None else {}
-        eta = np.ones(q)
-        sig = np.zeros(q)
+        effects = schedule.effects(t) if schedule is not None else []
+        eta = np.ones(q)  # the command's gain on each actuator: (1 - sigma_k) eta_k
         ubar = np.zeros(q)
         dbar = np.zeros((q, h))
-        for k, f in act.items():
-            if isinstance(f, LossOfEffectiveness):
-                eta[k] = f.eta
-            elif isinstance(f, StuckActuator):
-                sig[k] = 1.0
-                ubar[k] = f.value
-                if f.amplitudes:
-                    if len(f.amplitudes) != h:
-                        raise ValueError(
-                            "stuck fault signals must match the controller's stuck_basis"
-                        )
-                    dbar[k] = f.amplitudes
+        for k, e in enumerate(effects):
+            eta[k], ubar[k] = e.gain, e.offset
+            if e.amplitudes:
+                if len(e.amplitudes) != h:
+                    raise ValueError("stuck fault signals must match the controller's stuck_basis")
+                dbar[k] = e.amplitudes
         W = (
             np.concatenate(
                 [
@@ -249,15 +240,10 @@ class KFilters:
             if self.n_weights
             else np.zeros(0)
         )
-        kappa = np.array([np.sum((1 - sig) * eta * b[m - j]) for j in range(m + 1)])
-        mu = np.array([sig[k] * b[m - j, k] * ubar[k] for j in range(m + 1) for k in range(q)])
+        kappa = np.array([np.sum(eta * b[m - j]) for j in range(m + 1)])
+        mu = np.array([b[m - j, k] * ubar[k] for j in range(m + 1) for k in range(q)])
         nu = np.array(
-            [
-                sig[k] * b[m - j, k] * dbar[k, l]
-                for j in range(m + 1)
-                for k in range(q)
-                for l in range(h)
-            ]
+            [b[m - j, k] * dbar[k, l] for j in range(m + 1) for k in range(q) for l in range(h)]
         )
         return np.concatenate([W, kappa, mu, nu])
 

@@ -65,7 +65,6 @@ from typing import Any
 
 import numpy as np
 
-from ..faults import Healthy
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario
 from ..simulate.result import Result
@@ -96,7 +95,7 @@ def _nan_metrics() -> dict[str, Any]:
 
 
 def _first_onset(sc: Scenario) -> float | None:
-    onsets = [f.onset for f in sc.faults.faults if not isinstance(f, Healthy)]
+    onsets = [f.onset for f in sc.faults.faults if f.mode != 0]  # a repair is no onset
     return float(min(onsets)) if onsets else None
 
 

@@ -1,0 +1,100 @@
+"""The fault protocol: a fault wraps one actuator from its onset on, and a registry of types.
+
+A fault type is one class in one file: it declares its parameters (dataclass fields,
+with their ranges as ``pydantic.Field`` annotations), its symbolic output given the
+command and the time, and its effect on the unknown-parameter vector theta of
+eq. (33). Register it with :func:`register_fault`; the schedule, the configuration
+files and the logs use only this protocol.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, fields
+from typing import Annotated, Any, ClassVar
+
+import numpy as np
+from pydantic import ConfigDict, Field
+
+from .._validation import ConfigError
+
+__all__ = ["FAULT_TYPES", "ActuatorEffect", "ActuatorFault", "register_fault"]
+
+
+@dataclass(frozen=True)
+class ActuatorEffect:
+    """What a fault does to ``b_k beta_k u_k`` in eq. (10), for the true theta of eq. (33).
+
+    ``u_k = gain v_k + offset + sum_l amplitudes_l f_l(t)`` with ``v_k = u*/beta_k``:
+    ``gain`` enters ``kappa``, ``offset`` enters ``mu`` and ``amplitudes`` enter ``nu``.
+    """
+
+    gain: float = 1.0
+    offset: float = 0.0
+    amplitudes: tuple[float, ...] = ()
+
+    @property
+    def removes_actuator(self) -> bool:
+        """The command no longer reaches the plant (a stuck actuator)."""
+        return self.gain == 0.0
+
+
+@dataclass(frozen=True)
+class ActuatorFault(abc.ABC):
+    """A failure of ``actuator`` (0-based) from time ``onset`` on.
+
+    Subclasses set ``kind`` (the ``type`` of configuration files and the registry key)
+    and ``mode`` (the code logged in ``fault_mode``), and define :meth:`values`,
+    :meth:`output` and :meth:`effect`.
+    """
+
+    kind: ClassVar[str]
+    mode: ClassVar[int]
+    __pydantic_config__ = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
+
+    actuator: Annotated[int, Field(ge=0, description="actuator index (0-based in code)")]
+    onset: Annotated[float, Field(ge=0, allow_inf_nan=False, description="failure time")]
+
+    def __post_init__(self) -> None:
+        if isinstance(self.actuator, bool) or not isinstance(self.actuator, (int, np.integer)):
+            raise ConfigError("fault.actuator", f"must be an integer index, got {self.actuator!r}")
+        if self.actuator < 0:
+            raise ConfigError("fault.actuator", "must be >= 0")
+        if not np.isfinite(self.onset) or self.onset < 0:
+            raise ConfigError("fault.onset", "must be finite and >= 0")
+
+    def values(self) -> tuple[float, ...]:
+        """The fault's runtime parameters (entries of ``P``, changeable without a rebuild)."""
+        return ()
+
+    @abc.abstractmethod
+    def output(self, t: Any, v: Any, p: Any) -> Any:
+        """Actuator output for command ``v`` at time ``t``, with ``p`` the symbols of :meth:`values`."""
+
+    @abc.abstractmethod
+    def effect(self) -> ActuatorEffect:
+        """Its contribution to theta (eq. 33) while in force."""
+
+    def to_config(self) -> dict[str, Any]:
+        """``{"type": kind, <every public field>}`` (actuator 0-based)."""
+        out: dict[str, Any] = {"type": self.kind}
+        for f in fields(self):
+            if f.init and not f.name.startswith("_"):
+                v = getattr(self, f.name)
+                out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+
+FAULT_TYPES: dict[str, type[ActuatorFault]] = {}
+"""Registered fault types by ``kind``."""
+
+
+def register_fault(cls: type[ActuatorFault]) -> type[ActuatorFault]:
+    """Class decorator: add a fault type to :data:`FAULT_TYPES`."""
+    kind = cls.__dict__.get("kind")
+    if not isinstance(kind, str) or not kind:
+        raise TypeError(f"{cls.__name__} needs a class attribute kind: ClassVar[str]")
+    if kind in FAULT_TYPES and FAULT_TYPES[kind] is not cls:
+        raise TypeError(f"fault type {kind!r} is registered twice")
+    FAULT_TYPES[kind] = cls
+    return cls

@@ -1,0 +1,114 @@
+"""The fault schedule: every actuator failure of one run, as piecewise-constant parameters."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .._validation import ConfigError
+from .base import ActuatorEffect, ActuatorFault
+
+__all__ = ["FaultSchedule"]
+
+
+@dataclass(frozen=True)
+class FaultSchedule:
+    """All actuator failures of one run.
+
+    Several faults may hit one actuator (e.g. loss of effectiveness, then stuck);
+    the latest onset wins. The schedule only concatenates its faults: each fault
+    contributes ``(active, *fault.values())`` to the parameters ``P`` of the
+    closed-loop right-hand side, piecewise constant between breakpoints, and
+    ``u_k = (1 - sum active) v_k + sum active * fault.output(t, v_k, values)``.
+
+    Parameters
+    ----------
+    faults : sequence of ActuatorFault
+    q : int
+        Number of actuators (faults on non-existent actuators are refused).
+    """
+
+    faults: tuple[ActuatorFault, ...]
+    q: int
+
+    def __post_init__(self) -> None:
+        faults = tuple(self.faults)
+        for j, f in enumerate(faults):
+            if not isinstance(f, ActuatorFault):
+                raise ConfigError(f"faults[{j}]", f"not an actuator fault: {f!r}")
+            if f.actuator >= self.q:
+                raise ConfigError(
+                    f"faults[{j}].actuator",
+                    f"actuator {f.actuator} does not exist (q = {self.q}, 0-based)",
+                )
+        seen = {(f.actuator, f.onset) for f in faults}
+        if len(seen) != len(faults):
+            raise ConfigError("faults", "two faults on one actuator at the same onset")
+        object.__setattr__(self, "faults", tuple(sorted(faults, key=lambda f: f.onset)))
+        # Assumption 1: at most q - 1 actuators lost (stuck) at the same time.
+        for t in self.breakpoints(np.inf) + [0.0]:
+            lost = [k for k, f in self.active(t).items() if f.effect().removes_actuator]
+            if len(lost) > self.q - 1:
+                raise ConfigError(
+                    "faults",
+                    f"{len(lost)} actuators stuck at t = {t:g} but at most q - 1 = {self.q - 1} "
+                    "may be (Assumption 1)",
+                )
+
+    def breakpoints(self, t_final: float, t0: float = 0.0) -> list[float]:
+        """Distinct onset times strictly inside ``(t0, t_final)``."""
+        return sorted({f.onset for f in self.faults if t0 < f.onset < t_final})
+
+    def active(self, t: float) -> dict[int, ActuatorFault]:
+        """The fault in force on each actuator at time ``t`` (onset <= t; healthy ones left out)."""
+        out: dict[int, ActuatorFault] = {}
+        for f in self.faults:
+            if f.onset <= t:
+                out[f.actuator] = f
+        return {k: f for k, f in out.items() if f.mode != 0}
+
+    def effects(self, t: float) -> list[ActuatorEffect]:
+        """Per actuator, the effect in force at ``t`` (for the true theta of eq. 33)."""
+        act = self.active(t)
+        return [act[k].effect() if k in act else ActuatorEffect() for k in range(self.q)]
+
+    # -- parameterisation of the right-hand side --------------------------------------
+    @property
+    def n_params(self) -> int:
+        return sum(1 + len(f.values()) for f in self.faults)
+
+    def parameters(self, t: float) -> np.ndarray:
+        """Numeric parameter vector in force at time ``t``: per fault ``(active, *values)``."""
+        act = self.active(t)
+        parts = [np.zeros(0)]
+        for f in self.faults:
+            on = 1.0 if act.get(f.actuator) is f else 0.0
+            parts.append(np.array([on, *f.values()]))
+        return np.concatenate(parts)
+
+    def mode_flags(self, t: float) -> np.ndarray:
+        """Per actuator, the ``mode`` of the fault in force (0 healthy, 1 LOE, 2 stuck, ...)."""
+        flags = np.zeros(self.q)
+        for k, f in self.active(t).items():
+            flags[k] = float(f.mode)
+        return flags
+
+    def actuator_outputs(self, t: Any, v: Any, p: Any) -> ca.SX:
+        """Actual outputs ``u_k`` for commands ``v_k`` under symbolic parameters ``p`` (eq. 10)."""
+        on_sum = [ca.SX(0.0)] * self.q
+        faulty = [ca.SX(0.0)] * self.q
+        i = 0
+        for f in self.faults:
+            h = len(f.values())
+            on, vals = p[i], p[i + 1 : i + 1 + h]
+            i += 1 + h
+            k = f.actuator
+            on_sum[k] = on_sum[k] + on
+            faulty[k] = faulty[k] + on * f.output(t, v[k], vals)
+        return ca.vertcat(*[(1 - on_sum[k]) * v[k] + faulty[k] for k in range(self.q)])
+
+    def to_config(self) -> list[dict[str, Any]]:
+        return [f.to_config() for f in self.faults]
