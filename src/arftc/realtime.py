@@ -69,8 +69,8 @@ class StepwiseController:
         t, s = ca.SX.sym("t"), ca.SX.sym("s", e.state_flat.numel())
         y0, y1, h = ca.SX.sym("y0"), ca.SX.sym("y1"), ca.SX.sym("h")
         yr_of = ca.Function("yr", [t], [reference.derivatives(t, rho)])
-        f = ca.Function("f", [e.t, e.y, e.yr, e.state_flat], [e.derivative])
-        out = ca.Function("v", [e.t, e.y, e.yr, e.state_flat], [e.commands, e.u_star])
+        f = e.function("f", [e.derivative])
+        out = e.function("v", [e.commands, e.u_star])
 
         def rhs(tau: Any, x: Any) -> Any:  # tau in [0, 1] over one RK4 step
             tt = t + tau * h

@@ -137,9 +137,7 @@ def initial_state(
     )
     x = layout.flatten(parts)
     if expr is not None:
-        fn = ca.Function(
-            "alpha", [expr.t, expr.y, expr.yr, expr.state_flat], [expr.signals["alpha"]]
-        )
+        fn = expr.function("alpha", [expr.signals["alpha"]])
         vm = layout.slices()["v_kappa"]
         yr0 = np.asarray(yr0, dtype=float).ravel()
         rho = expr.yr.numel() - 1

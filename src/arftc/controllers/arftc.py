@@ -4,32 +4,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
-from typing import Any
+from typing import Any, ClassVar, final
 
 import casadi as ca
 import numpy as np
 
 from .._validation import ConfigError
 from ..blocks.dynamic_gain import DynamicGain
-from ..blocks.kfilters import KFilters
 from ..blocks.nussbaum import Nussbaum
-from ..blocks.rbf import RBFNetwork
 from ..blocks.sigma import SwitchingSigma
-from ..plant import KnownModel
-from ..simulate.layout import StateLayout
-from ._common import (
-    alpha_rates,
-    as_list,
-    build_filters,
-    gamma_diagonal,
-    initial_state,
-    per_step,
-    theta_config,
-    theta_vector,
-)
-from .backstepping import assert_independent, known_rate, partial
-from .base import Controller, ControllerExpressions
+from ._common import as_list, per_step, theta_config
+from .backstepping import partial
+from .base import register_controller
+from .kfilter_backstepping import BuildContext, KFilterBackstepping
 
 __all__ = ["ARFTC", "ARFTCParameters"]
 
@@ -153,8 +140,10 @@ class ARFTCParameters:
         }
 
 
+@final
+@register_controller
 @dataclass(frozen=True, eq=False)
-class ARFTC(Controller):
+class ARFTC(KFilterBackstepping):
     """Adaptive robust fault-tolerant controller (output feedback, unknown control sign).
 
     Backstepping over ``rho`` steps with K-filters (dynamic gain), RBF networks
@@ -184,188 +173,73 @@ class ARFTC(Controller):
     Sect. 3.3, eqs. (34)-(53); eq. (33) for theta; reading guide sect. 7.
     """
 
-    model: KnownModel
-    rbf: tuple[RBFNetwork | None, ...]
+    name: ClassVar[str] = "ARFTC"
+    logged: ClassVar[tuple[str, ...]] = ("theta_hat", "psi_hat", "k", "l", "xi")
+
     params: ARFTCParameters = field(default_factory=ARFTCParameters)
-    stuck_basis: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
-        rho = self.model.rho
-        flt = build_filters(self.model, self.rbf, self.stuck_basis, self.params.q)
-        object.__setattr__(self, "filters", flt)
-        object.__setattr__(self, "_c", per_step("c", self.params.c, rho))
-        object.__setattr__(self, "_d", per_step("d", self.params.d, rho))
-        object.__setattr__(self, "_delta", per_step("delta", self.params.delta, rho))
-        object.__setattr__(self, "_Gamma", gamma_diagonal(flt, self.params))
-        object.__setattr__(
-            self, "_theta0", theta_vector(flt, self.params.theta_hat0, "controller.theta_hat0")
-        )
+        super().__post_init__()
+        object.__setattr__(self, "_delta", per_step("delta", self.params.delta, self.model.rho))
 
-    filters: KFilters = field(init=False, repr=False)
+    def _extra_blocks(self) -> tuple[tuple[str, tuple[int, int]], ...]:
+        return (("psi_hat", (1, 1)), ("k", (1, 1)), ("l", (1, 1)))
 
-    @property
-    def rho(self) -> int:
-        return self.model.rho
-
-    @property
-    def q(self) -> int:
-        return self.model.q
-
-    def theta_slices(self) -> dict[str, slice]:
-        """Blocks of ``thetahat``: ``W``, ``kappa`` (``kappa_m..kappa_0``), ``mu``, ``nu``."""
-        return self.filters.theta_slices()
-
-    def layout(self) -> StateLayout:
-        extra = (
-            ("theta_hat", (self.filters.n_theta, 1)),
-            ("psi_hat", (1, 1)),
-            ("k", (1, 1)),
-            ("l", (1, 1)),
-        )
-        return StateLayout(self.filters.layout().blocks + extra)
-
-    @cached_property
-    def _expr(self) -> ControllerExpressions:
-        return self._build()
-
-    def expressions(self) -> ControllerExpressions:
-        return self._expr
-
-    def _build(self) -> ControllerExpressions:
-        prm, flt, model = self.params, self.filters, self.model
-        n, m, rho = model.n, model.m, model.rho
+    def _step1(self, ctx: BuildContext) -> ca.SX:
+        prm, T = self.params, self._term
         c, d, delta = self._c, self._d, self._delta  # type: ignore[attr-defined]
-        G = ca.DM(self._Gamma)  # type: ignore[attr-defined]
-        layout = self.layout()
-        s = layout.symbols()
-        t, y = ca.SX.sym("t"), ca.SX.sym("y")
-        yr = ca.SX.sym("yr", rho + 1)
-        theta, psi, k, l = s["theta_hat"], s["psi_hat"], s["k"], s["l"]
+        psi, k, theta = ctx.s["psi_hat"], ctx.s["k"], ctx.theta
         robust = 1.0 if prm.robust else 0.0
-
-        omega0, omega = flt.regressor(s, y)
-        km = flt.kappa_m_index
-        omegabar = ca.vertcat(omega[:km], 0, omega[km + 1 :])
-        sigma = prm.sigma.of_vector(theta)
-        filt0 = flt.derivative(s, y, l, 0.0, t)  # u* enters no alpha_{i-1}: checked below
-        l_dot = prm.dynamic_gain.derivative(l, y)
-        Fv = model.F(y)
-        vm = s["v_kappa"][:, 0]
-        Fvm = ca.mtimes(Fv, vm)
-        u_rows = [s["v_kappa"][model.input_row(m - j), j] for j in range(m + 1)]
-
-        T = self._term
-        z1 = y - yr[0]
+        z1 = ctx.z[0]
         taubar1 = (
             T("taubar1.damping", (c[0] + d[0]) * z1)
-            + T("taubar1.omega0", omega0)
-            + T("taubar1.regressor", ca.dot(omegabar, theta))
-            + T("taubar1.reference", -yr[1])
+            + T("taubar1.omega0", ctx.omega0)
+            + T("taubar1.regressor", ca.dot(ctx.omegabar, theta))
+            + T("taubar1.reference", -ctx.yr[1])
             + T("taubar1.robust", robust * psi * ca.tanh(z1 / delta[0]))
         )
         N = prm.nussbaum(k)
-        alpha = [T("alpha1.nussbaum", N * taubar1)]
-        k_dot = T("k_dot", z1 * taubar1)
-        tau = T("tau1.regressor", omegabar * z1) + T("tau1.leakage", -sigma * theta)
-        tau_psi = T("tau_psi1.robust", robust * z1 * ca.tanh(z1 / delta[0])) + T(
-            "tau_psi1.leakage", -prm.sigma_psi * psi
+        sigma = prm.sigma.of_vector(theta)
+        ctx.tau = T("tau1.regressor", ctx.omegabar * z1) + T("tau1.leakage", -sigma * theta)
+        ctx.extra.update(
+            robust=robust,
+            k_dot=T("k_dot", z1 * taubar1),
+            l_dot=prm.dynamic_gain.derivative(ctx.s["l"], ctx.y),
+            tau_psi=T("tau_psi1.robust", robust * z1 * ca.tanh(z1 / delta[0]))
+            + T("tau_psi1.leakage", -prm.sigma_psi * psi),
+            dpsi=[],  # d alpha_{i-1} / d psihat, per earlier step
         )
-        z = [z1]
-        dtheta: list[ca.SX] = []  # d alpha_{i-1} / d thetahat, per earlier step
-        dpsi: list[ca.SX] = []
-        dady_all: list[ca.SX] = []
-        for i in range(2, rho + 1):
-            a_prev = alpha[-1]
-            assert_independent(a_prev, u_rows, f"alpha_{i - 1}")
-            zi = vm[i - 1] - a_prev
-            dady = partial(a_prev, y)
-            dady_all.append(dady)
-            w = zi * dady
-            th_i = ca.tanh(w / delta[i - 1])
-            tau = tau + T(f"tau{i}.regressor", -omega * dady * zi)
-            if i == 2:
-                # kappa_m z_1 z_2 cross term, adapted (guide sect. 7)
-                tau[km] += T("tau2.kappa_m", z1 * zi)
-            tau_psi = tau_psi + T(f"tau_psi{i}.robust", robust * w * th_i)
-            rates = {name: filt0[name] for name in filt0}
-            rates.update(
-                {"theta_hat": G * tau, "psi_hat": prm.r_psi * tau_psi, "k": k_dot, "l": l_dot}
-            )
-            B = known_rate(a_prev, s, rates, yr[: i + 1], t)
-            coupling = theta[km] * z1 if i == 2 else z[-1]
-            # tuning-function cross terms from the earlier steps' estimate derivatives
-            cross_theta, cross_psi = ca.SX(0.0), ca.SX(0.0)
-            for j, (dth, dps) in enumerate(zip(dtheta, dpsi, strict=True)):
-                zj = z[j + 1]
-                cross_theta -= zj * ca.mtimes(dth, G * omega) * dady
-                cross_psi += robust * zj * dps * prm.r_psi * dady * th_i
-            dtheta.append(partial(a_prev, theta))
-            dpsi.append(partial(a_prev, psi))
-            row = i - 1
-            alpha_i = (
-                T(f"alpha{i}.coupling", -coupling)
-                - T(f"alpha{i}.damping", (c[i - 1] + d[i - 1] * dady**2) * zi)
-                + T(f"alpha{i}.filter_q", flt.q_gain[row] * l ** (row + 1) * vm[0])
-                - T(f"alpha{i}.filter_F", Fvm[row])
-                + T(f"alpha{i}.regressor", dady * (omega0 + ca.dot(omega, theta)))
-                + T(f"alpha{i}.known_rate", B)
-                - T(f"alpha{i}.robust", robust * psi * dady * th_i)
-                + T(f"alpha{i}.tuning_theta", cross_theta)
-                + T(f"alpha{i}.tuning_psi", cross_psi)
-            )
-            z.append(zi)
-            alpha.append(alpha_i)
-        u_star = alpha[-1] - T("u_star.next_filter", vm[rho] if rho < n else ca.SX(0.0))
+        ctx.signals.update(N=N, sigma=sigma, taubar1=taubar1)
+        return T("alpha1.nussbaum", N * taubar1)
 
-        filt = flt.derivative(s, y, l, u_star, t)
-        rates = dict(filt)
-        rates.update({"theta_hat": G * tau, "psi_hat": prm.r_psi * tau_psi, "k": k_dot, "l": l_dot})
-        derivative = layout.flatten(rates)
-        beta = model.beta(y)
-        commands = ca.vertcat(*[u_star / beta[kk] for kk in range(model.q)])
-        xhat = flt.state_estimate(s, theta)
-        signals = {
-            "z": ca.vertcat(*z),
-            "alpha": ca.vertcat(*alpha),
-            "u_star": u_star,
-            "N": N,
-            "xhat": xhat,
-            "sigma": sigma,
-            "taubar1": taubar1,
+    def _step_terms(self, ctx: BuildContext, i: int, zi: ca.SX, dady: ca.SX) -> dict[str, Any]:
+        prm, T, ex = self.params, self._term, ctx.extra
+        psi = ctx.s["psi_hat"]
+        w = zi * dady
+        th_i = ca.tanh(w / self._delta[i - 1])  # type: ignore[attr-defined]
+        if i == 2:
+            # kappa_m z_1 z_2 cross term, adapted (guide sect. 7)
+            ctx.tau[ctx.km] += T("tau2.kappa_m", ctx.z[0] * zi)
+        ex["tau_psi"] = ex["tau_psi"] + T(f"tau_psi{i}.robust", ex["robust"] * w * th_i)
+        cross_psi = ca.SX(0.0)
+        for j, dps in enumerate(ex["dpsi"]):
+            cross_psi += ex["robust"] * ctx.z[j + 1] * dps * prm.r_psi * dady * th_i
+        ex["dpsi"].append(partial(ctx.alpha[-1], psi))
+        return {"robust": -ex["robust"] * psi * dady * th_i, "tuning_psi": cross_psi}
+
+    def _estimate_rates(self, ctx: BuildContext) -> dict[str, ca.SX]:
+        ex = ctx.extra
+        return {
+            "theta_hat": ctx.G * ctx.tau,
+            "psi_hat": self.params.r_psi * ex["tau_psi"],
+            "k": ex["k_dot"],
+            "l": ex["l_dot"],
         }
-        if dady_all:
-            signals["dalpha_dy"] = ca.vertcat(*dady_all)
 
-        return ControllerExpressions(
-            t=t,
-            y=y,
-            yr=yr,
-            state=s,
-            state_flat=layout.flatten(s),
-            derivative=derivative,
-            u_star=u_star,
-            commands=commands,
-            signals=signals,
-            alpha_rates=alpha_rates(alpha, y, s, rates, yr, t),
-        )
-
-    def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:
-        """Initial state: zero filters, the configured estimates, ``l(0)``, ``k(0)``.
-
-        With ``zero_initial_errors`` the ``v_m`` filter starts so that ``z_2(0) = ... = 0``.
-        """
-        values = {
-            "theta_hat": self._theta0,  # type: ignore[attr-defined]
+    def _initial_values(self) -> dict[str, Any]:
+        """The configured ``psihat(0)``, ``k(0)`` and ``l(0)``."""
+        return {
             "psi_hat": self.params.psi_hat0,
             "k": self.params.k0,
             "l": self.params.dynamic_gain.l0,
-        }
-        match = self.expressions() if self.params.zero_initial_errors else None
-        return initial_state(self.layout(), values, match, t0, y0, yr0, lambda i: 0.0)
-
-    def to_config(self) -> dict[str, Any]:
-        return {
-            "type": "ARFTC",
-            **self.params.to_config(),
-            **self.filters.to_config(),
         }

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..simulate.layout import StateLayout
 
-__all__ = ["Controller", "ControllerExpressions"]
+__all__ = ["CONTROLLER_TYPES", "Controller", "ControllerExpressions", "register_controller"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,10 @@ class ControllerExpressions:
     signals: dict[str, ca.SX]
     alpha_rates: tuple[Any, ...] = ()
 
+    def function(self, name: str, outputs: list[Any]) -> ca.Function:
+        """``ca.Function`` of ``(t, y, yr, state)`` -> ``outputs`` (the one controller wrapper)."""
+        return ca.Function(name, [self.t, self.y, self.yr, self.state_flat], outputs)
+
 
 class Controller(abc.ABC):
     """A dynamic output-feedback controller ``s' = f(t, y, s, y_r^(.))``, ``v = g(.)``.
@@ -84,6 +88,10 @@ class Controller(abc.ABC):
     def to_config(self) -> dict[str, Any]:
         """JSON-serialisable description of the design."""
 
+    def logged_blocks(self) -> tuple[str, ...]:
+        """State blocks the simulator logs as signals of the result (estimates, gains)."""
+        return ()
+
     def _term(self, name: str, value: Any) -> Any:
         """Every named term of the law passes through here on its way into the sum.
 
@@ -107,7 +115,20 @@ class Controller(abc.ABC):
 def _numeric_fn(ctrl: Controller, e: ControllerExpressions) -> ca.Function:
     cache = ctrl.__dict__.setdefault("_numeric_cache", {})
     if "deriv" not in cache:
-        cache["deriv"] = ca.Function(
-            "ctrl", [e.t, e.y, e.yr, e.state_flat], [e.derivative, e.commands]
-        )
+        cache["deriv"] = e.function("ctrl", [e.derivative, e.commands])
     return cache["deriv"]
+
+
+CONTROLLER_TYPES: dict[str, type[Controller]] = {}
+"""Registered controller types by their configuration ``type`` (the class's ``name``)."""
+
+
+def register_controller(cls: type[Controller]) -> type[Controller]:
+    """Class decorator: add a controller type to :data:`CONTROLLER_TYPES`."""
+    name = cls.__dict__.get("name")
+    if not isinstance(name, str) or not name:
+        raise TypeError(f"{cls.__name__} needs a class attribute name: ClassVar[str]")
+    if name in CONTROLLER_TYPES and CONTROLLER_TYPES[name] is not cls:
+        raise TypeError(f"controller type {name!r} is registered twice")
+    CONTROLLER_TYPES[name] = cls
+    return cls

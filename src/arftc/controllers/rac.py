@@ -12,29 +12,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
-from typing import Any
+from typing import Any, ClassVar, final
 
 import casadi as ca
 import numpy as np
 
 from .._validation import ConfigError
-from ..blocks.kfilters import KFilters
-from ..blocks.rbf import RBFNetwork
-from ..plant import KnownModel
-from ..simulate.layout import StateLayout
-from ._common import (
-    alpha_rates,
-    as_list,
-    build_filters,
-    gamma_diagonal,
-    initial_state,
-    per_step,
-    theta_config,
-    theta_vector,
-)
-from .backstepping import assert_independent, known_rate, partial
-from .base import Controller, ControllerExpressions
+from ._common import as_list, theta_config
+from .base import register_controller
+from .kfilter_backstepping import BuildContext, KFilterBackstepping
 
 __all__ = ["RAC", "RACParameters"]
 
@@ -116,8 +102,10 @@ class RACParameters:
         }
 
 
+@final
+@register_controller
 @dataclass(frozen=True, eq=False)
-class RAC(Controller):
+class RAC(KFilterBackstepping):
     """Robust adaptive control baseline (known control sign, plain integral adaptation).
 
     For ``i = 1..rho``: ``z_1 = y - y_r``, ``z_i = v_{m,i} - rhohat y_r^(i-1) - alpha_{i-1}``;
@@ -135,144 +123,51 @@ class RAC(Controller):
     reading guide sect. 8.
     """
 
-    model: KnownModel
-    rbf: tuple[RBFNetwork | None, ...]
+    name: ClassVar[str] = "RAC"
+    logged: ClassVar[tuple[str, ...]] = ("theta_hat", "rho_hat", "l", "xi")
+
     params: RACParameters = field(default_factory=RACParameters)
-    stuck_basis: tuple[Any, ...] = ()
-    filters: KFilters = field(init=False, repr=False)
 
-    def __post_init__(self) -> None:
-        rho = self.model.rho
-        flt = build_filters(self.model, self.rbf, self.stuck_basis, self.params.q)
-        object.__setattr__(self, "filters", flt)
-        object.__setattr__(self, "_c", per_step("c", self.params.c, rho))
-        object.__setattr__(self, "_d", per_step("d", self.params.d, rho))
-        object.__setattr__(self, "_Gamma", gamma_diagonal(flt, self.params))
-        object.__setattr__(
-            self, "_theta0", theta_vector(flt, self.params.theta_hat0, "controller.theta_hat0")
-        )
+    def _extra_blocks(self) -> tuple[tuple[str, tuple[int, int]], ...]:
+        return (("rho_hat", (1, 1)), ("l", (1, 1)))
 
-    @property
-    def rho(self) -> int:
-        return self.model.rho
-
-    @property
-    def q(self) -> int:
-        return self.model.q
-
-    def theta_slices(self) -> dict[str, slice]:
-        return self.filters.theta_slices()
-
-    def layout(self) -> StateLayout:
-        extra = (("theta_hat", (self.filters.n_theta, 1)), ("rho_hat", (1, 1)), ("l", (1, 1)))
-        return StateLayout(self.filters.layout().blocks + extra)
-
-    @cached_property
-    def _expr(self) -> ControllerExpressions:
-        return self._build()
-
-    def expressions(self) -> ControllerExpressions:
-        return self._expr
-
-    def _build(self) -> ControllerExpressions:
-        prm, flt, model = self.params, self.filters, self.model
-        n, m, rho = model.n, model.m, model.rho
+    def _step1(self, ctx: BuildContext) -> ca.SX:
+        prm, T = self.params, self._term
         c, d = self._c, self._d  # type: ignore[attr-defined]
-        G = ca.DM(self._Gamma)  # type: ignore[attr-defined]
-        layout = self.layout()
-        s = layout.symbols()
-        t, y = ca.SX.sym("t"), ca.SX.sym("y")
-        yr = ca.SX.sym("yr", rho + 1)
-        theta, rhat, l = s["theta_hat"], s["rho_hat"], s["l"]
-        omega0, omega = flt.regressor(s, y)
-        km = flt.kappa_m_index
-        omegabar = ca.vertcat(omega[:km], 0, omega[km + 1 :])
-        filt0 = flt.derivative(s, y, l, 0.0, t)
-        Fvm = ca.mtimes(model.F(y), s["v_kappa"][:, 0])
-        vm = s["v_kappa"][:, 0]
-        u_rows = [s["v_kappa"][model.input_row(m - j), j] for j in range(m + 1)]
-
-        T = self._term
-        z1 = y - yr[0]
+        rhat, z1, yr = ctx.s["rho_hat"], ctx.z[0], ctx.yr
         abar1 = (
             T("abar1.damping", -(c[0] + d[0]) * z1)
-            + T("abar1.omega0", -omega0)
-            + T("abar1.regressor", -ca.dot(omegabar, theta))
+            + T("abar1.omega0", -ctx.omega0)
+            + T("abar1.regressor", -ca.dot(ctx.omegabar, ctx.theta))
         )
-        alpha = [T("alpha1.rho_hat", rhat * abar1)]
-        rhat_dot = T("rho_hat_dot", -prm.gamma_rho * prm.sign * (yr[1] + abar1) * z1)
-        e_km = ca.DM.zeros(flt.n_theta)
-        e_km[km] = 1.0
-        tau = T("tau1.regressor", omega * z1) + T(
+        e_km = ca.DM.zeros(self.filters.n_theta)
+        e_km[ctx.km] = 1.0
+        ctx.tau = T("tau1.regressor", ctx.omega * z1) + T(
             "tau1.kappa_m", -rhat * (yr[1] + abar1) * e_km * z1
         )
-        z = [z1]
-        dtheta: list[ca.SX] = []
-        for i in range(2, rho + 1):
-            a_prev = alpha[-1]
-            assert_independent(a_prev, u_rows, f"alpha_{i - 1}")
-            zi = vm[i - 1] - T(f"z{i}.reference", rhat * yr[i - 1]) - a_prev
-            dady = partial(a_prev, y)
-            tau = tau + T(f"tau{i}.regressor", -omega * dady * zi)
-            rates = dict(filt0)
-            rates.update({"theta_hat": G * tau, "rho_hat": rhat_dot, "l": 0 * l})
-            B = known_rate(a_prev, s, rates, yr[: i + 1], t)
-            B_rho = yr[i - 1] * rhat_dot
-            coupling = theta[km] * z1 if i == 2 else z[-1]
-            cross_theta = ca.SX(0.0)
-            for j, dth in enumerate(dtheta):
-                cross_theta -= z[j + 1] * ca.mtimes(dth, G * omega) * dady
-            dtheta.append(partial(a_prev, theta))
-            row = i - 1
-            alpha_i = (
-                T(f"alpha{i}.coupling", -coupling)
-                - T(f"alpha{i}.damping", (c[i - 1] + d[i - 1] * dady**2) * zi)
-                + T(f"alpha{i}.filter_q", flt.q_gain[row] * l ** (row + 1) * vm[0])
-                - T(f"alpha{i}.filter_F", Fvm[row])
-                + T(f"alpha{i}.regressor", dady * (omega0 + ca.dot(omega, theta)))
-                + T(f"alpha{i}.known_rate", B)
-                + T(f"alpha{i}.reference_rate", B_rho)
-                + T(f"alpha{i}.tuning_theta", cross_theta)
-            )
-            z.append(zi)
-            alpha.append(alpha_i)
-        u_star = (
-            alpha[-1]
-            - T("u_star.next_filter", vm[rho] if rho < n else ca.SX(0.0))
-            + T("u_star.reference", rhat * yr[rho])
+        ctx.extra["rho_hat_dot"] = T(
+            "rho_hat_dot", -prm.gamma_rho * prm.sign * (yr[1] + abar1) * z1
         )
-        rates = dict(flt.derivative(s, y, l, u_star, t))
-        rates.update({"theta_hat": G * tau, "rho_hat": rhat_dot, "l": 0 * l})
-        beta = model.beta(y)
-        commands = ca.vertcat(*[u_star / beta[k] for k in range(model.q)])
-        signals = {
-            "z": ca.vertcat(*z),
-            "alpha": ca.vertcat(*alpha),
-            "u_star": u_star,
-            "xhat": flt.state_estimate(s, theta),
-        }
+        return T("alpha1.rho_hat", rhat * abar1)
 
-        return ControllerExpressions(
-            t=t,
-            y=y,
-            yr=yr,
-            state=s,
-            state_flat=layout.flatten(s),
-            derivative=layout.flatten(rates),
-            u_star=u_star,
-            commands=commands,
-            signals=signals,
-            alpha_rates=alpha_rates(alpha, y, s, rates, yr, t),
-        )
+    def _z_offset(self, ctx: BuildContext, i: int) -> Any:
+        return self._term(f"z{i}.reference", ctx.s["rho_hat"] * ctx.yr[i - 1])
 
-    def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:
-        """Initial state; with ``zero_initial_errors``, ``z_i(0) = v_{m,i} - rhohat y_r^(i-1) - alpha_{i-1} = 0``."""
-        values = {"theta_hat": self._theta0, "rho_hat": self.params.rho_hat0, "l": self.params.l}  # type: ignore[attr-defined]
-        match = self.expressions() if self.params.zero_initial_errors else None
-        yr = np.asarray(yr0, dtype=float).ravel()
-        return initial_state(
-            self.layout(), values, match, t0, y0, yr, lambda i: self.params.rho_hat0 * yr[i - 1]
-        )
+    def _step_terms(self, ctx: BuildContext, i: int, zi: ca.SX, dady: ca.SX) -> dict[str, Any]:
+        return {"reference_rate": ctx.yr[i - 1] * ctx.extra["rho_hat_dot"]}
 
-    def to_config(self) -> dict[str, Any]:
-        return {"type": "RAC", **self.params.to_config(), **self.filters.to_config()}
+    def _u_star_terms(self, ctx: BuildContext) -> Any:
+        rho = self.model.rho
+        return self._term("u_star.reference", ctx.s["rho_hat"] * ctx.yr[rho])
+
+    def _estimate_rates(self, ctx: BuildContext) -> dict[str, ca.SX]:
+        l = ctx.s["l"]
+        return {"theta_hat": ctx.G * ctx.tau, "rho_hat": ctx.extra["rho_hat_dot"], "l": 0 * l}
+
+    def _initial_values(self) -> dict[str, Any]:
+        """The configured ``rhohat(0)`` and the constant ``l``."""
+        return {"rho_hat": self.params.rho_hat0, "l": self.params.l}
+
+    def _initial_offset(self, i: int, yr0: np.ndarray) -> float:
+        """``z_i(0) = v_{m,i} - rhohat y_r^(i-1) - alpha_{i-1} = 0``."""
+        return self.params.rho_hat0 * float(yr0[i - 1])

@@ -76,7 +76,7 @@ def controller_system(
     rho = controller.rho
     ts = ca.SX.sym("t")
     yr = ca.Function("yr", [ts], [reference.derivatives(ts, rho)])
-    f = ca.Function("ctrl", [e.t, e.y, e.yr, e.state_flat], [e.derivative, e.commands])
+    f = e.function("ctrl", [e.derivative, e.commands])
     ns = e.state_flat.numel()
 
     def updfcn(tt: float, ss: np.ndarray, uu: np.ndarray, params: Any) -> np.ndarray:

@@ -90,10 +90,8 @@ class ClosedLoop:
         yr = self.reference.derivatives(t, rho)
         y = x[0]
         sig_names = list(e.signals)
-        ctrl_fn = ca.Function(
-            "controller",
-            [e.t, e.y, e.yr, e.state_flat],
-            [e.derivative, e.u_star, e.commands, *[e.signals[k] for k in sig_names]],
+        ctrl_fn = e.function(
+            "controller", [e.derivative, e.u_star, e.commands, *[e.signals[k] for k in sig_names]]
         )
         sdot, u_star, v, *sig_vals = ctrl_fn(t, y, yr, s)
         u = self.schedule.actuator_outputs(t, v, pf)
@@ -151,6 +149,16 @@ class ClosedLoop:
     @cached_property
     def structure_key(self) -> str:
         """Hash of the serialised right-hand side: equal structures share compiled code."""
-        import hashlib
+        return _function_key(self.rhs)
 
-        return hashlib.sha256(self.rhs.serialize().encode()).hexdigest()[:16]
+    @cached_property
+    def outputs_key(self) -> str:
+        """Hash of the serialised signal function (two loops may share a right-hand side
+        but log different signals)."""
+        return _function_key(self.outputs[0])
+
+
+def _function_key(fn: ca.Function) -> str:
+    import hashlib
+
+    return hashlib.sha256(fn.serialize().encode()).hexdigest()[:16]

@@ -156,9 +156,10 @@ def compiled_rhs(loop: ClosedLoop) -> ca.Function:
 def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
     """``fn`` as compiled C, from the disk cache when present.
 
-    The cache key is the loop's structure hash, the function's name and the
-    CasADi version, so equal structures (e.g. the runs of a campaign, or
-    workers) share one library and compile once.
+    The cache key is ``structure_key`` (the hash of ``fn`` itself: the loop's
+    ``structure_key`` for its right-hand side, ``outputs_key`` for its signals),
+    the function's name and the CasADi version, so equal structures (e.g. the
+    runs of a campaign, or workers) share one library and compile once.
     """
     key = f"{fn.name()}_{structure_key}-{ca.__version__}"
     hit = _COMPILED.get(key)
@@ -408,10 +409,10 @@ def _signals(
     Ps, flags = _phases(loop, T, b)
     if N:
         # keyed by structure, not by loop object: a campaign's runs share one mapped function
-        key = (loop.structure_key, N, jit)
+        key = (loop.outputs_key, N, jit)
         mapped = _OUTPUT_MAPS.get(key)
         if mapped is None:
-            base = compile_function(fn, loop.structure_key) if jit else fn
+            base = compile_function(fn, loop.outputs_key) if jit else fn
             mapped = base.map(N)
             _bounded_put(_OUTPUT_MAPS, key, mapped)
         vals = mapped(T.reshape(1, -1), XX.T, Ps)
@@ -424,9 +425,8 @@ def _signals(
         arr = np.asarray(v).T  # (N, k)
         out[name] = arr[:, 0] if arr.shape[1] == 1 else arr
     blocks = loop.layout.unflatten(XX)
-    for name in ("x", "theta_hat", "psi_hat", "k", "l", "xi", "rho_hat"):
-        if name in blocks:
-            out[name] = blocks[name]
+    for name in ("x", *loop.controller.logged_blocks()):
+        out[name] = blocks[name]
     out["fault_mode"] = flags
     if keep_state:
         out["state"] = XX

@@ -48,9 +48,7 @@ class StateLayout:
 
     def unflatten_symbolic(self, x: ca.SX) -> dict[str, ca.SX]:
         """Split a symbolic flat state into its blocks, each reshaped to ``(rows, cols)``."""
-        return {
-            name: ca.reshape(x[sl], *self.shape(name)) for name, sl in self.slices().items()
-        }
+        return {name: ca.reshape(x[sl], *self.shape(name)) for name, sl in self.slices().items()}
 
     def unflatten(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Split a (size,) or (N, size) array into blocks of shape (N, rows, cols) or (rows, cols).

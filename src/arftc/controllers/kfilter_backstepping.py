@@ -1,0 +1,271 @@
+"""The skeleton both controllers share: adaptive backstepping on the K-filters, any rho.
+
+One template for output-feedback adaptive backstepping with K-filters (eqs. 13-18,
+31-53): ``z_1 = y - y_r``, ``z_i = v_{m,i} - alpha_{i-1} (- offset)``, a step-1 law of
+the subclass, then for ``i = 2..rho`` the common terms of ``alpha_i`` (coupling,
+damping, filter, regressor, the known part of ``alpha_{i-1}'`` by AD, the theta
+tuning-function cross terms) plus the subclass's own terms, and
+``u* = alpha_rho - v_{m,rho+1} (+ subclass terms)``. Subclasses fill in the
+template methods; each named term passes through :meth:`Controller._term`.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+
+from ..blocks.kfilters import KFilters
+from ..blocks.rbf import RBFNetwork
+from ..plant import KnownModel
+from ..simulate.layout import StateLayout
+from ._common import (
+    alpha_rates,
+    build_filters,
+    gamma_diagonal,
+    initial_state,
+    per_step,
+    theta_vector,
+)
+from .backstepping import assert_independent, known_rate, partial
+from .base import Controller, ControllerExpressions
+
+__all__ = ["BuildContext", "KFilterBackstepping"]
+
+
+@dataclass(eq=False)
+class BuildContext:
+    """The symbols and partial results of one symbolic build (build time only)."""
+
+    s: dict[str, ca.SX]
+    t: ca.SX
+    y: ca.SX
+    yr: ca.SX
+    theta: ca.SX
+    omega0: ca.SX
+    omega: ca.SX
+    omegabar: ca.SX
+    km: int
+    G: ca.DM
+    vm: ca.SX
+    z: list[ca.SX] = field(default_factory=list)
+    alpha: list[ca.SX] = field(default_factory=list)
+    dady: list[ca.SX] = field(default_factory=list)
+    tau: Any = None
+    extra: dict[str, Any] = field(default_factory=dict)  # the subclass's own build state
+    signals: dict[str, ca.SX] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class KFilterBackstepping(Controller):
+    """Abstract base: K-filter adaptive backstepping with AD partials, any relative degree.
+
+    Parameters
+    ----------
+    model : KnownModel
+        The designer's knowledge of the plant (never the true f, b, d).
+    rbf : sequence of RBFNetwork or None
+        One network per ``f_i``.
+    params : dataclass
+        The subclass's design constants (``c``, ``d``, ``Gamma`` or block gains, ``q``,
+        ``theta_hat0``, ``zero_initial_errors`` at least).
+    stuck_basis : sequence
+        Known signals of time-varying stuck failures (eq. 3), strings in ``t`` or callables.
+
+    References
+    ----------
+    Eqs. (31)-(53); reading guide sects. 5, 7 and 8.
+    """
+
+    name: ClassVar[str]
+    logged: ClassVar[tuple[str, ...]] = ("theta_hat", "l", "xi")
+
+    model: KnownModel
+    rbf: tuple[RBFNetwork | None, ...]
+    params: Any
+    stuck_basis: tuple[Any, ...] = ()
+    filters: KFilters = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        rho = self.model.rho
+        flt = build_filters(self.model, self.rbf, self.stuck_basis, self.params.q)
+        object.__setattr__(self, "filters", flt)
+        object.__setattr__(self, "_c", per_step("c", self.params.c, rho))
+        object.__setattr__(self, "_d", per_step("d", self.params.d, rho))
+        object.__setattr__(self, "_Gamma", gamma_diagonal(flt, self.params))
+        object.__setattr__(
+            self, "_theta0", theta_vector(flt, self.params.theta_hat0, "controller.theta_hat0")
+        )
+
+    # -- template methods -----------------------------------------------------------
+    @abc.abstractmethod
+    def _extra_blocks(self) -> tuple[tuple[str, tuple[int, int]], ...]:
+        """State blocks after ``theta_hat`` (estimates and gains of the law)."""
+
+    @abc.abstractmethod
+    def _step1(self, ctx: BuildContext) -> ca.SX:
+        """``alpha_1``; sets ``ctx.tau`` (the unscaled theta tuning function ``tau_1``)."""
+
+    @abc.abstractmethod
+    def _estimate_rates(self, ctx: BuildContext) -> dict[str, ca.SX]:
+        """Rates of ``theta_hat`` and the extra blocks, from the current tuning functions."""
+
+    def _z_offset(self, ctx: BuildContext, i: int) -> Any:
+        """What ``z_i`` subtracts besides ``alpha_{i-1}`` (0 by default)."""
+        return 0.0
+
+    def _step_terms(self, ctx: BuildContext, i: int, zi: ca.SX, dady: ca.SX) -> dict[str, Any]:
+        """The subclass's own signed terms of ``alpha_i`` (may update its tuning functions)."""
+        return {}
+
+    def _u_star_terms(self, ctx: BuildContext) -> Any:
+        """Terms the subclass adds to ``u*`` (0 by default)."""
+        return 0.0
+
+    @abc.abstractmethod
+    def _initial_values(self) -> dict[str, Any]:
+        """Initial values of the extra blocks."""
+
+    def _initial_offset(self, i: int, yr0: np.ndarray) -> float:
+        """``v_{m,i}(0) - alpha_{i-1}(0)`` with ``zero_initial_errors`` (0 by default)."""
+        return 0.0
+
+    # -- the controller interface ---------------------------------------------------
+    @property
+    def rho(self) -> int:
+        return self.model.rho
+
+    @property
+    def q(self) -> int:
+        return self.model.q
+
+    def theta_slices(self) -> dict[str, slice]:
+        """Blocks of ``thetahat``: ``W``, ``kappa`` (``kappa_m..kappa_0``), ``mu``, ``nu``."""
+        return self.filters.theta_slices()
+
+    def layout(self) -> StateLayout:
+        theta = (("theta_hat", (self.filters.n_theta, 1)),)
+        return StateLayout(self.filters.layout().blocks + theta + self._extra_blocks())
+
+    def logged_blocks(self) -> tuple[str, ...]:
+        return self.logged
+
+    @cached_property
+    def _expr(self) -> ControllerExpressions:
+        return self._build()
+
+    def expressions(self) -> ControllerExpressions:
+        return self._expr
+
+    def _build(self) -> ControllerExpressions:
+        flt, model = self.filters, self.model
+        n, m, rho = model.n, model.m, model.rho
+        c, d = self._c, self._d  # type: ignore[attr-defined]
+        layout = self.layout()
+        s = layout.symbols()
+        t, y = ca.SX.sym("t"), ca.SX.sym("y")
+        yr = ca.SX.sym("yr", rho + 1)
+        l = s["l"]
+        omega0, omega = flt.regressor(s, y)
+        km = flt.kappa_m_index
+        vm = s["v_kappa"][:, 0]
+        ctx = BuildContext(
+            s=s,
+            t=t,
+            y=y,
+            yr=yr,
+            theta=s["theta_hat"],
+            omega0=omega0,
+            omega=omega,
+            omegabar=ca.vertcat(omega[:km], 0, omega[km + 1 :]),
+            km=km,
+            G=ca.DM(self._Gamma),  # type: ignore[attr-defined]
+            vm=vm,
+        )
+        T = self._term
+        filt0 = flt.derivative(s, y, l, 0.0, t)  # u* enters no alpha_{i-1}: checked below
+        Fvm = ca.mtimes(model.F(y), vm)
+        u_rows = [s["v_kappa"][model.input_row(m - j), j] for j in range(m + 1)]
+
+        ctx.z.append(y - yr[0])
+        ctx.alpha.append(self._step1(ctx))
+        dtheta: list[ca.SX] = []  # d alpha_{i-1} / d thetahat, per earlier step
+        for i in range(2, rho + 1):
+            a_prev = ctx.alpha[-1]
+            assert_independent(a_prev, u_rows, f"alpha_{i - 1}")
+            zi = vm[i - 1] - self._z_offset(ctx, i) - a_prev
+            dady = partial(a_prev, y)
+            ctx.dady.append(dady)
+            ctx.tau = ctx.tau + T(f"tau{i}.regressor", -omega * dady * zi)
+            own = self._step_terms(ctx, i, zi, dady)
+            rates = dict(filt0)
+            rates.update(self._estimate_rates(ctx))
+            B = known_rate(a_prev, s, rates, yr[: i + 1], t)
+            coupling = ctx.theta[km] * ctx.z[0] if i == 2 else ctx.z[-1]
+            # tuning-function cross terms from the earlier steps' estimate derivatives
+            cross_theta = ca.SX(0.0)
+            for j, dth in enumerate(dtheta):
+                cross_theta -= ctx.z[j + 1] * ca.mtimes(dth, ctx.G * omega) * dady
+            dtheta.append(partial(a_prev, ctx.theta))
+            row = i - 1
+            terms = {
+                "coupling": -coupling,
+                "damping": -(c[i - 1] + d[i - 1] * dady**2) * zi,
+                "filter_q": flt.q_gain[row] * l ** (row + 1) * vm[0],
+                "filter_F": -Fvm[row],
+                "regressor": dady * (omega0 + ca.dot(omega, ctx.theta)),
+                "known_rate": B,
+                **own,
+                "tuning_theta": cross_theta,
+            }
+            ctx.z.append(zi)
+            ctx.alpha.append(sum(T(f"alpha{i}.{k}", v) for k, v in terms.items()))
+        u_star = (
+            ctx.alpha[-1]
+            - T("u_star.next_filter", vm[rho] if rho < n else ca.SX(0.0))
+            + self._u_star_terms(ctx)
+        )
+
+        rates = dict(flt.derivative(s, y, l, u_star, t))
+        rates.update(self._estimate_rates(ctx))
+        beta = model.beta(y)
+        signals = {
+            "z": ca.vertcat(*ctx.z),
+            "alpha": ca.vertcat(*ctx.alpha),
+            "u_star": u_star,
+            "xhat": flt.state_estimate(s, ctx.theta),
+            **ctx.signals,
+        }
+        if ctx.dady:
+            signals["dalpha_dy"] = ca.vertcat(*ctx.dady)
+        return ControllerExpressions(
+            t=t,
+            y=y,
+            yr=yr,
+            state=s,
+            state_flat=layout.flatten(s),
+            derivative=layout.flatten(rates),
+            u_star=u_star,
+            commands=ca.vertcat(*[u_star / beta[k] for k in range(model.q)]),
+            signals=signals,
+            alpha_rates=alpha_rates(ctx.alpha, y, s, rates, yr, t),
+        )
+
+    def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:
+        """Initial state: zero filters, the configured estimates and gains.
+
+        With ``zero_initial_errors`` the ``v_m`` filter starts so that ``z_2(0) = ... = 0``.
+        """
+        values = {"theta_hat": self._theta0, **self._initial_values()}  # type: ignore[attr-defined]
+        match = self.expressions() if self.params.zero_initial_errors else None
+        yr = np.asarray(yr0, dtype=float).ravel()
+        return initial_state(
+            self.layout(), values, match, t0, y0, yr, lambda i: self._initial_offset(i, yr)
+        )
+
+    def to_config(self) -> dict[str, Any]:
+        return {"type": self.name, **self.params.to_config(), **self.filters.to_config()}
