@@ -8,18 +8,23 @@ import numpy as np
 import pytest
 
 from arftc.scenarios.builtin import BUILTIN, get_builtin
-from arftc.simulate import integrate
+from arftc.simulate.cache import CACHE
 from arftc.simulate.integrate import cache_info
 
 
 @pytest.fixture(autouse=True)
 def private_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("ARFTC_CACHE_DIR", str(tmp_path))
-    for cache in ("_COMPILED", "_OUTPUT_MAPS", "_INTEGRATORS"):
-        monkeypatch.setattr(integrate, cache, {})
+    CACHE.clear()
+    yield
+    CACHE.clear()
 
 
-@pytest.mark.parametrize("sid", list(BUILTIN))
+@pytest.mark.parametrize(
+    "sid",
+    # the negated-b sign sweep takes ~30 s even over 2 s (a stiff start-up): slow
+    [pytest.param(s, marks=pytest.mark.slow) if "negb" in s else s for s in BUILTIN],
+)
 def test_compiled_path_agrees_with_default(sid):
     """Horizon past the failures (32 s paper, 22 s gallery); 2 s for the slow sign sweeps."""
     sc = get_builtin(sid)
@@ -49,7 +54,6 @@ def test_second_run_does_not_recompile():
     mid = cache_info()["jit_compiled"]
     assert mid == after_first + 2
     # same structure, new objects: loaded from the disk cache, not compiled
-    for cache in (integrate._COMPILED, integrate._OUTPUT_MAPS, integrate._INTEGRATORS):
-        cache.clear()
+    CACHE.clear()
     get_builtin("paper-case2-v1").run(options=opts)
     assert cache_info()["jit_compiled"] == mid

@@ -67,6 +67,7 @@ import numpy as np
 
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario
+from ..simulate.cache import CACHE
 from ..simulate.result import Result
 from .spec import CampaignError, CampaignSpec, spec_from_payload, spec_payload
 from .store import METRIC_COLUMNS, Store
@@ -283,20 +284,15 @@ CACHE_LIMIT = 100
 
 
 def _trim_caches(limit: int = CACHE_LIMIT) -> None:
-    """Bound the simulator's module-level caches in a long-lived worker.
+    """Bound the simulator's caches in a long-lived worker.
 
-    ``arftc.simulate.integrate`` caches one CasADi integrator per chunk shape (and one
-    output map per number of output points). Drawn fault times make most of those shapes
-    unique, so a worker running hundreds of runs would keep thousands of them (measured:
-    about 4 MiB per Case 2 run pair, 640 MiB per worker after 500 runs). Dropping them
-    changes no result (they are rebuilt identically when needed).
+    The simulator caches one CasADi integrator per chunk shape (and one output map per
+    number of output points). Drawn fault times make most of those shapes unique, so a
+    worker running hundreds of runs would keep thousands of them (measured: about 4 MiB
+    per Case 2 run pair, 640 MiB per worker after 500 runs). Dropping them changes no
+    result (they are rebuilt identically when needed).
     """
-    from ..simulate import integrate
-
-    for name in ("_INTEGRATORS", "_OUTPUT_MAPS"):
-        cache = getattr(integrate, name, None)
-        if isinstance(cache, dict) and len(cache) > limit:
-            cache.clear()
+    CACHE.trim(limit)
 
 
 def run_chunk(

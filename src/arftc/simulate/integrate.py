@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import __version__
 from .._validation import ConfigError
+from .cache import CACHE
 from .closed_loop import ClosedLoop
 from .result import Failure, Result, Status
 
@@ -122,26 +123,9 @@ class SimulationOptions:
         return d
 
 
-_INTEGRATORS: dict[tuple[Any, ...], ca.Function] = {}
-_COMPILED: dict[str, ca.Function] = {}
-_OUTPUT_MAPS: dict[tuple[Any, ...], ca.Function] = {}
-_STATS = {"integrators_built": 0, "integrator_cache_hits": 0, "jit_compiled": 0, "jit_loaded": 0}
-
-
-#: Entries kept per in-process cache; drawn fault times make chunk shapes (keys) unique.
-CACHE_LIMIT = 128
-
-
-def _bounded_put(cache: dict[Any, Any], key: Any, value: Any) -> None:
-    """Insert, dropping the oldest entries beyond :data:`CACHE_LIMIT` (memory stays flat)."""
-    cache[key] = value
-    while len(cache) > CACHE_LIMIT:
-        cache.pop(next(iter(cache)))
-
-
 def cache_info() -> dict[str, int]:
     """Counters of the integrator and compiled-code caches (built vs reused)."""
-    return {**_STATS, "cached": len(_INTEGRATORS)}
+    return CACHE.info()
 
 
 def cache_dir() -> Path:
@@ -162,7 +146,7 @@ def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
     runs of a campaign, or workers) share one library and compile once.
     """
     key = f"{fn.name()}_{structure_key}-{ca.__version__}"
-    hit = _COMPILED.get(key)
+    hit = CACHE.compiled.get(key)
     if hit is not None:
         return hit
     lib = cache_dir() / "jit" / f"{key}.so"
@@ -180,10 +164,10 @@ def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
             except (OSError, subprocess.CalledProcessError) as exc:
                 raise RuntimeError(f"jit: compiling {fn.name()} with {cc!r} failed: {exc}") from exc
             os.replace(out, lib)  # atomic: concurrent workers never load a half-written file
-        _STATS["jit_compiled"] += 1
+        CACHE.stats["jit_compiled"] += 1
     compiled = ca.external(fn.name(), str(lib), {"enable_fd": True})
-    _STATS["jit_loaded"] += 1
-    _COMPILED[key] = compiled
+    CACHE.stats["jit_loaded"] += 1
+    CACHE.compiled[key] = compiled
     return compiled
 
 
@@ -199,9 +183,9 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
         opts.jit,
         norm,
     )
-    hit = _INTEGRATORS.get(key)
+    hit = CACHE.integrators.get(key)
     if hit is not None:
-        _STATS["integrator_cache_hits"] += 1
+        CACHE.stats["integrator_cache_hits"] += 1
         return hit
     rhs = compiled_rhs(loop) if opts.jit else loop.rhs
     nx = rhs.size1_in(1)
@@ -220,8 +204,8 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
         # norm points are equally spaced for the chunks that use RK
         io = {"number_of_finite_elements": opts.rk_substeps * len(norm)}
     fn = ca.integrator("closed_loop", opts.method, dae, 0.0, list(norm), io)
-    _bounded_put(_INTEGRATORS, key, fn)
-    _STATS["integrators_built"] += 1
+    CACHE.integrators[key] = fn
+    CACHE.stats["integrators_built"] += 1
     return fn
 
 
@@ -410,11 +394,11 @@ def _signals(
     if N:
         # keyed by structure, not by loop object: a campaign's runs share one mapped function
         key = (loop.outputs_key, N, jit)
-        mapped = _OUTPUT_MAPS.get(key)
+        mapped = CACHE.output_maps.get(key)
         if mapped is None:
             base = compile_function(fn, loop.outputs_key) if jit else fn
             mapped = base.map(N)
-            _bounded_put(_OUTPUT_MAPS, key, mapped)
+            CACHE.output_maps[key] = mapped
         vals = mapped(T.reshape(1, -1), XX.T, Ps)
     else:
         vals = [np.zeros((1, 0))] * len(names)

@@ -1,0 +1,49 @@
+"""The simulator's in-process caches of built CasADi functions, in one bounded object."""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import casadi as ca
+from cachetools import LRUCache
+
+__all__ = ["CACHE", "CACHE_LIMIT", "FunctionCache"]
+
+#: Entries kept per cache; drawn fault times make chunk shapes (integrator keys) unique.
+CACHE_LIMIT = 128
+
+
+class FunctionCache:
+    """Integrators, compiled libraries and signal maps, each an LRU of ``maxsize`` entries.
+
+    Keys are structures (hashes of the serialised functions) and shapes, never loop
+    objects, so the runs of a campaign share one entry. Dropping entries changes no
+    result: they are rebuilt identically when needed.
+    """
+
+    def __init__(self, maxsize: int = CACHE_LIMIT) -> None:
+        self.integrators: LRUCache[Any, ca.Function] = LRUCache(maxsize)
+        self.compiled: LRUCache[Any, ca.Function] = LRUCache(maxsize)
+        self.output_maps: LRUCache[Any, ca.Function] = LRUCache(maxsize)
+        self.stats: Counter[str] = Counter()
+
+    def clear(self) -> None:
+        """Empty every cache (the counters stay)."""
+        for c in (self.integrators, self.compiled, self.output_maps):
+            c.clear()
+
+    def trim(self, limit: int) -> None:
+        """Empty the caches holding more than ``limit`` entries (long-lived workers)."""
+        for c in (self.integrators, self.output_maps):
+            if len(c) > limit:
+                c.clear()
+
+    def info(self) -> dict[str, int]:
+        """Counters (built vs reused) and the number of cached integrators."""
+        keys = ("integrators_built", "integrator_cache_hits", "jit_compiled", "jit_loaded")
+        return {**{k: self.stats[k] for k in keys}, "cached": len(self.integrators)}
+
+
+CACHE = FunctionCache()
+"""The process's cache, used by :func:`arftc.simulate.integrate.simulate`."""
