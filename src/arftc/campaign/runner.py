@@ -65,9 +65,9 @@ from typing import Any
 
 import numpy as np
 
-from ..faults import Healthy
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario
+from ..simulate.cache import CACHE
 from ..simulate.result import Result
 from .spec import CampaignError, CampaignSpec, spec_from_payload, spec_payload
 from .store import METRIC_COLUMNS, Store
@@ -96,7 +96,7 @@ def _nan_metrics() -> dict[str, Any]:
 
 
 def _first_onset(sc: Scenario) -> float | None:
-    onsets = [f.onset for f in sc.faults.faults if not isinstance(f, Healthy)]
+    onsets = [f.onset for f in sc.faults.faults if f.mode != 0]  # a repair is no onset
     return float(min(onsets)) if onsets else None
 
 
@@ -284,20 +284,15 @@ CACHE_LIMIT = 100
 
 
 def _trim_caches(limit: int = CACHE_LIMIT) -> None:
-    """Bound the simulator's module-level caches in a long-lived worker.
+    """Bound the simulator's caches in a long-lived worker.
 
-    ``arftc.simulate.integrate`` caches one CasADi integrator per chunk shape (and one
-    output map per number of output points). Drawn fault times make most of those shapes
-    unique, so a worker running hundreds of runs would keep thousands of them (measured:
-    about 4 MiB per Case 2 run pair, 640 MiB per worker after 500 runs). Dropping them
-    changes no result (they are rebuilt identically when needed).
+    The simulator caches one CasADi integrator per chunk shape (and one output map per
+    number of output points). Drawn fault times make most of those shapes unique, so a
+    worker running hundreds of runs would keep thousands of them (measured: about 4 MiB
+    per Case 2 run pair, 640 MiB per worker after 500 runs). Dropping them changes no
+    result (they are rebuilt identically when needed).
     """
-    from ..simulate import integrate
-
-    for name in ("_INTEGRATORS", "_OUTPUT_MAPS"):
-        cache = getattr(integrate, name, None)
-        if isinstance(cache, dict) and len(cache) > limit:
-            cache.clear()
+    CACHE.trim(limit)
 
 
 def run_chunk(

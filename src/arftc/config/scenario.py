@@ -32,13 +32,12 @@ from pydantic import (
     model_validator,
 )
 
-from .. import faults as _faults
 from .._fields import Expr, Finite, Positive, num_or_list
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
-from ..controllers.arftc import ARFTC, ARFTCParameters
-from ..controllers.rac import RAC, RACParameters
+from ..controllers import CONTROLLER_TYPES as _CONTROLLERS
+from ..faults import FAULT_TYPES, FaultSchedule
 from ..plant import Plant
 from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
@@ -59,14 +58,10 @@ OUTPUT_FORMATS = ("npz", "mat", "csv", "json")
 PAPER_RBF = {"low": -4.0, "high": 4.0, "nodes": 25, "width": 1.0}
 """The default RBF grid per ``f_i``: the paper's 25 nodes on [-4, 4], width 1 (sect. 4)."""
 
-FAULT_TYPES: dict[str, type] = getattr(_faults, "FAULT_TYPES", None) or {
-    "stuck": _faults.StuckActuator,  # until arftc.faults has its registry
-    "loss_of_effectiveness": _faults.LossOfEffectiveness,
-    "healthy": _faults.Healthy,
-}
+#: controller type -> (controller class, its parameters' dataclass), from the registry
 CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
-    "ARFTC": (ARFTC, ARFTCParameters),
-    "RAC": (RAC, RACParameters),
+    k: (c, next(f.default_factory for f in fields(c) if f.name == "params"))
+    for k, c in _CONTROLLERS.items()
 }
 DOC = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -318,7 +313,7 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
         faults.append(b(f"faults[{j}]", lambda f=f, c=cls: _build(f, c, actuator=f.actuator - 1)))
     schedule = None
     if docs.get("faults") is not None and None not in faults and plant is not None:
-        schedule = b("faults", lambda: _faults.FaultSchedule(tuple(faults), plant.q))
+        schedule = b("faults", lambda: FaultSchedule(tuple(faults), plant.q))
     r = docs.get("reference")
     reference = b("reference", lambda: _build(r, REFERENCE_TYPES[r.type])) if r else None
     controller = None
