@@ -40,7 +40,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import TypeAdapter, ValidationError
 
 from ..config import (
     ScenarioError,
@@ -49,8 +48,8 @@ from ..config import (
     read_toml,
     scenario_from_dict,
 )
-from ..config.campaign import DRAW_FORMS, METRIC_NAMES, CampaignDoc, campaign_schema, draw_form
-from ..config.errors import join, problems_of, validate_tables
+from ..config.campaign import METRIC_NAMES, CampaignDoc, campaign_schema
+from ..config.errors import join, validate_tables
 from ..scenarios.scenario import Scenario
 from .draws import Distribution, Draw, draw_run, grid_shape, n_cells, run_seed
 
@@ -226,8 +225,6 @@ def _layer_path(where: str, path: str) -> str:
 # Reading
 # ---------------------------------------------------------------------------------------------
 
-_DRAWS = {k: TypeAdapter(t) for k, t in DRAW_FORMS.items()}
-
 
 def load_spec(path: str | Path, *, runs: int | None = None, probe: bool = True) -> CampaignSpec:
     """Read and validate a campaign file (``runs`` overrides ``campaign.runs``).
@@ -254,69 +251,33 @@ def spec_from_dict(
     ``base_doc`` (the stored base document) skips reading ``campaign.base`` from disk;
     ``probe`` builds each variant's scenario for the first draw of every grid cell.
     """
-    root = campaign_schema()
-    top = {k: v for k, v in doc.items() if k != "draws"} if isinstance(doc, dict) else doc
-    v, problems = validate_tables(CampaignDoc, top, root)
-    problems = [
-        (p, "missing: this table is required (with base, seed and runs)" if p == "campaign" else r)
-        for p, r in problems
-    ]
-    raw = doc.get("draws", {}) if isinstance(doc, dict) else {}
-    draws: list[Draw] = []
-    for key, entry in raw.items() if isinstance(raw, dict) else [("", raw)]:
-        path, form = join("draws", key), draw_form(entry)
-        if form is None:
-            reason = "needs exactly one of dist, template (a string) or expr (a number)"
-            problems.append(
-                (path, f"expected a table: {reason}" if not isinstance(entry, dict) else reason)
-            )
-            continue
+    v, problems = validate_tables(CampaignDoc, doc, campaign_schema())
+    if problems:
+        why = "missing: this table is required (with base, seed and runs)"
+        raise ScenarioError(source, [(p, why if p == "campaign" else r) for p, r in problems])
+    if base_doc is None:
+        base, where = v["campaign"].base, Path(base_dir or ".")
+        path = (
+            str(where / base) if base.endswith(".toml") and not Path(base).is_absolute() else base
+        )
         try:
-            d = _DRAWS[form].validate_json(json.dumps(entry, default=str), strict=True)
-        except ValidationError as exc:
-            problems += problems_of(exc, ["draws", key], doc, root)
-            continue
-        if form == "dist":
+            base_doc, _ = read_scenario_dict(path)
+        except ScenarioError as exc:
+            raise ScenarioError(source, [("campaign.base", exc.problems[0][1])]) from None
+    draws = []
+    for key, d in v["draws"].items():
+        if hasattr(d, "dist"):
             draws.append(Draw(key, dist=_dist(d)))
         else:
-            dists = {n: _dist(x) for n, x in d.vars.items()}
-            draws.append(Draw(key, **{form: getattr(d, form)}, vars=dists))
-    for name in v.get("variants") or {}:
-        if not _NAME.fullmatch(name):
-            reason = f"variant name {name!r} is not allowed: use letters, digits, '.', '_', '-'"
-            problems.append((join("variants", name), reason))
-    if problems:
-        raise ScenarioError(source, problems)
-    camp, dbg = v["campaign"], v["debug"]
-    if base_doc is None:
-        base_path = camp.base
-        if (
-            base_dir is not None
-            and base_path.endswith(".toml")
-            and not Path(base_path).is_absolute()
-        ):
-            base_path = str(Path(base_dir) / base_path)
-        try:
-            base_doc, _ = read_scenario_dict(base_path)
-        except ScenarioError as exc:
-            raise ScenarioError(
-                source, [("campaign.base", r) for _, r in exc.problems[:1]]
-            ) from None
-    kill = dbg.kill_worker_on_run
+            form = {k: getattr(d, k) for k in ("template", "expr") if hasattr(d, k)}
+            draws.append(Draw(key, **form, vars={n: _dist(x) for n, x in d.vars.items()}))
     spec = CampaignSpec(
-        **{k: getattr(camp, k) for k in ("name", "base", "seed", "runs", "chunk_size")},
-        **{k: getattr(camp, k) for k in ("time_limit", "jit", "trajectories", "trajectory_dt")},
+        **v["campaign"].model_dump(),
         base_doc=copy.deepcopy(base_doc),
         draws=tuple(draws),
         fixed=_flat(v["set"]),
         variants={k: _flat(x) for k, x in v["variants"].items()},
-        metrics=v["metrics"].model_dump(),
-        success=v["success"].model_dump(),
-        summary=v["summary"].model_dump(),
-        debug={
-            "kill_worker_on_run": sorted({kill} if isinstance(kill, int) else set(kill)),
-            "kill_worker_attempts": dbg.kill_worker_attempts,
-        },
+        **{k: v[k].model_dump() for k in ("metrics", "success", "summary", "debug")},
         source=source,
     )
     if probe:

@@ -12,7 +12,15 @@ import re
 from functools import cache
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, Field, create_model, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    Discriminator,
+    Field,
+    Tag,
+    create_model,
+    model_validator,
+)
 
 from .._fields import Finite, NonNegative, Positive
 from ..campaign.draws import DISTRIBUTIONS
@@ -20,7 +28,7 @@ from ..expressions import ExpressionError, parse
 from ..metrics import FaultMetrics
 from .scenario import DOC
 
-__all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema", "draw_form"]
+__all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema"]
 
 #: Metrics a summary can scatter against the drawn parameters.
 METRIC_NAMES: tuple[str, ...] = tuple(
@@ -116,13 +124,23 @@ def _no_grid(d: Any) -> Any:
     return d
 
 
-def draw_form(v: Any) -> str | None:
-    """``dist``, ``template`` or ``expr``: the one form of a draw (None if not exactly one)."""
+def _form(v: Any) -> str | None:
     forms = [k for k in ("dist", "template", "expr") if isinstance(v, dict) and k in v]
-    return forms[0] if len(forms) == 1 else None
+    return f"a {forms[0]}" if len(forms) == 1 else None
 
 
-DRAW_FORMS = {"dist": Dist, "template": Template, "expr": Expr}
+Draw = Annotated[
+    Union[  # noqa: UP007
+        Annotated[Dist, Tag("a dist")],
+        Annotated[Template, Tag("a template")],
+        Annotated[Expr, Tag("a expr")],
+    ],
+    Discriminator(
+        _form,
+        custom_error_type="draw_form",
+        custom_error_message="needs exactly one of dist, template (a string) or expr (a number)",
+    ),
+]
 
 
 class Metrics(BaseModel):
@@ -149,11 +167,17 @@ class Summary(BaseModel):
     scatter_metric: Literal[METRIC_NAMES] = "post_fault_peak"  # type: ignore[valid-type]
 
 
+def _run_ids(v: int | list[int]) -> list[int]:
+    return sorted({v} if isinstance(v, int) else set(v))
+
+
 class Debug(BaseModel):
     """Test hooks: kill a worker on these runs."""
 
     model_config = DOC
-    kill_worker_on_run: Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]] = []
+    kill_worker_on_run: Annotated[
+        Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]], AfterValidator(_run_ids)
+    ] = []
     kill_worker_attempts: Literal["first", "always"] = "first"
 
 
@@ -163,8 +187,8 @@ CampaignDoc = create_model(
     __config__=DOC,
     campaign=(Campaign, ...),
     set=(Overrides, Field({}, description="scenario key path -> value")),
-    draws=(dict[str, Union[Dist, Template, Expr]], Field({}, description="key path -> draw")),  # noqa: UP007
-    variants=(dict[str, Overrides], Field({"default": {}}, min_length=1)),
+    draws=(dict[str, Draw], Field({}, description="key path -> draw")),
+    variants=(dict[Name, Overrides], Field({"default": {}}, min_length=1)),
     metrics=(Metrics, Field(default_factory=Metrics)),
     success=(Success, Field(default_factory=Success)),
     summary=(Summary, Field(default_factory=Summary)),

@@ -11,6 +11,7 @@ import difflib
 import json
 import re
 from collections.abc import Mapping
+from functools import cache
 from typing import Annotated, Any
 
 from pydantic import BaseModel, TypeAdapter, ValidationError
@@ -47,15 +48,19 @@ class ScenarioError(ValueError):
             f"{self.source}: {p}: {r}" if p else f"{self.source}: {r}" for p, r in self.problems
         ]
 
-    def __str__(self) -> str:
-        return "\n".join(self.lines())
-
 
 def join(path: str, seg: str | int) -> str:
     if isinstance(seg, int):
         return f"{path}[{seg}]"
     key = seg if _BARE.fullmatch(seg) else json.dumps(seg)
     return f"{path}.{key}" if path else key
+
+
+def fmt(segs: list[str | int]) -> str:
+    path = ""
+    for seg in segs:
+        path = join(path, seg)
+    return path
 
 
 def split_key_path(path: str) -> list[str | int] | None:
@@ -156,13 +161,7 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
                 where = f"in {done}" if done else "at the top level"
                 return None, nxt.replace("unknown key", f"unknown key {seg!r} {where}", 1)
             return None, f"{done} {nxt}"
-        node, done = nxt, join(done, seg)
-        if isinstance(value, Mapping) and isinstance(seg, str):
-            value = value.get(seg)
-        elif isinstance(value, list) and isinstance(seg, int) and seg < len(value):
-            value = value[seg]
-        else:
-            value = None
+        node, done, value = nxt, join(done, seg), _at(value, [seg])
     return node, ""
 
 
@@ -170,19 +169,15 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
 # pydantic's errors as (key path, reason)
 # ---------------------------------------------------------------------------------------------
 
-_KIND = {
-    "int_type": "an integer",
-    "int_from_float": "an integer",
+_KIND = dict.fromkeys(("int_type", "int_from_float"), "an integer") | {
     "float_type": "a number",
     "bool_type": "true or false",
     "string_type": "a string",
-    "list_type": "an array",
-    "tuple_type": "an array",
-    "dict_type": "a table",
-    "model_type": "a table",
-    "dataclass_type": "a table",
-    "model_attributes_type": "a table",
 }
+_KIND |= dict.fromkeys(("list_type", "tuple_type"), "an array")
+_KIND |= dict.fromkeys(
+    ("dict_type", "model_type", "dataclass_type", "model_attributes_type"), "a table"
+)
 _BOUND = {
     "greater_than": ">",
     "greater_than_equal": ">=",
@@ -211,9 +206,7 @@ def _reason(
     e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any] | None
 ) -> tuple[str, str]:
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
-    path = ""
-    for seg in segs:
-        path = join(path, seg)
+    path = fmt(segs)
     if t in _KIND:
         return path, f"expected {_KIND[t]}, got {describe(got)}"
     if t == "missing":
@@ -231,24 +224,17 @@ def _reason(
         if t == "union_tag_invalid":
             path, got = join(path, _tag_key(ctx)), ctx.get("tag")
         opts = _choices(ctx.get("expected") or ctx.get("expected_tags") or "")
-        return (
-            path,
-            f"unknown value {got!r}; choose one of {', '.join(map(repr, opts))}{hint(got, opts)}",
-        )
+        listed = ", ".join(map(repr, opts))
+        return path, f"unknown value {got!r}; choose one of {listed}{hint(got, opts)}"
     if t == "union_tag_not_found":
-        return join(
-            path, ctx.get("discriminator", "'type'").strip("'")
-        ), "missing: this key is required"
+        return join(path, _tag_key(ctx)), "missing: this key is required"
     if t in _BOUND:
         lim = next(iter(ctx.values()))
         return path, f"must be {_BOUND[t]} {lim:g}, got {got:g}"
     if t == "finite_number":
         return path, f"must be finite, got {got}"
     if t == "too_short":
-        return (
-            path,
-            f"needs at least {ctx.get('min_length')} entries, got {ctx.get('actual_length')}",
-        )
+        return path, f"needs at least {ctx['min_length']} entries, got {ctx['actual_length']}"
     if t == "string_pattern_mismatch":
         return path, f"{got!r} is not allowed: use letters, digits, '.', '_' and '-'"
     err = ctx.get("error")
@@ -311,13 +297,9 @@ def validate_tables(
     problems: list[tuple[str, str]] = []
     if not isinstance(doc, dict):
         return {}, [("(document)", f"expected a table, got {describe(doc)}")]
-    known = list(model.model_fields)
     for key in doc:
-        if key not in known:
-            reason = (
-                f"unknown key at the top level{hint(key, known)} (known keys: {', '.join(known)})"
-            )
-            problems.append((join("", key), reason))
+        if key not in model.model_fields:
+            problems.append((join("", key), walk([key], doc, root)[1]))
     out: dict[str, Any] = {}
     for key, info in model.model_fields.items():
         if key not in doc and info.is_required():
@@ -337,11 +319,7 @@ def validate_tables(
     return out, problems
 
 
-_ADAPTERS: dict[tuple[type, str], TypeAdapter] = {}
-
-
+@cache
 def _adapter(model: type[BaseModel], key: str) -> TypeAdapter:
-    if (model, key) not in _ADAPTERS:
-        info = model.model_fields[key]
-        _ADAPTERS[(model, key)] = TypeAdapter(Annotated[info.annotation, info])
-    return _ADAPTERS[(model, key)]
+    info = model.model_fields[key]
+    return TypeAdapter(Annotated[info.annotation, info])

@@ -14,7 +14,7 @@ mapped onto key paths. :func:`scenario_to_dict` is the inverse, every default fi
 from __future__ import annotations
 
 import re
-from dataclasses import MISSING, fields, is_dataclass, replace
+from dataclasses import MISSING, dataclass, fields, is_dataclass, replace
 from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_type_hints
@@ -66,19 +66,12 @@ CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
 DOC = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
-def _fields_of(cls: type, skip: tuple[str, ...] = ()) -> dict[str, Any]:
+def _fields_of(cls: type) -> dict[str, Any]:
     """``{name: (annotation, default)}`` of a dataclass's public init fields."""
-    hints = get_type_hints(cls, include_extras=True)
-    out: dict[str, Any] = {}
-    for f in fields(cls):
-        if f.init and not f.name.startswith("_") and f.name not in skip:
-            if f.default is not MISSING:
-                default: Any = f.default
-            elif f.default_factory is not MISSING:
-                default = Field(default_factory=f.default_factory)
-            else:
-                default = ...
-            out[f.name] = (hints[f.name], default)
+    hints, out = get_type_hints(cls, include_extras=True), {}
+    for f in (f for f in fields(cls) if f.init and not f.name.startswith("_")):
+        factory = f.default_factory is not MISSING and Field(default_factory=f.default_factory)
+        out[f.name] = (hints[f.name], f.default if f.default is not MISSING else factory or ...)
     return out
 
 
@@ -230,11 +223,11 @@ def _dims(doc: Any) -> dict[str, int]:
     return {k: v for k, v in out.items() if v >= (1 if k == "q" else 2)}
 
 
+@dataclass
 class _Builder:
     """Calls constructors, turning their ConfigErrors into (key path, reason) problems."""
 
-    def __init__(self, problems: list[tuple[str, str]]) -> None:
-        self.problems = problems
+    problems: list[tuple[str, str]]
 
     def __call__(self, where: str, fn: Any) -> Any:
         try:
@@ -243,7 +236,6 @@ class _Builder:
             self.problems.append((remap(where, exc.field), exc.reason))
         except (ValueError, TypeError, ArithmeticError, RuntimeError, KeyError) as exc:
             self.problems.append((where, f"{type(exc).__name__}: {exc}".strip()))
-        return None
 
 
 def _rbf(e: Any) -> RBFNetwork | None:
@@ -327,15 +319,13 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     if problems:
         raise ScenarioError(source, problems)
     outputs = docs["outputs"]
+    x0 = tuple(x0) if x0 is not None else (0.0,) * plant.n
+    parts = dict(plant=plant, controller=controller, reference=reference, faults=schedule, x0=x0)
     sc = b(
         "",
         lambda: Scenario(
-            id=docs["id"] or _default_id(source),
-            plant=plant,
-            controller=controller,
-            reference=reference,
-            faults=schedule,
-            x0=tuple(x0) if x0 is not None else (0.0,) * plant.n,
+            docs["id"] or _default_id(source),
+            **parts,
             options=docs["simulation"],
             description=docs["description"],
             extra={"outputs": outputs.model_dump()},
@@ -354,18 +344,15 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
 
 
 class _NotSerialisable(Exception):
-    def __init__(self, path: str) -> None:
-        self.path = path
+    pass
 
 
 def _data(v: Any, path: str) -> Any:
     """An object's fields as file data (None dropped; callables refused)."""
-    if isinstance(v, (str, bool, np.bool_)):
-        return v if isinstance(v, str) else bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return float(v)
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (str, bool, int, float)):
+        return v
     if isinstance(v, SymbolicFunction):
         return _data(v.spec, path)
     if isinstance(v, (list, tuple, np.ndarray)):
@@ -373,14 +360,9 @@ def _data(v: Any, path: str) -> Any:
     if isinstance(v, dict):
         return {k: _data(x, join(path, k)) for k, x in v.items() if x is not None}
     if is_dataclass(v) and not isinstance(v, type):
-        aliases = _aliases(type(v))
-        out = {}
-        for f in fields(v):
-            x = getattr(v, f.name)
-            if f.init and not f.name.startswith("_") and x is not None:
-                key = aliases.get(f.name) or f.name
-                out[key] = _data(x, join(path, key))
-        return out
+        keys = {f.name: _aliases(type(v)).get(f.name, f.name) for f in fields(v) if f.init}
+        items = {keys[k]: getattr(v, k) for k in keys if not k.startswith("_")}
+        return _data(items, path)
     raise _NotSerialisable(path)
 
 
@@ -420,13 +402,8 @@ def _rbf_data(r: RBFNetwork | None) -> Any:
     c, w = np.asarray(r.centers), np.asarray(r.widths)
     even = c.size > 1 and np.all(w == w[0]) and np.array_equal(np.linspace(c[0], c[-1], c.size), c)
     if even and c[-1] > c[0]:
-        return {
-            "low": float(c[0]),
-            "high": float(c[-1]),
-            "nodes": int(c.size),
-            "width": float(w[0]),
-        }
-    return {"centers": [float(x) for x in c], "widths": [float(x) for x in w]}
+        return RBFGrid(low=c[0], high=c[-1], nodes=c.size, width=w[0]).model_dump()
+    return {"centers": c.tolist(), "widths": w.tolist()}
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
@@ -459,7 +436,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         out = {
             "id": sc.id,
             "description": sc.description,
-            "x0": [float(v) for v in np.asarray(sc.x0, dtype=float).ravel()],
+            "x0": _data(sc.x0, "x0"),
             "plant": _data(sc.plant, "plant"),
             "faults": faults,
             "reference": {"type": ref.kind, **_data(ref, "reference")},
@@ -469,6 +446,6 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         }
     except _NotSerialisable as exc:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"
-        raise ScenarioError(sc.id, [(exc.path, reason)]) from None
+        raise ScenarioError(sc.id, [(exc.args[0], reason)]) from None
     root = scenario_schema()
     return _floats(out, root, root)
