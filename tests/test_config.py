@@ -84,3 +84,20 @@ def test_same_grammar_for_show_and_run() -> None:
     assert scenario_to_dict(sc)["controller"]["sigma"]["M"] == 40.0
     res = CliRunner().invoke(main, ["show", "paper-case1-v1", "--set", "controller.sigma.M=40"])
     assert res.exit_code == 0 and "M = 40.0" in res.stdout
+
+
+def test_every_registered_fault_type_is_a_file_type(tmp_path: Path) -> None:
+    """A fault type registered in arftc.faults (here bias, whose tag is also a key) needs no
+    code in the config layer: it is read, written and checked like the others."""
+    base = "[plant]\nn = 2\nrho = 2\nq = 2\nb = [[1.0, 0.3]]\n"
+    path = tmp_path / "bias.toml"
+    path.write_text(base + '[[faults]]\ntype = "bias"\nactuator = 2\nonset = 5.0\nbias = 0.4\n')
+    sc = load_scenario(path)
+    assert sc.faults.faults[0].actuator == 1 and sc.faults.faults[0].bias == 0.4
+    assert scenario_to_dict(sc)["faults"] == [
+        {"type": "bias", "actuator": 2, "onset": 5.0, "bias": 0.4}
+    ]
+    path.write_text(base + '[[faults]]\ntype = "bias"\nactuator = 2\nonset = 5.0\nbiass = 1\n')
+    res = CliRunner().invoke(main, ["validate", str(path)])
+    assert res.exit_code == 2
+    assert f"{path}: faults[0].biass: unknown key; did you mean 'bias'?" in res.output

@@ -87,35 +87,32 @@ Dist = Annotated[
 ]
 
 
-class Template(BaseModel):
-    """A string with ``{name}`` placeholders, each drawn from ``vars``."""
-
-    model_config = DOC
-    template: str
-    vars: dict[VarName, Dist]
-
-    @model_validator(mode="after")
-    def _placeholders(self) -> Template:
-        names = set(re.findall(r"\{([A-Za-z_][A-Za-z0-9_]*)\}", self.template))
-        for missing in sorted(names - set(self.vars)):
-            raise ValueError(f"template: placeholder {{{missing}}} is not in vars")
-        return _no_grid(self)
+def _placeholders(d: Any) -> Any:
+    for missing in sorted(
+        set(re.findall(r"\{([A-Za-z_][A-Za-z0-9_]*)\}", d.template)) - set(d.vars)
+    ):
+        raise ValueError(f"template: placeholder {{{missing}}} is not in vars")
+    return _no_grid(d)
 
 
-class Expr(BaseModel):
-    """A number: an expression of ``vars``, each drawn."""
+def _parses(d: Any) -> Any:
+    try:
+        parse(d.expr, list(d.vars))
+    except ExpressionError as exc:
+        raise ValueError(f"expr: invalid expression {d.expr!r}: {exc}") from None
+    return _no_grid(d)
 
-    model_config = DOC
-    expr: str
-    vars: dict[VarName, Dist]
 
-    @model_validator(mode="after")
-    def _parses(self) -> Expr:
-        try:
-            parse(self.expr, list(self.vars))
-        except ExpressionError as exc:
-            raise ValueError(f"expr: invalid expression {self.expr!r}: {exc}") from None
-        return _no_grid(self)
+def _formula(form: str, check: Any, doc: str) -> type[BaseModel]:
+    """A string ``form`` (a template with ``{name}`` placeholders or an expression), each of
+    ``vars`` drawn."""
+    validators = {"_check": model_validator(mode="after")(lambda self: check(self))}
+    own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
+    return create_model(form, __config__=DOC, __validators__=validators, **own)
+
+
+Template = _formula("template", _placeholders, "a string with {name} placeholders")
+Expr = _formula("expr", _parses, "a number: an expression of the vars")
 
 
 def _no_grid(d: Any) -> Any:

@@ -274,12 +274,15 @@ def problems_of(
     document's JSON Schema) lists the known keys in unknown-key messages."""
     out = []
     for e in exc.errors(include_url=False):
-        cur, segs, loc = _at(doc, prefix), list(prefix), e["loc"]
+        cur, segs, loc, tag = _at(doc, prefix), list(prefix), e["loc"], True
         for i, seg in enumerate(loc):
-            if isinstance(cur, Mapping) and isinstance(seg, str) and seg in cur:
-                cur = cur[seg]
+            if tag and isinstance(cur, Mapping) and seg in (cur.get("type"), cur.get("dist")):
+                tag = False  # the variant's tag (which may also be one of its keys: "bias")
+                continue
+            elif isinstance(cur, Mapping) and isinstance(seg, str) and seg in cur:
+                cur, tag = cur[seg], True
             elif isinstance(cur, list) and isinstance(seg, int) and 0 <= seg < len(cur):
-                cur = cur[seg]
+                cur, tag = cur[seg], True
             elif i == len(loc) - 1 and e["type"] == "missing":
                 cur = None
             else:

@@ -8,6 +8,7 @@ One override grammar for every command: ``KEY`` is a key path of the scenario fi
 from __future__ import annotations
 
 import copy
+import json
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -135,6 +136,10 @@ def apply_overrides(
     return out
 
 
+def _under(path: str, key: str) -> bool:
+    return path == key or path.startswith((key + ".", key + "["))
+
+
 def _is_type(key: str) -> bool:
     return key == "type" or key.endswith(".type")
 
@@ -189,25 +194,13 @@ def load_scenario(
         sc = scenario_from_dict(doc, source=source)
     except ScenarioError as exc:
         marked = [
-            (p, f"{r} (set on the command line)" if _hit(p, overrides) else r)
+            (p, f"{r} (set on the command line)" if any(_under(p, k) for k in overrides) else r)
             for p, r in exc.problems
         ]
         raise ScenarioError(exc.source, marked) from None
     if overrides:
-        sc.extra["overrides"] = {k: _jsonable(v) for k, v in overrides.items()}
+        sc.extra["overrides"] = json.loads(json.dumps(overrides, default=str))
     return sc
-
-
-def _hit(path: str, overrides: Mapping[str, object]) -> bool:
-    return any(path == k or path.startswith((k + ".", k + "[")) for k in overrides)
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_jsonable(x) for x in v]
-    return v if isinstance(v, (str, int, float, bool)) or v is None else str(v)
 
 
 def dump_toml(d: Mapping[str, Any]) -> str:
