@@ -101,3 +101,16 @@ def test_every_registered_fault_type_is_a_file_type(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["validate", str(path)])
     assert res.exit_code == 2
     assert f"{path}: faults[0].biass: unknown key; did you mean 'bias'?" in res.output
+
+
+def test_campaign_takes_the_same_set_grammar(tmp_path: Path) -> None:
+    from arftc.campaign.spec import load_spec
+
+    spec = load_spec(EXAMPLES / "campaign_case2.toml", sets={"controller.sigma.M": 40.0})
+    assert spec.fixed["controller.sigma.M"] == 40.0
+    assert spec.scenario(0, "ARFTC").controller.params.sigma.M == 40.0
+    out = tmp_path / "never"
+    args = ["campaign", str(EXAMPLES / "campaign_case2.toml"), "--out", str(out)]
+    res = CliRunner().invoke(main, [*args, "--set", "controller.sigma.MM=1"])
+    assert res.exit_code == 2 and "controller.sigma.MM" in res.output and not out.exists()
+    assert "Traceback" not in res.output

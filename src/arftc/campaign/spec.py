@@ -18,12 +18,12 @@ Keys inside ``[set]``, ``[draws]`` and ``[variants.*]`` are the scenario key pat
 are plain TOML values, and expression strings stay strings for the scenario loader.
 
 Validation follows the scenario files: every problem is collected and reported as
-``SOURCE: key.path: reason`` in one :class:`~arftc.scenarios.schema.ScenarioError` (the
+``SOURCE: key.path: reason`` in one :class:`~arftc.config.ScenarioError` (the
 CLI exits with code 2). After the structure, each variant's scenario is built for the
 first draw of every grid cell, so a bad key path or value is refused before anything runs.
 
 Each run's scenario document is built in layers, each applied with
-:func:`~arftc.scenarios.toml_io.apply_overrides`: the base; the campaign's ``jit`` and
+:func:`~arftc.config.apply_overrides`: the base; the campaign's ``jit`` and
 ``time_limit``; ``[set]``; the run's draws; the variant's overrides (so a variant's value
 wins over a drawn one).
 """
@@ -226,8 +226,15 @@ def _layer_path(where: str, path: str) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-def load_spec(path: str | Path, *, runs: int | None = None, probe: bool = True) -> CampaignSpec:
-    """Read and validate a campaign file (``runs`` overrides ``campaign.runs``).
+def load_spec(
+    path: str | Path,
+    *,
+    runs: int | None = None,
+    probe: bool = True,
+    sets: Mapping[str, Any] | None = None,
+) -> CampaignSpec:
+    """Read and validate a campaign file (``runs`` overrides ``campaign.runs``; ``sets``, scenario
+    key paths -> values as ``--set``, join its ``[set]`` table).
 
     Raises :class:`~arftc.config.ScenarioError` listing every problem.
     """
@@ -235,6 +242,8 @@ def load_spec(path: str | Path, *, runs: int | None = None, probe: bool = True) 
     if not p.exists():
         raise ScenarioError(src, [("", "no such campaign file")])
     doc = read_toml(p, "campaign file")
+    if sets and isinstance(doc.get("set", {}), dict):
+        doc["set"] = {**doc.get("set", {}), **sets}
     return spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe).with_runs(runs)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ._common import _fail, main
+from ._common import _fail, main, parse_sets, sets_option, user_errors
 
 # ---------------------------------------------------------------------------------------------
 # Campaigns (arftc.campaign): campaign, summarize, rerun
@@ -45,6 +45,7 @@ from ._common import _fail, main
 @click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr."
 )
+@sets_option
 def campaign(
     spec: str,
     runs: int | None,
@@ -53,21 +54,21 @@ def campaign(
     out: str | None,
     resume: bool,
     progress: bool,
+    sets: tuple[str, ...],
 ) -> None:
-    """Run the Monte Carlo campaign SPEC (a campaign .toml file) and summarise it."""
+    """Run the Monte Carlo campaign SPEC (a campaign .toml file) and summarise it.
+
+    --set KEY=VALUE overrides a scenario key of every run (it joins the file's [set] table).
+    """
     import signal
 
     from ..campaign.runner import run_campaign
     from ..campaign.spec import CampaignError, load_spec
     from ..campaign.summary import summarize
-    from ..config import ScenarioError
 
-    try:
-        sp = load_spec(spec, runs=runs)
-    except ScenarioError as exc:
-        for line in exc.lines():
-            click.echo(line, err=True)
-        sys.exit(2)
+    overrides = parse_sets(sets)
+    with user_errors():
+        sp = load_spec(spec, runs=runs, sets=overrides)
     outdir = Path(out) if out is not None else Path("campaigns") / sp.name
     # SIGTERM ends the campaign like Ctrl-C: workers stopped, the session recorded
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
