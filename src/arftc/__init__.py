@@ -3,8 +3,7 @@
 The curated public API; everything else lives in its own module.
 """
 
-__version__ = "0.1.0"
-
+from ._version import __version__
 from .blocks import DynamicGain, KFilters, Nussbaum, RBFNetwork, SwitchingSigma
 from .controllers import ARFTC, ARFTCParameters, Controller
 from .faults import FaultSchedule, Healthy, LossOfEffectiveness, StuckActuator

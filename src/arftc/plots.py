@@ -42,6 +42,7 @@ __all__ = [
     "SINGLE_COLUMN",
     "available_signals",
     "journal_style",
+    "new_figure",
     "plot_comparison",
     "plot_run",
     "save_figure",
@@ -293,7 +294,11 @@ def _width(width: float | str) -> float:
     return float(width)
 
 
-def _new_figure(width: float, height: float) -> Figure:
+def new_figure(width: float, height: float) -> Figure:
+    """A figure of ``width`` x ``height`` inches with its own Agg canvas (no pyplot state).
+
+    Use inside :func:`journal_style` for the journal look; save with :func:`save_figure`.
+    """
     fig = Figure(figsize=(width, height), layout="tight")
     FigureCanvasAgg(fig)
     return fig
@@ -361,7 +366,7 @@ def plot_run(
     h = height if height is not None else 1.45 * len(names) + 0.45
 
     with journal_style():
-        fig = _new_figure(w, h)
+        fig = new_figure(w, h)
         axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
         for i, (ax, sig) in enumerate(zip(axes, resolved, strict=True)):
             n = len(sig.data)
@@ -451,7 +456,7 @@ def plot_comparison(
     t_hi = max((float(r.t[-1]) for r in results.values() if len(r.t)), default=1.0)
 
     with journal_style():
-        fig = _new_figure(_width(width), height)
+        fig = new_figure(_width(width), height)
         ax = fig.add_subplot()
         n_total = sum(len(sig.labels) for sig in resolved.values())
         for i, (key, sig) in enumerate(resolved.items()):

@@ -11,8 +11,8 @@ import numpy as np
 
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
+from ..core.layout import StateLayout
 from ..plant import KnownModel
-from ..simulate.layout import StateLayout
 from .rbf import RBFNetwork
 
 __all__ = ["KFilters"]

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..metrics import FaultMetrics
 
 __all__ = ["METRIC_COLUMNS", "RUN_COLUMNS", "STORE_NAME", "Store"]

@@ -293,8 +293,7 @@ def _plots(
     rows: Mapping[str, list[dict[str, Any]]],
     outdir: Path,
 ) -> list[Path]:
-    from ..plots import DOUBLE_COLUMN, journal_style, save_figure
-    from ..plots import _new_figure as new_figure
+    from ..plots import DOUBLE_COLUMN, journal_style, new_figure, save_figure
 
     files: list[Path] = []
     colors = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")

@@ -11,8 +11,8 @@ import numpy as np
 
 from .._validation import ConfigError
 from ..blocks.kfilters import KFilters
+from ..core.layout import StateLayout
 from ..plant import KnownModel
-from ..simulate.layout import StateLayout
 from .backstepping import known_rate, partial
 from .base import ControllerExpressions
 

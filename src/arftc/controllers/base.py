@@ -9,7 +9,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..simulate.layout import StateLayout
+from ..core.layout import StateLayout
 
 __all__ = ["CONTROLLER_TYPES", "Controller", "ControllerExpressions", "register_controller"]
 

@@ -21,8 +21,8 @@ import numpy as np
 
 from ..blocks.kfilters import KFilters
 from ..blocks.rbf import RBFNetwork
+from ..core.layout import StateLayout
 from ..plant import KnownModel
-from ..simulate.layout import StateLayout
 from ._common import (
     alpha_rates,
     build_filters,

@@ -8,8 +8,8 @@ from ..plots import (
     DOUBLE_COLUMN,
     SINGLE_COLUMN,
     _mark_faults,
-    _new_figure,
     journal_style,
+    new_figure,
     save_figure,
 )
 from ..simulate.result import Result
@@ -27,7 +27,7 @@ def _onsets(r: Result) -> list[float]:
 def figure1(r: Result, path: Path) -> list[Path]:
     """Fig. 1: plant output and reference signal (Case 1, ARFTC)."""
     with journal_style():
-        fig = _new_figure(SINGLE_COLUMN, 2.4)
+        fig = new_figure(SINGLE_COLUMN, 2.4)
         ax = fig.add_subplot()
         ax.plot(r.t, r["y"], color=COLORS["ARFTC"], label="$y$")
         ax.plot(r.t, r["y_r"], color="k", ls=(0, (4, 2)), lw=0.8, label="$y_r$")
@@ -41,7 +41,7 @@ def figure1(r: Result, path: Path) -> list[Path]:
 def figure2(r: Result, path: Path) -> list[Path]:
     """Fig. 2: Case 1 control signals (a) and tracking error (b), ARFTC."""
     with journal_style():
-        fig = _new_figure(DOUBLE_COLUMN, 2.5)
+        fig = new_figure(DOUBLE_COLUMN, 2.5)
         ax1, ax2 = fig.subplots(1, 2)
         for k in range(r["u"].shape[1]):
             ax1.plot(r.t, r["u"][:, k], label=f"$u_{k + 1}$", ls="-" if k == 0 else (0, (4, 1.5)))
@@ -65,7 +65,7 @@ def figure_comparison(
 ) -> list[Path]:
     """Figs. 3 and 4: tracking error ARFTC vs RAC (a), control signals of each (b, c)."""
     with journal_style():
-        fig = _new_figure(DOUBLE_COLUMN, 4.6)
+        fig = new_figure(DOUBLE_COLUMN, 4.6)
         axes = fig.subplots(2, 2)
         ax_e = axes[0, 0]
         for name, r in runs.items():

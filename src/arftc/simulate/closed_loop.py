@@ -11,10 +11,10 @@ import numpy as np
 
 from .._validation import ConfigError
 from ..controllers.base import Controller
+from ..core.layout import StateLayout
 from ..faults import FaultSchedule
 from ..plant import Plant
 from ..reference import Reference
-from .layout import StateLayout
 
 __all__ = ["ClosedLoop"]
 

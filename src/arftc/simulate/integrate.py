@@ -20,8 +20,8 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 
-from .. import __version__
 from .._validation import ConfigError
+from .._version import __version__
 from .cache import CACHE
 from .closed_loop import ClosedLoop
 from .result import Failure, Result, Status
