@@ -70,7 +70,12 @@ def test_interconnect_structure() -> None:
 
 
 @pytest.mark.parametrize(
-    ("model", "fault"), [("nlsys", "time"), ("nlsys", "split"), ("interconnect", "time")]
+    ("model", "fault"),
+    [
+        ("nlsys", "time"),
+        ("nlsys", "split"),
+        pytest.param("interconnect", "time", marks=pytest.mark.slow),  # ~35 s
+    ],
 )
 def test_trajectory_matches_reference(model: str, fault: str, reference_run) -> None:
     t_ref, X_ref = reference_run

@@ -8,7 +8,11 @@ import pytest
 from arftc.scenarios.gallery import GALLERY
 
 
-@pytest.mark.parametrize("sid", list(GALLERY))
+@pytest.mark.parametrize(
+    "sid",
+    # the negative-gain twin runs ~30 s (the Nussbaum gain's sign sweep): slow
+    [pytest.param(s, marks=pytest.mark.slow) if "negative" in s else s for s in GALLERY],
+)
 def test_gallery_scenario_meets_its_bound(sid):
     sc = GALLERY[sid]()
     assert sc.id == sid

@@ -12,6 +12,7 @@ from arftc.scenarios.paper import paper_arftc_parameters, paper_scenario
 from arftc.simulate.integrate import SimulationOptions
 
 
+@pytest.mark.slow  # ~17 s: 36 000 Python-level controller steps
 def test_stepwise_1khz_matches_continuous_case2():
     """Paper Case 2 closed sample by sample at 1 kHz (ZOH): RMS z1 within 5% of continuous.
 

@@ -175,6 +175,7 @@ def test_hand_partials_match_finite_differences() -> None:
 # -- (b) trajectories ---------------------------------------------------------------------
 
 
+@pytest.mark.slow  # 20-30 s a case (the reference's RK45 at rtol 1e-8)
 @pytest.mark.parametrize("case", CASES)
 def test_trajectory_agreement(case: int, record_property) -> None:
     T = HORIZON[case]
