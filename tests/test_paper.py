@@ -1,11 +1,14 @@
-"""The paper's example (sect. 4) with the default constants, the printed preset and negated b."""
+"""The paper's example (sect. 4): default constants, the printed preset, negated b and k(0) = 0."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from arftc.scenarios.paper import paper_scenario
+from arftc.metrics import max_abs, recovery_time
+from arftc.scenarios.paper import paper_arftc_parameters, paper_scenario
 from arftc.simulate.result import Status
 
 BOUNDS = {
@@ -60,11 +63,70 @@ def test_printed_preset_runs_to_the_end(case):
     assert np.all(np.isfinite(r.z1))
 
 
-def test_unknown_sign_negated_b():
-    """The unchanged controller (same constants, same k(0)) tracks with b1 = -1, b2 = -0.3."""
-    r = paper_scenario(1, negate_b=True).run()
+# -- the unknown control sign, start-up included --------------------------------------------
+#
+# Two starts of the Nussbaum gain on the wrong or neutral side: (a) b negated (b1 = -1,
+# b2 = -0.3) with the unchanged controller (same constants, k(0) = pi, where N(pi) = -pi^2 is
+# the stabilising side for b > 0 only), (b) the true b with the sign-neutral k(0) = 0
+# (N(0) = 0). Every run is bounded over the whole 60 s, the start-up included. Measured
+# values (0.01 s output grid, development machine) are in the comments; each bound is about
+# 2x the largest measured value of its variant. Settling: the first time after which |z1|
+# stays below SETTLE_BAND until the fault at 30 s (Cases 2, 3) or the end (Case 1).
+
+SETTLE_BAND = 0.1
+SIGN_BOUNDS = {
+    "negated-b": {
+        "peak_z1": 18.0,  # measured 8.81 / 8.81 / 8.77 (Cases 1-3, t = 0.2 s)
+        "peak_u": 3.5e4,  # measured 1.53e4 / 1.53e4 / 1.30e4 (both actuators, t = 0.14-0.16 s)
+        "settle": 3.0,  # measured 1.25 / 1.25 / 1.26 s
+        "late_z1": {1: 0.1, 2: 0.1, 3: 0.1},  # max|z1|, t >= 5 s; measured 0.0507 / 0.0507 / 0.0528
+    },
+    "k0=0": {
+        "peak_z1": 4.0,  # measured 1.92 / 1.92 / 2.18
+        "peak_u": 1.0e4,  # measured 4.72e3 / 4.72e3 / 4.71e3 (t = 0.6-0.7 s)
+        "settle": 12.0,  # measured 5.67 / 5.67 / 5.51 s
+        "late_z1": {1: 0.3, 2: 0.4, 3: 0.6},  # measured 0.148 / 0.198 / 0.295
+    },
+}
+
+
+def _sign_scenario(variant: str, case: int):
+    if variant == "negated-b":
+        return paper_scenario(case, negate_b=True)
+    return paper_scenario(case, params=replace(paper_arftc_parameters(), k0=0.0))
+
+
+@pytest.mark.parametrize(
+    ("variant", "case"),
+    # negated b: ~80-120 s a run (a stiff start-up), so slow; k(0) = 0: ~2 s
+    [pytest.param("negated-b", c, marks=pytest.mark.slow) for c in (1, 2, 3)]
+    + [("k0=0", c) for c in (1, 2, 3)],
+)
+def test_unknown_sign_bounded_from_the_start(variant, case):
+    """Negated b (k(0) = pi) and a sign-neutral start k(0) = 0: bounded start-up, settling,
+    tracking after 5 s, and the Nussbaum gain ends where kappa_m N(k) < 0."""
+    sc = _sign_scenario(variant, case)
+    bound = SIGN_BOUNDS[variant]
+    r = sc.run()
     assert r.status is Status.OK, r.failure
-    late = r.t >= 5.0
-    assert np.max(np.abs(r.z1[late])) <= 0.1
-    # the Nussbaum gain had to move to a region where kappa_m N(k) < 0, i.e. N(k) > 0
-    assert r["N"][-1] > 0
+    assert r.t[0] == 0.0 and r.t[-1] == pytest.approx(60.0)
+    for name, v in r.signals.items():
+        assert np.all(np.isfinite(v)), name
+    peak_z1 = max_abs(r.t, r.z1, 0.0, 60.0)
+    peak_u = max_abs(r.t, r["u"], 0.0, 60.0)
+    until = r.t < 30.0 if case in (2, 3) else np.ones_like(r.t, dtype=bool)
+    settle = recovery_time(r.t[until], r.z1[until], 0.0, SETTLE_BAND)
+    late = max_abs(r.t, r.z1, 5.0, 60.0)
+    print(
+        f"{variant} case {case}: peak |z1| {peak_z1:.3g}, peak |u| {peak_u:.3g}, settling "
+        f"({SETTLE_BAND}) {settle:.2f} s, max|z1| t>=5 {late:.4f}, N(k_end) {r['N'][-1]:.3g}"
+    )
+    assert peak_z1 <= bound["peak_z1"]
+    assert peak_u <= bound["peak_u"]
+    assert settle <= bound["settle"]
+    assert late <= bound["late_z1"][case]
+    # the Nussbaum gain had to end where kappa_m N(k) < 0; sgn(kappa_m) = sgn(b_m,k), beta_k > 0
+    b_m = np.asarray(sc.plant.b, dtype=float)[-1]
+    sign = np.sign(b_m[0])
+    assert np.all(np.sign(b_m) == sign)
+    assert sign * r["N"][-1] < 0
