@@ -199,7 +199,7 @@ def reproduce(out: str, t_final: float, presets: tuple[str, ...], sets: tuple[st
         return
     click.echo((Path(out) / "metrics.md").read_text())
     for c in rep.claims:
-        click.echo(f"[{'holds' if c['holds'] else 'does not hold'}] {c['claim']} {c['numbers']}")
+        click.echo(f"[{c['verdict']}] {c['id']}: {c['statement']} {c['numbers']}")
     click.echo(
         f"wrote {len(rep.files)} files under {out} in {rep.wall_time:.1f} s; see {Path(out) / 'report.md'}"
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+import json
 import time
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -24,7 +25,7 @@ from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
 from .figures import figure1, figure2, figure_comparison
 
-__all__ = ["Reproduction", "apply_overrides", "reproduce"]
+__all__ = ["CLAIMS", "Claim", "Reproduction", "apply_overrides", "evaluate_claim", "reproduce"]
 
 CONTROLLERS = ("ARFTC", "RAC")
 CASES = (1, 2, 3)
@@ -202,7 +203,8 @@ def reproduce(
                     runs, fig / f"{name}_paper_axes", error_ylim=0.2, u_ylim=(-2, 6)
                 )
     rep.files += _write_table(rep, out)
-    rep.claims = _claims(rep)
+    rep.claims = _claims(rep, t_final)
+    rep.files.append(_write_claims(rep, out, t_final))
     rep.wall_time = time.perf_counter() - wall0
     report = out / "report.md"
     report.write_text(_report(rep, params, t_final, ov))
@@ -244,49 +246,205 @@ def _get(rep: Reproduction, preset: str, case: int, ctrl: str, key: str) -> floa
     return float("nan")
 
 
-def _claims(rep: Reproduction) -> list[dict[str, Any]]:
-    """The paper's three claims, judged on the default preset by stated criteria."""
-    g = lambda case, ctrl, key: _get(rep, "default", case, ctrl, key)  # noqa: E731
-    out = []
-    a1 = g(1, "ARFTC", "max_z1_settled")
-    out.append(
-        {
-            "claim": "Case 1 (no failure): y tracks y_r with a small error.",
-            "criterion": "ARFTC max|z1| for t >= 5 s below 5% of the reference amplitude (0.05)",
-            "holds": bool(a1 < 0.05),
-            "numbers": f"ARFTC max|z1| = {a1:.4f}, RMS = {g(1, 'ARFTC', 'rms_z1_settled'):.4f} "
-            f"(RAC: max {g(1, 'RAC', 'max_z1_settled'):.4f})",
+#: the report's metric names and the windows they cover, for criteria and claims.json
+_METRIC_LABELS = {
+    "max_z1_settled": ("max|z1|", "[5, {T}] s"),
+    "rms_z1_settled": ("RMS z1", "[5, {T}] s"),
+    "max_z1_after": ("max|z1|", "[30, {T}] s"),
+    "rms_z1_after": ("RMS z1", "[30, {T}] s"),
+    "post_fault_peak": ("peak |z1|", "[30, {T40}] s"),
+}
+_OPS = {
+    "<": lambda a, b: a < b,
+    "<=": lambda a, b: a <= b,
+    ">": lambda a, b: a > b,
+    ">=": lambda a, b: a >= b,
+}
+#: the preset the paper's claims are judged on
+CLAIM_PRESET = "default"
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One of the paper's claims with a criterion on rows of the metrics table.
+
+    ``quantities`` names the table cells used, ``name -> (case, controller, metric)`` of the
+    ``default`` preset. Each condition ``(left, op, factor, right)`` reads
+    ``left op factor * right`` (``right`` a quantity name) or ``left op factor`` (``right`` is
+    ``None``). The claim holds when every condition does; a NaN cell makes it ``not evaluated``.
+    ``numbers(values, windows)`` renders the measured values (``name -> float``) for the report,
+    ``windows`` giving each metric's window at the run's horizon (``"[30, 60] s"``).
+    """
+
+    id: str
+    statement: str
+    quantities: dict[str, tuple[int, str, str]]
+    conditions: tuple[tuple[str, str, float, str | None], ...]
+    rationale: str
+    numbers: Any
+
+
+CLAIMS = (
+    Claim(
+        id="case1-tracking",
+        statement="Case 1 (no failure): y tracks y_r with a small error.",
+        quantities={
+            "arftc_max": (1, "ARFTC", "max_z1_settled"),
+            "arftc_rms": (1, "ARFTC", "rms_z1_settled"),
+            "rac_max": (1, "RAC", "max_z1_settled"),
+        },
+        conditions=(("arftc_max", "<", 0.05, None),),
+        rationale="0.05 is 5% of the reference amplitude",
+        numbers=lambda v, w: (
+            f"ARFTC max|z1| = {v['arftc_max']:.4f}, RMS = {v['arftc_rms']:.4f} "
+            f"(RAC: max {v['rac_max']:.4f})"
+        ),
+    ),
+    Claim(
+        id="case2-stuck",
+        statement="Case 2 (u1 stuck at t = 30 s): ARFTC's error stays close to zero, RAC's "
+        "deviates markedly.",
+        quantities={
+            "arftc_peak": (2, "ARFTC", "post_fault_peak"),
+            "rac_peak": (2, "RAC", "post_fault_peak"),
+            "arftc_after": (2, "ARFTC", "max_z1_after"),
+            "rac_after": (2, "RAC", "max_z1_after"),
+        },
+        conditions=(
+            ("arftc_after", "<", 0.1, None),
+            ("rac_after", ">=", 3.0, "arftc_after"),
+        ),
+        rationale="the error after the failure, where the paper's Fig. 3 shows RAC's deviation",
+        numbers=lambda v, w: (
+            f"peak |z1| in {w['post_fault_peak']}: ARFTC {v['arftc_peak']:.4f}, RAC "
+            f"{v['rac_peak']:.4f}; over {w['max_z1_after']}: ARFTC {v['arftc_after']:.4f}, "
+            f"RAC {v['rac_after']:.4f} (ratio {v['rac_after'] / v['arftc_after']:.1f}x)"
+        ),
+    ),
+    Claim(
+        id="case3-disturbances",
+        statement="Case 3 (failure + disturbances): RAC deteriorates, ARFTC keeps a small error.",
+        quantities={
+            "arftc_max": (3, "ARFTC", "max_z1_settled"),
+            "arftc_after": (3, "ARFTC", "max_z1_after"),
+            "arftc_rms_after": (3, "ARFTC", "rms_z1_after"),
+            "rac_rms_after": (3, "RAC", "rms_z1_after"),
+            "rac_rms_after_case2": (2, "RAC", "rms_z1_after"),
+        },
+        conditions=(
+            ("arftc_max", "<", 0.15, None),
+            ("rac_rms_after", ">", 1.0, "rac_rms_after_case2"),
+            ("rac_rms_after", ">", 3.0, "arftc_rms_after"),
+        ),
+        rationale="RAC worse with the disturbances than without them (Case 2), and well above ARFTC",
+        numbers=lambda v, w: (
+            f"ARFTC max|z1| (t>=5) = {v['arftc_max']:.4f}, max over {w['max_z1_after'][:-2]} = "
+            f"{v['arftc_after']:.4f}; RAC RMS {w['rms_z1_after'][:-2]}: Case 3 "
+            f"{v['rac_rms_after']:.4f} vs Case 2 {v['rac_rms_after_case2']:.4f}; ARFTC RMS "
+            f"{w['rms_z1_after'][:-2]} Case 3 {v['arftc_rms_after']:.4f}"
+        ),
+    ),
+)
+
+
+def _windows(t_final: float) -> dict[str, str]:
+    """Each claim metric's window at horizon ``t_final``, e.g. ``"[30, 60] s"``."""
+    T, T40 = f"{t_final:g}", f"{min(40.0, t_final):g}"
+    return {k: w.format(T=T, T40=T40) for k, (_, w) in _METRIC_LABELS.items()}
+
+
+def _label(case: int, ctrl: str, metric: str, t_final: float) -> str:
+    return f"{ctrl} Case {case} {_METRIC_LABELS[metric][0]} over {_windows(t_final)[metric]}"
+
+
+def evaluate_claim(
+    claim: Claim, cell: Any, t_final: float, preset: str = CLAIM_PRESET
+) -> dict[str, Any]:
+    """The verdict of ``claim`` on the table (``cell(preset, case, ctrl, metric) -> float``).
+
+    Returns the machine-readable record written to ``claims.json``: id, statement, the criterion
+    (text rendered from the conditions), each condition with both sides' values and its own
+    verdict, the measured cells and the claim's verdict (``holds``, ``does not hold`` or
+    ``not evaluated`` when a cell is NaN).
+    """
+    measured = {
+        name: {
+            "preset": preset,
+            "case": case,
+            "controller": ctrl,
+            "metric": metric,
+            "label": _label(case, ctrl, metric, t_final),
+            "value": cell(preset, case, ctrl, metric),
         }
+        for name, (case, ctrl, metric) in claim.quantities.items()
+    }
+    values = {name: m["value"] for name, m in measured.items()}
+    conds, texts = [], []
+    for left, op, factor, right in claim.conditions:
+        lhs = values[left]
+        rhs = factor * values[right] if right is not None else factor
+        rtxt = (
+            measured[right]["label"]
+            if right is not None and factor == 1.0
+            else f"{factor:g} x {measured[right]['label']}"
+            if right is not None
+            else f"{factor:g}"
+        )
+        texts.append(f"{measured[left]['label']} {op} {rtxt}")
+        ok = bool(np.isfinite(lhs) and np.isfinite(rhs) and _OPS[op](lhs, rhs))
+        conds.append(
+            {
+                "left": left,
+                "op": op,
+                "factor": factor,
+                "right": right,
+                "left_value": lhs,
+                "right_value": rhs,
+                "holds": ok,
+            }
+        )
+    finite = all(np.isfinite(v) for v in values.values())
+    verdict = (
+        "not evaluated"
+        if not finite
+        else "holds"
+        if all(c["holds"] for c in conds)
+        else "does not hold"
     )
-    pa, pr = g(2, "ARFTC", "post_fault_peak"), g(2, "RAC", "post_fault_peak")
-    ma, mr = g(2, "ARFTC", "max_z1_after"), g(2, "RAC", "max_z1_after")
-    out.append(
-        {
-            "claim": "Case 2 (u1 stuck at t = 30 s): ARFTC's error stays close to zero, RAC's deviates markedly.",
-            "criterion": "ARFTC peak |z1| after the failure < 0.1 and RAC's at least 3x larger (over [30, 60] s)",
-            "holds": bool(ma < 0.1 and mr >= 3 * ma),
-            "numbers": f"peak |z1| in [30, 40] s: ARFTC {pa:.4f}, RAC {pr:.4f}; over [30, 60] s: ARFTC {ma:.4f}, "
-            f"RAC {mr:.4f} (ratio {mr / ma:.1f}x)",
-        }
-    )
-    a3, r3, r2 = (
-        g(3, "ARFTC", "max_z1_after"),
-        g(3, "RAC", "rms_z1_after"),
-        g(2, "RAC", "rms_z1_after"),
-    )
-    a3s = g(3, "ARFTC", "max_z1_settled")
-    out.append(
-        {
-            "claim": "Case 3 (failure + disturbances): RAC deteriorates, ARFTC keeps a small error.",
-            "criterion": "ARFTC max|z1| (t >= 5 s) < 0.15; RAC's RMS error after the failure larger "
-            "than without disturbances (Case 2) and > 3x ARFTC's",
-            "holds": bool(a3s < 0.15 and r3 > r2 and r3 > 3 * g(3, "ARFTC", "rms_z1_after")),
-            "numbers": f"ARFTC max|z1| (t>=5) = {a3s:.4f}, max over [30,60] = {a3:.4f}; RAC RMS [30,60]: "
-            f"Case 3 {r3:.4f} vs Case 2 {r2:.4f}; ARFTC RMS [30,60] Case 3 "
-            f"{g(3, 'ARFTC', 'rms_z1_after'):.4f}",
-        }
-    )
-    return out
+    return {
+        "id": claim.id,
+        "statement": claim.statement,
+        "criterion": " and ".join(texts) + f" ({claim.rationale})",
+        "conditions": conds,
+        "measured": measured,
+        "verdict": verdict,
+        "numbers": claim.numbers(values, _windows(t_final))
+        if finite
+        else "a metric is NaN (a run failed early)",
+    }
+
+
+def _claims(rep: Reproduction, t_final: float) -> list[dict[str, Any]]:
+    """The paper's three claims, judged on the default preset by the criteria in :data:`CLAIMS`."""
+    return [evaluate_claim(c, lambda *key: _get(rep, *key), t_final) for c in CLAIMS]
+
+
+def _strict_json(v: Any) -> Any:
+    """``v`` with non-finite floats as ``None`` (strict JSON has no NaN or inf)."""
+    if isinstance(v, dict):
+        return {k: _strict_json(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_strict_json(x) for x in v]
+    if isinstance(v, float) and not np.isfinite(v):
+        return None
+    return v
+
+
+def _write_claims(rep: Reproduction, out: Path, t_final: float) -> Path:
+    path = out / "claims.json"
+    doc = {"preset": CLAIM_PRESET, "t_final": t_final, "claims": rep.claims}
+    path.write_text(json.dumps(_strict_json(doc), indent=2, allow_nan=False) + "\n")
+    return path
 
 
 def _param_table(params: dict[tuple[str, str], Any], presets: tuple[str, ...]) -> str:
@@ -340,6 +498,26 @@ def _param_table(params: dict[tuple[str, str], Any], presets: tuple[str, ...]) -
     return "\n".join(lines)
 
 
+def _case3_explanation(rep: Reproduction) -> str:
+    """Why claim 3 fails, with RAC's post-failure peak (value, time) taken from the runs."""
+    peaks = {}
+    for case in (2, 3):
+        r = rep.results[(CLAIM_PRESET, case, "RAC")]
+        after = r.t >= ONSET
+        i = int(np.argmax(np.abs(r.z1[after])))
+        peaks[case] = (float(np.abs(r.z1[after][i])), float(r.t[after][i]))
+    r3 = _get(rep, CLAIM_PRESET, 3, "RAC", "rms_z1_after")
+    r2 = _get(rep, CLAIM_PRESET, 2, "RAC", "rms_z1_after")
+    (p3, t3), (p2, t2) = peaks[3], peaks[2]
+    return (
+        "In Case 3 the RAC error after the failure is dominated by the re-adaptation of rhohat "
+        f"towards 1/kappa_0 after the stuck failure (a burst to |z1| = {p3:.2f} at t = {t3:.1f} s; "
+        f"Case 2: {p2:.2f} at t = {t2:.1f} s), which the disturbances do not make larger; the "
+        "paper's Fig. 4 shows RAC worse with disturbances, our runs show RAC's RMS error after the "
+        f"failure at {r3:.4f} with them and {r2:.4f} without (ratio {r3 / r2:.2f})."
+    )
+
+
 def _report(
     rep: Reproduction, params: dict[tuple[str, str], Any], t_final: float, ov: dict[str, Any]
 ) -> str:
@@ -347,21 +525,28 @@ def _report(
     g = lambda p, case, ctrl, key: _get(rep, p, case, ctrl, key)  # noqa: E731
     u2 = g("default", 2, "ARFTC", "max_abs_u2")
     claims = "\n".join(
-        f"{i + 1}. **{c['claim']}** Criterion: {c['criterion']}. "
-        f"**{'Holds' if c['holds'] else 'Does not hold'}.** {c['numbers']}."
+        f"{i + 1}. **{c['statement']}** Criterion: {c['criterion']}. "
+        f"**{c['verdict'].capitalize()}.** {c['numbers']}."
         for i, c in enumerate(rep.claims)
     )
-    not_held = [c for c in rep.claims if not c["holds"]]
+    not_held = [c for c in rep.claims if c["verdict"] != "holds"]
     why = ""
     if not_held:
         why = (
             "\nWhere a claim does not hold, the numbers above are the evidence: the RAC baseline was not "
-            "retuned to lose (it has the same shared constants as ARFTC, see the fairness rule). In Case 3 "
-            "the RAC error after the failure is dominated by the re-adaptation of rhohat towards "
-            "1/kappa_0 after the stuck failure (a burst near t = 41 s), which the disturbances do not "
-            "make larger; the paper's Fig. 4 shows RAC worse with disturbances, our runs show it equally "
-            "bad with and without them.\n"
+            "retuned to lose (it has the same shared constants as ARFTC, see the fairness rule)."
         )
+        if any(
+            c["id"] == "case3-disturbances" and c["verdict"] == "does not hold" for c in not_held
+        ):
+            why += " " + _case3_explanation(rep)
+        why += "\n"
+    horizon_note = (
+        ""
+        if t_final >= 60.0
+        else f"; the horizon here is {t_final:g} s, shorter than the paper's 60 s, so every window "
+        f"ends at {t_final:g} s and the verdicts are about these shorter windows"
+    )
     figs = []
     for p in presets:
         sfx = "" if p == "default" else f"_{p}"
@@ -402,7 +587,8 @@ Delta_1 = 0.5 sin 3t, Delta_2 = 0.3 sin 5t.
 
 ## The paper's claims
 
-Judged on the `default` parameter set:
+Judged on the `{CLAIM_PRESET}` parameter set by the criteria below (the same records, with every
+number and verdict, are in `claims.json`){horizon_note}:
 
 {claims}
 {why}
