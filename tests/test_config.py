@@ -10,9 +10,9 @@ import jsonschema
 import pytest
 from click.testing import CliRunner
 
+from arftc.campaign.file import CampaignDoc
 from arftc.cli import main
 from arftc.config import ScenarioError, load_scenario, scenario_to_dict
-from arftc.config.campaign import CampaignDoc
 from arftc.config.scenario import FAULT_TYPES, ScenarioDoc
 from arftc.report.reproduce import scenarios
 from arftc.scenarios.builtin import BUILTIN

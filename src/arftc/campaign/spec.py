@@ -48,10 +48,10 @@ from ..config import (
     read_toml,
     scenario_from_dict,
 )
-from ..config.campaign import METRIC_NAMES, CampaignDoc, campaign_schema
 from ..config.errors import join, validate_tables
 from ..scenarios.scenario import Scenario
 from .draws import Distribution, Draw, draw_run, grid_shape, n_cells, run_seed
+from .file import METRIC_NAMES, CampaignDoc, campaign_schema
 
 __all__ = ["METRIC_NAMES", "CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
 

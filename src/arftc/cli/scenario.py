@@ -104,7 +104,8 @@ def validate(file: str, sets: tuple[str, ...]) -> None:
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write to this file.")
 def schema(kind: str, out: str | None) -> None:
     """Print the JSON Schema of scenario (default) or campaign files, for editors (see docs/scenarios.md)."""
-    from ..config import campaign_schema, scenario_schema
+    from ..campaign.file import campaign_schema
+    from ..config import scenario_schema
 
     text = json.dumps(scenario_schema() if kind == "scenario" else campaign_schema(), indent=2)
     if out is None:

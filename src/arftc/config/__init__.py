@@ -1,8 +1,9 @@
 """Configuration files: one pydantic model per concept, built from the domain classes.
 
+The campaign file's models are in :mod:`arftc.campaign.file` (built on these).
+
 * :mod:`.scenario` -- the scenario file (models, dict <-> :class:`~arftc.Scenario`, JSON Schema);
 * :mod:`.files` -- reading TOML, the one ``--set KEY=VALUE`` grammar, writing TOML;
-* :mod:`.campaign` -- the campaign file;
 * :mod:`.errors` -- :class:`ScenarioError` and the ``FILE: key.path: reason`` lines.
 """
 
@@ -38,10 +39,3 @@ __all__ = [
     "scenario_toml",
     "split_key_path",
 ]
-
-
-def campaign_schema() -> dict:
-    """The JSON Schema of a campaign file."""
-    from .campaign import campaign_schema as schema
-
-    return schema()

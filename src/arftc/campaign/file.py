@@ -23,10 +23,10 @@ from pydantic import (
 )
 
 from .._fields import Finite, NonNegative, Positive
-from ..campaign.draws import DISTRIBUTIONS
+from ..config.scenario import DOC
 from ..expressions import ExpressionError, parse
 from ..metrics import FaultMetrics
-from .scenario import DOC
+from .draws import DISTRIBUTIONS
 
 __all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema"]
 
