@@ -27,6 +27,7 @@ import argparse
 import hashlib
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -245,7 +246,8 @@ def write_report(results: dict[str, Mutant], verdicts: dict, runs: dict, path: P
             "",
             f"* date: {info.get('date', '?')}",
             f"* command: `{info.get('command', '?')}`",
-            f"* test selection: {', '.join(info.get('selection', [])) or '?'}",
+            f"* source: {info.get('source', '?')}",
+            f"* test selection: `{shlex.join(info.get('selection', [])) or '?'}`",
             f"* mutants: {total}; killed {killed}; survived {count['survived']} "
             f"(equivalent {len(eq)}, not equivalent {count['survived'] - len(eq)}); "
             f"timeouts {count['timeout']}; no tests {count['no tests']}"
@@ -259,15 +261,16 @@ def write_report(results: dict[str, Mutant], verdicts: dict, runs: dict, path: P
         if unchecked:
             lines.append(f"* not run yet (not counted): {unchecked} mutants")
         if "wall_s" in info:
-            per = info["wall_s"] / max(info.get("mutants_run", total), 1)
+            n_inv = info.get("mutants_run", total)
             lines.append(
-                f"* run time: {info['wall_s']:.0f} s wall for {info.get('mutants_run', total)} mutants "
-                f"({per:.2f} s per mutant, including mutant generation, stats and clean runs)"
+                f"* run time: {info['wall_s']:.0f} s wall for the whole invocation ({n_inv} mutants, "
+                f"{info['wall_s'] / max(n_inv, 1):.2f} s per mutant, including mutant generation, "
+                "the stats and clean test runs)"
             )
         if durations:
             lines.append(
-                f"* test time per mutant (mutmut's own measure): mean {sum(durations) / len(durations):.2f} s, "
-                f"max {max(durations):.2f} s"
+                f"* test time of this scope's mutants (mutmut's measure): {sum(durations):.0f} s in all, "
+                f"mean {sum(durations) / len(durations):.2f} s, max {max(durations):.2f} s per mutant"
             )
         lines.append("")
         per_module = Counter((m.module, m.status) for m in ms)
@@ -287,10 +290,26 @@ def write_report(results: dict[str, Mutant], verdicts: dict, runs: dict, path: P
         note = load_notes().get(scope)
         if note:
             lines += [note.strip(), ""]
+        untested = Counter(
+            n.rpartition("__mutmut_")[0]
+            for n in listed
+            if results[n].scope == scope and results[n].status == "no tests" and n not in verdicts
+        )
+        if untested:
+            lines += [
+                "Functions no test of the selection calls (every mutant of them counts as not killed):",
+                "",
+                "| function | mutants |",
+                "|---|---|",
+                *(f"| `{f.split('.', 2)[-1]}` | {c} |" for f, c in sorted(untested.items())),
+                "",
+            ]
         rows = [
             n
             for n in sorted(listed, key=natural)
-            if results[n].scope == scope and (results[n].status not in skip or n in verdicts)
+            if results[n].scope == scope
+            and (results[n].status not in skip or n in verdicts)
+            and not (results[n].status == "no tests" and n not in verdicts)
         ]
         if rows:
             lines += [
@@ -381,15 +400,25 @@ def main(argv: list[str] | None = None) -> int:
     with open(ROOT / "pyproject.toml", "rb") as fh:
         selection = tomllib.load(fh)["tool"]["mutmut"]["pytest_add_cli_args_test_selection"]
     n_run = sum(1 for m in results.values() if m.scope in scopes)
+    head = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+    ).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--", "src/arftc"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    source = f"{head}{' + uncommitted changes in src/arftc' if dirty else ''}"
     command = "python tools/mutation.py " + " ".join(argv if argv is not None else sys.argv[1:])
     for s in scopes:
-        n_s = sum(1 for m in results.values() if m.scope == s)
         runs[s] = {
             "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "command": command.strip(),
             "selection": selection,
-            "wall_s": wall * n_s / max(n_run, 1),
-            "mutants_run": n_s,
+            "source": source,
+            "wall_s": wall,
+            "mutants_run": n_run,
         }
     RUNS.write_text(json.dumps(runs, indent=1))
     if not args.no_report:
