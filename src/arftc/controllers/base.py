@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from ..core.layout import StateLayout
+from ..core.registry import registrar
 
 __all__ = ["CONTROLLER_TYPES", "Controller", "ControllerExpressions", "register_controller"]
 
@@ -123,12 +124,5 @@ CONTROLLER_TYPES: dict[str, type[Controller]] = {}
 """Registered controller types by their configuration ``type`` (the class's ``name``)."""
 
 
-def register_controller(cls: type[Controller]) -> type[Controller]:
-    """Class decorator: add a controller type to :data:`CONTROLLER_TYPES`."""
-    name = cls.__dict__.get("name")
-    if not isinstance(name, str) or not name:
-        raise TypeError(f"{cls.__name__} needs a class attribute name: ClassVar[str]")
-    if name in CONTROLLER_TYPES and CONTROLLER_TYPES[name] is not cls:
-        raise TypeError(f"controller type {name!r} is registered twice")
-    CONTROLLER_TYPES[name] = cls
-    return cls
+register_controller = registrar(CONTROLLER_TYPES, "name", "controller")
+"""Class decorator: add a controller type to :data:`CONTROLLER_TYPES` under its ``name``."""

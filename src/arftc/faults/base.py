@@ -17,6 +17,7 @@ import numpy as np
 from pydantic import ConfigDict, Field
 
 from .._validation import ConfigError
+from ..core.registry import registrar
 
 __all__ = ["FAULT_TYPES", "ActuatorEffect", "ActuatorFault", "register_fault"]
 
@@ -89,12 +90,5 @@ FAULT_TYPES: dict[str, type[ActuatorFault]] = {}
 """Registered fault types by ``kind``."""
 
 
-def register_fault(cls: type[ActuatorFault]) -> type[ActuatorFault]:
-    """Class decorator: add a fault type to :data:`FAULT_TYPES`."""
-    kind = cls.__dict__.get("kind")
-    if not isinstance(kind, str) or not kind:
-        raise TypeError(f"{cls.__name__} needs a class attribute kind: ClassVar[str]")
-    if kind in FAULT_TYPES and FAULT_TYPES[kind] is not cls:
-        raise TypeError(f"fault type {kind!r} is registered twice")
-    FAULT_TYPES[kind] = cls
-    return cls
+register_fault = registrar(FAULT_TYPES, "kind", "fault")
+"""Class decorator: add a fault type to :data:`FAULT_TYPES` under its ``kind``."""
