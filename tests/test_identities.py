@@ -24,6 +24,7 @@ law leaves at least 2e-8 S at one of the points (:func:`test_a_wrong_sign_anywhe
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -328,7 +329,10 @@ def residuals(ident: Identity, rng: np.random.Generator) -> list[tuple[float, fl
 BUILD = {"ARFTC": (arftc_controller, arftc_identity), "RAC": (rac_controller, rac_identity)}
 
 
-@pytest.fixture(scope="module", params=[(c, p) for c in BUILD for p in PLANTS], ids=str)
+# Function scope on purpose: mutmut maps tests to the functions they run by tracing, and code
+# run in a shared fixture's setup would be attributed to the first test only (the others would
+# never run against mutants of the controller's build). Building costs about 0.1 s per case.
+@pytest.fixture(params=[(c, p) for c in BUILD for p in PLANTS], ids=str)
 def identity(request):
     ctrl_name, plant_name = request.param
     make_ctrl, make_identity = BUILD[ctrl_name]
@@ -372,6 +376,114 @@ def test_kfilter_error_identity_pointwise(identity):
     for tv, Xv in random_states(loop, rng, N_POINTS):
         r, s = (np.asarray(v).ravel() for v in fn(tv, Xv, loop.parameters(tv)))
         assert np.all(np.abs(r) <= REL_TOL * s), (r, s)
+
+
+def _pointwise(loop: ClosedLoop, outputs: list[ca.SX], rng_seed: int) -> list[list[np.ndarray]]:
+    """``outputs`` (SX in t, X, P) evaluated at the random states of the last fault phase."""
+    sym = loop._symbolic
+    fn = ca.Function("pw", [sym["t"], sym["X"], sym["P"]], outputs)
+    out = []
+    for tv, Xv in random_states(loop, np.random.default_rng(rng_seed), N_POINTS):
+        out.append([np.asarray(v, dtype=float).ravel() for v in fn(tv, Xv, loop.parameters(tv))])
+    return out
+
+
+def test_logged_alpha_dot_is_the_derivative_of_alpha_along_the_flow(identity):
+    """``alpha_dot`` (the logged diagnostic) = jacobian(alpha, X) X' + d alpha / dt, rows 1..rho-1."""
+    loop = identity.loop
+    sym = loop._symbolic
+    t, X, Xdot, sig = sym["t"], sym["X"], sym["Xdot"], sym["signals"]
+    rho = loop.plant.rho
+    alpha = sig["alpha"][: rho - 1]
+    J, dt = ca.jacobian(alpha, X), ca.jacobian(alpha, t)
+    total = ca.mtimes(J, Xdot) + dt
+    scale = ca.mtimes(ca.fabs(J), ca.fabs(Xdot)) + ca.fabs(dt)
+    for logged, ad, s in _pointwise(loop, [sig["alpha_dot"], total, scale], 7):
+        assert logged.shape == (rho - 1,)
+        assert np.all(s > 1e-3)
+        assert np.all(np.abs(logged - ad) <= REL_TOL * s), (logged, ad, s)
+
+
+def test_commands_are_u_star_over_beta(identity):
+    """Each actuator command is ``v_k = u* / beta_k(y)`` (the logged ``v``, ``u_star``)."""
+    loop = identity.loop
+    sym = loop._symbolic
+    sig = sym["signals"]
+    beta = loop.controller.model.beta(sig["y"])
+    for v, u_star, b in _pointwise(loop, [sig["v"], sig["u_star"], ca.vec(beta)], 9):
+        assert v.shape == (loop.plant.q,)
+        assert abs(u_star[0]) > 1e-3
+        np.testing.assert_allclose(v * b, np.full(loop.plant.q, u_star[0]), rtol=1e-13)
+
+
+def _arftc_step1_signals(loop: ClosedLoop) -> list[ca.SX]:
+    """The logged ``N``, ``sigma``, ``taubar1`` and their definitions (sect. 3.3, step 1)."""
+    ctrl: ARFTC = loop.controller  # type: ignore[assignment]
+    prm = ctrl.params
+    sym = loop._symbolic
+    sig = sym["signals"]
+    blocks = loop.layout.unflatten_symbolic(sym["X"])
+    y = blocks["x"][0]
+    omega0, omega = ctrl.filters.regressor(blocks, y)
+    km = ctrl.filters.kappa_m_index
+    omegabar = ca.vertcat(omega[:km], 0, omega[km + 1 :])
+    th = blocks["theta_hat"]
+    z1 = y - sig["y_r"]
+    yr1 = REFERENCE.derivatives(sym["t"], 1)[1]
+    robust = 1.0 if prm.robust else 0.0
+    taubar1 = (
+        (ctrl._c[0] + ctrl._d[0]) * z1
+        + omega0
+        + ca.dot(omegabar, th)
+        - yr1
+        + robust * blocks["psi_hat"] * ca.tanh(z1 / ctrl._delta[0])
+    )
+    return [
+        ca.vertcat(sig["N"], sig["sigma"], sig["taubar1"]),
+        ca.vertcat(prm.nussbaum(blocks["k"]), prm.sigma.of_vector(th), taubar1),
+    ]
+
+
+@pytest.mark.parametrize("plant_name", ["rho2", "rho3_m1"])
+def test_arftc_step1_signals_are_logged_with_their_definitions(plant_name):
+    """``N = N(k)``, ``sigma = sigma(||thetahat||)``, ``taubar1`` of eq. (35), pointwise."""
+    plant = make_plant(*PLANTS[plant_name])
+    loop = ClosedLoop(plant, arftc_controller(plant), REFERENCE, FAULTS)
+    vals = _pointwise(loop, _arftc_step1_signals(loop), 13)
+    for logged, ref in vals:
+        np.testing.assert_allclose(logged, ref, rtol=1e-12, atol=1e-12)
+    # every branch of sigma and a non-trivial N(k) occur among the points
+    sig = np.array([lg[1] for lg, _ in vals])
+    assert np.any(sig == 0) and np.any(sig > 0)
+    assert np.all(np.abs([lg[0] for lg, _ in vals]) > 0)
+
+
+@pytest.mark.parametrize("plant_name", ["rho2", "rho3", "rho3_m1"])
+def test_arftc_identity_without_robust_terms(plant_name):
+    """``robust=False``: the robust terms vanish from ``W'``; ``psihat' = -r_psi sigma_psi psihat``.
+
+    The closed form is that of :func:`arftc_identity` without its ``robust`` term, and
+    ``taubar1`` loses its ``psihat tanh`` term (checked on the logged signal).
+    """
+    plant = make_plant(*PLANTS[plant_name])
+    base = arftc_controller(plant)
+    params = dataclasses.replace(base.params, robust=False)
+    ctrl = ARFTC(base.model, base.rbf, params, base.stuck_basis)
+    loop = ClosedLoop(plant, ctrl, REFERENCE, FAULTS)
+    ident = arftc_identity(loop, np.random.default_rng(11))
+    for r, scale, terms in residuals(ident, np.random.default_rng(3)):
+        r_norob = r + terms["robust"]  # W' - (closed form without the robust term)
+        assert abs(terms["robust"]) > 1e3 * REL_TOL * scale  # the term would matter
+        assert abs(r_norob) <= REL_TOL * scale, (r_norob, scale, terms)
+    sym = loop._symbolic
+    sl = loop.layout.slices()["psi_hat"]
+    psi_rate = sym["Xdot"][sl.start]
+    leak = -params.r_psi * params.sigma_psi * sym["X"][sl.start]
+    for rate, ref in _pointwise(loop, [psi_rate, leak], 17):
+        np.testing.assert_allclose(rate, ref, rtol=1e-14, atol=1e-15)
+        assert abs(ref[0]) > 1e-3
+    for logged, ref in _pointwise(loop, _arftc_step1_signals(loop), 19):
+        np.testing.assert_allclose(logged, ref, rtol=1e-12, atol=1e-12)
 
 
 # -- a wrong sign of any single term of the law breaks the identity --------------------
