@@ -642,3 +642,54 @@ def test_term_names_are_the_documented_list(kind, plant_name):
     pattern = re.compile(r"^[a-z_]+[1-9][0-9]*\.[a-z_]+[A-Za-z0-9_]*$|^u_star\.[a-z_]+$")
     for name in seen:
         assert pattern.match(name) or name in ("k_dot", "rho_hat_dot"), name
+
+
+# -- the symbolic interface ------------------------------------------------------------
+SIGNALS = {
+    "ARFTC": {"z", "alpha", "u_star", "xhat", "dalpha_dy", "N", "sigma", "taubar1"},
+    "RAC": {"z", "alpha", "u_star", "xhat", "dalpha_dy"},
+}
+
+
+@pytest.mark.parametrize("plant_name", ["rho2", "rho3_m1"])
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_expressions_interface(kind, plant_name):
+    """The documented fields of ``ControllerExpressions``: names, shapes, one symbol per block."""
+    ctrl = _ctrl(kind, plant_name)
+    e = ctrl.expressions()
+    lay = ctrl.layout()
+    rho, n = ctrl.rho, ctrl.model.n
+    assert set(e.signals) == SIGNALS[kind]
+    assert ca.is_equal(e.signals["u_star"], e.u_star)
+    assert e.signals["z"].numel() == rho and e.signals["alpha"].numel() == rho
+    assert e.signals["dalpha_dy"].numel() == rho - 1
+    assert e.signals["xhat"].numel() == n
+    assert list(e.state) == list(lay.names)
+    for name, (r, c) in lay.blocks:
+        assert e.state[name].shape == (r, c) and e.state[name].is_symbolic()
+    assert ca.is_equal(e.state_flat, lay.flatten(e.state))
+    assert e.yr.numel() == rho + 1 and e.t.is_symbolic() and e.y.is_symbolic()
+    assert e.derivative.numel() == lay.size
+    assert e.commands.numel() == ctrl.q
+    assert len(e.alpha_rates) == rho - 1
+    assert ctrl.expressions() is e  # built once
+    assert ctrl.logged_blocks() == type(ctrl).logged
+    assert set(ctrl.logged_blocks()) <= set(lay.names)
+
+
+@pytest.mark.parametrize("column", [0, 1])
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_the_build_refuses_an_alpha_that_depends_on_an_input_row(kind, column):
+    """``alpha_{i-1}`` may not depend on the filter rows ``u*`` enters (structure check)."""
+    base = _ctrl(kind, "rho3_m1")  # m = 1: u* enters two filter columns
+    m = base.model.m
+
+    class Broken(type(base)):  # type: ignore[misc]
+        def _step_terms(self, ctx: Any, i: int, zi: Any, dady: Any) -> dict[str, Any]:
+            out = dict(super()._step_terms(ctx, i, zi, dady))
+            if i == 2:
+                out["bad"] = ctx.s["v_kappa"][self.model.input_row(m - column), column]
+            return out
+
+    with pytest.raises(RuntimeError, match=r"alpha_2 depends on"):
+        Broken(base.model, base.rbf, base.params, base.stuck_basis).expressions()
