@@ -10,16 +10,7 @@ from typing import Annotated, Any, Union
 from pydantic import ConfigDict, Discriminator, Field, Tag
 from typing_extensions import TypedDict
 
-__all__ = [
-    "CONFIG",
-    "Expr",
-    "Finite",
-    "NonNegative",
-    "PerStep",
-    "Positive",
-    "ThetaInit",
-    "num_or_list",
-]
+__all__ = ["CONFIG", "Expr", "Finite", "NonNegative", "PerStep", "Positive", "ThetaInit"]
 
 CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False, arbitrary_types_allowed=True)
 """``__pydantic_config__`` of every configurable dataclass: unknown keys and inf/nan refused."""

@@ -18,15 +18,7 @@ from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from .._validation import ConfigError
 
-__all__ = [
-    "ScenarioError",
-    "child",
-    "describe",
-    "join",
-    "problems_of",
-    "split_key_path",
-    "validate_tables",
-]
+__all__ = ["ScenarioError", "join", "problems_of", "split_key_path", "validate_tables", "walk"]
 
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
 
@@ -169,21 +161,12 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
 # pydantic's errors as (key path, reason)
 # ---------------------------------------------------------------------------------------------
 
-_KIND = dict.fromkeys(("int_type", "int_from_float"), "an integer") | {
-    "float_type": "a number",
-    "bool_type": "true or false",
-    "string_type": "a string",
+_KINDS = "int_type int_from_float:an integer|float_type:a number|bool_type:true or false|string_type:a string|list_type tuple_type:an array|dict_type model_type dataclass_type model_attributes_type:a table"
+_KIND = {
+    t: kind for part in _KINDS.split("|") for ts, kind in [part.split(":")] for t in ts.split()
 }
-_KIND |= dict.fromkeys(("list_type", "tuple_type"), "an array")
-_KIND |= dict.fromkeys(
-    ("dict_type", "model_type", "dataclass_type", "model_attributes_type"), "a table"
-)
-_BOUND = {
-    "greater_than": ">",
-    "greater_than_equal": ">=",
-    "less_than": "<",
-    "less_than_equal": "<=",
-}
+_BOUND = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<"}
+_BOUND["less_than_equal"] = "<="
 _OWN = {"controller", "plant", "simulation", "reference", "fault", "faults", "rbf"}
 
 

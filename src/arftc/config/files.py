@@ -59,16 +59,14 @@ def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     try:
         with p.open("rb") as fh:
             doc = tomllib.load(fh)
-    except RecursionError:
-        raise ScenarioError(src, [("", "not valid TOML: nested too deeply")]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(src, [("", f"not valid TOML: {exc}")]) from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(src, [("", f"not UTF-8 text: {exc.reason}")]) from None
-    except IsADirectoryError:
-        raise ScenarioError(src, [("", f"is a directory, not a {what}")]) from None
-    except OSError as exc:
-        raise ScenarioError(src, [("", f"cannot read the file: {exc.strerror or exc}")]) from None
+    except (RecursionError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
+        why = {
+            RecursionError: "not valid TOML: nested too deeply",
+            tomllib.TOMLDecodeError: f"not valid TOML: {exc}",
+            UnicodeDecodeError: f"not UTF-8 text: {getattr(exc, 'reason', '')}",
+            IsADirectoryError: f"is a directory, not a {what}",
+        }.get(type(exc), f"cannot read the file: {getattr(exc, 'strerror', None) or exc}")
+        raise ScenarioError(src, [("", why)]) from None
     deep = nesting_problem(doc)
     if deep is not None:
         raise ScenarioError(src, [deep])

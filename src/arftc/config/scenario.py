@@ -44,15 +44,7 @@ from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
 from .errors import ScenarioError, child, join, remap, validate_tables, variants
 
-__all__ = [
-    "CONTROLLER_TYPES",
-    "FAULT_TYPES",
-    "OUTPUT_FORMATS",
-    "PAPER_RBF",
-    "scenario_from_dict",
-    "scenario_schema",
-    "scenario_to_dict",
-]
+__all__ = ["CONTROLLER_TYPES", "scenario_from_dict", "scenario_schema", "scenario_to_dict"]
 
 OUTPUT_FORMATS = ("npz", "mat", "csv", "json")
 PAPER_RBF = {"low": -4.0, "high": 4.0, "nodes": 25, "width": 1.0}
