@@ -19,7 +19,7 @@ import tomli_w
 from .._version import __version__
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
-from .errors import ScenarioError, split_key_path, tables, walk
+from .errors import ScenarioError, join, split_key_path, tables, walk
 from .scenario import scenario_from_dict, scenario_schema, scenario_to_dict
 
 __all__ = [
@@ -151,27 +151,16 @@ def _at(doc: Any, segs: list[str | int]) -> Any:
 def _assign(doc: dict[str, Any], segs: list[str | int], value: Any) -> str:
     node: Any = doc
     where = ""
-    for i, seg in enumerate(segs):
-        last = i == len(segs) - 1
-        if isinstance(seg, int):
-            if not isinstance(node, list):
-                return f"{where} is not an array in this scenario"
-            if seg >= len(node):
-                n = len(node)
-                return (
-                    f"index {seg} is out of range: {where} has {n} entr{'y' if n == 1 else 'ies'}"
-                )
-            where = f"{where}[{seg}]"
-        else:
-            if not isinstance(node, dict):
-                return f"{where} is not a table in this scenario"
-            if not last and seg not in node:
-                node[seg] = [] if isinstance(segs[i + 1], int) else {}
-            where = f"{where}.{seg}" if where else seg
-        if last:
+    for seg, nxt in zip(segs, [*segs[1:], None], strict=True):
+        if isinstance(seg, int) != isinstance(node, list):
+            return f"{where} is not {'an array' if isinstance(seg, int) else 'a table'} here"
+        if isinstance(seg, int) and seg >= len(node):
+            return f"index {seg} is out of range: {where} has {len(node)} entries"
+        if nxt is None:
             node[seg] = value
-            return ""
-        node = node[seg]
+        elif isinstance(node, dict) and seg not in node:
+            node[seg] = [] if isinstance(nxt, int) else {}
+        node, where = node[seg], join(where, seg)
     return ""
 
 

@@ -231,11 +231,9 @@ class _Builder:
 
 
 def _rbf(e: Any) -> RBFNetwork | None:
-    if e == "none":
-        return None
     if isinstance(e, RBFCenters):
         return RBFNetwork(e.centers, e.widths)
-    return RBFNetwork.grid(e.low, e.high, e.nodes, e.width)
+    return None if e == "none" else RBFNetwork.grid(e.low, e.high, e.nodes, e.width)
 
 
 def _build(doc: BaseModel, cls: type, **kw: Any) -> Any:
@@ -379,13 +377,8 @@ def _floats(v: Any, node: dict[str, Any], root: dict[str, Any]) -> Any:
 
 
 def _theta0(ctrl: Any) -> dict[str, Any]:
-    theta0 = np.asarray(ctrl._theta0, dtype=float)
-    out: dict[str, Any] = {}
-    for name, sl in ctrl.theta_slices().items():
-        blk = theta0[sl]
-        if blk.size:
-            out[name] = float(blk[0]) if np.all(blk == blk[0]) else [float(x) for x in blk]
-    return out
+    blocks = {k: np.asarray(ctrl._theta0, dtype=float)[s] for k, s in ctrl.theta_slices().items()}
+    return {k: b[0] if np.all(b == b[0]) else b for k, b in blocks.items() if b.size}
 
 
 def _rbf_data(r: RBFNetwork | None) -> Any:
