@@ -69,13 +69,9 @@ def test_interconnect_structure() -> None:
     assert (single.nstates, single.ninputs, single.noutputs) == (ref.N_STATE, 0, 1)
 
 
+@pytest.mark.slow  # 35 s trajectories: reference ~8 s, nlsys ~8 s, interconnect ~35 s
 @pytest.mark.parametrize(
-    ("model", "fault"),
-    [
-        ("nlsys", "time"),
-        ("nlsys", "split"),
-        pytest.param("interconnect", "time", marks=pytest.mark.slow),  # ~35 s
-    ],
+    ("model", "fault"), [("nlsys", "time"), ("nlsys", "split"), ("interconnect", "time")]
 )
 def test_trajectory_matches_reference(model: str, fault: str, reference_run) -> None:
     t_ref, X_ref = reference_run

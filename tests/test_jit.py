@@ -22,8 +22,12 @@ def private_cache(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize(
     "sid",
-    # the negated-b sign sweep takes ~30 s even over 2 s (a stiff start-up): slow
-    [pytest.param(s, marks=pytest.mark.slow) if "negb" in s else s for s in BUILTIN],
+    # slow: the negated-b sign sweep (~30 s even over 2 s, a stiff start-up) and the rho = 3
+    # gallery plant (BDF, ~10 s)
+    [
+        pytest.param(s, marks=pytest.mark.slow) if "negb" in s or "third-order" in s else s
+        for s in BUILTIN
+    ],
 )
 def test_compiled_path_agrees_with_default(sid):
     """Horizon past the failures (32 s paper, 22 s gallery); 2 s for the slow sign sweeps."""
