@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+from fractions import Fraction
 from math import comb
 from typing import Any, ClassVar
 
@@ -24,6 +25,7 @@ from arftc.blocks.nussbaum import Nussbaum
 from arftc.blocks.sigma import SwitchingSigma
 from arftc.controllers import _common
 from arftc.controllers.arftc import ARFTC, ARFTCParameters
+from arftc.controllers.backstepping import known_rate
 from arftc.controllers.base import CONTROLLER_TYPES, register_controller
 from arftc.controllers.rac import RAC, RACParameters
 from arftc.simulate.closed_loop import ClosedLoop
@@ -233,7 +235,7 @@ ARFTC_PARAMS = ARFTCParameters(
     gamma_kappa=0.2,
     gamma_mu=0.3,
     gamma_nu=0.4,
-    Gamma=None,
+    Gamma=(1, 2),
     r_psi=0.6,
     sigma_psi=0.7,
     sigma=SwitchingSigma(0.8, 9.0, False),
@@ -254,7 +256,7 @@ ARFTC_CONFIG = {
     "gamma_kappa": 0.2,
     "gamma_mu": 0.3,
     "gamma_nu": 0.4,
-    "Gamma": None,
+    "Gamma": [1.0, 2.0],
     "r_psi": 0.6,
     "sigma_psi": 0.7,
     "sigma0": 0.8,
@@ -693,3 +695,77 @@ def test_the_build_refuses_an_alpha_that_depends_on_an_input_row(kind, column):
 
     with pytest.raises(RuntimeError, match=r"alpha_2 depends on"):
         Broken(base.model, base.rbf, base.params, base.stuck_basis).expressions()
+
+
+# -- exact numbers, complex values, the AD rate --------------------------------------
+def test_design_constants_accept_exact_numbers_and_refuse_complex_values():
+    """Fractions are read as floats (``c``, ``Gamma``, ``theta_hat0``); a complex value is refused."""
+    half = Fraction(1, 2)
+    assert _common.per_step("c", [half, 2], 2) == (0.5, 2.0)
+    ctrl = _ctrl("RAC", "rho2")
+    p = ctrl.filters.n_theta
+    G = _common.gamma_diagonal(ctrl.filters, dataclasses.replace(ctrl.params, Gamma=[half] * p))
+    assert G.dtype == np.float64 and np.all(G == 0.5)
+    G = _common.gamma_diagonal(ctrl.filters, dataclasses.replace(ctrl.params, Gamma=[1] * p))
+    assert G.dtype == np.float64
+    for spec in ([half] * p, [1] * p):
+        th = _common.theta_vector(ctrl.filters, spec, "f")
+        assert th.dtype == np.float64 and th.shape == (p,)
+    th = _common.theta_vector(ctrl.filters, {"kappa": half}, "f")
+    assert th[ctrl.theta_slices()["kappa"]].tolist() == [0.5]
+    for spec in ({"kappa": 1 + 2j}, [1 + 2j] * p):
+        with pytest.raises(TypeError):
+            _common.theta_vector(ctrl.filters, spec, "f")
+
+
+def test_initial_state_refuses_a_value_of_the_wrong_size():
+    ctrl = _ctrl("RAC", "rho2")
+    lay = ctrl.layout()
+    p = ctrl.filters.n_theta
+    x = _common.initial_state(lay, {"theta_hat": np.ones(p)}, None, 0.0, 0.0, [0, 0, 0], float)
+    assert x.shape == (lay.size,)
+    with pytest.raises(ValueError):
+        _common.initial_state(lay, {"theta_hat": np.ones(p + 1)}, None, 0.0, 0.0, [0, 0, 0], float)
+
+
+def test_initial_state_reads_an_exact_reference():
+    """``yr0`` given as exact numbers (Fractions) is read as floats."""
+    ctrl = _ctrl("ARFTC", "rho3", theta_hat0=THETA0)
+    yr0 = [Fraction(2, 5), Fraction(-7, 10), Fraction(11, 10), Fraction(9, 10)]
+    values = {"theta_hat": ctrl._theta0, **ctrl._initial_values()}
+    x = _common.initial_state(
+        ctrl.layout(), values, ctrl.expressions(), 0.3, 1.1, yr0, lambda i: 0.0
+    )
+    np.testing.assert_array_equal(x, ctrl.init(0.3, 1.1, _yr0(3)))
+
+
+def test_known_rate_is_the_total_derivative_but_the_y_term():
+    """``known_rate`` = sum (d a/d s_j) s_j' + sum (d a/d y_r^(j)) y_r^(j+1) + d a/dt (eq. 42)."""
+    t, y = ca.SX.sym("t"), ca.SX.sym("y")
+    s = {"p": ca.SX.sym("p", 2, 1), "q": ca.SX.sym("q")}
+    rates = {"p": ca.vertcat(y * t, 3.0), "q": s["q"] ** 2}
+    for nyr in (1, 2, 3):
+        yr = ca.SX.sym("yr", nyr)
+        a = ca.sin(t) * s["p"][0] + s["p"][1] * s["q"] + y**3 + ca.sum1(yr**2) * t
+        got = known_rate(a, s, rates, yr, t)
+        want = (
+            ca.sin(t) * y * t
+            + s["q"] * 3.0
+            + s["p"][1] * s["q"] ** 2
+            + sum(2 * yr[j] * t * yr[j + 1] for j in range(nyr - 1))
+            + ca.cos(t) * s["p"][0]
+            + ca.sum1(yr**2)
+        )
+        fn = ca.Function("f", [t, y, s["p"], s["q"], yr], [got - want, want])
+        rng = np.random.default_rng(nyr)
+        for _ in range(5):
+            diff, ref = (
+                float(v)
+                for v in fn(
+                    *rng.uniform(-2, 2, 2),
+                    rng.uniform(-2, 2, 2),
+                    rng.uniform(-2, 2),
+                    rng.uniform(-2, 2, nyr),
+                )
+            )
+            assert abs(diff) <= 1e-13 * max(1.0, abs(ref)), (nyr, diff)
