@@ -1,10 +1,12 @@
 """`arftc reproduce` end to end.
 
-The default run uses a short horizon (33 s) that still contains the failure at 30 s: every file,
-the table and the figures, and each claim's verdict re-derived from ``metrics.csv`` (and the
-table from the saved results). Over 33 s the post-failure windows are [30, 33] s, which hold the
-first RAC deviation after the failure but not its later burst (near t = 41 s), so the paper's
-verdicts at its own 60 s horizon are asserted by the slow test ``test_paper_horizon_verdicts``.
+The fast run uses the `default` preset (the claims are judged on it) and a short horizon (33 s)
+that still contains the failure at 30 s: its files, table and figures, and each claim's verdict
+re-derived from ``metrics.csv`` (and the table from the saved results). Over 33 s the
+post-failure windows are [30, 33] s, which hold the first RAC deviation after the failure but
+not its later burst (near t = 41 s), so the slow tests run the README's main job as it is
+(``arftc reproduce``: 60 s, both presets) and assert its files, its 12-row table and the paper's
+verdicts at its own horizon.
 """
 
 from __future__ import annotations
@@ -43,12 +45,15 @@ def _invoke(out, *args):
 @pytest.fixture(scope="module")
 def repro(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    return _invoke(out, "--t-final", "33", "--set", "controller.gamma_rho=1.0")
+    return _invoke(
+        out, "--t-final", "33", "--preset", "default", "--set", "controller.gamma_rho=1.0"
+    )
 
 
 @pytest.fixture(scope="module")
 def repro_60(tmp_path_factory):
-    return _invoke(tmp_path_factory.mktemp("repro60"), "--preset", "default")
+    """The README's main job: ``arftc reproduce`` with its defaults (60 s, both presets)."""
+    return _invoke(tmp_path_factory.mktemp("repro60"))
 
 
 def _table(out) -> dict[tuple[str, int, str], dict[str, str]]:
@@ -134,7 +139,7 @@ def test_claim_verdict_follows_from_the_table(repro, cid):
 @pytest.mark.slow
 @pytest.mark.parametrize("cid", CLAIM_IDS)
 def test_paper_horizon_verdicts(repro_60, cid):
-    """The paper's 60 s horizon (default preset only: the claims are judged on it)."""
+    """The paper's 60 s horizon (the claims are judged on the default preset)."""
     out, output = repro_60
     _check_claim(out, output, cid, 60.0, EXPECTED[cid][1])
     assert "the horizon here is" not in (out / "report.md").read_text()
@@ -204,31 +209,44 @@ def test_a_wrong_cell_flips_the_verdict():
     assert verdicts({(3, "ARFTC", "max_z1_settled"): float("nan")})[2] == "not evaluated"
 
 
-def test_every_file_exists(repro):
-    out, _ = repro
+def _check_files(out, presets) -> None:
     for p in ("report.md", "metrics.csv", "metrics.md", "claims.json"):
         assert (out / p).stat().st_size > 0
-    for preset_sfx in ("", "_printed"):
+    for preset in presets:
+        preset_sfx = "" if preset == "default" else f"_{preset}"
         for name in ("fig1_output", "fig2_case1", "fig3_case2", "fig4_case3"):
             for ext in ("png", "pdf"):
                 assert (out / "figures" / f"{name}{preset_sfx}.{ext}").stat().st_size > 1000
+    sfxs = {"default": ("", "-rac"), "printed": ("-printed", "-rac-printed")}
     for case in (1, 2, 3):
-        for sfx in ("", "-rac", "-printed", "-rac-printed"):
+        for sfx in (x for p in presets for x in sfxs[p]):
             for ext in ("npz", "mat", "csv", "json"):
                 assert (out / "results" / f"paper-case{case}{sfx}-v1.{ext}").exists()
 
 
-def test_metrics_table_has_one_row_per_case_and_controller(repro):
-    out, _ = repro
+def _check_table(out, presets) -> None:
     with (out / "metrics.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     keys = {(r["preset"], r["case"], r["controller"]) for r in rows}
-    assert len(rows) == len(keys) == 12
-    assert keys == {
-        (p, str(c), k) for p in ("default", "printed") for c in (1, 2, 3) for k in ("ARFTC", "RAC")
-    }
+    assert len(rows) == len(keys) == 6 * len(presets)
+    assert keys == {(p, str(c), k) for p in presets for c in (1, 2, 3) for k in ("ARFTC", "RAC")}
     md = (out / "metrics.md").read_text().strip().splitlines()
-    assert len(md) == 2 + 12
+    assert len(md) == 2 + 6 * len(presets)
+
+
+def test_every_file_exists(repro):
+    _check_files(repro[0], ("default",))
+
+
+def test_metrics_table_has_one_row_per_case_and_controller(repro):
+    _check_table(repro[0], ("default",))
+
+
+@pytest.mark.slow
+def test_main_job_writes_every_file_and_the_full_table(repro_60):
+    """Both presets: 12 runs, figures of both, the 12-row table."""
+    _check_files(repro_60[0], ("default", "printed"))
+    _check_table(repro_60[0], ("default", "printed"))
 
 
 def test_report_embeds_figures_and_states_claims(repro):
