@@ -22,10 +22,12 @@ def private_cache(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize(
     "sid",
-    # slow: the negated-b sign sweep (~30 s even over 2 s, a stiff start-up) and the rho = 3
-    # gallery plant (BDF, ~10 s)
+    # slow: the sign sweeps (negated b: ~30 s even over 2 s, a stiff start-up; the gallery's
+    # negative gain: ~7 s) and the rho = 3 gallery plant (BDF, ~10 s)
     [
-        pytest.param(s, marks=pytest.mark.slow) if "negb" in s or "third-order" in s else s
+        pytest.param(s, marks=pytest.mark.slow)
+        if any(k in s for k in ("negb", "negative", "third-order"))
+        else s
         for s in BUILTIN
     ],
 )
