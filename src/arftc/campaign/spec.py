@@ -35,11 +35,12 @@ import hashlib
 import json
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel
 
 from ..config import (
     ScenarioError,
@@ -60,9 +61,6 @@ class CampaignError(ValueError):
     """A user error about a campaign that is not a key of its file (e.g. a store mismatch)."""
 
 
-_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
-
-
 def _q(key: str) -> str:
     return join("", key)
 
@@ -76,36 +74,27 @@ def _q(key: str) -> str:
 class CampaignSpec:
     """A validated campaign: everything needed to rebuild any run's scenario.
 
-    ``base_doc`` is the base scenario's raw document (a built-in ID resolved, or the TOML
-    file read), kept in the store so that runs can be rebuilt without the original files.
+    ``doc`` is the normalised campaign document (every default filled in, ``[set]`` and the
+    variants as dotted keys), which the store keeps; its values are also attributes:
+    ``spec.seed`` is ``doc["campaign"]["seed"]``, ``spec.success`` is ``doc["success"]``
+    and ``spec.fixed`` is ``doc["set"]``. ``base_doc`` is the base scenario's raw document
+    (a built-in ID resolved, or the TOML file read), kept in the store so that runs can be
+    rebuilt without the original files.
     """
 
-    name: str
-    base: str
-    seed: int
-    runs: int
+    doc: dict[str, Any]
     base_doc: dict[str, Any]
     draws: tuple[Draw, ...] = ()
-    fixed: dict[str, Any] = field(default_factory=dict)
-    variants: dict[str, dict[str, Any]] = field(default_factory=lambda: {"default": {}})
-    chunk_size: int = 0
-    time_limit: float = 0.0
-    jit: bool = True
-    trajectories: bool = True
-    trajectory_dt: float = 0.1
-    metrics: dict[str, float] = field(
-        default_factory=lambda: {"settle": 5.0, "peak_window": 10.0, "recovery_threshold": 0.05}
-    )
-    success: dict[str, float] = field(
-        default_factory=lambda: {"bound": 0.1, "settle": 5.0, "recovery": 0.0}
-    )
-    summary: dict[str, Any] = field(
-        default_factory=lambda: {"worst": 10, "scatter_metric": "post_fault_peak"}
-    )
-    debug: dict[str, Any] = field(
-        default_factory=lambda: {"kill_worker_on_run": [], "kill_worker_attempts": "first"}
-    )
     source: str = "<campaign>"
+
+    def __getattr__(self, name: str) -> Any:
+        doc = self.__dict__.get("doc") or {}  # (absent while unpickling)
+        table = {"fixed": "set"}.get(name, name)
+        if name in doc.get("campaign", {}):
+            return doc["campaign"][name]
+        if table in doc:
+            return doc[table]
+        raise AttributeError(name)
 
     # -- sizes and identity -----------------------------------------------------------------
     @property
@@ -123,37 +112,14 @@ class CampaignSpec:
         return tuple(self.variants)
 
     def with_runs(self, runs: int | None) -> CampaignSpec:
-        return self if runs is None or runs == self.runs else replace(self, runs=int(runs))
-
-    def to_dict(self) -> dict[str, Any]:
-        """The spec as a normalised campaign document (every default filled in)."""
-        return {
-            "campaign": {
-                "name": self.name,
-                "base": self.base,
-                "seed": self.seed,
-                "runs": self.runs,
-                "chunk_size": self.chunk_size,
-                "time_limit": self.time_limit,
-                "jit": self.jit,
-                "trajectories": self.trajectories,
-                "trajectory_dt": self.trajectory_dt,
-            },
-            "set": copy.deepcopy(self.fixed),
-            "draws": {d.key: d.to_dict() for d in self.draws},
-            "variants": copy.deepcopy(self.variants),
-            "metrics": dict(self.metrics),
-            "success": dict(self.success),
-            "summary": dict(self.summary),
-            "debug": copy.deepcopy(self.debug),
-        }
+        if runs is None or runs == self.runs:
+            return self
+        return replace(self, doc={**self.doc, "campaign": {**self.campaign, "runs": int(runs)}})
 
     def digest(self) -> str:
         """SHA-256 of what decides the runs' results (everything but ``runs`` and ``debug``)."""
-        d = self.to_dict()
-        d["campaign"].pop("runs")
-        d.pop("debug")
-        d.pop("summary")
+        d = {k: v for k, v in self.doc.items() if k not in ("debug", "summary")}
+        d["campaign"] = {k: v for k, v in self.campaign.items() if k != "runs"}
         text = json.dumps({"spec": d, "base": self.base_doc}, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -280,15 +246,10 @@ def spec_from_dict(
         else:
             form = {k: getattr(d, k) for k in ("template", "expr") if hasattr(d, k)}
             draws.append(Draw(key, **form, vars={n: _dist(x) for n, x in d.vars.items()}))
-    spec = CampaignSpec(
-        **v["campaign"].model_dump(),
-        base_doc=copy.deepcopy(base_doc),
-        draws=tuple(draws),
-        fixed=_flat(v["set"]),
-        variants={k: _flat(x) for k, x in v["variants"].items()},
-        **{k: v[k].model_dump() for k in ("metrics", "success", "summary", "debug")},
-        source=source,
-    )
+    doc = {k: x.model_dump() if isinstance(x, BaseModel) else x for k, x in v.items()}
+    doc |= {"set": _flat(v["set"]), "draws": {d.key: d.to_dict() for d in draws}}
+    doc["variants"] = {k: _flat(x) for k, x in v["variants"].items()}
+    spec = CampaignSpec(doc, copy.deepcopy(base_doc), tuple(draws), source)
     if probe:
         _probe(spec)
     return spec
@@ -316,12 +277,12 @@ def _probe(spec: CampaignSpec) -> None:
     problems: list[tuple[str, str]] = []
     seen: set[tuple[str, str]] = set()
     shape = grid_shape(spec.draws)
-    cells = {0}
-    for axis, size in enumerate(shape):  # every value of every grid entry, once
-        for j in range(size):
-            idx = [0] * len(shape)
-            idx[axis] = j
-            cells.add(int(np.ravel_multi_index(idx, shape)))
+    cells = {0}  # every value of every grid entry, once
+    for axis, size in enumerate(shape):
+        cells |= {
+            int(np.ravel_multi_index(np.eye(len(shape), dtype=int)[axis] * j, shape))
+            for j in range(size)
+        }
     for cell in sorted(cells):
         for variant in spec.variants:
             try:
@@ -339,7 +300,7 @@ def _probe(spec: CampaignSpec) -> None:
 def spec_payload(spec: CampaignSpec) -> dict[str, Any]:
     """What workers and the store keep: the normalised document, the base and the digest."""
     return {
-        "spec": spec.to_dict(),
+        "spec": copy.deepcopy(spec.doc),
         "base_doc": spec.base_doc,
         "digest": spec.digest(),
         "source": spec.source,
