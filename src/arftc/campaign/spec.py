@@ -61,10 +61,6 @@ class CampaignError(ValueError):
     """A user error about a campaign that is not a key of its file (e.g. a store mismatch)."""
 
 
-def _q(key: str) -> str:
-    return join("", key)
-
-
 # ---------------------------------------------------------------------------------------------
 # The resolved spec
 # ---------------------------------------------------------------------------------------------
@@ -154,7 +150,7 @@ class CampaignSpec:
             ("campaign", own),
             ("set", dict(self.fixed)),
             ("draws", drawn),
-            (f"variants.{_q(variant)}", dict(self.variants[variant])),
+            (f"variants.{join('', variant)}", dict(self.variants[variant])),
         ]
 
     def scenario_doc(
@@ -184,7 +180,7 @@ class CampaignSpec:
 def _layer_path(where: str, path: str) -> str:
     if where == "campaign":
         return f"campaign ({path})" if path else "campaign"
-    return f"{where}.{_q(path)}" if path else where
+    return f"{where}.{join('', path)}" if path else where
 
 
 # ---------------------------------------------------------------------------------------------
@@ -274,25 +270,18 @@ def _flat(t: dict[str, Any]) -> dict[str, Any]:
 
 def _probe(spec: CampaignSpec) -> None:
     """Build each variant's scenario for the first draw of every grid cell (no simulation)."""
-    problems: list[tuple[str, str]] = []
-    seen: set[tuple[str, str]] = set()
-    shape = grid_shape(spec.draws)
-    cells = {0}  # every value of every grid entry, once
-    for axis, size in enumerate(shape):
-        cells |= {
-            int(np.ravel_multi_index(np.eye(len(shape), dtype=int)[axis] * j, shape))
-            for j in range(size)
-        }
-    for cell in sorted(cells):
+    found: dict[tuple[str, str], tuple[str, str]] = {}  # the first run of each problem
+    shape = grid_shape(spec.draws)  # every value of every grid entry, once (C order):
+    cells = {j * int(np.prod(shape[a + 1 :])) for a, size in enumerate(shape) for j in range(size)}
+    for cell in sorted(cells | {0}):
         for variant in spec.variants:
             try:
                 spec.scenario(cell, variant)
             except ScenarioError as exc:
+                where = "" if exc.source == spec.source else f" (run {cell}, {variant})"
                 for p, r in exc.problems:
-                    where = "" if exc.source == spec.source else f" (run {cell}, {variant})"
-                    if (p, r) not in seen:
-                        seen.add((p, r))
-                        problems.append((p, r + where))
+                    found.setdefault((p, r), (p, r + where))
+    problems = list(found.values())
     if problems:
         raise ScenarioError(spec.source, problems)
 

@@ -11,7 +11,7 @@ import difflib
 import json
 import re
 from collections.abc import Mapping
-from functools import cache
+from functools import cache, reduce
 from typing import Annotated, Any
 
 from pydantic import BaseModel, TypeAdapter, ValidationError
@@ -49,10 +49,7 @@ def join(path: str, seg: str | int) -> str:
 
 
 def fmt(segs: list[str | int]) -> str:
-    path = ""
-    for seg in segs:
-        path = join(path, seg)
-    return path
+    return reduce(join, segs, "")
 
 
 def split_key_path(path: str) -> list[str | int] | None:
@@ -153,7 +150,7 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
                 where = f"in {done}" if done else "at the top level"
                 return None, nxt.replace("unknown key", f"unknown key {seg!r} {where}", 1)
             return None, f"{done} {nxt}"
-        node, done, value = nxt, join(done, seg), _at(value, [seg])
+        node, done, value = nxt, join(done, seg), value_at(value, [seg])
     return node, ""
 
 
@@ -165,8 +162,12 @@ _KINDS = "int_type int_from_float:an integer|float_type:a number|bool_type:true 
 _KIND = {
     t: kind for part in _KINDS.split("|") for ts, kind in [part.split(":")] for t in ts.split()
 }
-_BOUND = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<"}
-_BOUND["less_than_equal"] = "<="
+_BOUND = {
+    "greater_than": ">",
+    "greater_than_equal": ">=",
+    "less_than": "<",
+    "less_than_equal": "<=",
+}
 _OWN = {"controller", "plant", "simulation", "reference", "fault", "faults", "rbf"}
 
 
@@ -198,7 +199,7 @@ def _reason(
         known = ""
         if root is not None:
             node, _ = walk(segs[:-1], doc, root)
-            ts = tables(node, root, _at(doc, segs[:-1])) if node else []
+            ts = tables(node, root, value_at(doc, segs[:-1])) if node else []
             names = [k for t_ in ts for k in t_.get("properties", {})]
             if names:
                 known = f"{hint(segs[-1], names)} (known keys: {', '.join(names)})"
@@ -234,7 +235,8 @@ def _tag_key(ctx: dict[str, Any]) -> str:
     return name.strip("'") if name.startswith("'") else "type"
 
 
-def _at(value: Any, segs: list[str | int]) -> Any:
+def value_at(value: Any, segs: list[str | int]) -> Any:
+    """``value[segs[0]][segs[1]]...``, or None where the path leaves ``value``."""
     for seg in segs:
         if isinstance(value, Mapping) and isinstance(seg, str):
             value = value.get(seg)
@@ -257,7 +259,7 @@ def problems_of(
     document's JSON Schema) lists the known keys in unknown-key messages."""
     out = []
     for e in exc.errors(include_url=False):
-        cur, segs, loc, tag = _at(doc, prefix), list(prefix), e["loc"], True
+        cur, segs, loc, tag = value_at(doc, prefix), list(prefix), e["loc"], True
         for i, seg in enumerate(loc):
             if tag and isinstance(cur, Mapping) and seg in (cur.get("type"), cur.get("dist")):
                 tag = False  # the variant's tag (which may also be one of its keys: "bias")

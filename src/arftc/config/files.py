@@ -19,7 +19,7 @@ import tomli_w
 from .._version import __version__
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
-from .errors import ScenarioError, join, split_key_path, tables, walk
+from .errors import ScenarioError, join, split_key_path, tables, value_at, walk
 from .scenario import scenario_from_dict, scenario_schema, scenario_to_dict
 
 __all__ = [
@@ -124,7 +124,7 @@ def apply_overrides(
         if why:
             problems.append((key, why))
         elif segs[-1] == "type":
-            table = _at(out, segs[:-1])
+            table = value_at(out, segs[:-1])
             parent, _ = walk(segs[:-1], out, root)
             known = {k for t in tables(parent, root, table) for k in t.get("properties", {})}
             for k in [k for k in table if known and k not in known]:
@@ -140,12 +140,6 @@ def _under(path: str, key: str) -> bool:
 
 def _is_type(key: str) -> bool:
     return key == "type" or key.endswith(".type")
-
-
-def _at(doc: Any, segs: list[str | int]) -> Any:
-    for s in segs:
-        doc = doc[s]
-    return doc
 
 
 def _assign(doc: dict[str, Any], segs: list[str | int], value: Any) -> str:
