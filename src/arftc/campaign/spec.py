@@ -227,10 +227,8 @@ def spec_from_dict(
         why = "missing: this table is required (with base, seed and runs)"
         raise ScenarioError(source, [(p, why if p == "campaign" else r) for p, r in problems])
     if base_doc is None:
-        base, where = v["campaign"].base, Path(base_dir or ".")
-        path = (
-            str(where / base) if base.endswith(".toml") and not Path(base).is_absolute() else base
-        )
+        base = v["campaign"].base  # a file relative to the campaign's (an absolute one wins)
+        path = str(Path(base_dir or ".") / base) if base.endswith(".toml") else base
         try:
             base_doc, _ = read_scenario_dict(path)
         except ScenarioError as exc:
