@@ -76,14 +76,14 @@ def test_printed_preset_runs_to_the_end(case):
 SETTLE_BAND = 0.1
 SIGN_BOUNDS = {
     "negated-b": {
-        "peak_z1": 18.0,  # measured 8.81 / 8.81 / 8.77 (Cases 1-3, t = 0.2 s)
+        "peak_z1": 18.0,  # measured 8.81 / 8.81 / 8.77 (Cases 1-3)
         "peak_u": 3.5e4,  # measured 1.53e4 / 1.53e4 / 1.30e4 (both actuators, t = 0.14-0.16 s)
         "settle": 3.0,  # measured 1.25 / 1.25 / 1.26 s
         "late_z1": {1: 0.1, 2: 0.1, 3: 0.1},  # max|z1|, t >= 5 s; measured 0.0507 / 0.0507 / 0.0528
     },
     "k0=0": {
         "peak_z1": 4.0,  # measured 1.92 / 1.92 / 2.18
-        "peak_u": 1.0e4,  # measured 4.72e3 / 4.72e3 / 4.71e3 (t = 0.6-0.7 s)
+        "peak_u": 1.0e4,  # measured 4.72e3 / 4.72e3 / 4.71e3 (t = 0.61-0.67 s)
         "settle": 12.0,  # measured 5.67 / 5.67 / 5.51 s
         "late_z1": {1: 0.3, 2: 0.4, 3: 0.6},  # measured 0.148 / 0.198 / 0.295
     },
