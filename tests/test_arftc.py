@@ -46,7 +46,9 @@ def ideal_run(request):
     make, W, T, dt = CASES[request.param]
     plant = make()
     loop = ideal_loop(plant, k0=np.pi)
-    opts = SimulationOptions(t_final=T, dt=dt, multistep="bdf", rtol=1e-10, atol=1e-12)
+    opts = SimulationOptions(
+        t_final=T, dt=dt, multistep="bdf", rtol=1e-10, atol=1e-12, signals=("default", "alpha_dot")
+    )
     r = simulate(loop, [0.0] * plant.n, opts, keep_state=True)
     assert r.ok, r.failure
     return request.param, plant, loop, W, r

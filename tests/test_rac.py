@@ -66,7 +66,7 @@ def test_rac_alpha_derivative_exact():
     r = simulate(
         ClosedLoop(plant, ctrl, Sinusoid(0.5, 0.5)),
         [0.1, 0.0],
-        SimulationOptions(t_final=3.0, dt=0.001, rtol=1e-10, atol=1e-12),
+        SimulationOptions(t_final=3.0, dt=0.001, rtol=1e-10, atol=1e-12, signals=("all",)),
     )
     fd = five_point(r["alpha"][:, 0], r.t)
     rate = r["alpha_dot"]
@@ -95,7 +95,9 @@ def _rac_rho3_run():
         ),
     )
     loop = ClosedLoop(plant, ctrl, Sinusoid(0.5, 0.5))
-    opts = SimulationOptions(t_final=2.0, dt=0.001, multistep="bdf", rtol=1e-10, atol=1e-12)
+    opts = SimulationOptions(
+        t_final=2.0, dt=0.001, multistep="bdf", rtol=1e-10, atol=1e-12, signals=("all",)
+    )
     r = simulate(loop, [0.0, 0.0, 0.0], opts)
     assert r.ok, r.failure
     return plant, ctrl, loop, r

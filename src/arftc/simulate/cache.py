@@ -15,7 +15,8 @@ CACHE_LIMIT = 128
 
 
 class FunctionCache:
-    """Integrators, compiled libraries and signal maps, each an LRU of ``maxsize`` entries.
+    """Integrators, compiled libraries, signal maps and lean (cse'd) functions, each an LRU
+    of ``maxsize`` entries.
 
     Keys are structures (hashes of the serialised functions) and shapes, never loop
     objects, so the runs of a campaign share one entry. Dropping entries changes no
@@ -26,11 +27,12 @@ class FunctionCache:
         self.integrators: LRUCache[Any, ca.Function] = LRUCache(maxsize)
         self.compiled: LRUCache[Any, ca.Function] = LRUCache(maxsize)
         self.output_maps: LRUCache[Any, ca.Function] = LRUCache(maxsize)
+        self.lean: LRUCache[Any, ca.Function] = LRUCache(maxsize)
         self.stats: Counter[str] = Counter()
 
     def clear(self) -> None:
         """Empty every cache (the counters stay)."""
-        for c in (self.integrators, self.compiled, self.output_maps):
+        for c in (self.integrators, self.compiled, self.output_maps, self.lean):
             c.clear()
 
     def trim(self, limit: int) -> None:

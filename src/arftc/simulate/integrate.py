@@ -9,7 +9,10 @@ everything before it.
 
 from __future__ import annotations
 
+import hashlib
 import os
+import platform
+import shlex
 import subprocess
 import tempfile
 import time
@@ -26,9 +29,16 @@ from .._validation import ConfigError
 from .._version import __version__
 from .cache import CACHE
 from .closed_loop import ClosedLoop
+from .lean import lean, select_outputs
 from .result import Failure, Result, Status
 
-__all__ = ["SimulationOptions", "cache_info", "simulate"]
+__all__ = ["DIAGNOSTICS", "SimulationOptions", "cache_info", "logged_names", "simulate"]
+
+#: Signals of the loop's outputs that are diagnostics: logged only on request
+#: (``SimulationOptions(signals=("default", "alpha_dot"))`` or ``("all",)``).
+DIAGNOSTICS: tuple[str, ...] = ("alpha_dot",)
+#: Group names in ``SimulationOptions.signals``.
+SIGNAL_GROUPS: tuple[str, ...] = ("default", "all")
 
 
 @dataclass(frozen=True)
@@ -72,6 +82,14 @@ class SimulationOptions:
         signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
         limit. (A number rather than ``None`` for "no limit", because the
         scenario-file schema and its TOML writer take every field's default.)
+    signals : tuple of str
+        The signals to log. Empty (default) means ``("default",)``: every signal of
+        the loop except the diagnostics in :data:`DIAGNOSTICS` (``alpha_dot``), plus
+        the state blocks (``x``, ``theta_hat``, ...) and ``fault_mode``. ``"all"``
+        adds the diagnostics; other entries name single signals or state blocks, e.g.
+        ``("default", "alpha_dot")`` or just ``("z", "u")`` (then only those, which
+        saves the evaluation of the rest and the memory of the blocks). Only the
+        requested outputs are evaluated on the output grid.
     """
 
     __pydantic_config__ = CONFIG
@@ -88,6 +106,7 @@ class SimulationOptions:
     max_num_steps: Annotated[int, Field(ge=1)] = 200000
     jit: bool = False
     time_limit: NonNegative = 0.0
+    signals: tuple[str, ...] = ()
     METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk")
 
     def __post_init__(self) -> None:
@@ -108,6 +127,10 @@ class SimulationOptions:
         tl = self.time_limit
         if isinstance(tl, bool) or not isinstance(tl, (int, float)) or not 0 <= tl < np.inf:
             raise ConfigError("simulation.time_limit", "must be a finite number >= 0 (0: no limit)")
+        sig = self.signals
+        if isinstance(sig, str) or not all(isinstance(v, str) and v for v in sig):
+            raise ConfigError("simulation.signals", "must be a list of signal names")
+        object.__setattr__(self, "signals", tuple(sig))
         for k in ("rk_substeps", "chunk", "max_num_steps"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -123,6 +146,7 @@ class SimulationOptions:
 
     def to_config(self) -> dict[str, Any]:
         d = asdict(self)
+        d["signals"] = list(self.signals)
         return d
 
 
@@ -135,9 +159,53 @@ def cache_dir() -> Path:
     return Path(os.environ.get("ARFTC_CACHE_DIR", Path.home() / ".cache" / "arftc"))
 
 
+def lean_rhs(loop: ClosedLoop) -> ca.Function:
+    """The loop's right-hand side with common subexpressions eliminated (see
+    :func:`~arftc.simulate.lean.lean`), cached by structure."""
+    key = loop.structure_key
+    hit = CACHE.lean.get(key)
+    if hit is None:
+        hit = CACHE.lean[key] = lean(loop.rhs)
+    return hit
+
+
 def compiled_rhs(loop: ClosedLoop) -> ca.Function:
-    """The loop's right-hand side as compiled C (see :func:`compile_function`)."""
-    return compile_function(loop.rhs, loop.structure_key)
+    """The loop's lean right-hand side as compiled C (see :func:`compile_function`)."""
+    return compile_function(lean_rhs(loop), loop.structure_key + "-lean")
+
+
+#: Compiler flag sets tried in order (after ``ARFTC_CFLAGS``, when set): the first that
+#: compiles is used. ``-march=native`` fails on compilers or machines without it.
+FLAG_SETS: tuple[tuple[str, ...], ...] = (("-O3", "-march=native"), ("-O3",), ("-O1",))
+
+
+def flag_sets() -> tuple[tuple[str, ...], ...]:
+    """Compiler flag sets in order of preference: ``ARFTC_CFLAGS`` (split like a shell
+    command line) first when set, then :data:`FLAG_SETS`."""
+    env = os.environ.get("ARFTC_CFLAGS")
+    user = (tuple(shlex.split(env)),) if env and env.strip() else ()
+    return tuple(dict.fromkeys((*user, *FLAG_SETS)))
+
+
+def _cpu_tag() -> str:
+    """What ``-march=native`` compiles for: the CPU's model and feature flags (Linux
+    ``/proc/cpuinfo``; else the platform's processor string), hashed."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+        lines = [ln for ln in text.splitlines() if ln.startswith(("flags", "model name"))][:2]
+        ident = "\n".join(lines)
+    except OSError:
+        ident = ""
+    return ident or f"{platform.machine()} {platform.processor()}"
+
+
+def flags_tag(cc: str, flags: tuple[str, ...]) -> str:
+    """Short hash of the compiler and its flags (and of the CPU when the flags target
+    the machine), part of the disk-cache key of compiled code."""
+    ident = " ".join((cc, *flags))
+    if any(f.startswith(("-march=native", "-mtune=native", "-mcpu=native")) for f in flags):
+        ident += "\n" + _cpu_tag()
+    return hashlib.sha256(ident.encode()).hexdigest()[:8]
 
 
 def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
@@ -145,33 +213,64 @@ def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
 
     The cache key is ``structure_key`` (the hash of ``fn`` itself: the loop's
     ``structure_key`` for its right-hand side, ``outputs_key`` for its signals),
-    the function's name and the CasADi version, so equal structures (e.g. the
-    runs of a campaign, or workers) share one library and compile once.
+    the function's name, the CasADi version and the compiler with its flags
+    (:func:`flags_tag`), so equal structures (e.g. the runs of a campaign, or
+    workers) share one library and compile once. The flag sets of
+    :func:`flag_sets` are tried in order (``-O3 -march=native``, then ``-O3``, then
+    ``-O1``); a library already on disk for a preferred set is loaded without
+    compiling, and a set that failed to compile is not tried again in this process.
+    The flags used are counted in ``CACHE.stats`` (``"jit_flags <flags>"``).
     """
-    key = f"{fn.name()}_{structure_key}-{ca.__version__}"
-    hit = CACHE.compiled.get(key)
-    if hit is not None:
-        return hit
-    lib = cache_dir() / "jit" / f"{key}.so"
-    if not lib.exists():
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-            cg = ca.CodeGenerator("fn.c", {"with_header": False})
-            cg.add(fn)
-            cg.generate(tmp + os.sep)
-            out = Path(tmp) / "fn.so"
-            cc = os.environ.get("CC", "gcc")
-            cmd = [cc, "-O1", "-fPIC", "-shared", str(Path(tmp) / "fn.c"), "-o", str(out)]
+    cc = os.environ.get("CC", "gcc")
+    base = f"{fn.name()}_{structure_key}-{ca.__version__}"
+    sets = [f for f in flag_sets() if (cc, f) not in _FAILED_FLAGS]
+    keys = [(f, f"{base}-{flags_tag(cc, f)}") for f in sets]
+    for _flags, key in keys:
+        hit = CACHE.compiled.get(key)
+        if hit is not None:
+            return hit
+    root = cache_dir() / "jit"
+    found = next(((f, k) for f, k in keys if (root / f"{k}.so").exists()), None)
+    if found is None:
+        found = _compile(fn, cc, keys, root)
+    flags, key = found
+    compiled = ca.external(fn.name(), str(root / f"{key}.so"), {"enable_fd": True})
+    CACHE.stats["jit_loaded"] += 1
+    CACHE.stats[f"jit_flags {' '.join(flags)}"] += 1
+    CACHE.compiled[key] = compiled
+    return compiled
+
+
+#: (compiler, flags) that failed to compile in this process.
+_FAILED_FLAGS: set[tuple[str, tuple[str, ...]]] = set()
+
+
+def _compile(
+    fn: ca.Function, cc: str, keys: list[tuple[tuple[str, ...], str]], root: Path
+) -> tuple[tuple[str, ...], str]:
+    """Generate C for ``fn`` and compile it with the first flag set that works."""
+    root.mkdir(parents=True, exist_ok=True)
+    errors = []
+    with tempfile.TemporaryDirectory(dir=root) as tmp:
+        cg = ca.CodeGenerator("fn.c", {"with_header": False})
+        cg.add(fn)
+        cg.generate(tmp + os.sep)
+        src, out = Path(tmp) / "fn.c", Path(tmp) / "fn.so"
+        for flags, key in keys:
+            cmd = [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(out)]
             try:
                 subprocess.run(cmd, check=True, capture_output=True)
             except (OSError, subprocess.CalledProcessError) as exc:
-                raise RuntimeError(f"jit: compiling {fn.name()} with {cc!r} failed: {exc}") from exc
-            os.replace(out, lib)  # atomic: concurrent workers never load a half-written file
-        CACHE.stats["jit_compiled"] += 1
-    compiled = ca.external(fn.name(), str(lib), {"enable_fd": True})
-    CACHE.stats["jit_loaded"] += 1
-    CACHE.compiled[key] = compiled
-    return compiled
+                _FAILED_FLAGS.add((cc, flags))
+                err = getattr(exc, "stderr", b"") or b""
+                errors.append(f"{' '.join(flags)}: {exc} {err.decode(errors='replace')[-300:]}")
+                continue
+            os.replace(
+                out, root / f"{key}.so"
+            )  # atomic: concurrent workers never load a half-written file
+            CACHE.stats["jit_compiled"] += 1
+            return flags, key
+    raise RuntimeError(f"jit: compiling {fn.name()} with {cc!r} failed: {'; '.join(errors)}")
 
 
 def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ...]) -> ca.Function:
@@ -190,7 +289,7 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
     if hit is not None:
         CACHE.stats["integrator_cache_hits"] += 1
         return hit
-    rhs = compiled_rhs(loop) if opts.jit else loop.rhs
+    rhs = compiled_rhs(loop) if opts.jit else lean_rhs(loop)
     nx = rhs.size1_in(1)
     S = ca.MX if opts.jit else ca.SX
     X = S.sym("X", nx)
@@ -260,6 +359,7 @@ def simulate(
     """
     opts = options or SimulationOptions()
     wall0 = time.perf_counter()
+    _logged(loop, opts.signals)  # unknown names fail before the integration
     schedule = loop.schedule
     X0 = loop.initial_state(x0, opts.t0)
     grid = opts.grid()
@@ -345,7 +445,7 @@ def simulate(
             break
     T = np.asarray(times)
     XX = np.asarray(states)
-    signals = _signals(loop, T, XX, b, keep_state, opts.jit)
+    signals = _signals(loop, T, XX, b, keep_state, opts.jit, opts.signals)
     meta: dict[str, Any] = {
         "wall_time": time.perf_counter() - wall0,
         "n_states": int(X0.size),
@@ -388,33 +488,102 @@ def _phases(loop: ClosedLoop, T: np.ndarray, b: Any) -> tuple[np.ndarray, np.nda
     return P[:, phase], flags[phase]
 
 
+def logged_names(
+    names: tuple[str, ...], blocks: tuple[str, ...], requested: tuple[str, ...] = ()
+) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The outputs and state blocks to log for ``SimulationOptions.signals``.
+
+    Parameters
+    ----------
+    names : tuple of str
+        The loop's output signals (``loop.outputs[1]``).
+    blocks : tuple of str
+        The loggable state blocks (``x``, the controller's logged blocks) and
+        ``fault_mode``.
+    requested : tuple of str
+        ``SimulationOptions.signals``: group names (``"default"``: all but the
+        :data:`DIAGNOSTICS`, with every block; ``"all"``: everything) and single
+        names; empty means ``("default",)``.
+
+    Returns
+    -------
+    tuple of str, tuple of str
+        The outputs (in the loop's order) and the blocks to log.
+
+    Raises
+    ------
+    ConfigError
+        For a name that is neither a group, an output nor a block of this loop.
+    """
+    req = requested or ("default",)
+    outs: set[str] = set()
+    blks: set[str] = set()
+    for r in req:
+        if r == "all":
+            outs.update(names)
+            blks.update(blocks)
+        elif r == "default":
+            outs.update(n for n in names if n not in DIAGNOSTICS)
+            blks.update(blocks)
+        elif r in names:
+            outs.add(r)
+        elif r in blocks:
+            blks.add(r)
+        else:
+            have = ", ".join((*SIGNAL_GROUPS, *names, *blocks))
+            raise ConfigError("simulation.signals", f"unknown signal {r!r}; this loop has {have}")
+    return tuple(n for n in names if n in outs), tuple(b for b in blocks if b in blks)
+
+
+def _logged(loop: ClosedLoop, requested: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
+    blocks = ("x", *loop.controller.logged_blocks(), "fault_mode")
+    return logged_names(loop.outputs[1], blocks, requested)
+
+
 def _signals(
-    loop: ClosedLoop, T: np.ndarray, XX: np.ndarray, b: Any, keep_state: bool, jit: bool = False
+    loop: ClosedLoop,
+    T: np.ndarray,
+    XX: np.ndarray,
+    b: Any,
+    keep_state: bool,
+    jit: bool = False,
+    requested: tuple[str, ...] = (),
 ) -> dict[str, np.ndarray]:
     fn, names = loop.outputs
+    state_blocks = ("x", *loop.controller.logged_blocks())
+    want, want_blocks = _logged(loop, requested)
     N = T.size
     Ps, flags = _phases(loop, T, b)
-    if N:
+    if N and want:
         # keyed by structure, not by loop object: a campaign's runs share one mapped function
-        key = (loop.outputs_key, N, jit)
+        key = (loop.outputs_key, want, N, jit)
         mapped = CACHE.output_maps.get(key)
         if mapped is None:
-            base = compile_function(fn, loop.outputs_key) if jit else fn
+            sub_key = (loop.outputs_key, want)
+            sub = CACHE.lean.get(sub_key)
+            if sub is None:
+                sub = CACHE.lean[sub_key] = select_outputs(
+                    fn, [names.index(n) for n in want], "signals"
+                )
+            tag = hashlib.sha256(" ".join(want).encode()).hexdigest()[:8]
+            base = compile_function(sub, f"{loop.outputs_key}-{tag}") if jit else sub
             mapped = base.map(N)
             CACHE.output_maps[key] = mapped
         vals = mapped(T.reshape(1, -1), XX.T, Ps)
+        if len(want) == 1:
+            vals = [vals]
     else:
-        vals = [np.zeros((1, 0))] * len(names)
-    if len(names) == 1:
-        vals = [vals]
+        vals = [np.zeros((1, 0))] * len(want)
     out: dict[str, np.ndarray] = {}
-    for name, v in zip(names, vals, strict=True):
+    for name, v in zip(want, vals, strict=True):
         arr = np.asarray(v).T  # (N, k)
         out[name] = arr[:, 0] if arr.shape[1] == 1 else arr
     blocks = loop.layout.unflatten(XX)
-    for name in ("x", *loop.controller.logged_blocks()):
-        out[name] = blocks[name]
-    out["fault_mode"] = flags
+    for name in state_blocks:
+        if name in want_blocks:
+            out[name] = blocks[name]
+    if "fault_mode" in want_blocks:
+        out["fault_mode"] = flags
     if keep_state:
         out["state"] = XX
     return out

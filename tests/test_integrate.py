@@ -1,0 +1,176 @@
+"""simulate's options: the logged-signal selection and the compiler flags of the JIT path."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import stat
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from arftc._validation import ConfigError
+from arftc.scenarios.paper import paper_scenario
+from arftc.simulate.cache import CACHE
+from arftc.simulate.integrate import (
+    DIAGNOSTICS,
+    FLAG_SETS,
+    SimulationOptions,
+    compile_function,
+    flag_sets,
+    flags_tag,
+    logged_names,
+)
+
+# -- logged signals ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def case3():
+    sc = paper_scenario(3)
+    return sc, replace(sc.options, t_final=2.0)
+
+
+def test_default_logs_everything_but_the_diagnostics(case3):
+    sc, opts = case3
+    names = sc.loop.outputs[1]
+    assert "alpha_dot" in names and DIAGNOSTICS == ("alpha_dot",)
+    r = sc.run(options=opts)
+    full = sc.run(options=replace(opts, signals=("all",)))
+    assert "alpha_dot" not in r.signals and "alpha_dot" in full.signals
+    assert set(full.signals) - set(r.signals) == {"alpha_dot"}
+    for k, v in r.signals.items():
+        np.testing.assert_array_equal(v, full[k], err_msg=k)
+    assert np.all(np.isfinite(full["alpha_dot"])) and np.max(np.abs(full["alpha_dot"])) > 0
+    # the default grid, metrics input and state blocks are all there
+    for k in ("y", "y_r", "z", "u", "theta_hat", "l", "x", "fault_mode"):
+        assert k in r.signals
+
+
+def test_a_selection_logs_only_the_named_signals(case3):
+    sc, opts = case3
+    ref = sc.run(options=replace(opts, signals=("all",)))
+    r = sc.run(options=replace(opts, signals=("z", "u", "theta_hat")))
+    assert set(r.signals) == {"z", "u", "theta_hat"}
+    for k in r.signals:
+        np.testing.assert_array_equal(r[k], ref[k])
+    np.testing.assert_array_equal(r.z1, ref.z1)
+    one = sc.run(options=replace(opts, signals=("u",)))  # a single output
+    assert set(one.signals) == {"u"} and one["u"].shape == ref["u"].shape
+    plus = sc.run(options=replace(opts, signals=("default", "alpha_dot")))
+    assert set(plus.signals) == set(ref.signals)
+
+
+def test_logged_names_resolves_groups_in_the_loops_order():
+    names = ("y", "z", "u", "alpha_dot")
+    blocks = ("x", "theta_hat", "fault_mode")
+    assert logged_names(names, blocks) == (("y", "z", "u"), blocks)
+    assert logged_names(names, blocks, ("all",)) == (names, blocks)
+    assert logged_names(names, blocks, ("u", "y", "u")) == (("y", "u"), ())
+    assert logged_names(names, blocks, ("alpha_dot", "x")) == (("alpha_dot",), ("x",))
+    with pytest.raises(ConfigError, match="unknown signal 'nope'"):
+        logged_names(names, blocks, ("nope",))
+
+
+def test_an_unknown_signal_fails_before_integrating(case3, monkeypatch):
+    sc, opts = case3
+    integ = importlib.import_module("arftc.simulate.integrate")  # arftc.simulate: the function
+
+    def no_integrator(*a, **k):
+        raise AssertionError("integrated before checking the signal names")
+
+    monkeypatch.setattr(integ, "_integrator", no_integrator)
+    with pytest.raises(ConfigError, match="simulation.signals"):
+        sc.run(options=replace(opts, signals=("z", "zz")))
+
+
+@pytest.mark.parametrize("bad", ["z", ("z", ""), ("z", 3)])
+def test_signals_must_be_a_list_of_names(bad):
+    with pytest.raises(ConfigError, match="simulation.signals"):
+        SimulationOptions(signals=bad)
+
+
+def test_signals_round_trip_through_the_config():
+    opts = SimulationOptions(signals=["default", "alpha_dot"])
+    assert opts.signals == ("default", "alpha_dot")
+    assert opts.to_config()["signals"] == ["default", "alpha_dot"]
+    assert SimulationOptions(**opts.to_config()) == opts
+
+
+# -- compiler flags ---------------------------------------------------------------------------
+
+
+@pytest.fixture
+def private_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARFTC_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("ARFTC_CFLAGS", raising=False)
+    CACHE.clear()
+    yield tmp_path
+    CACHE.clear()
+
+
+def _small_fn() -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    return ca.Function("small", [x], [ca.vertcat(ca.exp(x[0]) * x[1], ca.sin(x[2]) + x[0] ** 2)])
+
+
+def _fake_cc(tmp_path, refuse: str) -> str:
+    """A compiler wrapper that fails whenever its command line contains ``refuse``."""
+    path = tmp_path / "cc"
+    path.write_text(
+        f'#!/bin/sh\ncase "$*" in *{refuse}*) echo "no {refuse}" >&2; exit 1;; esac\n'
+        'exec gcc "$@"\n'
+    )
+    path.chmod(path.stat().st_mode | stat.S_IEXEC)
+    return str(path)
+
+
+def _lib_names(root) -> list[str]:
+    return sorted(p.name for p in (root / "cache" / "jit").glob("*.so"))
+
+
+def test_preferred_flags_are_O3_native(private_cache, monkeypatch):
+    assert FLAG_SETS[0] == ("-O3", "-march=native") and FLAG_SETS[-1] == ("-O1",)
+    assert flag_sets() == FLAG_SETS
+    monkeypatch.setenv("ARFTC_CFLAGS", "-O2 -fno-math-errno")
+    assert flag_sets() == (("-O2", "-fno-math-errno"), *FLAG_SETS)
+    # the key tells flag sets and compilers apart
+    tags = {flags_tag("gcc", f) for f in FLAG_SETS} | {flags_tag("clang", FLAG_SETS[0])}
+    assert len(tags) == len(FLAG_SETS) + 1
+
+
+def test_compile_falls_back_when_march_native_fails(private_cache, monkeypatch):
+    monkeypatch.setenv("CC", _fake_cc(private_cache, "march=native"))
+    fn = _small_fn()
+    before = CACHE.stats["jit_compiled"]
+    compiled = compile_function(fn, "k1")
+    assert CACHE.stats["jit_compiled"] == before + 1
+    assert CACHE.stats["jit_flags -O3"] >= 1
+    cc = os.environ["CC"]
+    assert _lib_names(private_cache) == [f"small_k1-{ca.__version__}-{flags_tag(cc, ('-O3',))}.so"]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = rng.standard_normal(3)
+        np.testing.assert_allclose(np.asarray(compiled(x)), np.asarray(fn(x)), rtol=1e-14)
+    # a fresh process-level cache loads the library from disk: no second compile
+    CACHE.clear()
+    compile_function(fn, "k1")
+    assert CACHE.stats["jit_compiled"] == before + 1
+
+
+def test_compile_reports_every_failed_flag_set(private_cache, monkeypatch):
+    monkeypatch.setenv("CC", _fake_cc(private_cache, "-O"))
+    with pytest.raises(RuntimeError, match="compiling small") as exc:
+        compile_function(_small_fn(), "k2")
+    for flags in FLAG_SETS:
+        assert " ".join(flags) in str(exc.value)
+    assert _lib_names(private_cache) == []
+
+
+def test_compile_uses_march_native_where_it_works(private_cache):
+    fn = _small_fn()
+    compile_function(fn, "k3")
+    tag = flags_tag(os.environ.get("CC", "gcc"), FLAG_SETS[0])
+    assert _lib_names(private_cache) == [f"small_k3-{ca.__version__}-{tag}.so"]
