@@ -19,6 +19,7 @@ from arftc.simulate.integrate import (
     FLAG_SETS,
     SimulationOptions,
     compile_function,
+    evaluate,
     flag_sets,
     flags_tag,
     logged_names,
@@ -132,7 +133,8 @@ def _lib_names(root) -> list[str]:
 
 
 def test_preferred_flags_are_O3_native(private_cache, monkeypatch):
-    assert FLAG_SETS[0] == ("-O3", "-march=native") and FLAG_SETS[-1] == ("-O1",)
+    assert FLAG_SETS[0] == ("-O3", "-march=native", "-ffp-contract=off")
+    assert FLAG_SETS[-1] == ("-O1",)
     assert flag_sets() == FLAG_SETS
     monkeypatch.setenv("ARFTC_CFLAGS", "-O2 -fno-math-errno")
     assert flag_sets() == (("-O2", "-fno-math-errno"), *FLAG_SETS)
@@ -147,9 +149,9 @@ def test_compile_falls_back_when_march_native_fails(private_cache, monkeypatch):
     before = CACHE.stats["jit_compiled"]
     compiled = compile_function(fn, "k1")
     assert CACHE.stats["jit_compiled"] == before + 1
-    assert CACHE.stats["jit_flags -O3"] >= 1
-    cc = os.environ["CC"]
-    assert _lib_names(private_cache) == [f"small_k1-{ca.__version__}-{flags_tag(cc, ('-O3',))}.so"]
+    assert CACHE.stats["jit_flags -O3 -ffp-contract=off"] == 1
+    tag = flags_tag(os.environ["CC"], FLAG_SETS[1])
+    assert _lib_names(private_cache) == [f"small_k1-{ca.__version__}-{tag}.so"]
     rng = np.random.default_rng(0)
     for _ in range(5):
         x = rng.standard_normal(3)
@@ -174,3 +176,36 @@ def test_compile_uses_march_native_where_it_works(private_cache):
     compile_function(fn, "k3")
     tag = flags_tag(os.environ.get("CC", "gcc"), FLAG_SETS[0])
     assert _lib_names(private_cache) == [f"small_k3-{ca.__version__}-{tag}.so"]
+
+
+# -- evaluation through buffers ---------------------------------------------------------------
+
+
+def test_evaluate_equals_the_ordinary_call():
+    x = ca.SX.sym("x", 3, 2)
+    p = ca.SX.sym("p", 2)
+    fn = ca.Function(
+        "g", [x, p], [ca.mtimes(x, p), ca.sin(x) * p[0], ca.sum1(x)], ["x", "p"], ["a", "b", "c"]
+    )
+    rng = np.random.default_rng(5)
+    X, P = rng.standard_normal((3, 2)), rng.standard_normal(2)
+    ref = fn(X, P)
+    got = evaluate(fn, {"x": X, 1: P})
+    assert [g.shape for g in got] == [(3, 1), (3, 2), (1, 2)]
+    for g, r in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(g, np.asarray(r))
+    # a subset of the outputs, by name; a flat input is read in column-major order
+    (b,) = evaluate(fn, {0: X.ravel(order="F"), "p": P}, ["b"])
+    np.testing.assert_array_equal(b, np.asarray(ref[1]))
+    # inputs not given are zero
+    (a,) = evaluate(fn, {"x": X}, ["a"])
+    np.testing.assert_array_equal(a, np.zeros((3, 1)))
+
+
+def test_evaluate_raises_the_solvers_error():
+    x, p = ca.SX.sym("x"), ca.SX.sym("p")
+    F = ca.integrator("F", "cvodes", {"x": x, "p": p, "ode": p * x**2}, 0.0, [1.0, 2.0])
+    (xf,) = evaluate(F, {"x0": 1.0, "p": 0.1}, ["xf"])
+    np.testing.assert_allclose(xf.ravel(), [1 / 0.9, 1 / 0.8], rtol=1e-5)
+    with pytest.raises(RuntimeError, match="CV_"):  # blows up at t = 0.2
+        evaluate(F, {"x0": 1.0, "p": 5.0}, ["xf"])

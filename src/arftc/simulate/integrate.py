@@ -176,7 +176,13 @@ def compiled_rhs(loop: ClosedLoop) -> ca.Function:
 
 #: Compiler flag sets tried in order (after ``ARFTC_CFLAGS``, when set): the first that
 #: compiles is used. ``-march=native`` fails on compilers or machines without it.
-FLAG_SETS: tuple[tuple[str, ...], ...] = (("-O3", "-march=native"), ("-O3",), ("-O1",))
+#: ``-ffp-contract=off``: no fused multiply-adds, so the compiled code rounds like the
+#: CasADi VM (with FMA contraction, Case 1's sensitive start-up moved y by 3e-6).
+FLAG_SETS: tuple[tuple[str, ...], ...] = (
+    ("-O3", "-march=native", "-ffp-contract=off"),
+    ("-O3", "-ffp-contract=off"),
+    ("-O1",),
+)
 
 
 def flag_sets() -> tuple[tuple[str, ...], ...]:
@@ -311,6 +317,54 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
     return fn
 
 
+def evaluate(fn: ca.Function, args: dict[int | str, Any], outputs: Any = None) -> list[np.ndarray]:
+    """``fn``'s outputs for numeric ``args``, through CasADi's buffer interface.
+
+    The inputs are read from and the outputs written to NumPy memory directly, so no
+    ``DM`` is built: converting a 172 x 6001 state history to and from ``DM`` took
+    ~0.2 s, the same evaluation through buffers ~2 ms. Errors of the evaluation (e.g.
+    CVODES failures) raise ``RuntimeError`` as with an ordinary call.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+    args : dict
+        Input index or name -> array (reshaped to the input's shape in column-major
+        order, like CasADi); inputs not given are zero.
+    outputs : iterable of int or str, optional
+        The outputs wanted (default: all).
+
+    Returns
+    -------
+    list of ndarray
+        Each of the output's shape (a transposed view of column-major memory).
+    """
+    idx = list(range(fn.n_out())) if outputs is None else list(outputs)
+    ins = {fn.index_in(k) if isinstance(k, str) else int(k): v for k, v in args.items()}
+    outs = [fn.index_out(k) if isinstance(k, str) else int(k) for k in idx]
+    dense = all(fn.sparsity_in(i).is_dense() for i in ins) and all(
+        fn.sparsity_out(i).is_dense() for i in outs
+    )
+    if not dense:  # not needed by the simulator's functions; the ordinary call
+        res = fn.call({fn.name_in(i): ca.DM(np.asarray(v, dtype=float)) for i, v in ins.items()})
+        return [np.asarray(res[fn.name_out(i)]) for i in outs]
+    buf, trigger = fn.buffer()
+    keep = []
+    for i, v in ins.items():
+        r, c = fn.size_in(i)
+        a = np.ascontiguousarray(np.asarray(v, dtype=float).reshape((r, c), order="F").T)
+        keep.append(a)
+        buf.set_arg(i, memoryview(a))
+    res = []
+    for i in outs:
+        r, c = fn.size_out(i)
+        a = np.empty((c, r))
+        buf.set_res(i, memoryview(a))
+        res.append(a)
+    trigger()
+    return [a.T for a in res]
+
+
 def _worst_block(loop: ClosedLoop, X: np.ndarray) -> str:
     sl = loop.layout.slices()
     bad = ~np.isfinite(X)
@@ -379,9 +433,8 @@ def simulate(
             h = float(chunk[-1] - start)
             norm = tuple(np.round((chunk - start) / h, 12))
             try:
-                Xs = np.asarray(
-                    _integrator(loop, opts, norm)(x0=X, p=np.concatenate([[start, h], P]))["xf"]
-                )
+                F = _integrator(loop, opts, norm)
+                Xs = evaluate(F, {"x0": X, "p": np.concatenate([[start, h], P])}, ("xf",))[0]
                 fail_msg = None
             except RuntimeError as exc:
                 Xs, fail_msg = None, str(exc).strip().splitlines()[-1][:500]
@@ -391,12 +444,11 @@ def simulate(
                 for tj in chunk:
                     try:
                         step = _integrator(loop, opts, (1.0,))
-                        xj = np.asarray(
-                            step(
-                                x0=X if not Xs_list else Xs_list[-1],
-                                p=np.concatenate([[tprev, tj - tprev], P]),
-                            )["xf"]
-                        ).ravel()
+                        args = {
+                            "x0": X if not Xs_list else Xs_list[-1],
+                            "p": np.concatenate([[tprev, tj - tprev], P]),
+                        }
+                        xj = evaluate(step, args, ("xf",))[0].ravel()
                     except RuntimeError as exc:
                         fail_msg = str(exc).strip().splitlines()[-1][:500]
                         break
@@ -569,9 +621,7 @@ def _signals(
             base = compile_function(sub, f"{loop.outputs_key}-{tag}") if jit else sub
             mapped = base.map(N)
             CACHE.output_maps[key] = mapped
-        vals = mapped(T.reshape(1, -1), XX.T, Ps)
-        if len(want) == 1:
-            vals = [vals]
+        vals = evaluate(mapped, dict(enumerate((T.reshape(1, -1), XX.T, Ps))), range(len(want)))
     else:
         vals = [np.zeros((1, 0))] * len(want)
     out: dict[str, np.ndarray] = {}
