@@ -43,6 +43,18 @@ memory
     and at the end) of a child process looping over 100 and 1000 runs (quick: 20 and 100;
     ``--full`` adds 10000) with the campaign's fastest setting, each t_final = 10 s with the
     onset moved to 5 s (so every run has its fault), stuck value varied, metrics kept.
+costmodel
+    ``bench/cost_model.py``: the right-hand side's graph (operations per evaluation as built,
+    after ``casadi.cse`` and after ``simplify`` + cse), its CPU cost per evaluation (VM and
+    compiled C at -O1 / -O3 / -O3 -march=native), the cost model of one 60 s Case 3 run
+    (steps x cost per evaluation + CVODES + signal logging + setup + Python, each term's
+    share, the floor ``n_fevals x c_eval``), and what sets the step count: the fastest
+    eigenvalue of the RHS Jacobian along the run and the steps for one-constant changes
+    (Gamma_mu, c, the K-filter q, the dynamic gain, rtol); findings in docs/performance.md.
+tuning
+    A tuning study: Case 2 runs with a new Gamma_mu = Gamma_nu each (JIT, a fresh disk
+    cache): trials per minute and the number of compiles (one per distinct value until the
+    design constants are runtime parameters).
 breakdown
     Where a library run spends its time: the integration alone (CVODES on ``loop.rhs``,
     with its step and RHS-evaluation counts), the signal logging, the cost of one RHS
@@ -80,7 +92,8 @@ import arftc  # noqa: E402
 from arftc.faults import FaultSchedule, StuckActuator  # noqa: E402
 from arftc.metrics import fault_metrics  # noqa: E402
 from arftc.scenarios.paper import STUCK_SIGNAL, paper_scenario  # noqa: E402
-from arftc.simulate.integrate import SimulationOptions  # noqa: E402
+from arftc.simulate.integrate import SimulationOptions, cache_info  # noqa: E402
+from bench import cost_model  # noqa: E402
 from bench import reference_numpy as ref  # noqa: E402
 
 try:
@@ -309,6 +322,8 @@ def campaign_run(
     m = fault_metrics(r.t, r.z1, r["u"], onset=onset)
     row = {k: v for k, v in dataclasses.asdict(m).items() if isinstance(v, float)}
     row["ok"] = float(r.ok)
+    row["pid"] = float(os.getpid())
+    row["jit_compiled"] = float(cache_info()["jit_compiled"])  # this process, so far
     return row
 
 
@@ -328,7 +343,10 @@ def bench_campaign(n: int, budget: float | None, names: list[str]) -> dict[str, 
     for name in names:
         kw = settings()[name]
         row: dict[str, Any] = {"options": kw}
+        c0 = cache_info()["jit_compiled"]
         campaign_run(6.0, options=kw)  # warm-up: builds the loop and the integrators once
+        row["compiles_warmup"] = cache_info()["jit_compiled"] - c0
+        c1 = cache_info()["jit_compiled"]
         t0 = time.perf_counter()
         rows = []
         for v in values:
@@ -338,6 +356,7 @@ def bench_campaign(n: int, budget: float | None, names: list[str]) -> dict[str, 
         wall = time.perf_counter() - t0
         row["serial"] = {"runs": len(rows), "wall": wall, "runs_per_s": len(rows) / wall}
         row["serial"]["all_ok"] = all(r["ok"] == 1.0 for r in rows)
+        row["serial"]["compiles"] = cache_info()["jit_compiled"] - c1
         log(f"  {name}: serial loop {len(rows)} runs in {wall:.1f} s = {len(rows) / wall:.2f}/s")
 
         t0 = time.perf_counter()
@@ -360,6 +379,13 @@ def bench_campaign(n: int, budget: float | None, names: list[str]) -> dict[str, 
             "wall": wall,
             "runs_per_s": len(done) / wall,
             "all_ok": all(r["ok"] == 1.0 for r in done),
+            # each worker's counter is cumulative: its last value is its number of compiles
+            "compiles": int(
+                sum(
+                    max(r["jit_compiled"] for r in done if r["pid"] == pid)
+                    for pid in {r["pid"] for r in done}
+                )
+            ),
         }
         log(
             f"  {name}: pool x2 ({ctx}) {len(done)} runs in {wall:.1f} s = {len(done) / wall:.2f}/s"
@@ -442,6 +468,105 @@ def bench_memory(sizes: list[int], name: str) -> dict[str, Any]:
     }
 
 
+# -- cost model -----------------------------------------------------------------------------
+
+
+def bench_costmodel(quick: bool) -> dict[str, Any]:
+    """The cost model of one 60 s Case 3 run and what sets its step count."""
+    scen = paper_scenario(3)
+    loop = scen.loop
+    out: dict[str, Any] = {"graph": cost_model.graph_section(loop)}
+    g = out["graph"]
+    log(
+        f"  RHS operations per evaluation: as built {g['rhs']['operations']}, cse "
+        f"{g['rhs_cse']['operations']}, simplify + cse {g['rhs_simplify_cse']['operations']} "
+        f"(exp {g['rhs']['by_op'].get('exp', 0)} -> {g['rhs_cse']['by_op'].get('exp', 0)}); "
+        f"signals {g['signals_all']['operations']} -> {g['signals_all_cse']['operations']} "
+        f"(default selection {g['signals_default_cse']['operations']})"
+    )
+    X0 = loop.initial_state(scen.x0)
+    out["eval_us"] = cost_model.rhs_costs(loop, X0, loop.parameters(40.0), 3 if quick else 7)
+    for name, row in out["eval_us"].items():
+        comp = f", compile {row['compile_s']:.2f} s" if row["compile_s"] else ""
+        log(f"  {name:28s} {row['us_min']:6.2f} us/eval (median {row['us_median']:.2f}){comp}")
+    ev = out["eval_us"]
+    c_eval = ev.get("C cse -O3 -march=native", ev["C cse -O3"])["us_min"]
+    runs = {}
+    for name in ("adams jit", "adams jit chunk=6001", "adams (default)"):
+        opts = SimulationOptions(**settings()[name])
+        c = c_eval if opts.jit else ev["VM cse"]["us_min"]
+        runs[name] = cost_model.run_cost(scen, opts, c, 3 if quick else 5)
+        r = runs[name]
+        shares = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["shares"].items())
+        log(
+            f"  {name}: {r['cpu_total']:.3f} s CPU, {r['nsteps']} steps, {r['nfevals']} evals x "
+            f"{c:.2f} us = floor {r['floor_s']:.3f} s; {shares}"
+        )
+    out["runs"] = runs
+    log("  step count (CVODES Adams, one call per segment):")
+    out["steps"] = cost_model.sensitivity(quick)
+    st = out["steps"]
+    for name, row in st["constants"].items():
+        blocks = ", ".join(f"{k} {v:.2f}" for k, v in row["eigvec_blocks"].items())
+        log(
+            f"    {name:62s} {row['nsteps']:6d} steps (predicted {row['predicted_nsteps']:6.0f}); "
+            f"mean |lambda| {row['lambda_abs_mean']:6.0f}, sqrt|dx2'/dy| "
+            f"{row['sqrt_abs_dx2dy_mean']:5.0f}; mode in {blocks}"
+        )
+    for k, row in st["rtol (atol = rtol/100)"].items():
+        log(f"    rtol {k:6s} {row['nsteps']:6d} steps")
+    for k, row in st["case2"].items():
+        log(f"    Case 2, {k:28s} {row['nsteps']:6d} steps")
+    return out
+
+
+# -- tuning ---------------------------------------------------------------------------------
+
+
+def _tuning_trial(gamma: float, t_final: float) -> dict[str, Any]:
+    from arftc.config.files import load_scenario
+
+    over = {"controller.gamma_mu": gamma, "controller.gamma_nu": gamma, "simulation.jit": True}
+    over["simulation.t_final"] = t_final
+    t0 = time.perf_counter()
+    r = load_scenario("paper-case2-v1", over).run()
+    m = fault_metrics(r.t, r.z1, r["u"], onset=ONSET)
+    return {"gamma": gamma, "ok": r.ok, "wall": time.perf_counter() - t0, "rms": m.rms_z1_after}
+
+
+def bench_tuning(n: int) -> dict[str, Any]:
+    """``n`` Case 2 trials, each with a new Gamma_mu = Gamma_nu, JIT, a fresh disk cache."""
+    gammas = np.linspace(20.0, 60.0, n)
+    old = os.environ.get("ARFTC_CACHE_DIR")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["ARFTC_CACHE_DIR"] = tmp
+        try:
+            c0 = cache_info()["jit_compiled"]
+            t0 = time.perf_counter()
+            rows = [_tuning_trial(float(g), 60.0) for g in gammas]
+            wall = time.perf_counter() - t0
+            compiles = cache_info()["jit_compiled"] - c0
+        finally:
+            if old is None:
+                os.environ.pop("ARFTC_CACHE_DIR", None)
+            else:
+                os.environ["ARFTC_CACHE_DIR"] = old
+    out = {
+        "trials": n,
+        "wall": wall,
+        "trials_per_min": 60.0 * n / wall,
+        "compiles": compiles,
+        "distinct_values": n,
+        "all_ok": all(r["ok"] for r in rows),
+        "rows": rows,
+    }
+    log(
+        f"  {n} trials (Gamma_mu = Gamma_nu in [20, 60]) in {wall:.1f} s = "
+        f"{out['trials_per_min']:.1f} trials/min, {compiles} compiles"
+    )
+    return out
+
+
 # -- breakdown ------------------------------------------------------------------------------
 
 
@@ -501,14 +626,10 @@ def bench_breakdown() -> dict[str, Any]:
         )
 
     # signal logging: the outputs function over the 6001-point grid
-    fn, _names = loop.outputs
     res = scen.run(keep_state=True)
     XX = res["state"]
-    N = res.t.size
-    Ps = np.column_stack([loop.parameters(float(tt)) for tt in res.t])
-    mapped = fn.map(N)
-    mapped(res.t.reshape(1, -1), XX.T, Ps)
-    out["signals_wall"] = timed(mapped, res.t.reshape(1, -1), XX.T, Ps)[0]
+    cost_model.integ._signals(loop, res.t, XX, None, False)
+    out["signals_wall"] = timed(cost_model.integ._signals, loop, res.t, XX, None, False)[0]
 
     # one RHS evaluation: CasADi (VM, mapped over 2000 states) vs the NumPy reference
     n = 2000
@@ -614,7 +735,7 @@ def print_table(res: dict[str, Any]) -> None:
                 r = row[k]
                 log(
                     f"  {name:24s} {k:7s} {r['runs']:4d} runs {r['wall']:7.1f} s "
-                    f"{r['runs_per_s']:7.2f} runs/s"
+                    f"{r['runs_per_s']:7.2f} runs/s, {r.get('compiles', 0)} compiles"
                 )
     mem = res.get("memory")
     if mem:
@@ -629,6 +750,32 @@ def print_table(res: dict[str, Any]) -> None:
             f"  growth: peak {mem['growth_mib']:.1f} MiB, end RSS {mem['end_rss_growth_mib']:.1f} "
             f"MiB ({mem['end_rss_kib_per_run']:.2f} KiB/run) -> "
             f"{'flat' if mem['flat'] else 'NOT flat'} (bound {mem['bound_mib']:.0f} MiB)"
+        )
+    cmod = res.get("costmodel")
+    if cmod:
+        g = cmod["graph"]
+        log(
+            f"\ncost model (one 60 s Case 3 run, CPU s): RHS {g['rhs']['operations']} -> "
+            f"{g['rhs_cse']['operations']} operations per evaluation with cse"
+        )
+        for name, r in cmod["runs"].items():
+            log(
+                f"  {name:24s} {r['cpu_total']:.3f} s = floor {r['floor_s']:.3f} s "
+                f"({r['nfevals']} evals x {r['c_eval_us']:.2f} us) + overhead; shares: "
+                + ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["shares"].items())
+            )
+        st = cmod["steps"]
+        base = next(iter(st["constants"].values()))
+        log(
+            f"  steps: {base['nsteps']} (h = {1e3 * base['h_mean']:.2f} ms); h |lambda_max| = "
+            f"{st['h_lambda_default']:.2f} (stability-limited: rtol 1e-5 .. 1e-8 changes the "
+            "steps by a few %)"
+        )
+    tun = res.get("tuning")
+    if tun:
+        log(
+            f"\ntuning: {tun['trials']} trials, {tun['trials_per_min']:.1f} trials/min, "
+            f"{tun['compiles']} compiles for {tun['distinct_values']} distinct Gamma_mu values"
         )
     if res.get("targets"):
         log("\ntargets")
@@ -665,7 +812,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, N = 20")
     ap.add_argument("--full", action="store_true", help="no campaign cap, 10000-run memory loop")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
-    ap.add_argument("--only", default="single,startup,campaign,memory,breakdown")
+    ap.add_argument("--only", default="single,startup,campaign,memory,costmodel,tuning,breakdown")
     ap.add_argument("--memory-child", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--memory-options", default="{}", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -696,6 +843,12 @@ def main(argv: list[str] | None = None) -> int:
     if "memory" in sections:
         log("memory")
         res["memory"] = bench_memory(mem_sizes, campaign_settings(res.get("single"))[0])
+    if "costmodel" in sections:
+        log("cost model")
+        res["costmodel"] = bench_costmodel(a.quick)
+    if "tuning" in sections:
+        log("tuning")
+        res["tuning"] = bench_tuning(4 if a.quick else 12)
     if "breakdown" in sections:
         log("breakdown")
         res["breakdown"] = bench_breakdown()

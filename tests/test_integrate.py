@@ -205,7 +205,9 @@ def test_evaluate_equals_the_ordinary_call():
 def test_evaluate_raises_the_solvers_error():
     x, p = ca.SX.sym("x"), ca.SX.sym("p")
     F = ca.integrator("F", "cvodes", {"x": x, "p": p, "ode": p * x**2}, 0.0, [1.0, 2.0])
-    (xf,) = evaluate(F, {"x0": 1.0, "p": 0.1}, ["xf"])
+    st: dict = {}
+    (xf,) = evaluate(F, {"x0": 1.0, "p": 0.1}, ["xf"], stats=st)
     np.testing.assert_allclose(xf.ravel(), [1 / 0.9, 1 / 0.8], rtol=1e-5)
+    assert st["nsteps"] > 5 and st["nfevals"] >= st["nsteps"]
     with pytest.raises(RuntimeError, match="CV_"):  # blows up at t = 0.2
         evaluate(F, {"x0": 1.0, "p": 5.0}, ["xf"])

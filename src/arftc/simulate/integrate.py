@@ -317,7 +317,12 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
     return fn
 
 
-def evaluate(fn: ca.Function, args: dict[int | str, Any], outputs: Any = None) -> list[np.ndarray]:
+def evaluate(
+    fn: ca.Function,
+    args: dict[int | str, Any],
+    outputs: Any = None,
+    stats: dict[str, Any] | None = None,
+) -> list[np.ndarray]:
     """``fn``'s outputs for numeric ``args``, through CasADi's buffer interface.
 
     The inputs are read from and the outputs written to NumPy memory directly, so no
@@ -333,6 +338,9 @@ def evaluate(fn: ca.Function, args: dict[int | str, Any], outputs: Any = None) -
         order, like CasADi); inputs not given are zero.
     outputs : iterable of int or str, optional
         The outputs wanted (default: all).
+    stats : dict, optional
+        Updated with the evaluation's statistics (e.g. CVODES ``nsteps``, ``nfevals``),
+        also after a failed evaluation when the solver has them.
 
     Returns
     -------
@@ -347,6 +355,8 @@ def evaluate(fn: ca.Function, args: dict[int | str, Any], outputs: Any = None) -
     )
     if not dense:  # not needed by the simulator's functions; the ordinary call
         res = fn.call({fn.name_in(i): ca.DM(np.asarray(v, dtype=float)) for i, v in ins.items()})
+        if stats is not None:
+            stats.update(fn.stats())
         return [np.asarray(res[fn.name_out(i)]) for i in outs]
     buf, trigger = fn.buffer()
     keep = []
@@ -361,7 +371,14 @@ def evaluate(fn: ca.Function, args: dict[int | str, Any], outputs: Any = None) -
         a = np.empty((c, r))
         buf.set_res(i, memoryview(a))
         res.append(a)
-    trigger()
+    try:
+        trigger()
+    finally:
+        if stats is not None:
+            try:
+                stats.update(buf.stats())
+            except RuntimeError:  # no statistics (the evaluation failed before any)
+                pass
     return [a.T for a in res]
 
 
