@@ -51,6 +51,10 @@ costmodel
     share, the floor ``n_fevals x c_eval``), and what sets the step count: the fastest
     eigenvalue of the RHS Jacobian along the run and the steps for one-constant changes
     (Gamma_mu, c, the K-filter q, the dynamic gain, rtol); findings in docs/performance.md.
+batch
+    ``bench/batch.py`` (prototype): N Case 2 runs integrated together by one CVODES call
+    over ``rhs.map(N)`` (stacked state, shared steps), for N = 1, 8, 64: simulations per CPU
+    second against the one-run path, shared step counts, statuses and metric differences.
 tuning
     A tuning study: Case 2 runs with a new Gamma_mu = Gamma_nu each (JIT, a fresh disk
     cache): trials per minute and the number of compiles (one per distinct value until the
@@ -93,7 +97,7 @@ from arftc.faults import FaultSchedule, StuckActuator  # noqa: E402
 from arftc.metrics import fault_metrics  # noqa: E402
 from arftc.scenarios.paper import STUCK_SIGNAL, paper_scenario  # noqa: E402
 from arftc.simulate.integrate import SimulationOptions, cache_info  # noqa: E402
-from bench import cost_model  # noqa: E402
+from bench import batch, cost_model  # noqa: E402
 from bench import reference_numpy as ref  # noqa: E402
 
 try:
@@ -771,6 +775,19 @@ def print_table(res: dict[str, Any]) -> None:
             f"{st['h_lambda_default']:.2f} (stability-limited: rtol 1e-5 .. 1e-8 changes the "
             "steps by a few %)"
         )
+    bat = res.get("batch")
+    if bat:
+        log(
+            f"\nbatched runs (prototype, {bat['options']}): one-run path "
+            f"{bat['single']['sims_per_cpu_s']:.2f} sims per CPU s"
+        )
+        for n, r in bat["rows"].items():
+            log(
+                f"  N = {n:>3}: {r['sims_per_cpu_s']:6.2f} sims per CPU s "
+                f"(x{r['speedup_vs_single']:.2f}), max metric diff {r['max_metric_diff']:.1e} "
+                f"(control energy rel. {r['max_rel_diff_by_metric'].get('control_energy', 0):.1e}), "
+                f"same statuses {r['same_status']}"
+            )
     tun = res.get("tuning")
     if tun:
         log(
@@ -846,6 +863,9 @@ def main(argv: list[str] | None = None) -> int:
     if "costmodel" in sections:
         log("cost model")
         res["costmodel"] = bench_costmodel(a.quick)
+    if "batch" in sections:
+        log("batch (prototype)")
+        res["batch"] = batch.compare((1, 8, 64), log=log)
     if "tuning" in sections:
         log("tuning")
         res["tuning"] = bench_tuning(4 if a.quick else 12)
