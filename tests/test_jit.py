@@ -63,3 +63,41 @@ def test_second_run_does_not_recompile():
     CACHE.clear()
     get_builtin("paper-case2-v1").run(options=opts)
     assert cache_info()["jit_compiled"] == mid
+
+
+def test_a_forty_trial_study_compiles_once_per_structure():
+    """Forty distinct sets of design constants and references: one compile of the structure."""
+    from arftc import Sinusoid
+    from arftc.controllers.arftc import ARFTC
+    from arftc.simulate.closed_loop import ClosedLoop
+    from arftc.simulate.integrate import simulate
+
+    sc = get_builtin("paper-case2-v1")
+    ctrl = sc.controller
+    assert isinstance(ctrl, ARFTC)
+    opts = replace(sc.options, t_final=0.2, dt=0.05, jit=True)
+    rng = np.random.default_rng(7)
+    before = cache_info()
+    finals = set()
+    for _ in range(40):
+        prm = replace(
+            ctrl.params,
+            c=tuple(rng.uniform(0.5, 15.0, 2)),
+            gamma_mu=float(rng.uniform(1.0, 60.0)),
+            r_psi=float(rng.uniform(0.0, 3.0)),
+            sigma=replace(ctrl.params.sigma, M=float(rng.uniform(5.0, 40.0))),
+            k0=float(rng.uniform(-3.0, 3.0)),
+        )
+        loop = ClosedLoop(
+            sc.plant,
+            ARFTC(ctrl.model, ctrl.rbf, prm, ctrl.stuck_basis),
+            Sinusoid(float(rng.uniform(0.5, 1.5)), 0.5),
+            sc.faults,
+        )
+        res = simulate(loop, sc.x0, opts)
+        assert res.status.value == "ok"
+        finals.add(round(float(res["y"][-1]), 12))
+    after = cache_info()
+    assert after["jit_compiled"] - before["jit_compiled"] == 2  # right-hand side + signals
+    assert after["integrators_built"] - before["integrators_built"] == 1  # one chunk shape
+    assert len(finals) == 40  # and every trial's constants did reach the compiled code

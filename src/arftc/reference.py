@@ -13,6 +13,7 @@ from pydantic import Field
 from ._fields import CONFIG, Expr, Finite, Positive
 from ._functions import SymbolicFunction
 from ._validation import ConfigError
+from .core.parameters import RuntimeParameters
 
 __all__ = [
     "REFERENCE_TYPES",
@@ -32,8 +33,15 @@ class Reference:
     symbolic derivatives of one definition.
     """
 
+    runtime: ClassVar[tuple[str, ...]] = ()
+    """Numeric fields that are runtime parameters of the compiled loop (not its structure)."""
+
     def expression(self, t: ca.SX) -> ca.SX:
         raise NotImplementedError
+
+    def lifted(self, ps: RuntimeParameters) -> Reference:
+        """A symbolic copy whose :attr:`runtime` fields are parameters in ``ps``."""
+        return ps.lift(self, "", self.runtime)
 
     def derivatives(self, t: ca.SX, order: int) -> ca.SX:
         out = [self.expression(t)]
@@ -64,6 +72,7 @@ class Sinusoid(Reference):
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "sinusoid"
+    runtime: ClassVar[tuple[str, ...]] = ("amplitude", "omega", "phase", "offset")
     amplitude: Finite = 1.0
     omega: Finite = 0.5
     phase: Finite = 0.0
@@ -92,6 +101,7 @@ class SumOfSinusoids(Reference):
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "sum_of_sinusoids"
+    runtime: ClassVar[tuple[str, ...]] = ("amplitudes", "omegas", "phases", "offset")
     amplitudes: Annotated[tuple[Finite, ...], Field(min_length=1)]
     omegas: Annotated[tuple[Finite, ...], Field(min_length=1)]
     phases: tuple[Finite, ...] = ()
@@ -136,6 +146,7 @@ class SmoothSteps(Reference):
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "smooth_steps"
+    runtime: ClassVar[tuple[str, ...]] = ("times", "heights", "tau", "offset")
     times: Annotated[tuple[Finite, ...], Field(min_length=1)]
     heights: Annotated[tuple[Finite, ...], Field(min_length=1)]
     tau: Positive = 0.5
@@ -173,6 +184,7 @@ class Polynomial(Reference):
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "polynomial"
+    runtime: ClassVar[tuple[str, ...]] = ("coefficients",)
     coefficients: Annotated[tuple[Finite, ...], Field(min_length=1)]
 
     def __post_init__(self) -> None:

@@ -65,10 +65,12 @@ class RBFNetwork:
 
     def basis(self, y: Any) -> Any:
         """The basis vector ``Phi(y)`` (CasADi column for a symbol, NumPy array otherwise)."""
+        if isinstance(y, (ca.SX, ca.MX)):
+            # vertcat keeps symbolic centres and widths (runtime parameters) symbolic
+            c_sym, w_sym = ca.vertcat(*self.centers), ca.vertcat(*self.widths)
+            return ca.exp(-((y - c_sym) ** 2) / w_sym**2)
         c = np.asarray(self.centers)
         w2 = np.asarray(self.widths) ** 2
-        if isinstance(y, (ca.SX, ca.MX)):
-            return ca.exp(-((y - ca.DM(c)) ** 2) / ca.DM(w2))
         y = np.asarray(y, dtype=float)
         return np.exp(-((y[..., None] - c) ** 2) / w2)
 

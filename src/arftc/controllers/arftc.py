@@ -13,6 +13,7 @@ from .._validation import ConfigError
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum
 from ..blocks.sigma import SwitchingSigma
+from ..core.parameters import RuntimeParameters
 from ._common import as_list, per_step, theta_config
 from .backstepping import partial
 from .base import register_controller
@@ -186,9 +187,19 @@ class ARFTC(KFilterBackstepping):
     def _extra_blocks(self) -> tuple[tuple[str, tuple[int, int]], ...]:
         return (("psi_hat", (1, 1)), ("k", (1, 1)), ("l", (1, 1)))
 
+    def _runtime(self, ps: RuntimeParameters) -> dict[str, Any]:
+        prm = self.params
+        return {
+            "delta": ps.vector("delta", self._delta),  # type: ignore[attr-defined]
+            "r_psi": ps.scalar("r_psi", prm.r_psi),
+            "sigma_psi": ps.scalar("sigma_psi", prm.sigma_psi),
+            "sigma": ps.lift(prm.sigma, "sigma", ("sigma0", "M")),
+            "dynamic_gain": ps.lift(prm.dynamic_gain, "dynamic_gain", ("kappa",)),
+        }
+
     def _step1(self, ctx: BuildContext) -> ca.SX:
-        prm, T = self.params, self._term
-        c, d, delta = self._c, self._d, self._delta  # type: ignore[attr-defined]
+        prm, T, p = self.params, self._term, ctx.p
+        c, d, delta = p["c"], p["d"], p["delta"]
         psi, k, theta = ctx.s["psi_hat"], ctx.s["k"], ctx.theta
         robust = 1.0 if prm.robust else 0.0
         z1 = ctx.z[0]
@@ -200,31 +211,31 @@ class ARFTC(KFilterBackstepping):
             + T("taubar1.robust", robust * psi * ca.tanh(z1 / delta[0]))
         )
         N = prm.nussbaum(k)
-        sigma = prm.sigma.of_vector(theta)
+        sigma = p["sigma"].of_vector(theta)
         ctx.tau = T("tau1.regressor", ctx.omegabar * z1) + T("tau1.leakage", -sigma * theta)
         ctx.extra.update(
             robust=robust,
             k_dot=T("k_dot", z1 * taubar1),
-            l_dot=prm.dynamic_gain.derivative(ctx.s["l"], ctx.y),
+            l_dot=p["dynamic_gain"].derivative(ctx.s["l"], ctx.y),
             tau_psi=T("tau_psi1.robust", robust * z1 * ca.tanh(z1 / delta[0]))
-            + T("tau_psi1.leakage", -prm.sigma_psi * psi),
+            + T("tau_psi1.leakage", -p["sigma_psi"] * psi),
             dpsi=[],  # d alpha_{i-1} / d psihat, per earlier step
         )
         ctx.signals.update(N=N, sigma=sigma, taubar1=taubar1)
         return T("alpha1.nussbaum", N * taubar1)
 
     def _step_terms(self, ctx: BuildContext, i: int, zi: ca.SX, dady: ca.SX) -> dict[str, Any]:
-        prm, T, ex = self.params, self._term, ctx.extra
+        T, ex = self._term, ctx.extra
         psi = ctx.s["psi_hat"]
         w = zi * dady
-        th_i = ca.tanh(w / self._delta[i - 1])  # type: ignore[attr-defined]
+        th_i = ca.tanh(w / ctx.p["delta"][i - 1])
         if i == 2:
             # kappa_m z_1 z_2 cross term, adapted (guide sect. 7)
             ctx.tau[ctx.km] += T("tau2.kappa_m", ctx.z[0] * zi)
         ex["tau_psi"] = ex["tau_psi"] + T(f"tau_psi{i}.robust", ex["robust"] * w * th_i)
         cross_psi = ca.SX(0.0)
         for j, dps in enumerate(ex["dpsi"]):
-            cross_psi += ex["robust"] * ctx.z[j + 1] * dps * prm.r_psi * dady * th_i
+            cross_psi += ex["robust"] * ctx.z[j + 1] * dps * ctx.p["r_psi"] * dady * th_i
         ex["dpsi"].append(partial(ctx.alpha[-1], psi))
         return {"robust": -ex["robust"] * psi * dady * th_i, "tuning_psi": cross_psi}
 
@@ -232,7 +243,7 @@ class ARFTC(KFilterBackstepping):
         ex = ctx.extra
         return {
             "theta_hat": ctx.G * ctx.tau,
-            "psi_hat": self.params.r_psi * ex["tau_psi"],
+            "psi_hat": ctx.p["r_psi"] * ex["tau_psi"],
             "k": ex["k_dot"],
             "l": ex["l_dot"],
         }

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -40,6 +40,13 @@ class ControllerExpressions:
     alpha_rates : list of callables
         ``alpha_rates[i](ydot)`` gives the total time derivative of ``alpha_{i+1}``
         along the true ``y'`` (diagnostic for the derivative-exactness check).
+    params : SX
+        The runtime parameters: symbols of the design constants the expressions
+        depend on (see :class:`arftc.core.parameters.RuntimeParameters`).
+    param_values : ndarray
+        Their values for this controller.
+    param_names : tuple of str
+        Their key paths (``controller.c[1]``, ``controller.sigma.M``, ...).
     """
 
     t: ca.SX
@@ -52,10 +59,23 @@ class ControllerExpressions:
     commands: ca.SX
     signals: dict[str, ca.SX]
     alpha_rates: tuple[Any, ...] = ()
+    params: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    param_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    param_names: tuple[str, ...] = ()
 
-    def function(self, name: str, outputs: list[Any]) -> ca.Function:
-        """``ca.Function`` of ``(t, y, yr, state)`` -> ``outputs`` (the one controller wrapper)."""
-        return ca.Function(name, [self.t, self.y, self.yr, self.state_flat], outputs)
+    def function(self, name: str, outputs: list[Any], *, parametric: bool = False) -> ca.Function:
+        """``ca.Function`` of ``(t, y, yr, state)`` -> ``outputs`` (the one controller wrapper).
+
+        With ``parametric=True`` the function takes the runtime parameters as a fifth
+        input ``p`` (one compiled structure for every value of the constants);
+        otherwise this controller's values are substituted.
+        """
+        inputs = [self.t, self.y, self.yr, self.state_flat, self.params]
+        fn = ca.Function(name, inputs, outputs)
+        if parametric:
+            return fn
+        sub = fn(*inputs[:4], ca.DM(self.param_values))
+        return ca.Function(name, inputs[:4], list(sub) if isinstance(sub, (list, tuple)) else [sub])
 
 
 class Controller(abc.ABC):

@@ -22,6 +22,7 @@ import numpy as np
 from ..blocks.kfilters import KFilters
 from ..blocks.rbf import RBFNetwork
 from ..core.layout import StateLayout
+from ..core.parameters import RuntimeParameters, symbolic_copy
 from ..plant import KnownModel
 from ._common import (
     alpha_rates,
@@ -50,12 +51,13 @@ class BuildContext:
     omega: ca.SX
     omegabar: ca.SX
     km: int
-    G: ca.DM
+    G: ca.SX
     vm: ca.SX
     z: list[ca.SX] = field(default_factory=list)
     alpha: list[ca.SX] = field(default_factory=list)
     dady: list[ca.SX] = field(default_factory=list)
     tau: Any = None
+    p: dict[str, Any] = field(default_factory=dict)  # design constants, as runtime parameters
     extra: dict[str, Any] = field(default_factory=dict)  # the subclass's own build state
     signals: dict[str, ca.SX] = field(default_factory=dict)
 
@@ -105,6 +107,10 @@ class KFilterBackstepping(Controller):
     @abc.abstractmethod
     def _extra_blocks(self) -> tuple[tuple[str, tuple[int, int]], ...]:
         """State blocks after ``theta_hat`` (estimates and gains of the law)."""
+
+    def _runtime(self, ps: RuntimeParameters) -> dict[str, Any]:
+        """The subclass's design constants, lifted to runtime parameters (into ``ctx.p``)."""
+        return {}
 
     @abc.abstractmethod
     def _step1(self, ctx: BuildContext) -> ca.SX:
@@ -161,10 +167,30 @@ class KFilterBackstepping(Controller):
     def expressions(self) -> ControllerExpressions:
         return self._expr
 
+    def _lift(self, ps: RuntimeParameters) -> tuple[KFilters, dict[str, Any]]:
+        """Every design constant that enters the law, as a runtime parameter.
+
+        Structural choices (sizes, laws, kinds, flags, expressions) stay constants.
+        """
+        rbf = tuple(
+            None if r is None else ps.lift(r, f"rbf[{i}]", ("centers", "widths"))
+            for i, r in enumerate(self.filters.rbf)
+        )
+        flt = ps.lift(symbolic_copy(self.filters, rbf=rbf), "", {"q_gain": "q"})
+        p = {
+            "c": ps.vector("c", self._c),  # type: ignore[attr-defined]
+            "d": ps.vector("d", self._d),  # type: ignore[attr-defined]
+            "Gamma": ps.vector("Gamma", self._Gamma),  # type: ignore[attr-defined]
+        }
+        p.update(self._runtime(ps))
+        return flt, p
+
     def _build(self) -> ControllerExpressions:
-        flt, model = self.filters, self.model
+        model = self.model
         n, m, rho = model.n, model.m, model.rho
-        c, d = self._c, self._d  # type: ignore[attr-defined]
+        ps = RuntimeParameters("controller")
+        flt, p = self._lift(ps)
+        c, d = p["c"], p["d"]
         layout = self.layout()
         s = layout.symbols()
         t, y = ca.SX.sym("t"), ca.SX.sym("y")
@@ -183,8 +209,9 @@ class KFilterBackstepping(Controller):
             omega=omega,
             omegabar=ca.vertcat(omega[:km], 0, omega[km + 1 :]),
             km=km,
-            G=ca.DM(self._Gamma),  # type: ignore[attr-defined]
+            G=p["Gamma"],
             vm=vm,
+            p=p,
         )
         T = self._term
         filt0 = flt.derivative(s, y, l, 0.0, t)  # u* enters no alpha_{i-1}: checked below
@@ -253,6 +280,9 @@ class KFilterBackstepping(Controller):
             commands=ca.vertcat(*[u_star / beta[k] for k in range(model.q)]),
             signals=signals,
             alpha_rates=alpha_rates(ctx.alpha, y, s, rates, yr, t),
+            params=ps.symbols,
+            param_values=ps.values,
+            param_names=ps.names,
         )
 
     def init(self, t0: float, y0: float, yr0: np.ndarray) -> np.ndarray:

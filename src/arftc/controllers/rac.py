@@ -19,6 +19,7 @@ from pydantic import Field
 
 from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit
 from .._validation import ConfigError
+from ..core.parameters import RuntimeParameters
 from ._common import as_list, theta_config
 from .base import register_controller
 from .kfilter_backstepping import BuildContext, KFilterBackstepping
@@ -133,9 +134,16 @@ class RAC(KFilterBackstepping):
     def _extra_blocks(self) -> tuple[tuple[str, tuple[int, int]], ...]:
         return (("rho_hat", (1, 1)), ("l", (1, 1)))
 
+    def _runtime(self, ps: RuntimeParameters) -> dict[str, Any]:
+        prm = self.params
+        return {
+            "gamma_rho": ps.scalar("gamma_rho", prm.gamma_rho),
+            "sign": ps.scalar("sign", prm.sign),
+        }
+
     def _step1(self, ctx: BuildContext) -> ca.SX:
-        prm, T = self.params, self._term
-        c, d = self._c, self._d  # type: ignore[attr-defined]
+        T, p = self._term, ctx.p
+        c, d = p["c"], p["d"]
         rhat, z1, yr = ctx.s["rho_hat"], ctx.z[0], ctx.yr
         abar1 = (
             T("abar1.damping", -(c[0] + d[0]) * z1)
@@ -148,7 +156,7 @@ class RAC(KFilterBackstepping):
             "tau1.kappa_m", -rhat * (yr[1] + abar1) * e_km * z1
         )
         ctx.extra["rho_hat_dot"] = T(
-            "rho_hat_dot", -prm.gamma_rho * prm.sign * (yr[1] + abar1) * z1
+            "rho_hat_dot", -p["gamma_rho"] * p["sign"] * (yr[1] + abar1) * z1
         )
         return T("alpha1.rho_hat", rhat * abar1)
 

@@ -12,6 +12,7 @@ import numpy as np
 from .._validation import ConfigError
 from ..controllers.base import Controller
 from ..core.layout import StateLayout
+from ..core.parameters import RuntimeParameters
 from ..faults import FaultSchedule
 from ..plant import Plant
 from ..reference import Reference
@@ -68,12 +69,38 @@ class ClosedLoop:
 
     @property
     def n_params(self) -> int:
-        return (self.plant.m + 1) * self.plant.q + self.schedule.n_params
+        return (self.plant.m + 1) * self.plant.q + self.schedule.n_params + self._n_runtime
+
+    @property
+    def _n_runtime(self) -> int:
+        return self.controller.expressions().param_values.size + len(self._reference_params)
+
+    @cached_property
+    def _reference_params(self) -> RuntimeParameters:
+        ps = RuntimeParameters("reference")
+        object.__setattr__(self, "_reference_symbolic", self.reference.lifted(ps))
+        return ps
+
+    @cached_property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Key paths of the entries of ``P``: ``b``, the fault values, then the runtime
+        parameters of the controller and the reference (``controller.c[1]``, ...)."""
+        m1, q = self.plant.m + 1, self.plant.q
+        names = [f"plant.b[{i}][{k}]" for k in range(q) for i in range(m1)]
+        names += [f"faults.p[{j}]" for j in range(self.schedule.n_params)]
+        return (*names, *self.controller.expressions().param_names, *self._reference_params.names)
 
     def parameters(self, t: float, b: np.ndarray | None = None) -> np.ndarray:
-        """Numeric ``P`` in force at time ``t``."""
+        """Numeric ``P`` in force at time ``t``: ``[vec(b); faults; controller; reference]``."""
         bb = np.asarray(self.plant.b if b is None else b, dtype=float)
-        return np.concatenate([bb.reshape(-1, order="F"), self.schedule.parameters(t)])
+        return np.concatenate(
+            [
+                bb.reshape(-1, order="F"),
+                self.schedule.parameters(t),
+                self.controller.expressions().param_values,
+                self._reference_params.values,
+            ]
+        )
 
     @cached_property
     def _symbolic(self) -> dict[str, Any]:
@@ -84,16 +111,21 @@ class ClosedLoop:
         x = ca.SX.sym("x", n)
         s = ca.SX.sym("s", e.state_flat.numel())
         P = ca.SX.sym("P", self.n_params)
-        nb = (m + 1) * q
+        nb, nf, nc = (m + 1) * q, self.schedule.n_params, e.param_values.size
         b = ca.reshape(P[:nb], m + 1, q)
-        pf = P[nb:]
-        yr = self.reference.derivatives(t, rho)
+        pf = P[nb : nb + nf]
+        pc = P[nb + nf : nb + nf + nc]
+        ref_ps = self._reference_params
+        yr = self._reference_symbolic.derivatives(t, rho)  # type: ignore[attr-defined]
+        yr = ca.substitute(yr, ref_ps.symbols, P[nb + nf + nc :])
         y = x[0]
         sig_names = list(e.signals)
         ctrl_fn = e.function(
-            "controller", [e.derivative, e.u_star, e.commands, *[e.signals[k] for k in sig_names]]
+            "controller",
+            [e.derivative, e.u_star, e.commands, *[e.signals[k] for k in sig_names]],
+            parametric=True,
         )
-        sdot, u_star, v, *sig_vals = ctrl_fn(t, y, yr, s)
+        sdot, u_star, v, *sig_vals = ctrl_fn(t, y, yr, s, pc)
         u = self.schedule.actuator_outputs(t, v, pf)
         xdot = plant.dynamics(t, x, u, b=b)
         X = ca.vertcat(x, s)
@@ -114,8 +146,10 @@ class ClosedLoop:
         if e.alpha_rates:
             ydot_sym = ca.SX.sym("ydot")
             rates = ca.vertcat(*[r(ydot_sym) for r in e.alpha_rates])
-            rate_fn = ca.Function("alpha_rates", [e.t, e.y, e.yr, e.state_flat, ydot_sym], [rates])
-            signals["alpha_dot"] = rate_fn(t, y, yr, s, xdot[0])
+            rate_fn = ca.Function(
+                "alpha_rates", [e.t, e.y, e.yr, e.state_flat, e.params, ydot_sym], [rates]
+            )
+            signals["alpha_dot"] = rate_fn(t, y, yr, s, pc, xdot[0])
         return {"t": t, "X": X, "P": P, "Xdot": Xdot, "signals": signals}
 
     @cached_property

@@ -1,0 +1,135 @@
+"""Runtime parameters: every design constant is an input of one compiled structure."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from arftc import RBFNetwork, Sinusoid
+from arftc.blocks.dynamic_gain import DynamicGain
+from arftc.blocks.sigma import SwitchingSigma
+from arftc.controllers.arftc import ARFTC
+from arftc.controllers.rac import RAC
+from arftc.core.parameters import RuntimeParameters, symbolic_copy
+from arftc.scenarios.paper import paper_scenario
+from arftc.simulate.closed_loop import ClosedLoop
+
+
+def test_names_values_and_symbols_line_up():
+    ps = RuntimeParameters("controller")
+    c = ps.vector("c", [1.0, 12.0])
+    k = ps.scalar("r_psi", 1.5)
+    assert ps.names == ("controller.c[0]", "controller.c[1]", "controller.r_psi")
+    assert ps.values.tolist() == [1.0, 12.0, 1.5]
+    assert ps.symbols.numel() == 3 and len(ps) == 3
+    f = ca.Function("f", [ps.symbols], [c[1] * k])
+    assert float(f(ps.values)) == 18.0
+
+
+def test_lift_replaces_only_the_named_fields_and_keeps_the_original():
+    sig = SwitchingSigma(sigma0=0.2, M=4.0, smooth=False)
+    ps = RuntimeParameters("controller")
+    lifted = ps.lift(sig, "sigma", ("sigma0", "M"))
+    assert ps.names == ("controller.sigma.sigma0", "controller.sigma.M")
+    assert lifted.smooth is False and sig.M == 4.0  # structure kept, original untouched
+    s = ca.SX.sym("s")
+    f = ca.Function("f", [s, ps.symbols], [lifted(s)])
+    for v in (1.0, 5.0, 7.0, 9.0):
+        assert float(f(v, ps.values)) == pytest.approx(sig(v), abs=1e-15)
+    rbf = RBFNetwork([0.0, 1.0], [0.5, 2.0])
+    ps2 = RuntimeParameters()
+    lr = ps2.lift(rbf, "rbf[0]", ("centers", "widths"))
+    assert isinstance(lr.centers, tuple) and len(lr.centers) == 2
+    y = ca.SX.sym("y")
+    g = ca.Function("g", [y, ps2.symbols], [lr.basis(y)])
+    np.testing.assert_allclose(np.asarray(g(0.3, ps2.values)).ravel(), rbf.basis(0.3), rtol=1e-15)
+
+
+def test_symbolic_copy_keeps_derived_attributes():
+    dg = DynamicGain(kappa=0.7, gamma="2*y^2")
+    cp = symbolic_copy(dg, kappa=ca.SX.sym("kappa"))
+    assert cp._gamma_fn is dg._gamma_fn and dg.kappa == 0.7  # type: ignore[attr-defined]
+
+
+def _loops():
+    """Pairs of loops that differ in design constants only (and must share a structure)."""
+    base = paper_scenario(3)
+    ctrl = base.controller
+    assert isinstance(ctrl, ARFTC)
+    prm = ctrl.params
+    changed = replace(
+        prm,
+        c=(2.0, 7.0),
+        d=0.8,
+        delta=(0.3, 0.9),
+        gamma_mu=10.0,
+        gamma_W=0.1,
+        r_psi=0.4,
+        sigma_psi=0.0,
+        sigma=replace(prm.sigma, sigma0=0.3, M=5.0),
+        dynamic_gain=replace(prm.dynamic_gain, kappa=2.0),
+        q=(3.0, 2.0),
+    )
+    rbf = tuple(RBFNetwork(np.asarray(r.centers) + 0.1, 0.7) for r in ctrl.rbf if r is not None)
+    a = base.loop
+    b = ClosedLoop(
+        base.plant,
+        ARFTC(ctrl.model, rbf, changed, ctrl.stuck_basis),
+        Sinusoid(0.8, 0.9, phase=0.2),
+        base.faults,
+    )
+    rac = paper_scenario(3, controller="RAC")
+    rctrl = rac.controller
+    assert isinstance(rctrl, RAC)
+    rprm = replace(rctrl.params, gamma_rho=3.0, sign=-1, c=4.0, Gamma=(0.2,) * 55)
+    r2 = ClosedLoop(
+        rac.plant, RAC(rctrl.model, rctrl.rbf, rprm, rctrl.stuck_basis), rac.reference, rac.faults
+    )
+    return [(a, b), (rac.loop, r2)]
+
+
+@pytest.mark.parametrize("pair", [0, 1], ids=["ARFTC", "RAC"])
+def test_new_constants_share_the_structure_and_enter_through_P(pair):
+    a, b = _loops()[pair]
+    assert a.structure_key == b.structure_key
+    assert a.outputs_key == b.outputs_key
+    assert a.parameter_names == b.parameter_names
+    assert len(a.parameter_names) == a.n_params == a.parameters(0.0).size
+    rng = np.random.default_rng(3)
+    X = a.initial_state([0.1, 0.9]) + 0.05 * rng.standard_normal(a.layout.size)
+    for t in (0.5, 35.0):
+        Pa, Pb = a.parameters(t), b.parameters(t)
+        # one function: loop a's right-hand side at loop b's P is loop b's right-hand side
+        np.testing.assert_array_equal(np.asarray(a.rhs(t, X, Pb)), np.asarray(b.rhs(t, X, Pb)))
+        assert not np.allclose(np.asarray(a.rhs(t, X, Pa)), np.asarray(a.rhs(t, X, Pb)))
+    # the values differ exactly where a constant was changed, and are named by key path
+    diff = {n for n, u, v in zip(a.parameter_names, Pa, Pb, strict=True) if u != v}
+    assert all(n.startswith(("controller.", "reference.")) for n in diff)
+    if pair == 0:
+        for key in (
+            "controller.c[0]",
+            "controller.delta[1]",
+            "controller.sigma.M",
+            "controller.dynamic_gain.kappa",
+            "controller.q[0]",
+            "controller.rbf[1].widths[3]",
+            "controller.r_psi",
+            "reference.amplitude",
+        ):
+            assert key in diff, key
+        mu = [n for n in a.parameter_names if n.startswith("controller.Gamma[")]
+        assert len(mu) == a.controller.filters.n_theta
+    else:
+        assert {"controller.gamma_rho", "controller.sign", "controller.c[1]"} <= diff
+
+
+def test_reference_values_match_the_numeric_reference():
+    a, b = _loops()[0]
+    fn, names = b.outputs
+    X = b.initial_state([0.0, 1.0])
+    for t in (0.0, 1.3, 7.7):
+        out = dict(zip(names, fn(t, X, b.parameters(t)), strict=True))
+        assert float(out["y_r"]) == pytest.approx(float(b.reference(t)[0, 0]), abs=1e-14)
