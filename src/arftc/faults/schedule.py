@@ -62,6 +62,12 @@ class FaultSchedule:
         """Distinct onset times strictly inside ``(t0, t_final)``."""
         return sorted({f.onset for f in self.faults if t0 < f.onset < t_final})
 
+    @property
+    def first_onset(self) -> float | None:
+        """The earliest onset of a failure (a return to healthy is no onset); None if none."""
+        onsets = [f.onset for f in self.faults if f.mode != 0]
+        return float(min(onsets)) if onsets else None
+
     def active(self, t: float) -> dict[int, ActuatorFault]:
         """The fault in force on each actuator at time ``t`` (onset <= t; healthy ones left out)."""
         out: dict[int, ActuatorFault] = {}

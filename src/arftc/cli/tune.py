@@ -1,0 +1,53 @@
+"""``arftc tune``: tune a controller's design constants on training draws (Optuna)."""
+
+from __future__ import annotations
+
+import click
+
+from ._common import _fail, main, parse_sets, sets_option, user_errors
+
+
+@main.command()
+@click.argument("spec_file", type=click.Path(dir_okay=False))
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Study directory.")
+@click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True)
+@click.option("--trials", type=click.IntRange(1), default=None, help="Override tune.trials.")
+@click.option("--no-test", is_flag=True, help="Skip the held-out evaluation.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@sets_option
+def tune(
+    spec_file: str,
+    out: str,
+    workers: int,
+    trials: int | None,
+    no_test: bool,
+    no_progress: bool,
+    sets: tuple[str, ...],
+) -> None:
+    """Tune the design constants of SPEC_FILE's [space] on its training draws.
+
+    The study is stored in OUT/study.sqlite: rerunning the same command after a stop or a
+    kill resumes it (finished trials are kept). Writes OUT/best.toml (a ready scenario
+    file), best.json, trials.csv, summary.md (held-out mean, 95% CI, worst, beside the
+    base scenario's constants) and history.png / importance.png.
+    """
+    from ..tune import TuneError, load_tune_spec, run_tune
+
+    with user_errors():
+        spec = load_tune_spec(spec_file, trials=trials, sets=parse_sets(sets))
+    try:
+        res = run_tune(spec, out, workers=workers, progress=not no_progress, evaluate=not no_test)
+    except TuneError as exc:
+        _fail(str(exc))
+        return
+    click.echo(f"best trial {res.trial}: training value {res.value:.6g}")
+    for k, v in res.best.items():
+        click.echo(f"  {k} = {v!r}")
+    if res.test:
+        lo, hi = res.test["ci95"]
+        click.echo(
+            f"held out ({res.test['draws']} draws): mean {res.test['mean']:.4g} "
+            f"[95% CI {lo:.4g}, {hi:.4g}], worst {res.test['worst']:.4g}; base constants: "
+            f"mean {res.baseline['mean']:.4g}"
+        )
+    click.echo(f"wrote {out}/best.toml, summary.md, trials.csv")

@@ -1,0 +1,122 @@
+"""One training or test run of a trial's constants, scored; and the aggregate over a draw set."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from ..campaign.spec import CampaignSpec
+from ..config import apply_overrides, scenario_from_dict
+from ..metrics import fault_metrics
+
+__all__ = ["RunScore", "aggregate", "evaluate_run", "trial_spec"]
+
+
+@dataclass(frozen=True)
+class RunScore:
+    """The score of one run: ``metric + control_weight * control_energy``, or the penalty.
+
+    Attributes
+    ----------
+    run_id, sign : int
+        The draw and the sign of ``b`` it ran with (``-1``: ``b`` negated).
+    status : str
+        The simulation status (``ok``, ``diverged``, ...) or ``error``.
+    score : float
+        What the objective aggregates (the penalty when the run failed or broke a constraint).
+    metric, control_energy, max_abs_u : float
+        The raw numbers (``nan`` when the run could not be measured).
+    feasible : bool
+        ``ok`` and within every constraint.
+    """
+
+    run_id: int
+    sign: int
+    status: str
+    score: float
+    metric: float
+    control_energy: float
+    max_abs_u: float
+    feasible: bool
+    wall_time: float
+    message: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def trial_spec(spec: CampaignSpec, overrides: dict[str, Any]) -> CampaignSpec:
+    """``spec`` whose one variant, ``"trial"``, carries ``overrides`` (a trial's constants)."""
+    return replace(spec, doc={**spec.doc, "variants": {"trial": dict(overrides)}})
+
+
+def evaluate_run(
+    spec: CampaignSpec,
+    run_id: int,
+    overrides: dict[str, Any],
+    *,
+    objective: dict[str, Any],
+    constraints: dict[str, Any],
+    sign: int = 1,
+) -> RunScore:
+    """Simulate draw ``run_id`` with the constants ``overrides`` and score it (never raises
+    for the run's own problems: a failed build or simulation scores the penalty)."""
+    wall0 = time.perf_counter()
+    penalty = float(constraints["penalty"])
+    nan = math.nan
+
+    def fail(status: str, message: str) -> RunScore:
+        wt = time.perf_counter() - wall0
+        return RunScore(run_id, sign, status, penalty, nan, nan, nan, False, wt, message[:500])
+
+    try:
+        doc = trial_spec(spec, overrides).scenario_doc(run_id, "trial")
+        if sign < 0:
+            b = np.asarray(doc["plant"]["b"], dtype=float)
+            doc = apply_overrides(doc, {"plant.b": (-b).tolist()})
+        sc = scenario_from_dict(doc, source=f"{spec.source} (run {run_id})")
+        result = sc.run(seed=spec.seed_of(run_id))
+    except Exception as exc:  # a bad value of a constant, a library error: scored, recorded
+        return fail("error", " ".join(f"{type(exc).__name__}: {exc}".split()))
+    m = spec.metrics
+    fm = None
+    if result.t.size >= 2:
+        try:
+            fm = fault_metrics(
+                result.t,
+                result.z1,
+                result["u"],
+                sc.faults.first_onset,
+                settle=m["settle"],
+                peak_window=m["peak_window"],
+                recovery_threshold=m["recovery_threshold"],
+            )
+        except ValueError:
+            fm = None
+    wt = time.perf_counter() - wall0
+    if fm is None:
+        msg = result.failure.message if result.failure else "too short to measure"
+        return RunScore(run_id, sign, result.status.value, penalty, nan, nan, nan, False, wt, msg)
+    metric = float(getattr(fm, objective["metric"]))
+    energy = float(fm.control_energy)
+    umax = float(max(fm.max_abs_u)) if fm.max_abs_u else 0.0
+    budget = constraints.get("max_abs_u")
+    feasible = bool(
+        result.ok and math.isfinite(metric) and (budget is None or umax <= float(budget))
+    )
+    score = metric + float(objective["control_weight"]) * energy if feasible else penalty
+    msg = "" if feasible else (result.failure.message if result.failure else "over the |u| budget")
+    return RunScore(
+        run_id, sign, result.status.value, score, metric, energy, umax, feasible, wt, msg[:500]
+    )
+
+
+def aggregate(scores: list[float], how: str) -> float:
+    """``mean`` or ``worst`` (max) of the run scores."""
+    if not scores:
+        return math.nan
+    return float(np.max(scores)) if how == "worst" else float(np.mean(scores))

@@ -1,0 +1,296 @@
+"""The tuning file: a base scenario, a search space of design constants, training and test draws.
+
+A tuning file is TOML (``docs/tuning.md``, ``examples/tune_case2.toml``)::
+
+    [tune]          name, base, trials, seed, sampler, jit, time_limit, sign_neutral
+    [set]           fixed overrides of the base: "dotted.key" = value
+    [space."key"]   low, high, log (floats) | values = [...] (a choice): one design constant
+    [train]         seed, runs            the training set (the campaign draw syntax)
+    [train.draws."key"]                   ... a distribution, as in a campaign's [draws]
+    [test]          seed, runs            the held-out set (the training distributions,
+    [test.draws."key"]                    unless given here), a different seed
+    [objective]     metric, aggregate, control_weight
+    [constraints]   max_abs_u, penalty
+    [metrics]       settle, peak_window, recovery_threshold (of fault_metrics)
+
+Keys of ``[set]``, ``[space]`` and the draws are the scenario key paths of ``arftc run
+--set`` (``controller.c[1]``, ``controller.k0``, ``faults[0].onset``). Problems are
+reported as ``FILE: key.path: reason`` (exit code 2), before any run.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, Field, create_model, model_validator
+
+from .._fields import Finite, NonNegative, Positive
+from ..campaign.file import Draw as DrawModel
+from ..campaign.file import Metrics
+from ..campaign.spec import CampaignSpec, spec_from_dict
+from ..config import ScenarioError, read_toml
+from ..config.errors import validate_tables
+from ..config.scenario import DOC
+from ..metrics import FaultMetrics
+
+__all__ = ["OBJECTIVE_METRICS", "SpaceEntry", "TuneSpec", "load_tune_spec", "tune_spec_from_dict"]
+
+#: Metrics of :class:`~arftc.metrics.FaultMetrics` an objective can minimise.
+OBJECTIVE_METRICS: tuple[str, ...] = tuple(
+    f for f in FaultMetrics.__dataclass_fields__ if f not in ("max_abs_u", "recovery_time")
+)
+
+Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
+
+
+class Tune(BaseModel):
+    model_config = DOC
+    name: Name = "tune"
+    base: str = Field(description="a built-in scenario ID or a scenario .toml (relative)")
+    trials: Annotated[int, Field(ge=1, le=100_000)] = 40
+    seed: Annotated[int, Field(ge=0)] = 0
+    sampler: Literal["tpe", "cmaes", "random"] = "tpe"
+    jit: bool = True
+    time_limit: NonNegative = 120.0
+    sign_neutral: bool = Field(
+        False,
+        description="evaluate every draw with b and with -b; the worse of the two counts "
+        "(one constant set for both signs: the protocol for an unknown control direction)",
+    )
+
+
+class SpaceEntry(BaseModel):
+    """One tuned constant: a float range (``log`` for a log scale) or a choice of values."""
+
+    model_config = DOC
+    low: Finite | None = None
+    high: Finite | None = None
+    log: bool = False
+    values: Annotated[list[Any], Field(min_length=1)] | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> SpaceEntry:
+        if self.values is not None:
+            if self.low is not None or self.high is not None:
+                raise ValueError("give either values (a choice) or low and high (a range)")
+            return self
+        if self.low is None or self.high is None:
+            raise ValueError("a range needs low and high (or give values for a choice)")
+        if not self.low < self.high:
+            raise ValueError(f"high must be greater than low = {self.low:g}, got {self.high:g}")
+        if self.log and self.low <= 0:
+            raise ValueError(f"low must be > 0 on a log scale, got {self.low:g}")
+        return self
+
+
+class DrawSet(BaseModel):
+    """A set of draws: its own seed, the number of runs, and the distributions."""
+
+    model_config = DOC
+    seed: Annotated[int, Field(ge=0)]
+    runs: Annotated[int, Field(ge=1, le=1_000_000)] = 4
+    draws: dict[str, DrawModel] = Field(  # type: ignore[valid-type]
+        {}, description="key path -> draw (the campaign [draws] syntax)"
+    )
+
+
+class Objective(BaseModel):
+    model_config = DOC
+    metric: Literal[OBJECTIVE_METRICS] = "rms_z1_after"  # type: ignore[valid-type]
+    aggregate: Literal["mean", "worst"] = "mean"
+    control_weight: NonNegative = Field(
+        0.0, description="lambda in metric + lambda * control_energy"
+    )
+
+
+class Constraints(BaseModel):
+    model_config = DOC
+    max_abs_u: Positive | None = Field(None, description="budget on max |u_k| over the run")
+    penalty: Positive = Field(1e3, description="a run's score when it fails or breaks a constraint")
+
+
+TuneDoc = create_model(
+    "TuneFile",
+    __config__=DOC,
+    tune=(Tune, ...),
+    set=(dict[str, Any], Field({}, description="scenario key path -> value")),
+    space=(dict[str, SpaceEntry], Field(..., min_length=1)),
+    train=(DrawSet, ...),
+    test=(DrawSet | None, None),
+    objective=(Objective, Field(default_factory=Objective)),
+    constraints=(Constraints, Field(default_factory=Constraints)),
+    metrics=(Metrics, Field(default_factory=Metrics)),
+)
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """A validated tuning study: the search space and the campaigns of its two draw sets.
+
+    ``train`` and ``test`` are :class:`~arftc.campaign.spec.CampaignSpec` objects with one
+    variant, ``"trial"``: a trial's constants are that variant's overrides.
+    """
+
+    doc: dict[str, Any]
+    train: CampaignSpec
+    test: CampaignSpec
+    source: str = "<tune>"
+
+    @property
+    def name(self) -> str:
+        return str(self.doc["tune"]["name"])
+
+    @property
+    def trials(self) -> int:
+        return int(self.doc["tune"]["trials"])
+
+    @property
+    def space(self) -> dict[str, dict[str, Any]]:
+        return self.doc["space"]
+
+    @property
+    def objective(self) -> dict[str, Any]:
+        return self.doc["objective"]
+
+    @property
+    def constraints(self) -> dict[str, Any]:
+        return self.doc["constraints"]
+
+    @property
+    def sign_neutral(self) -> bool:
+        return bool(self.doc["tune"]["sign_neutral"])
+
+    def with_trials(self, trials: int | None) -> TuneSpec:
+        if trials is None:
+            return self
+        doc = copy.deepcopy(self.doc)
+        doc["tune"]["trials"] = int(trials)
+        return TuneSpec(doc, self.train, self.test, self.source)
+
+    def digest(self) -> str:
+        """SHA-256 of what decides the trials' scores (not the trial budget)."""
+        d = copy.deepcopy(self.doc)
+        d["tune"].pop("trials", None)
+        text = json.dumps({"spec": d, "base": self.train.base_doc}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def load_tune_spec(
+    path: str | Path, *, trials: int | None = None, sets: dict[str, Any] | None = None
+) -> TuneSpec:
+    """Read and validate a tuning file (``trials`` overrides ``tune.trials``; ``sets`` join
+    ``[set]``). Raises :class:`~arftc.config.ScenarioError` listing every problem."""
+    src, p = str(path), Path(path)
+    if not p.exists():
+        raise ScenarioError(src, [("", "no such tuning file")])
+    doc = read_toml(p, "tuning file")
+    if sets and isinstance(doc.get("set", {}), dict):
+        doc["set"] = {**doc.get("set", {}), **sets}
+    return tune_spec_from_dict(doc, source=src, base_dir=p.parent).with_trials(trials)
+
+
+def tune_spec_from_dict(
+    doc: Any, *, source: str = "<tune>", base_dir: str | Path | None = None
+) -> TuneSpec:
+    """Validate a tuning document and build its training and test campaigns."""
+    v, problems = validate_tables(TuneDoc, doc, TuneDoc.model_json_schema())
+    if problems:
+        raise ScenarioError(source, problems)
+    train: DrawSet = v["train"]
+    test: DrawSet = v["test"] or DrawSet(seed=train.seed + 1, runs=max(10, train.runs))
+    if test.seed == train.seed:
+        raise ScenarioError(source, [("test.seed", "must differ from train.seed (held out)")])
+    t = v["tune"]
+    norm = {
+        k: x.model_dump() if isinstance(x, BaseModel) else x
+        for k, x in v.items()
+        if k not in ("train", "test")
+    }
+    norm["space"] = {k: e.model_dump() for k, e in v["space"].items()}
+    train_d = {k: d.model_dump(exclude_none=True) for k, d in train.draws.items()}
+    test_d = {k: d.model_dump(exclude_none=True) for k, d in test.draws.items()}
+    norm["train"] = {"seed": train.seed, "runs": train.runs, "draws": train_d}
+    norm["test"] = {"seed": test.seed, "runs": test.runs, "draws": test_d or train_d}
+    probe = {k: _probe_value(e) for k, e in norm["space"].items()}
+
+    def campaign(ds: dict[str, Any], which: str) -> CampaignSpec:
+        cdoc = {
+            "campaign": {
+                "name": f"{t.name}-{which}",
+                "base": t.base,
+                "seed": ds["seed"],
+                "runs": ds["runs"],
+                "time_limit": t.time_limit,
+                "jit": t.jit,
+                "trajectories": False,
+            },
+            "set": dict(norm["set"]),
+            "draws": ds["draws"],
+            "variants": {"trial": probe},
+            "metrics": norm["metrics"],
+        }
+        try:
+            return spec_from_dict(cdoc, source=source, base_dir=base_dir)
+        except ScenarioError as exc:
+            raise ScenarioError(
+                source, [_tune_path(p, which, probe) for p in exc.problems]
+            ) from None
+
+    train_spec = campaign(norm["train"], "train")
+    _probe_ends(train_spec, norm["space"], probe, source)
+    return TuneSpec(norm, train_spec, campaign(norm["test"], "test"), source)
+
+
+def _probe_ends(
+    spec: CampaignSpec, space: dict[str, Any], centre: dict[str, Any], src: str
+) -> None:
+    """Build the scenario at both ends of every range (the others at their centres), so a
+    range that reaches an invalid value is refused before any trial runs."""
+    from dataclasses import replace
+
+    problems: list[tuple[str, str]] = []
+    for key, e in space.items():
+        if e["values"] is not None:
+            continue
+        for end in ("low", "high"):
+            variant = {**centre, key: e[end]}
+            trial = replace(spec, doc={**spec.doc, "variants": {"trial": variant}})
+            try:
+                trial.scenario(0, "trial")
+            except ScenarioError as exc:
+                for p, r in exc.problems:
+                    if p == key or p.startswith(key + ".") or p.startswith(key + "["):
+                        problems.append((f"space.{_q(key)}.{end}", r.split(" (run ")[0]))
+    if problems:
+        raise ScenarioError(src, problems)
+
+
+def _q(key: str) -> str:
+    return f'"{key}"' if any(c in key for c in '.[]"') else key
+
+
+def _probe_value(e: dict[str, Any]) -> Any:
+    """A value inside the space (its centre, or first choice), to check the key paths."""
+    if e["values"] is not None:
+        return e["values"][0]
+    lo, hi = e["low"], e["high"]
+    return (lo * hi) ** 0.5 if e["log"] else 0.5 * (lo + hi)
+
+
+def _tune_path(problem: tuple[str, str], which: str, probe: dict[str, Any]) -> tuple[str, str]:
+    path, reason = problem
+    for key, value in probe.items():
+        if path == key or path.startswith((key + ".", key + "[")):
+            return f"space.{_q(key)}", f"{reason.split(' (run ')[0]} (at the centre, {value!r})"
+    if path.startswith("variants.trial."):
+        return "space." + path[len("variants.trial.") :], reason
+    if path.startswith("draws."):
+        return f"{which}.draws." + path[len("draws.") :], reason
+    if path.startswith("campaign.base"):
+        return "tune.base", reason
+    return path, reason

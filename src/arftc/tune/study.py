@@ -1,0 +1,507 @@
+"""``arftc tune``: an Optuna study over a controller's design constants, resumable and parallel.
+
+The study lives in Optuna's SQLite storage (``OUT/study.sqlite``), so a stopped or killed
+study resumes where it was: finished and pruned trials are kept, trials that were running
+when the process died are marked failed and their budget is given back. Workers are
+processes (``spawn``) that share the storage; a file lock makes the trial budget exact.
+
+Each trial samples the constants of ``[space]``, runs the training draws one by one (with
+``b`` and with ``-b`` when ``sign_neutral``: the worse of the two counts for that draw),
+reports the running aggregate after each draw so that the median pruner can stop a
+hopeless trial, and stores every run's score as a user attribute. The best feasible trial
+is then run on the held-out test draws, beside the base scenario's own constants.
+"""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import json
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..config import ScenarioError, scenario_from_dict, scenario_toml
+from .objective import RunScore, aggregate, evaluate_run, trial_spec
+from .spec import TuneSpec
+
+__all__ = [
+    "TuneError",
+    "TuneResult",
+    "best_scenario_doc",
+    "draw_scores",
+    "evaluate_constants",
+    "finish",
+    "run_tune",
+    "summary",
+    "trial_overrides",
+    "trial_spec",
+]
+
+STORE = "study.sqlite"
+
+
+class TuneError(ValueError):
+    """A user error about a study that is not a key of its file (e.g. a foreign store)."""
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What a finished study gives: the best constants, its value and the held-out evaluation."""
+
+    best: dict[str, Any]
+    value: float
+    trial: int
+    feasible: bool
+    counts: dict[str, int]
+    test: dict[str, Any]
+    baseline: dict[str, Any]
+    out: Path
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "best": self.best,
+            "value": self.value,
+            "trial": self.trial,
+            "feasible": self.feasible,
+            "counts": self.counts,
+            "test": self.test,
+            "baseline": self.baseline,
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# The study
+# ---------------------------------------------------------------------------------------------
+
+
+def _storage(out: Path) -> Any:
+    import optuna
+
+    url = f"sqlite:///{out / STORE}"
+    return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 120}})
+
+
+def _sampler(spec: TuneSpec, worker: int) -> Any:
+    import optuna
+
+    kind, seed = spec.doc["tune"]["sampler"], spec.doc["tune"]["seed"] + 1000 * worker
+    if kind == "cmaes":
+        return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
+    if kind == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=min(10, spec.trials // 4 + 1))
+
+
+def _open_study(spec: TuneSpec, out: Path, worker: int = 0) -> Any:
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        study_name=spec.name,
+        storage=_storage(out),
+        direction="minimize",
+        sampler=_sampler(spec, worker),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
+        load_if_exists=True,
+    )
+    digest = study.user_attrs.get("digest")
+    if digest is None:
+        study.set_user_attr("digest", spec.digest())
+        study.set_user_attr("spec", spec.doc)
+        study.set_user_attr("version", __version__)
+    elif digest != spec.digest():
+        raise TuneError(
+            f"{out / STORE} holds a study of another tuning file (or other settings); "
+            "use a new --out directory, or the file it was made with"
+        )
+    return study
+
+
+@contextmanager
+def _lock(out: Path) -> Iterator[None]:
+    with open(out / ".tune.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _counted(study: Any) -> int:
+    from optuna.trial import TrialState
+
+    states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
+    return len(study.get_trials(deepcopy=False, states=states))
+
+
+def _suggest(trial: Any, space: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, e in space.items():
+        if e["values"] is not None:
+            out[key] = trial.suggest_categorical(key, e["values"])
+        else:
+            out[key] = trial.suggest_float(key, e["low"], e["high"], log=e["log"])
+    return out
+
+
+def draw_scores(
+    spec: TuneSpec, which: str, overrides: dict[str, Any], run_id: int
+) -> tuple[float, list[RunScore]]:
+    """One draw's score (the worse sign when ``sign_neutral``) and its runs."""
+    cs = spec.train if which == "train" else spec.test
+    signs = (1, -1) if spec.sign_neutral else (1,)
+    runs = [
+        evaluate_run(
+            cs,
+            run_id,
+            overrides,
+            objective=spec.objective,
+            constraints=spec.constraints,
+            sign=s,
+        )
+        for s in signs
+    ]
+    return max(r.score for r in runs), runs
+
+
+def _run_trial(spec: TuneSpec, study: Any, out: Path) -> bool:
+    """Ask, evaluate and tell one trial; False when the budget is used up."""
+    import optuna
+
+    with _lock(out):
+        if _counted(study) >= spec.trials:
+            return False
+        trial = study.ask()
+    overrides = _suggest(trial, spec.space)
+    how = spec.objective["aggregate"]
+    scores: list[float] = []
+    runs: list[dict[str, Any]] = []
+    for i in range(spec.train.runs):
+        s, rs = draw_scores(spec, "train", overrides, i)
+        scores.append(s)
+        runs += [r.to_dict() for r in rs]
+        trial.set_user_attr("runs", runs)
+        trial.report(aggregate(scores, how), i)
+        if i + 1 < spec.train.runs and trial.should_prune():
+            trial.set_user_attr("feasible", all(r["feasible"] for r in runs))
+            study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+            return True
+    trial.set_user_attr("feasible", all(r["feasible"] for r in runs))
+    study.tell(trial, aggregate(scores, how))
+    return True
+
+
+def _worker(spec: TuneSpec, out: str, worker: int) -> int:
+    study = _open_study(spec, Path(out), worker)
+    n = 0
+    while _run_trial(spec, study, Path(out)):
+        n += 1
+    return n
+
+
+def _release_stale(study: Any) -> int:
+    """Trials left RUNNING by a killed process: failed, their budget given back."""
+    from optuna.trial import TrialState
+
+    stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+    for t in stale:
+        study.tell(t.number, state=TrialState.FAIL)
+    return len(stale)
+
+
+def counts(study: Any) -> dict[str, int]:
+    from optuna.trial import TrialState
+
+    out = {s.name.lower(): 0 for s in TrialState}
+    for t in study.get_trials(deepcopy=False):
+        out[t.state.name.lower()] += 1
+    return out
+
+
+def best_trial(study: Any) -> Any:
+    """The complete trial with the lowest value among the feasible ones (any, if none is)."""
+    from optuna.trial import TrialState
+
+    done = [t for t in study.get_trials(states=(TrialState.COMPLETE,)) if t.value is not None]
+    if not done:
+        return None
+    feasible = [t for t in done if t.user_attrs.get("feasible")]
+    return min(feasible or done, key=lambda t: (t.value, t.number))
+
+
+def run_tune(
+    spec: TuneSpec,
+    out: str | Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    evaluate: bool = True,
+) -> TuneResult:
+    """Run (or resume) the study, then evaluate the best constants on the held-out draws.
+
+    Writes ``OUT/study.sqlite``, ``best.toml`` (a ready scenario file), ``best.json``,
+    ``trials.csv``, ``test.json``, ``summary.md`` and, with matplotlib, ``history.png``
+    and ``importance.png``. Every file is written to a temporary name and renamed.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with _lock(out):
+        study = _open_study(spec, out)
+        _release_stale(study)
+    bar = _progress(progress, spec.trials, _counted(study))
+    if workers <= 1:
+        while _run_trial(spec, study, out):
+            _update(bar, study)
+    else:
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+            futs = [ex.submit(_worker, spec, str(out), w) for w in range(workers)]
+            while not all(f.done() for f in futs):
+                time.sleep(0.5)
+                _update(bar, study)
+            for f in futs:
+                f.result()  # a worker's own exception surfaces here
+    _update(bar, study)
+    if bar is not None:
+        bar.close()
+    return finish(spec, out, study, evaluate=evaluate, workers=workers)
+
+
+def finish(
+    spec: TuneSpec, out: Path, study: Any, *, evaluate: bool = True, workers: int = 1
+) -> TuneResult:
+    """Write the outputs of a finished study."""
+    bt = best_trial(study)
+    if bt is None:
+        raise TuneError("no trial finished: nothing to report (see trials.csv)")
+    best = dict(bt.params)
+    _write_trials(out / "trials.csv", study, list(spec.space))
+    _write(out / "best.toml", _best_toml(spec, best, bt))
+    test: dict[str, Any] = {}
+    base: dict[str, Any] = {}
+    if evaluate:
+        test = evaluate_constants(spec, best, "test", workers=workers)
+        base = evaluate_constants(spec, {}, "test", workers=workers)
+    res = TuneResult(
+        best, float(bt.value), int(bt.number), bool(bt.user_attrs.get("feasible")),
+        counts(study), test, base, out,
+    )  # fmt: skip
+    _write(out / "best.json", json.dumps(_strict(res.to_dict()), indent=2, allow_nan=False))
+    _write(out / "summary.md", summary(spec, res))
+    _plots(study, out)
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# Held-out evaluation
+# ---------------------------------------------------------------------------------------------
+
+
+def _eval_one(args: tuple[TuneSpec, str, dict[str, Any], int]) -> tuple[float, list[RunScore]]:
+    spec, which, overrides, i = args
+    return draw_scores(spec, which, overrides, i)
+
+
+def evaluate_constants(
+    spec: TuneSpec, overrides: dict[str, Any], which: str = "test", *, workers: int = 1
+) -> dict[str, Any]:
+    """Score constants on every draw of the ``test`` (or ``train``) set, with a 95% CI.
+
+    ``{}`` evaluates the base scenario's own constants. Returns the mean and worst of
+    the draw scores, a Student-t 95% confidence interval of the mean, the feasible share,
+    and per draw the raw metric and max |u| (the worse sign's run when ``sign_neutral``).
+    """
+    from scipy import stats
+
+    cs = spec.train if which == "train" else spec.test
+    jobs = [(spec, which, dict(overrides), i) for i in range(cs.runs)]
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+            results = list(ex.map(_eval_one, jobs))
+    else:
+        results = [_eval_one(j) for j in jobs]
+    scores = np.array([s for s, _ in results], dtype=float)
+    worst_runs = [max(rs, key=lambda r: r.score) for _, rs in results]
+    n = scores.size
+    mean = float(scores.mean())
+    half = (
+        float(stats.t.ppf(0.975, n - 1) * scores.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    )
+    return {
+        "set": which,
+        "draws": n,
+        "constants": dict(overrides),
+        "mean": mean,
+        "ci95": [mean - half, mean + half],
+        "worst": float(scores.max()),
+        "feasible": float(np.mean([all(r.feasible for r in rs) for _, rs in results])),
+        "metric": [r.metric for r in worst_runs],
+        "max_abs_u": [r.max_abs_u for r in worst_runs],
+        "signs": [r.sign for r in worst_runs],
+        "statuses": [r.status for r in worst_runs],
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs
+# ---------------------------------------------------------------------------------------------
+
+
+def best_scenario_doc(spec: TuneSpec, best: dict[str, Any]) -> dict[str, Any]:
+    """The base scenario with ``[set]`` and the best constants applied (no draws)."""
+    from ..config import apply_overrides
+
+    doc = apply_overrides(spec.train.base_doc, dict(spec.doc["set"]))
+    return apply_overrides(doc, best)
+
+
+def _best_toml(spec: TuneSpec, best: dict[str, Any], bt: Any) -> str:
+    doc = best_scenario_doc(spec, best)
+    doc["id"] = f"{spec.name}-best"
+    doc["description"] = (
+        f"Constants tuned by arftc tune ({spec.source}, study {spec.name}, trial {bt.number}, "
+        f"{spec.objective['aggregate']} {spec.objective['metric']} = {bt.value:.6g} over "
+        f"{spec.train.runs} training draws{' x 2 signs' if spec.sign_neutral else ''})"
+    )
+    try:
+        sc = scenario_from_dict(doc, source="best constants")
+    except ScenarioError as exc:  # pragma: no cover - every trial built this scenario
+        raise TuneError("; ".join(exc.lines())) from None
+    head = "# Written by `arftc tune`: the base scenario with the best trial's constants.\n"
+    head += "".join(f"#   {k} = {v!r}\n" for k, v in best.items())
+    return head + scenario_toml(sc)
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _strict(x: Any) -> Any:
+    """JSON-safe: non-finite floats become null."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict(v) for v in x]
+    return x
+
+
+def _write_trials(path: Path, study: Any, keys: list[str]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["number", "state", "value", "feasible", *keys])
+        for t in study.get_trials(deepcopy=False):
+            w.writerow(
+                [
+                    t.number,
+                    t.state.name.lower(),
+                    "" if t.value is None else repr(t.value),
+                    t.user_attrs.get("feasible", ""),
+                    *[t.params.get(k, "") for k in keys],
+                ]
+            )
+    os.replace(tmp, path)
+
+
+def _plots(study: Any, out: Path) -> None:
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from optuna.visualization import matplotlib as ovm
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # optuna marks its matplotlib backend experimental
+        for name, fn in (("history", ovm.plot_optimization_history),
+                         ("importance", ovm.plot_param_importances)):  # fmt: skip
+            try:
+                ax = fn(study)
+            except (ValueError, RuntimeError, ZeroDivisionError):
+                continue  # e.g. importance with fewer than two finished trials
+            fig = ax.figure if hasattr(ax, "figure") else ax[0].figure
+            tmp = out / f".{name}.tmp.png"
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+            plt.close(fig)
+            os.replace(tmp, out / f"{name}.png")
+
+
+def _fmt(v: Any) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
+
+
+def summary(spec: TuneSpec, res: TuneResult) -> str:
+    """The study's report: every number from the study and the evaluation."""
+    o = spec.objective
+    c = res.counts
+    signs = "with b and with -b (the worse counts)" if spec.sign_neutral else "with b"
+    lines = [
+        f"# Tuning study `{spec.name}`",
+        "",
+        f"- Objective: {o['aggregate']} over the draws of `{o['metric']}`"
+        + (f" + {o['control_weight']:g} x control energy" if o["control_weight"] else "")
+        + f", each draw run {signs}; a failed run or one over the |u| budget "
+        f"({_fmt(spec.constraints['max_abs_u'])}) scores {spec.constraints['penalty']:g}.",
+        f"- Trials: {c.get('complete', 0)} complete, {c.get('pruned', 0)} pruned, "
+        f"{c.get('fail', 0)} failed (budget {spec.trials}; sampler "
+        f"{spec.doc['tune']['sampler']}); training set: {spec.train.runs} draws, seed "
+        f"{spec.train.seed}.",
+        f"- Best trial: {res.trial}, training value {_fmt(res.value)}"
+        + ("" if res.feasible else " (no trial was feasible on every run: best infeasible)")
+        + ".",
+        "",
+        "| constant | best |",
+        "|---|---|",
+        *[f"| `{k}` | {v!r} |" for k, v in res.best.items()],
+    ]
+    if res.test:
+        lines += ["", f"## Held-out test set ({spec.test.runs} draws, seed {spec.test.seed})", ""]
+        lines += ["| constants | mean | 95% CI | worst | feasible |", "|---|---|---|---|---|"]
+        for name, ev in (("tuned (best trial)", res.test), ("base scenario's", res.baseline)):
+            if ev:
+                lo, hi = ev["ci95"]
+                lines.append(
+                    f"| {name} | {_fmt(ev['mean'])} | [{_fmt(lo)}, {_fmt(hi)}] | "
+                    f"{_fmt(ev['worst'])} | {ev['feasible']:.0%} |"
+                )
+    return "\n".join(lines) + "\n"
+
+
+def _progress(enabled: bool, total: int, initial: int) -> Any:
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc="trials", unit="trial", leave=True)
+
+
+def _update(bar: Any, study: Any) -> None:
+    if bar is None:
+        return
+    c = counts(study)
+    done = c["complete"] + c["pruned"]
+    bar.n = min(done, bar.total)
+    bt = best_trial(study)
+    bar.set_postfix(best=_fmt(bt.value) if bt is not None else "-", pruned=c["pruned"])
+    bar.refresh()
+
+
+def trial_overrides(study: Any, number: int) -> dict[str, Any]:
+    """The constants of trial ``number`` (for ``arftc run --set`` or :func:`trial_spec`)."""
+    return dict(study.trials[number].params)

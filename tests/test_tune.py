@@ -1,0 +1,241 @@
+"""``arftc tune``: the tuning file, the scored runs, the study, its outputs and its resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from arftc.cli import main
+from arftc.config import ScenarioError, load_scenario
+from arftc.tune import evaluate_run, load_tune_spec, run_tune, tune_spec_from_dict
+from arftc.tune import study as study_mod
+from arftc.tune.objective import RunScore
+
+TINY = """
+[tune]
+name = "tiny"
+base = "paper-case2-v1"
+trials = {trials}
+seed = 3
+sign_neutral = {sign}
+[set]
+"simulation.t_final" = 2.0
+"simulation.dt" = 0.02
+"faults[0].onset" = 1.0
+[space."controller.c[0]"]
+low = 0.5
+high = 5.0
+log = true
+[space."controller.gamma_mu"]
+low = 1.0
+high = 60.0
+[train]
+seed = 1
+runs = {runs}
+{draws}
+[test]
+seed = 2
+runs = 2
+[constraints]
+max_abs_u = 1e6
+"""
+DRAW = '[train.draws."faults[0].value"]\ndist = "uniform"\nlow = 3.0\nhigh = 9.0\n'
+
+
+def _write(tmp_path: Path, trials: int = 2, runs: int = 1, draws: str = "", sign: bool = False):
+    p = tmp_path / "tune.toml"
+    p.write_text(
+        TINY.format(trials=trials, runs=runs, draws=draws, sign="true" if sign else "false")
+    )
+    return p
+
+
+def _doc(**tables):
+    doc = {
+        "tune": {"name": "t", "base": "paper-case2-v1"},
+        "space": {"controller.k0": {"low": -1.0, "high": 1.0}},
+        "train": {"seed": 1, "runs": 2},
+    }
+    doc.update(tables)
+    return doc
+
+
+@pytest.mark.parametrize(
+    ("change", "path"),
+    [
+        ({"space": {"controller.k0": {"low": 2.0, "high": 1.0}}}, 'space."controller.k0"'),
+        ({"space": {"controller.k0": {"low": -1.0}}}, 'space."controller.k0"'),
+        ({"space": {"controller.nonsense": {"low": 0.0, "high": 1.0}}}, 'space."controller.non'),
+        (
+            {"space": {"controller.c[0]": {"low": -1, "high": 1, "log": True}}},
+            'space."controller.c',
+        ),
+        ({"space": {"controller.c[0]": {"low": 0.0, "high": 1.0}}}, 'space."controller.c[0]".low'),
+        (
+            {"space": {"controller.c[0]": {"low": 1.0, "high": 3.0}}}
+            | {"set": {"controller.d": -1}},
+            "controller.d",
+        ),
+        ({"test": {"seed": 1, "runs": 3}}, "test.seed"),
+        ({"objective": {"metric": "nope"}}, "objective.metric"),
+        ({"tune": {"name": "t", "base": "no-such-scenario"}}, "tune.base"),
+        ({"train": {"seed": 1, "runs": 0}}, "train.runs"),
+        ({"space": {}}, "space"),
+    ],
+)
+def test_bad_tuning_files_name_the_key(change, path):
+    with pytest.raises(ScenarioError) as info:
+        tune_spec_from_dict(_doc(**change), source="t.toml")
+    text = "\n".join(info.value.lines())
+    assert f"t.toml: {path}" in text, text
+
+
+def test_spec_builds_train_and_test_campaigns(tmp_path):
+    spec = load_tune_spec(_write(tmp_path, runs=3, draws=DRAW))
+    assert spec.train.runs == 3 and spec.test.runs == 2
+    assert spec.train.seed == 1 and spec.test.seed == 2
+    # the held-out set reuses the training distributions, with its own seed
+    assert [d.key for d in spec.test.draws] == ["faults[0].value"]
+    assert spec.train.params(0) != spec.test.params(0)
+    assert spec.with_trials(7).trials == 7 and spec.with_trials(7).digest() == spec.digest()
+
+
+def test_a_run_scores_its_metric_and_the_penalty_when_it_breaks_the_budget(tmp_path):
+    spec = load_tune_spec(_write(tmp_path))
+    kw = {"objective": spec.objective, "constraints": spec.constraints}
+    ok = evaluate_run(spec.train, 0, {"controller.c[0]": 2.0}, **kw)
+    assert ok.feasible and ok.status == "ok" and ok.score == ok.metric > 0
+    tight = {**spec.constraints, "max_abs_u": 0.5 * ok.max_abs_u, "penalty": 77.0}
+    over = evaluate_run(
+        spec.train, 0, {"controller.c[0]": 2.0}, objective=spec.objective, constraints=tight
+    )
+    assert not over.feasible and over.score == 77.0 and over.metric == ok.metric
+    bad = evaluate_run(spec.train, 0, {"controller.c[0]": -1.0}, **kw)  # refused by the model
+    assert bad.status == "error" and bad.score == spec.constraints["penalty"]
+    assert "controller" in bad.message
+    weighted = evaluate_run(
+        spec.train,
+        0,
+        {"controller.c[0]": 2.0},
+        objective={**spec.objective, "control_weight": 0.5},
+        constraints=spec.constraints,
+    )
+    assert weighted.score == pytest.approx(ok.metric + 0.5 * ok.control_energy, rel=1e-12)
+
+
+def test_sign_neutral_runs_each_draw_with_minus_b_and_keeps_the_worse(tmp_path):
+    spec = load_tune_spec(_write(tmp_path, sign=True))
+    score, runs = study_mod.draw_scores(spec, "train", {}, 0)
+    assert [r.sign for r in runs] == [1, -1]
+    assert runs[0].metric != runs[1].metric
+    assert score == max(r.score for r in runs)
+
+
+def test_held_out_statistics(monkeypatch, tmp_path):
+    spec = load_tune_spec(_write(tmp_path))
+    vals = {0: 1.0, 1: 3.0}
+
+    def fake(spec_, which, overrides, i):
+        r = RunScore(i, 1, "ok", vals[i], vals[i], 0.0, 2.0 * i, True, 0.0)
+        return vals[i], [r]
+
+    monkeypatch.setattr(study_mod, "draw_scores", fake)
+    ev = study_mod.evaluate_constants(spec, {"controller.k0": 0.0})
+    assert ev["mean"] == 2.0 and ev["worst"] == 3.0 and ev["draws"] == 2
+    half = 12.706204736174707 * math.sqrt(2.0) / math.sqrt(2)  # t_{0.975, 1} * s / sqrt(n)
+    assert ev["ci95"] == pytest.approx([2.0 - half, 2.0 + half], rel=1e-9)
+    assert ev["max_abs_u"] == [0.0, 2.0]
+
+
+def test_study_writes_a_best_scenario_that_reruns_exactly(tmp_path):
+    spec = load_tune_spec(_write(tmp_path, trials=2, runs=1))
+    res = run_tune(spec, tmp_path / "out", progress=False, evaluate=True)
+    out = tmp_path / "out"
+    for name in ("study.sqlite", "best.toml", "best.json", "trials.csv", "summary.md"):
+        assert (out / name).exists(), name
+    assert res.counts["complete"] == 2
+    assert set(res.best) == {"controller.c[0]", "controller.gamma_mu"}
+    info = json.loads((out / "best.json").read_text())
+    assert info["trial"] == res.trial and info["best"] == res.best
+    # the file validates and reruns the best trial's training run (no draws: the base + [set])
+    r = CliRunner().invoke(main, ["validate", str(out / "best.toml")])
+    assert r.exit_code == 0, r.output
+    sc = load_scenario(str(out / "best.toml"))
+    assert sc.controller.params.c[0] == res.best["controller.c[0]"]
+    rerun = evaluate_run(
+        spec.train, 0, res.best, objective=spec.objective, constraints=spec.constraints
+    )
+    assert rerun.score == pytest.approx(res.value, rel=1e-9, abs=0)
+    from arftc.metrics import fault_metrics
+
+    result = sc.run()
+    fm = fault_metrics(result.t, result.z1, result["u"], sc.faults.first_onset)
+    assert fm.rms_z1_after == pytest.approx(res.value, rel=1e-9, abs=0)
+    # the summary states the study's own numbers
+    text = (out / "summary.md").read_text()
+    assert f"{res.value:.4g}" in text and f"{res.test['mean']:.4g}" in text
+    # rerunning with the same budget does no new trial; a larger budget adds exactly the rest
+    again = run_tune(spec.with_trials(3), out, progress=False, evaluate=False)
+    assert again.counts["complete"] == 3
+
+
+def test_a_store_of_another_study_is_refused(tmp_path):
+    spec = load_tune_spec(_write(tmp_path, trials=1))
+    run_tune(spec, tmp_path / "out", progress=False, evaluate=False)
+    other = load_tune_spec(_write(tmp_path, trials=1), sets={"simulation.t_final": 1.5})
+    with pytest.raises(study_mod.TuneError, match="another tuning file"):
+        run_tune(other, tmp_path / "out", progress=False, evaluate=False)
+
+
+def test_cli_tune_bad_file_exits_2(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('[tune]\nbase = "paper-case2-v1"\n[train]\nseed = 1\n')
+    r = CliRunner().invoke(main, ["tune", str(p), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "space" in r.output
+    assert not (tmp_path / "o").exists()  # refused before anything is created
+
+
+@pytest.mark.slow
+def test_a_killed_study_resumes_to_its_exact_budget(tmp_path):
+    spec_file = _write(tmp_path, trials=4, runs=2, draws=DRAW)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "arftc.cli", "tune", str(spec_file), "--out", str(out)]
+    cmd += ["--no-progress", "--no-test"]
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    deadline = time.time() + 300
+    done = 0
+    while time.time() < deadline and done < 1:
+        time.sleep(0.5)
+        if (out / "study.sqlite").exists():
+            try:
+                with sqlite3.connect(out / "study.sqlite", timeout=5) as con:
+                    done = con.execute(
+                        "select count(*) from trials where state = 'COMPLETE'"
+                    ).fetchone()[0]
+            except sqlite3.Error:
+                done = 0
+    assert done >= 1, "no trial finished before the deadline"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "best.toml").exists()  # killed before the end: no final file
+    assert not list(out.glob(".*.tmp*"))
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with sqlite3.connect(out / "study.sqlite") as con:
+        states = dict(con.execute("select state, count(*) from trials group by state").fetchall())
+    assert states.get("COMPLETE", 0) + states.get("PRUNED", 0) == 4
+    assert states.get("RUNNING", 0) == 0
+    sc = load_scenario(str(out / "best.toml"))
+    assert np.isfinite(sc.controller.params.c[0])
