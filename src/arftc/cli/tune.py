@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from ._common import _fail, main, parse_sets, sets_option, user_errors
@@ -51,3 +53,36 @@ def tune(
             f"mean {res.baseline['mean']:.4g}"
         )
     click.echo(f"wrote {out}/best.toml, summary.md, trials.csv")
+
+
+@main.command()
+@click.argument("spec_file", type=click.Path(dir_okay=False))
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
+@click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True)
+@click.option("--trials", type=click.IntRange(1), default=None, help="Override compare.trials.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@sets_option
+def compare(
+    spec_file: str,
+    out: str,
+    workers: int,
+    trials: int | None,
+    no_progress: bool,
+    sets: tuple[str, ...],
+) -> None:
+    """Tune every controller of SPEC_FILE with equal budgets and compare them on held-out draws.
+
+    Each controller's study is OUT/NAME (resumable, as `arftc tune`); the table of held-out
+    means, 95% confidence intervals, worst cases and max |u| is OUT/comparison.md (and .json).
+    """
+    from ..tune import TuneError
+    from ..tune.compare import load_compare_spec, run_compare
+
+    with user_errors():
+        spec = load_compare_spec(spec_file, trials=trials, sets=parse_sets(sets))
+    try:
+        run_compare(spec, out, workers=workers, progress=not no_progress)
+    except TuneError as exc:
+        _fail(str(exc))
+        return
+    click.echo((Path(out) / "comparison.md").read_text())
