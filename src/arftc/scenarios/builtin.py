@@ -21,6 +21,7 @@ BUILTIN: dict[str, Callable[[], Scenario]] = {
     "paper-case1-rac-v1": lambda: paper_scenario(1, controller="RAC"),
     "paper-case2-rac-v1": lambda: paper_scenario(2, controller="RAC"),
     "paper-case3-rac-v1": lambda: paper_scenario(3, controller="RAC"),
+    "paper-case2-rac-gain-matched-v1": lambda: paper_scenario(2, "gain-matched", controller="RAC"),
     **GALLERY,
 }
 

@@ -31,10 +31,25 @@ from ..reference import Sinusoid
 from ..simulate.integrate import SimulationOptions
 from .scenario import Scenario
 
-__all__ = ["PRESETS", "paper_plant", "paper_scenario", "paper_arftc_parameters"]
+__all__ = [
+    "PRESETS",
+    "PRESET_LABELS",
+    "arftc_step1_gain",
+    "paper_arftc_parameters",
+    "paper_plant",
+    "paper_rac_parameters",
+    "paper_scenario",
+    "rac_step1_gain",
+]
 
 STUCK_SIGNAL = "0.5*sin(t)"
-PRESETS = ("default", "printed")
+PRESETS = ("default", "printed", "gain-matched")
+#: What each constant set is, for labels (``arftc list``/``show``, descriptions, reports).
+PRESET_LABELS = {
+    "default": "constants tuned by hand, not eq. (64): k(0) = pi, Gamma_mu = Gamma_nu = 55",
+    "printed": "the paper's printed constants, eq. (64), where usable",
+    "gain-matched": "hand-tuned ARFTC; RAC's step-1 gain matched to ARFTC's |N(k0)| (c1 + d1)",
+}
 
 
 def paper_plant(case: int = 1, *, negate_b: bool = False) -> Plant:
@@ -107,7 +122,23 @@ def paper_arftc_parameters(preset: str = "default") -> ARFTCParameters:
             theta_hat0={"kappa": [5.0], "mu": [-0.4, 0.4], "nu": [-0.5, 0.5]},
             zero_initial_errors=False,
         )
+    if preset == "gain-matched":
+        return paper_arftc_parameters("default")
     raise ValueError(f"unknown preset {preset!r}; choose from {PRESETS}")
+
+
+def arftc_step1_gain(p: ARFTCParameters) -> float:
+    """ARFTC's step-1 gain at the start, ``|N(k0)| (c1 + d1)`` (``alpha_1 = N(k) taubar_1``)."""
+    c1 = p.c[0] if isinstance(p.c, tuple) else p.c
+    d1 = p.d[0] if isinstance(p.d, tuple) else p.d
+    return abs(float(p.nussbaum(p.k0))) * (float(c1) + float(d1))
+
+
+def rac_step1_gain(p: RACParameters) -> float:
+    """RAC's step-1 gain at the start, ``|rhohat(0)| (c1 + d1)`` (``alpha_1 = rhohat alphabar_1``)."""
+    c1 = p.c[0] if isinstance(p.c, tuple) else p.c
+    d1 = p.d[0] if isinstance(p.d, tuple) else p.d
+    return abs(float(p.rho_hat0)) * (float(c1) + float(d1))
 
 
 def paper_rac_parameters(preset: str = "default") -> RACParameters:
@@ -117,8 +148,8 @@ def paper_rac_parameters(preset: str = "default") -> RACParameters:
     rhohat(0) = 1/(b1 + b2) = 0.77 (the healthy 1/kappa_0, a generous start),
     gamma_rho = 1 and the constant observer gain l = 3 (l = 1 was poorly damped).
     """
-    a = paper_arftc_parameters(preset)
-    return RACParameters(
+    a = paper_arftc_parameters("default" if preset == "gain-matched" else preset)
+    rac = RACParameters(
         c=a.c,
         d=a.d,
         gamma_W=a.gamma_W,
@@ -133,6 +164,11 @@ def paper_rac_parameters(preset: str = "default") -> RACParameters:
         theta_hat0=a.theta_hat0,
         zero_initial_errors=True,
     )
+    if preset == "gain-matched":
+        d1 = rac.d[0] if isinstance(rac.d, tuple) else rac.d
+        c1 = arftc_step1_gain(a) / abs(rac.rho_hat0) - float(d1)
+        return replace(rac, c=(c1, *tuple(rac.c)[1:]))
+    return rac
 
 
 def paper_scenario(
@@ -170,7 +206,7 @@ def paper_scenario(
         faults=paper_faults(case),
         x0=(0.0, 1.0),
         options=options or SimulationOptions(t_final=60.0, dt=0.01),
-        description=f"Paper example, Case {case}, {controller} ({preset} constants)"
+        description=f"Paper example, Case {case}, {controller}: {PRESET_LABELS[preset]}"
         + (" with b negated" if negate_b else ""),
     )
 
