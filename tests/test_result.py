@@ -90,3 +90,21 @@ def test_divergence_is_structured():
     assert r.failure.signal == "x"
     assert r.t[-1] == pytest.approx(r.failure.time)
     assert r.t.size > 10 and np.all(np.isfinite(r["y"]))
+
+
+def test_step_budget_stops_a_run_deterministically():
+    """``max_steps``: the same budget stops the run at the same point, whatever the load."""
+    sc = paper_scenario(2)
+    free = sc.run(options=SimulationOptions(t_final=6.0, dt=0.01))
+    assert free.status is Status.OK and free.meta["n_steps"] > 1000
+    opts = SimulationOptions(t_final=6.0, dt=0.01, chunk=50, max_steps=free.meta["n_steps"] // 3)
+    a, b = sc.run(options=opts), sc.run(options=opts)
+    assert a.status is Status.TIMEOUT and a.failure is not None
+    assert a.failure.signal == "step_budget" and "max_steps" in a.failure.message
+    assert a.t[-1] == b.t[-1] < 6.0 and a.meta["n_steps"] == b.meta["n_steps"]
+    np.testing.assert_array_equal(a["z"], b["z"])
+    # the part before the stop is the unbudgeted run's
+    n = a.t.size
+    np.testing.assert_allclose(a.z1, free.z1[:n], rtol=0, atol=1e-6)
+    with pytest.raises(Exception, match="max_steps"):
+        SimulationOptions(max_steps=-1)

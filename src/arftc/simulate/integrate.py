@@ -72,6 +72,13 @@ class SimulationOptions:
         signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
         limit. (A number rather than ``None`` for "no limit", because the
         scenario-file schema and its TOML writer take every field's default.)
+    max_steps : int
+        Budget of CVODES steps for the whole run, checked between integration
+        chunks (so it may be exceeded by at most one chunk's ``max_num_steps``);
+        when it is used up the run stops with status TIMEOUT and a failure of
+        signal ``"step_budget"``. Unlike ``time_limit`` it does not depend on the
+        machine or its load, so tuning and campaign results are reproducible.
+        ``0`` (default): no budget.
     """
 
     __pydantic_config__ = CONFIG
@@ -88,6 +95,7 @@ class SimulationOptions:
     max_num_steps: Annotated[int, Field(ge=1)] = 200000
     jit: bool = False
     time_limit: NonNegative = 0.0
+    max_steps: Annotated[int, Field(ge=0)] = 0
     METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk")
 
     def __post_init__(self) -> None:
@@ -108,6 +116,9 @@ class SimulationOptions:
         tl = self.time_limit
         if isinstance(tl, bool) or not isinstance(tl, (int, float)) or not 0 <= tl < np.inf:
             raise ConfigError("simulation.time_limit", "must be a finite number >= 0 (0: no limit)")
+        ms = self.max_steps
+        if isinstance(ms, bool) or not isinstance(ms, int) or ms < 0:
+            raise ConfigError("simulation.max_steps", "must be an integer >= 0 (0: no budget)")
         for k in ("rk_substeps", "chunk", "max_num_steps"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -270,6 +281,7 @@ def simulate(
     times = [grid[0]]
     status, failure = Status.OK, None
     X = X0
+    n_steps = 0
     for a_seg, b_seg in zip(edges[:-1], edges[1:], strict=True):
         P = loop.parameters(0.5 * (a_seg + b_seg), b)
         pts = grid[(grid > a_seg) & (grid <= b_seg)]
@@ -279,9 +291,9 @@ def simulate(
             h = float(chunk[-1] - start)
             norm = tuple(np.round((chunk - start) / h, 12))
             try:
-                Xs = np.asarray(
-                    _integrator(loop, opts, norm)(x0=X, p=np.concatenate([[start, h], P]))["xf"]
-                )
+                integ = _integrator(loop, opts, norm)
+                Xs = np.asarray(integ(x0=X, p=np.concatenate([[start, h], P]))["xf"])
+                n_steps += int(integ.stats().get("nsteps", 0))
                 fail_msg = None
             except RuntimeError as exc:
                 Xs, fail_msg = None, str(exc).strip().splitlines()[-1][:500]
@@ -332,6 +344,14 @@ def simulate(
                 break
             X = Xs[:, -1]
             start = float(chunk[-1])
+            if opts.max_steps and n_steps > opts.max_steps and start < opts.t_final:
+                status = Status.TIMEOUT
+                failure = Failure(
+                    float(times[-1]),
+                    "step_budget",
+                    f"step budget max_steps = {opts.max_steps} used up ({n_steps} solver steps)",
+                )
+                break
             elapsed = time.perf_counter() - wall0
             if opts.time_limit and elapsed > opts.time_limit and start < opts.t_final:
                 status = Status.TIMEOUT
@@ -349,6 +369,7 @@ def simulate(
     meta: dict[str, Any] = {
         "wall_time": time.perf_counter() - wall0,
         "n_states": int(X0.size),
+        "n_steps": n_steps,
         "breakpoints": list(bps),
         "state_blocks": {k: [s.start, s.stop] for k, s in loop.layout.slices().items()},
     }
