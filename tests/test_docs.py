@@ -41,7 +41,11 @@ def test_docs_python_blocks_compile(doc):
 
 
 PY_EXAMPLES = sorted(EXAMPLES.glob("*.py"))
-TOML_EXAMPLES = sorted(EXAMPLES.glob("*.toml"))
+TOML_EXAMPLES = [
+    # a comparison runs ARFTC with b and -b (a stiff start-up): one trial takes minutes
+    pytest.param(p, marks=pytest.mark.slow) if p.name.startswith("compare") else p
+    for p in sorted(EXAMPLES.glob("*.toml"))
+]
 
 
 def test_there_are_examples():
@@ -59,15 +63,21 @@ def test_python_example_runs(path, monkeypatch, tmp_path):
 @pytest.mark.parametrize("path", TOML_EXAMPLES, ids=lambda p: p.name)
 def test_toml_example_runs(path, tmp_path):
     """Each examples/*.toml is valid and runs: a scenario file for a short horizon,
-    a campaign spec for one draw."""
+    a campaign spec for one draw, a tuning or comparison file for one trial at 2 s."""
     text = path.read_text()
     runner = CliRunner()
+    short = ["--set", "simulation.t_final=2", "--no-progress", "--out", str(tmp_path / "t")]
     if re.search(r"^\[campaign\]", text, flags=re.M):
         res = runner.invoke(
             main,
             ["campaign", str(path), "--runs", "1", "--workers", "1", "--no-progress"]
             + ["--out", str(tmp_path / "c")],
         )
+    elif re.search(r"^\[tune\]", text, flags=re.M):
+        cheap = ["--set", "simulation.max_steps=20000"]  # a wrong-signed draw of k0 stops early
+        res = runner.invoke(main, ["tune", str(path), "--trials", "1", "--no-test", *short, *cheap])
+    elif re.search(r"^\[compare\]", text, flags=re.M):
+        res = runner.invoke(main, ["compare", str(path), "--trials", "1", *short])
     else:
         res = runner.invoke(main, ["run", str(path), "--out", str(tmp_path), "--t-final", "2"])
     assert res.exit_code == 0, res.output

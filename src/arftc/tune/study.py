@@ -20,6 +20,8 @@ import json
 import math
 import multiprocessing as mp
 import os
+import signal
+import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -202,6 +204,34 @@ def _run_trial(spec: TuneSpec, study: Any, out: Path) -> bool:
     return True
 
 
+def _init_worker(out: str, parent: int) -> None:  # pragma: no cover - in workers
+    """Die with the parent (a killed ``arftc tune`` leaves no orphan running trials) and
+    send solver chatter to a per-worker log instead of over the progress bar."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    logs = Path(out) / "logs"
+    logs.mkdir(exist_ok=True)
+    fd = os.open(logs / f"worker-{os.getpid()}.log", os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+
+
+def _pool(workers: int, out: Path) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(str(out), os.getpid()),
+    )
+
+
 def _worker(spec: TuneSpec, out: str, worker: int) -> int:
     study = _open_study(spec, Path(out), worker)
     n = 0
@@ -264,8 +294,7 @@ def run_tune(
         while _run_trial(spec, study, out):
             _update(bar, study)
     else:
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        with _pool(workers, out) as ex:
             futs = [ex.submit(_worker, spec, str(out), w) for w in range(workers)]
             while not all(f.done() for f in futs):
                 time.sleep(0.5)
@@ -291,8 +320,8 @@ def finish(
     test: dict[str, Any] = {}
     base: dict[str, Any] = {}
     if evaluate:
-        test = evaluate_constants(spec, best, "test", workers=workers)
-        base = evaluate_constants(spec, {}, "test", workers=workers)
+        test = evaluate_constants(spec, best, "test", workers=workers, out=out)
+        base = evaluate_constants(spec, {}, "test", workers=workers, out=out)
     res = TuneResult(
         best, float(bt.value), int(bt.number), bool(bt.user_attrs.get("feasible")),
         counts(study), test, base, out,
@@ -314,7 +343,12 @@ def _eval_one(args: tuple[TuneSpec, str, dict[str, Any], int]) -> tuple[float, l
 
 
 def evaluate_constants(
-    spec: TuneSpec, overrides: dict[str, Any], which: str = "test", *, workers: int = 1
+    spec: TuneSpec,
+    overrides: dict[str, Any],
+    which: str = "test",
+    *,
+    workers: int = 1,
+    out: Path | None = None,
 ) -> dict[str, Any]:
     """Score constants on every draw of the ``test`` (or ``train``) set, with a 95% CI.
 
@@ -327,7 +361,7 @@ def evaluate_constants(
     cs = spec.train if which == "train" else spec.test
     jobs = [(spec, which, dict(overrides), i) for i in range(cs.runs)]
     if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        with _pool(workers, out or Path.cwd()) as ex:
             results = list(ex.map(_eval_one, jobs))
     else:
         results = [_eval_one(j) for j in jobs]
