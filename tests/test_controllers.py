@@ -259,10 +259,8 @@ ARFTC_CONFIG = {
     "Gamma": [1.0, 2.0],
     "r_psi": 0.6,
     "sigma_psi": 0.7,
-    "sigma0": 0.8,
-    "M_theta": 9.0,
-    "sigma_smooth": False,
-    "nussbaum": "k2sin",
+    "sigma": {"sigma0": 0.8, "M": 9.0, "smooth": False},
+    "nussbaum": {"kind": "k2sin"},
     "dynamic_gain": {"law": "bounded", "kappa": 0.9, "gamma": "0.5*y^2", "l0": 1.25},
     "q": [2.0, 1.0],
     "k0": -1.5,
@@ -321,8 +319,8 @@ def _arftc_from_config(cfg: dict[str, Any]) -> ARFTCParameters:
     keys += ("r_psi", "sigma_psi", "q", "k0", "psi_hat0", "theta_hat0")
     return ARFTCParameters(
         **{k: cfg[k] for k in keys},
-        sigma=SwitchingSigma(cfg["sigma0"], cfg["M_theta"], cfg["sigma_smooth"]),
-        nussbaum=Nussbaum(cfg["nussbaum"]),
+        sigma=SwitchingSigma(**cfg["sigma"]),
+        nussbaum=Nussbaum(**cfg["nussbaum"]),
         dynamic_gain=DynamicGain(dg["law"], dg["kappa"], dg["gamma"], dg["l0"]),
         zero_initial_errors=cfg["zero_initial_errors"],
         robust=cfg["robust"],
@@ -354,7 +352,7 @@ def test_parameters_defaults_to_config():
     assert (a["r_psi"], a["sigma_psi"], a["k0"], a["psi_hat0"]) == (1.5, 0.05, float(np.pi), 0.0)
     assert a["Gamma"] is None and a["q"] is None and a["theta_hat0"] is None
     assert a["zero_initial_errors"] is True and a["robust"] is True
-    assert a["nussbaum"] == Nussbaum().kind
+    assert a["nussbaum"] == {"kind": Nussbaum().kind}
     r = RACParameters().to_config()
     assert r["c"] == [1.0, 12.0] and r["d"] == 0.5
     assert (r["gamma_W"], r["gamma_kappa"], r["gamma_mu"], r["gamma_nu"]) == (0.5, 1.0, 55.0, 55.0)
