@@ -11,7 +11,10 @@ import numpy as np
 
 from ._validation import ConfigError
 
-__all__ = ["SymbolicFunction"]
+__all__ = ["PYTHON_CALLABLE", "SymbolicFunction"]
+
+PYTHON_CALLABLE = "<python callable"
+"""How :meth:`SymbolicFunction.to_config` writes a Python callable (which no file can hold)."""
 
 
 def _scalar(item: Any, env: dict[str, Any], args: tuple[Any, ...], field: str) -> Any:
@@ -90,21 +93,20 @@ class SymbolicFunction:
         return np.array(fn(*[np.atleast_1d(np.asarray(a, dtype=float)) for a in args]))
 
     def to_config(self) -> Any:
-        if callable(self.spec):
-            return f"<python callable {getattr(self.spec, '__qualname__', repr(self.spec))}>"
+        """The spec as data; a Python callable becomes the text ``<python callable NAME>``."""
 
         def conv(v: Any) -> Any:
             if isinstance(v, (int, float, str)):
                 return v
             if callable(v):
-                return f"<python callable {getattr(v, '__qualname__', repr(v))}>"
+                return f"{PYTHON_CALLABLE} {getattr(v, '__qualname__', repr(v))}>"
             return [conv(x) for x in v]
 
         return conv(self.spec)
 
     @property
     def serializable(self) -> bool:
-        return "<python callable" not in repr(self.to_config())
+        return PYTHON_CALLABLE not in repr(self.to_config())
 
 
 def expression_env(argnames: Sequence[str], args: Sequence[Any]) -> dict[str, Any]:

@@ -48,20 +48,11 @@ def join(path: str, seg: str | int) -> str:
     return f"{path}.{key}" if path else key
 
 
-def fmt(segs: list[str | int]) -> str:
-    return reduce(join, segs, "")
-
-
 def split_key_path(path: str) -> list[str | int] | None:
     """``"faults[0].eta"`` -> ``["faults", 0, "eta"]``; None if it is not a key path."""
-    segs: list[str | int] = []
-    for part in path.split("."):
-        m = re.fullmatch(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)", part)
-        if m is None:
-            return None
-        segs.append(m.group(1))
-        segs.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
-    return segs
+    if not re.fullmatch(r"[A-Za-z0-9_-]+(\[\d+\])*(\.[A-Za-z0-9_-]+(\[\d+\])*)*", path):
+        return None
+    return [int(i) if i else k for k, i in re.findall(r"([A-Za-z0-9_-]+)|\[(\d+)\]", path)]
 
 
 def describe(v: Any) -> str:
@@ -187,23 +178,18 @@ def _choices(text: str) -> list[str]:
 
 
 def _reason(
-    e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any] | None
+    e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any]
 ) -> tuple[str, str]:
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
-    path = fmt(segs)
+    path = reduce(join, segs, "")
     if t in _KIND:
         return path, f"expected {_KIND[t]}, got {describe(got)}"
     if t == "missing":
         return path, "missing: this key is required"
     if t in ("extra_forbidden", "unexpected_keyword_argument"):
-        known = ""
-        if root is not None:
-            node, _ = walk(segs[:-1], doc, root)
-            ts = tables(node, root, value_at(doc, segs[:-1])) if node else []
-            names = [k for t_ in ts for k in t_.get("properties", {})]
-            if names:
-                known = f"{hint(segs[-1], names)} (known keys: {', '.join(names)})"
-        return path, f"unknown key{known}"
+        node = walk(segs[:-1], doc, root)[0]
+        why = node and child(node, segs[-1], value_at(doc, segs[:-1]), root)
+        return path, why if isinstance(why, str) else "unknown key"
     if t in ("literal_error", "union_tag_invalid", "enum"):
         if t == "union_tag_invalid":
             path, got = join(path, _tag_key(ctx)), ctx.get("tag")
@@ -248,10 +234,7 @@ def value_at(value: Any, segs: list[str | int]) -> Any:
 
 
 def problems_of(
-    exc: ValidationError,
-    prefix: list[str | int],
-    doc: Any,
-    root: dict[str, Any] | None = None,
+    exc: ValidationError, prefix: list[str | int], doc: Any, root: dict[str, Any]
 ) -> list[tuple[str, str]]:
     """``exc``'s errors (of validating ``doc`` at ``prefix``) as ``(key path, reason)``.
 

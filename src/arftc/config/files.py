@@ -19,7 +19,7 @@ import tomli_w
 from .._version import __version__
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
-from .errors import ScenarioError, join, split_key_path, tables, value_at, walk
+from .errors import ScenarioError, child, join, split_key_path, value_at, walk
 from .scenario import scenario_from_dict, scenario_schema, scenario_to_dict
 
 __all__ = [
@@ -37,20 +37,17 @@ MAX_NESTING = 32
 """Deepest nesting of tables and arrays accepted in a document."""
 
 
-def nesting_problem(doc: Any, path: str = "") -> tuple[str, str] | None:
-    """``(key path, reason)`` if ``doc`` nests deeper than :data:`MAX_NESTING` (no recursion)."""
-    stack: list[tuple[Any, str, int]] = [(doc, path, 0)]
-    while stack:
-        node, where, depth = stack.pop()
+def nesting_problem(doc: Any) -> tuple[str, str] | None:
+    """``(key path, reason)`` if ``doc`` nests deeper than :data:`MAX_NESTING`."""
+
+    def deep(v: Any, path: str, depth: int) -> str | None:  # (recursion stops at the limit)
         if depth > MAX_NESTING:
-            return where, f"tables and arrays nest deeper than {MAX_NESTING} levels"
-        if isinstance(node, dict):
-            stack.extend(
-                (v, f"{where}.{k}" if where else str(k), depth + 1) for k, v in node.items()
-            )
-        elif isinstance(node, list):
-            stack.extend((v, f"{where}[{i}]", depth + 1) for i, v in enumerate(node))
-    return None
+            return path
+        items = v.items() if isinstance(v, dict) else enumerate(v) if isinstance(v, list) else ()
+        return next((p for k, x in items if (p := deep(x, join(path, k), depth + 1))), None)
+
+    where = deep(doc, "", 0)
+    return where and (where, f"tables and arrays nest deeper than {MAX_NESTING} levels")
 
 
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
@@ -110,24 +107,18 @@ def apply_overrides(
     root = schema or scenario_schema()
     out = copy.deepcopy(doc)
     problems: list[tuple[str, str]] = []
-    for key, value in overrides.items():
-        deep = nesting_problem(value)
-        if deep is not None:
-            raise ScenarioError("--set", [(key, deep[1])])
-    for key, value in sorted(overrides.items(), key=lambda kv: not _is_type(kv[0])):
-        segs = split_key_path(key)
-        if not segs or not isinstance(segs[0], str):
-            problems.append((key, "not a key path (use e.g. plant.b, faults[0].eta)"))
-            continue
-        node, why = walk(segs, out, root)
-        why = why or _assign(out, segs, copy.deepcopy(value))
+    for key, value in sorted(overrides.items(), key=lambda kv: kv[0].split(".")[-1] != "type"):
+        segs, deep = split_key_path(key), nesting_problem(value)
+        if not segs:
+            why = "not a key path (use e.g. plant.b, faults[0].eta)"
+        else:
+            why = deep[1] if deep else walk(segs, out, root)[1]
+            why = why or _assign(out, segs, copy.deepcopy(value))
         if why:
             problems.append((key, why))
-        elif segs[-1] == "type":
-            table = value_at(out, segs[:-1])
-            parent, _ = walk(segs[:-1], out, root)
-            known = {k for t in tables(parent, root, table) for k in t.get("properties", {})}
-            for k in [k for k in table if known and k not in known]:
+        elif segs[-1] == "type":  # the keys the new type does not have go
+            parent, table = walk(segs[:-1], out, root)[0], value_at(out, segs[:-1])
+            for k in [k for k in table if isinstance(child(parent, k, table, root), str)]:
                 del table[k]
     if problems:
         raise ScenarioError("--set", problems)
@@ -136,10 +127,6 @@ def apply_overrides(
 
 def _under(path: str, key: str) -> bool:
     return path == key or path.startswith((key + ".", key + "["))
-
-
-def _is_type(key: str) -> bool:
-    return key == "type" or key.endswith(".type")
 
 
 def _assign(doc: dict[str, Any], segs: list[str | int], value: Any) -> str:

@@ -14,7 +14,7 @@ mapped onto key paths. :func:`scenario_to_dict` is the inverse, every default fi
 from __future__ import annotations
 
 import re
-from dataclasses import MISSING, dataclass, fields, is_dataclass, replace
+from dataclasses import MISSING, dataclass, fields, replace
 from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_type_hints
@@ -33,48 +33,57 @@ from pydantic import (
 )
 
 from .._fields import Expr, Finite, Positive, num_or_list
-from .._functions import SymbolicFunction
+from .._functions import PYTHON_CALLABLE
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
-from ..controllers import CONTROLLER_TYPES as _CONTROLLERS
+from ..controllers import CONTROLLER_TYPES
 from ..faults import FAULT_TYPES, FaultSchedule
 from ..plant import Plant
 from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
-from .errors import ScenarioError, child, join, remap, validate_tables, variants
+from .errors import ScenarioError, join, remap, validate_tables
 
-__all__ = ["CONTROLLER_TYPES", "scenario_from_dict", "scenario_schema", "scenario_to_dict"]
+__all__ = [
+    "OUTPUT_FORMATS",
+    "ScenarioDoc",
+    "scenario_from_dict",
+    "scenario_schema",
+    "scenario_to_dict",
+]
 
 OUTPUT_FORMATS = ("npz", "mat", "csv", "json")
 PAPER_RBF = {"low": -4.0, "high": 4.0, "nodes": 25, "width": 1.0}
 """The default RBF grid per ``f_i``: the paper's 25 nodes on [-4, 4], width 1 (sect. 4)."""
-
-#: controller type -> (controller class, its parameters' dataclass), from the registry
-CONTROLLER_TYPES: dict[str, tuple[type, type]] = {
-    k: (c, next(f.default_factory for f in fields(c) if f.name == "params"))
-    for k, c in _CONTROLLERS.items()
-}
 DOC = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
-def _fields_of(cls: type) -> dict[str, Any]:
-    """``{name: (annotation, default)}`` of a dataclass's public init fields."""
-    hints, out = get_type_hints(cls, include_extras=True), {}
-    for f in (f for f in fields(cls) if f.init and not f.name.startswith("_")):
-        factory = f.default_factory is not MISSING and Field(default_factory=f.default_factory)
-        out[f.name] = (hints[f.name], f.default if f.default is not MISSING else factory or ...)
-    return out
+def _own_fields(cls: type) -> list[Any]:
+    """A dataclass's public init fields: the keys of its table in files."""
+    return [f for f in fields(cls) if f.init and not f.name.startswith("_")]
 
 
 def _tagged(tag: str, cls: type, required: bool = False, **extra: Any) -> type[BaseModel]:
-    own = {**_fields_of(cls), **extra}  # the dataclass's order; extra fields replace or follow
+    """The model of ``cls``'s table: ``type`` (its tag) and the dataclass's own fields with
+    their annotations and defaults; ``extra`` fields replace or follow them."""
+    hints, own = get_type_hints(cls, include_extras=True), {}
+    for f in _own_fields(cls):
+        factory = f.default_factory is not MISSING and Field(default_factory=f.default_factory)
+        own[f.name] = (hints[f.name], f.default if f.default is not MISSING else factory or ...)
     kind = (Literal[tag], ... if required else tag)
-    return create_model(f"{cls.__name__}_{tag}", __config__=DOC, type=kind, **own)
+    return create_model(f"{cls.__name__}_{tag}", __config__=DOC, type=kind, **(own | extra))
+
+
+def _build(doc: BaseModel, cls: type, **kw: Any) -> Any:
+    """``cls`` from the values of its fields in ``doc`` (``kw`` replace some)."""
+    return cls(**{f.name: getattr(doc, f.name) for f in _own_fields(cls)} | kw)
 
 
 def _by_type(default: str) -> Discriminator:
-    return Discriminator(lambda v: v.get("type", default) if isinstance(v, dict) else default)
+    def tag(v: Any) -> str:  # of a table being read, or of a model being written
+        return v.get("type", default) if isinstance(v, dict) else getattr(v, "type", default)
+
+    return Discriminator(tag)
 
 
 # -- faults: one model per registered type, actuators 1..q --------------------------------------
@@ -120,7 +129,8 @@ class RBFCenters(BaseModel):
 def _rbf_kind(v: Any) -> str:
     if isinstance(v, str):
         return "none"
-    return "by centres" if isinstance(v, dict) and {"centers", "widths"} & set(v) else "a grid"
+    by_centres = isinstance(v, RBFCenters) or isinstance(v, dict) and {"centers", "widths"} & set(v)
+    return "by centres" if by_centres else "a grid"
 
 
 RBFEntry = Annotated[
@@ -135,8 +145,15 @@ _CTRL_EXTRA = {
     "rbf": (list[RBFEntry] | None, Field(None, description="one network per f_i, or 'none'")),
     "stuck_basis": (list[Expr] | None, Field(None, description="known signals f_l(t)")),
 }
+
+
+def _params(cls: type) -> type:
+    """A controller class's parameters dataclass (the default of its ``params`` field)."""
+    return cls.__dataclass_fields__["params"].default_factory
+
+
 _CTRL_DOCS = [
-    Annotated[_tagged(k, p, **_CTRL_EXTRA), Tag(k)] for k, (_, p) in CONTROLLER_TYPES.items()
+    Annotated[_tagged(k, _params(c), **_CTRL_EXTRA), Tag(k)] for k, c in CONTROLLER_TYPES.items()
 ]
 ControllerDoc = Annotated[Union[tuple(_CTRL_DOCS)], _by_type("ARFTC")]  # noqa: UP007
 
@@ -145,7 +162,6 @@ class PlantDoc(BaseModel):
     """Eq. (1): functions are lists of numbers and expression strings."""
 
     model_config = DOC
-    name: str = "plant"
     n: Annotated[int, Field(ge=2, description="the order")]
     rho: Annotated[int, Field(ge=2, description="the relative degree, 2 <= rho <= n")]
     q: Annotated[int, Field(ge=1, description="the number of actuators")]
@@ -155,6 +171,7 @@ class PlantDoc(BaseModel):
     F: list[list[Expr]] | None = None
     beta: list[Expr] | None = None
     disturbance: list[Expr] | None = None
+    name: str = "plant"
 
     @model_validator(mode="after")
     def _shape_of_b(self) -> PlantDoc:
@@ -182,18 +199,19 @@ class Outputs(BaseModel):
     figure: bool = True
 
 
-SECTIONS: dict[str, Any] = {
-    "id": (Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None, None),
-    "description": (str, ""),
-    "plant": (PlantDoc, ...),
-    "faults": (list[FaultDoc], []),
-    "reference": (ReferenceDoc, {"type": "sinusoid"}),
-    "controller": (ControllerDoc, {"type": "ARFTC"}),
-    "simulation": (SimulationOptions, Field(default_factory=SimulationOptions)),
-    "x0": (list[Finite] | None, Field(None, description="initial state, n entries")),
-    "outputs": (Outputs, Field(default_factory=Outputs)),
-}
-ScenarioDoc = create_model("Scenario", __config__=DOC, **SECTIONS)
+ScenarioDoc = create_model(
+    "Scenario",
+    __config__=DOC,
+    id=(Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None, None),
+    description=(str, ""),
+    x0=(list[Finite] | None, Field(None, description="initial state, n entries")),
+    plant=(PlantDoc, ...),
+    faults=(list[FaultDoc], []),
+    reference=(ReferenceDoc, {"type": "sinusoid"}),
+    controller=(ControllerDoc, {"type": "ARFTC"}),
+    simulation=(SimulationOptions, Field(default_factory=SimulationOptions)),
+    outputs=(Outputs, Field(default_factory=Outputs)),
+)
 
 
 @cache
@@ -208,11 +226,10 @@ def scenario_schema() -> dict[str, Any]:
 
 
 def _dims(doc: Any) -> dict[str, int]:
+    """The plant's ``n`` and ``q`` where they are valid (to check x0 and actuators against)."""
     plant = doc.get("plant") if isinstance(doc, dict) else None
-    if not isinstance(plant, dict):
-        return {}
-    out = {k: plant[k] for k in ("n", "rho", "q") if type(plant.get(k)) is int}
-    return {k: v for k, v in out.items() if v >= (1 if k == "q" else 2)}
+    dims = {k: plant.get(k) for k in ("n", "q")} if isinstance(plant, dict) else {}
+    return {k: v for k, v in dims.items() if type(v) is int and v >= (1 if k == "q" else 2)}
 
 
 @dataclass
@@ -236,26 +253,22 @@ def _rbf(e: Any) -> RBFNetwork | None:
     return None if e == "none" else RBFNetwork.grid(e.low, e.high, e.nodes, e.width)
 
 
-def _build(doc: BaseModel, cls: type, **kw: Any) -> Any:
-    names = [f.name for f in fields(cls) if f.init and not f.name.startswith("_")]
-    own = {k: getattr(doc, k) for k in names if k not in kw}
-    return cls(**own, **kw)
-
-
-def _controller(c: BaseModel, plant: Plant, basis: tuple, b: _Builder) -> Any:
-    ccls, pcls = CONTROLLER_TYPES[c.type]  # type: ignore[attr-defined]
-    rbf_docs = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n  # type: ignore[attr-defined]
-    rbfs = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(rbf_docs)]
-    params = b("controller", lambda: _build(c, pcls))
-    if params is None or any(
-        r is None and e != "none" for r, e in zip(rbfs, rbf_docs, strict=True)
-    ):
+def _controller(c: Any, plant: Plant, faults: list[Any], b: _Builder) -> Any:
+    cls, basis = CONTROLLER_TYPES[c.type], c.stuck_basis
+    if basis is None:  # the faults' signals, each once
+        basis = list(dict.fromkeys(s for f in faults for s in getattr(f, "signals", ())))
+    entries = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n
+    rbfs = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(entries)]
+    params = b("controller", lambda: _build(c, _params(cls)))
+    if params is None or any(r is None and e != "none" for r, e in zip(rbfs, entries, strict=True)):
         return None
+
+    def make(p: Any) -> Any:
+        return cls(plant.known, rbfs, p, tuple(basis))
+
     th0 = params.theta_hat0
     if isinstance(th0, dict):  # block sizes are known only once the filters are
-        bare = b(
-            "controller", lambda: ccls(plant.known, rbfs, replace(params, theta_hat0=None), basis)
-        )
+        bare = b("controller", lambda: make(replace(params, theta_hat0=None)))
         if bare is None:
             return None
         n0 = len(b.problems)
@@ -266,7 +279,7 @@ def _controller(c: BaseModel, plant: Plant, basis: tuple, b: _Builder) -> Any:
                 b.problems.append((f"controller.theta_hat0.{name}", reason))
         if len(b.problems) > n0:
             return None
-    return b("controller", lambda: ccls(plant.known, rbfs, params, basis))
+    return b("controller", lambda: make(params))
 
 
 def _default_id(source: str) -> str:
@@ -280,45 +293,35 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     Every problem that can be found is collected (each table's structure, then each part's
     own constructor) and raised in one :class:`ScenarioError`, named by key path.
     """
-    source = str(source)
-    dims = _dims(d)
+    source, dims = str(source), _dims(d)
     docs, problems = validate_tables(ScenarioDoc, d, scenario_schema(), {"q": dims.get("q")})
     x0 = docs.get("x0")
     if x0 is not None and "n" in dims and len(x0) != dims["n"]:
         problems.append(("x0", f"expected {dims['n']} entries (n = {dims['n']}), got {len(x0)}"))
     b = _Builder(problems)
-    p = docs.get("plant")
+    p, r, c, fs = (docs.get(k) for k in ("plant", "reference", "controller", "faults"))
     plant = b("plant", lambda: Plant(**{k: v for k, v in p if v is not None})) if p else None
-    faults = []
-    for j, f in enumerate(docs.get("faults") or []):
-        cls = FAULT_TYPES[f.type]
-        faults.append(b(f"faults[{j}]", lambda f=f, c=cls: _build(f, c, actuator=f.actuator - 1)))
+    faults = [
+        b(f"faults[{j}]", lambda f=f: _build(f, FAULT_TYPES[f.type], actuator=f.actuator - 1))
+        for j, f in enumerate(fs or [])
+    ]
     schedule = None
-    if docs.get("faults") is not None and None not in faults and plant is not None:
+    if fs is not None and None not in faults and plant is not None:
         schedule = b("faults", lambda: FaultSchedule(tuple(faults), plant.q))
-    r = docs.get("reference")
     reference = b("reference", lambda: _build(r, REFERENCE_TYPES[r.type])) if r else None
-    controller = None
-    c = docs.get("controller")
-    if c is not None and plant is not None:
-        basis = c.stuck_basis
-        if basis is None:
-            sigs = [s for f in docs.get("faults") or [] for s in getattr(f, "signals", ())]
-            basis = list(dict.fromkeys(sigs))
-        controller = _controller(c, plant, tuple(basis), b)
+    controller = _controller(c, plant, fs or [], b) if c and plant else None
     if problems:
         raise ScenarioError(source, problems)
-    outputs = docs["outputs"]
-    x0 = tuple(x0) if x0 is not None else (0.0,) * plant.n
-    parts = dict(plant=plant, controller=controller, reference=reference, faults=schedule, x0=x0)
+    parts = dict(plant=plant, controller=controller, reference=reference, faults=schedule)
     sc = b(
         "",
         lambda: Scenario(
             docs["id"] or _default_id(source),
             **parts,
+            x0=tuple(x0) if x0 is not None else (0.0,) * plant.n,
             options=docs["simulation"],
             description=docs["description"],
-            extra={"outputs": outputs.model_dump()},
+            extra={"outputs": docs["outputs"].model_dump()},
         ),
     )
     if sc is not None:
@@ -333,52 +336,9 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
 # ---------------------------------------------------------------------------------------------
 
 
-class _NotSerialisable(Exception):
-    pass
-
-
-def _data(v: Any, path: str) -> Any:
-    """An object's fields as file data (None dropped; callables refused)."""
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, (str, bool, int, float)):
-        return v
-    if isinstance(v, SymbolicFunction):
-        return _data(v.spec, path)
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return [_data(x, join(path, i)) for i, x in enumerate(v)]
-    if isinstance(v, dict):
-        return {k: _data(x, join(path, k)) for k, x in v.items() if x is not None}
-    if is_dataclass(v) and not isinstance(v, type):
-        keys = {f.name: _aliases(type(v)).get(f.name, f.name) for f in fields(v) if f.init}
-        items = {keys[k]: getattr(v, k) for k in keys if not k.startswith("_")}
-        return _data(items, path)
-    raise _NotSerialisable(path)
-
-
-@cache
-def _aliases(cls: type) -> dict[str, str]:
-    """Fields whose file key differs from the field name (``Field(alias=...)``)."""
-    hints = get_type_hints(cls, include_extras=True)
-    meta = {k: getattr(h, "__metadata__", ()) for k, h in hints.items()}
-    return {k: m.alias for k, ms in meta.items() for m in ms if getattr(m, "alias", None)}
-
-
-def _floats(v: Any, node: dict[str, Any], root: dict[str, Any]) -> Any:
-    """Integers where the schema expects numbers become floats (so files read back equal)."""
-    if isinstance(v, dict):
-        return {k: _floats(x, child(node, k, v, root) or {}, root) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_floats(x, child(node, i, v, root) or {}, root) for i, x in enumerate(v)]
-    if type(v) is int:
-        types = {t.get("type") for t in variants(node, root)}
-        return v if "integer" in types or not types or types == {None} else float(v)
-    return v
-
-
 def _theta0(ctrl: Any) -> dict[str, Any]:
     blocks = {k: np.asarray(ctrl._theta0, dtype=float)[s] for k, s in ctrl.theta_slices().items()}
-    return {k: b[0] if np.all(b == b[0]) else b for k, b in blocks.items() if b.size}
+    return {k: b[0] if np.all(b == b[0]) else b.tolist() for k, b in blocks.items() if b.size}
 
 
 def _rbf_data(r: RBFNetwork | None) -> Any:
@@ -387,50 +347,35 @@ def _rbf_data(r: RBFNetwork | None) -> Any:
     c, w = np.asarray(r.centers), np.asarray(r.widths)
     even = c.size > 1 and np.all(w == w[0]) and np.array_equal(np.linspace(c[0], c[-1], c.size), c)
     if even and c[-1] > c[0]:
-        return RBFGrid(low=c[0], high=c[-1], nodes=c.size, width=w[0]).model_dump()
-    return {"centers": c.tolist(), "widths": w.tolist()}
+        return {"low": c[0], "high": c[-1], "nodes": c.size, "width": w[0]}
+    return r.to_config()
+
+
+def _python_code(v: Any, path: str = "") -> list[str]:
+    """Key paths of the Python callables in a ``config()`` (see ``SymbolicFunction.to_config``)."""
+    if isinstance(v, str):
+        return [path] if v.startswith(PYTHON_CALLABLE) else []
+    items = v.items() if isinstance(v, dict) else enumerate(v) if isinstance(v, list) else ()
+    return [p for k, x in items for p in _python_code(x, join(path, k))]
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The fully resolved scenario as plain data; :func:`scenario_from_dict` of it builds an
-    equivalent scenario (and the same dict again). Parts given as Python callables cannot be
-    written to a file: :class:`ScenarioError` names them."""
-    sc = scenario
-    kinds = {cls: k for k, cls in FAULT_TYPES.items()}
-    ctypes = {cls: k for k, (cls, _) in CONTROLLER_TYPES.items()}
-    try:
-        faults = []
-        for j, f in enumerate(sc.faults.faults):
-            if type(f) not in kinds:
-                raise _NotSerialisable(f"faults[{j}]")
-            data = _data(f, f"faults[{j}]")
-            faults.append({"type": kinds[type(f)], **data, "actuator": int(f.actuator) + 1})
-        ctrl = sc.controller
-        if type(ctrl) not in ctypes:
-            raise _NotSerialisable("controller")
-        params = replace(ctrl.params, q=tuple(ctrl.filters.q_gain), theta_hat0=_theta0(ctrl))
-        controller = {
-            "type": ctypes[type(ctrl)],
-            **_data(params, "controller"),
-            "rbf": [_rbf_data(r) for r in ctrl.rbf],
-            "stuck_basis": _data(list(ctrl.filters.stuck_basis), "controller.stuck_basis"),
-        }
-        ref = sc.reference
-        if REFERENCE_TYPES.get(getattr(ref, "kind", "")) is not type(ref):
-            raise _NotSerialisable("reference")
-        out = {
-            "id": sc.id,
-            "description": sc.description,
-            "x0": _data(sc.x0, "x0"),
-            "plant": _data(sc.plant, "plant"),
-            "faults": faults,
-            "reference": {"type": ref.kind, **_data(ref, "reference")},
-            "controller": controller,
-            "simulation": _data(sc.options, "simulation"),
-            "outputs": Outputs(**(sc.extra.get("outputs") or {})).model_dump(),
-        }
-    except _NotSerialisable as exc:
+    equivalent scenario (and the same dict again). It is the objects' own ``config()`` (which
+    results keep) in the file's conventions, validated and written by :data:`ScenarioDoc`.
+    Parts given as Python callables or classes of no registered type cannot be written to a
+    file: :class:`ScenarioError` names them."""
+    sc, ctrl = scenario, scenario.controller
+    parts = [("reference", sc.reference, REFERENCE_TYPES), ("controller", ctrl, CONTROLLER_TYPES)]
+    parts += [(f"faults[{j}]", f, FAULT_TYPES) for j, f in enumerate(sc.faults.faults)]
+    code = [where for where, obj, types in parts if type(obj) not in types.values()]
+    cfg = {} if code else sc.config()
+    if not code:  # actuators are numbered 1..q, theta_hat0 and the networks as files give them
+        cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
+        cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": list(map(_rbf_data, ctrl.rbf))}
+        code = _python_code(cfg)
+    if code:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"
-        raise ScenarioError(sc.id, [(exc.args[0], reason)]) from None
-    root = scenario_schema()
-    return _floats(out, root, root)
+        raise ScenarioError(sc.id, [(where, reason) for where in code])
+    doc = ScenarioDoc.model_validate({k: cfg[k] for k in ScenarioDoc.model_fields if k in cfg})
+    return doc.model_dump(mode="json", by_alias=True, exclude_none=True)
