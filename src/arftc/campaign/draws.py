@@ -33,6 +33,7 @@ from ..expressions import parse
 
 __all__ = [
     "DISTRIBUTIONS",
+    "PLACEHOLDER",
     "Distribution",
     "Draw",
     "draw_run",
@@ -128,7 +129,7 @@ class Distribution:
         return out
 
 
-_PLACEHOLDER = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+PLACEHOLDER = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
 
 def _text(v: Any) -> str:
@@ -172,7 +173,7 @@ class Draw:
             return _plain(self.dist.sample(rng)), {}
         vals = {name: _plain(d.sample(rng)) for name, d in self.vars.items()}
         if self.template is not None:
-            return _PLACEHOLDER.sub(lambda m: _text(vals[m.group(1)]), self.template), vals
+            return PLACEHOLDER.sub(lambda m: _text(vals[m.group(1)]), self.template), vals
         assert self.expr is not None
         return float(parse(self.expr, list(vals)).evaluate(vals)), vals
 

@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import re
 from functools import cache
 from typing import Annotated, Any, Literal, Union
 
@@ -26,7 +25,7 @@ from .._fields import Finite, NonNegative, Positive
 from ..config.scenario import DOC
 from ..expressions import ExpressionError, parse
 from ..metrics import FaultMetrics
-from .draws import DISTRIBUTIONS
+from .draws import DISTRIBUTIONS, PLACEHOLDER
 
 __all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema"]
 
@@ -75,7 +74,7 @@ def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[B
     types = {"values": Annotated[list[Any], Field(min_length=1)], "weights": list[NonNegative]}
     own: dict[str, Any] = {k: (types.get(k, Finite), ...) for k in req}
     own |= {k: (types.get(k, Finite) | None, None) for k in opt}
-    check = model_validator(mode="after")(lambda self: _check_dist(self))
+    check = model_validator(mode="after")(_check_dist)
     return create_model(
         kind, __config__=DOC, __validators__={"_check": check}, dist=(Literal[kind], ...), **own
     )
@@ -87,42 +86,36 @@ Dist = Annotated[
 ]
 
 
-def _placeholders(d: Any) -> Any:
-    for missing in sorted(
-        set(re.findall(r"\{([A-Za-z_][A-Za-z0-9_]*)\}", d.template)) - set(d.vars)
-    ):
-        raise ValueError(f"template: placeholder {{{missing}}} is not in vars")
-    return _no_grid(d)
-
-
-def _parses(d: Any) -> Any:
-    try:
-        parse(d.expr, list(d.vars))
-    except ExpressionError as exc:
-        raise ValueError(f"expr: invalid expression {d.expr!r}: {exc}") from None
-    return _no_grid(d)
-
-
-def _formula(form: str, check: Any, doc: str) -> type[BaseModel]:
-    """A string ``form`` (a template with ``{name}`` placeholders or an expression), each of
-    ``vars`` drawn."""
-    validators = {"_check": model_validator(mode="after")(lambda self: check(self))}
-    own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
-    return create_model(form, __config__=DOC, __validators__=validators, **own)
-
-
-Template = _formula("template", _placeholders, "a string with {name} placeholders")
-Expr = _formula("expr", _parses, "a number: an expression of the vars")
-
-
-def _no_grid(d: Any) -> Any:
+def _check_formula(d: Any) -> Any:
+    if hasattr(d, "template"):
+        missing = sorted(set(PLACEHOLDER.findall(d.template)) - set(d.vars))
+        if missing:
+            raise ValueError(f"template: placeholder {{{missing[0]}}} is not in vars")
+    else:
+        try:
+            parse(d.expr, list(d.vars))
+        except ExpressionError as exc:
+            raise ValueError(f"expr: invalid expression {d.expr!r}: {exc}") from None
     if any(v.dist == "grid" for v in d.vars.values()):
         raise ValueError("a grid cannot be a template variable")
     return d
 
 
-def _form(v: Any) -> str | None:
-    forms = [k for k in ("dist", "template", "expr") if isinstance(v, dict) and k in v]
+def _formula(form: str, doc: str) -> type[BaseModel]:
+    """A string ``form`` (a template with ``{name}`` placeholders or an expression), each of
+    ``vars`` drawn."""
+    validators = {"_check": model_validator(mode="after")(_check_formula)}
+    own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
+    return create_model(form, __config__=DOC, __validators__=validators, **own)
+
+
+Template = _formula("template", "a string with {name} placeholders")
+Expr = _formula("expr", "a number: an expression of the vars")
+
+
+def _form(v: Any) -> str | None:  # of a table being read, or of a model being written
+    keys = v if isinstance(v, dict) else dict(v) if isinstance(v, BaseModel) else ()
+    forms = [k for k in ("dist", "template", "expr") if k in keys]
     return f"a {forms[0]}" if len(forms) == 1 else None
 
 

@@ -1,21 +1,10 @@
 """The campaign file: a base scenario, distributions over its keys, and variants to compare.
 
-A campaign file is TOML (see ``docs/campaigns.md`` and ``examples/campaign_case2.toml``)::
-
-    [campaign]                 name, base, seed, runs, chunk_size, time_limit, jit,
-                               trajectories, trajectory_dt
-    [set]                      fixed overrides of the base: "dotted.key" = value
-    [draws]                    "dotted.key" = { dist = ..., ... } | { template = ..., vars = {...} }
-                                            | { expr = ..., vars = {...} }
-    [variants.NAME]            overrides of one compared variant (e.g. "controller.type" = "RAC")
-    [metrics]                  settle, peak_window, recovery_threshold (of fault_metrics)
-    [success]                  bound, settle, recovery
-    [summary]                  worst, scatter_metric
-    [debug]                    kill_worker_on_run, kill_worker_attempts (tests only)
-
-Keys inside ``[set]``, ``[draws]`` and ``[variants.*]`` are the scenario key paths of
-``arftc run --set`` (``faults[0].onset``, ``plant.b[0][1]``, ``controller.type``); values
-are plain TOML values, and expression strings stay strings for the scenario loader.
+A campaign file is TOML (its tables are the models of :mod:`arftc.campaign.file`; see
+``docs/campaigns.md`` and ``examples/campaign_case2.toml``). Keys inside ``[set]``,
+``[draws]`` and ``[variants.NAME]`` are the scenario key paths of ``arftc run --set``
+(``faults[0].onset``, ``plant.b[0][1]``, ``controller.type``); values are plain TOML
+values, and expression strings stay strings for the scenario loader.
 
 Validation follows the scenario files: every problem is collected and reported as
 ``SOURCE: key.path: reason`` in one :class:`~arftc.config.ScenarioError` (the
@@ -35,12 +24,11 @@ import hashlib
 import json
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel
 
 from ..config import (
     ScenarioError,
@@ -52,9 +40,9 @@ from ..config import (
 from ..config.errors import join, validate_tables
 from ..scenarios.scenario import Scenario
 from .draws import Distribution, Draw, draw_run, grid_shape, n_cells, run_seed
-from .file import METRIC_NAMES, CampaignDoc, campaign_schema
+from .file import CampaignDoc, campaign_schema
 
-__all__ = ["METRIC_NAMES", "CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
+__all__ = ["CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
 
 
 class CampaignError(ValueError):
@@ -107,11 +95,6 @@ class CampaignSpec:
     def variant_names(self) -> tuple[str, ...]:
         return tuple(self.variants)
 
-    def with_runs(self, runs: int | None) -> CampaignSpec:
-        if runs is None or runs == self.runs:
-            return self
-        return replace(self, doc={**self.doc, "campaign": {**self.campaign, "runs": int(runs)}})
-
     def digest(self) -> str:
         """SHA-256 of what decides the runs' results (everything but ``runs`` and ``debug``)."""
         d = {k: v for k, v in self.doc.items() if k not in ("debug", "summary")}
@@ -120,46 +103,36 @@ class CampaignSpec:
         return hashlib.sha256(text.encode()).hexdigest()
 
     # -- runs -------------------------------------------------------------------------------
-    def draw_index(self, run_id: int) -> int:
-        return int(run_id) // self.n_cells
-
     def seed_of(self, run_id: int) -> int:
         """The recorded seed of run ``run_id`` (that of its draw index)."""
-        return run_seed(self.seed, self.draw_index(run_id))
+        return run_seed(self.seed, int(run_id) // self.n_cells)
 
     def params(self, run_id: int) -> dict[str, Any]:
         """The drawn parameters of ``run_id`` (see :func:`~arftc.campaign.draws.draw_run`)."""
         return draw_run(self.seed, self.draws, run_id)
 
-    def layers(
-        self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
-    ) -> list[tuple[str, dict[str, Any]]]:
-        """The override layers of a run, in order, each named by where it comes from."""
-        if variant not in self.variants:
-            raise CampaignError(f"no variant {variant!r}; have {', '.join(self.variants)}")
-        p = self.params(run_id) if params is None else params
-        drawn = {d.key: p[d.key] for d in self.draws}
-        safe = re.sub(r"[^A-Za-z0-9._-]", "-", variant)
-        own = {
-            "id": f"{self.name}-run{run_id}-{safe}"[:128],
-            "description": f"campaign {self.name}, run {run_id}, variant {variant}",
-            "simulation.jit": self.jit,
-            "simulation.time_limit": self.time_limit,
-        }
-        return [
-            ("campaign", own),
-            ("set", dict(self.fixed)),
-            ("draws", drawn),
-            (f"variants.{join('', variant)}", dict(self.variants[variant])),
-        ]
-
     def scenario_doc(
         self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
     ) -> dict[str, Any]:
-        """The scenario document of one run (before validation)."""
-        doc = self.base_doc
-        problems: list[tuple[str, str]] = []
-        for where, layer in self.layers(run_id, variant, params):
+        """The scenario document of one run (before validation): the base and the override
+        layers, each named in messages by where it comes from."""
+        if variant not in self.variants:
+            raise CampaignError(f"no variant {variant!r}; have {', '.join(self.variants)}")
+        drawn = self.params(run_id) if params is None else params
+        safe = re.sub(r"[^A-Za-z0-9._-]", "-", variant)
+        layers = {
+            "campaign": {
+                "id": f"{self.name}-run{run_id}-{safe}"[:128],
+                "description": f"campaign {self.name}, run {run_id}, variant {variant}",
+                "simulation.jit": self.jit,
+                "simulation.time_limit": self.time_limit,
+            },
+            "set": self.fixed,
+            "draws": {d.key: drawn[d.key] for d in self.draws},
+            f"variants.{join('', variant)}": self.variants[variant],
+        }
+        doc, problems = self.base_doc, []
+        for where, layer in layers.items():
             try:
                 doc = apply_overrides(doc, layer)
             except ScenarioError as exc:  # report every layer's problems, not the first's
@@ -206,7 +179,9 @@ def load_spec(
     doc = read_toml(p, "campaign file")
     if sets and isinstance(doc.get("set", {}), dict):
         doc["set"] = {**doc.get("set", {}), **sets}
-    return spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe).with_runs(runs)
+    if runs is not None and isinstance(doc.get("campaign"), dict):
+        doc["campaign"]["runs"] = runs
+    return spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe)
 
 
 def spec_from_dict(
@@ -233,26 +208,25 @@ def spec_from_dict(
             base_doc, _ = read_scenario_dict(path)
         except ScenarioError as exc:
             raise ScenarioError(source, [("campaign.base", exc.problems[0][1])]) from None
-    draws = []
-    for key, d in v["draws"].items():
-        if hasattr(d, "dist"):
-            draws.append(Draw(key, dist=_dist(d)))
-        else:
-            form = {k: getattr(d, k) for k in ("template", "expr") if hasattr(d, k)}
-            draws.append(Draw(key, **form, vars={n: _dist(x) for n, x in d.vars.items()}))
-    doc = {k: x.model_dump() if isinstance(x, BaseModel) else x for k, x in v.items()}
-    doc |= {"set": _flat(v["set"]), "draws": {d.key: d.to_dict() for d in draws}}
-    doc["variants"] = {k: _flat(x) for k, x in v["variants"].items()}
-    spec = CampaignSpec(doc, copy.deepcopy(base_doc), tuple(draws), source)
+    doc = CampaignDoc.model_construct(**v).model_dump(exclude_none=True)  # defaults filled in
+    doc["set"] = _flat(doc["set"])
+    doc["variants"] = {name: _flat(x) for name, x in doc["variants"].items()}
+    draws = tuple(_draw(key, d) for key, d in doc["draws"].items())
+    spec = CampaignSpec(doc, copy.deepcopy(base_doc), draws, source)
     if probe:
         _probe(spec)
     return spec
 
 
-def _dist(d: Any) -> Distribution:
-    kw = {k: x for k, x in d if k != "dist" and x is not None}
-    kw |= {k: tuple(kw[k]) for k in ("values", "weights") if k in kw}
-    return Distribution(d.dist, **kw)
+def _dist(d: dict[str, Any]) -> Distribution:
+    kw = {k: tuple(x) if isinstance(x, list) else x for k, x in d.items() if k != "dist"}
+    return Distribution(d["dist"], **kw)
+
+
+def _draw(key: str, d: dict[str, Any]) -> Draw:
+    if "dist" in d:
+        return Draw(key, dist=_dist(d))
+    return Draw(key, **{**d, "vars": {n: _dist(x) for n, x in d["vars"].items()}})
 
 
 def _flat(t: dict[str, Any]) -> dict[str, Any]:
