@@ -21,8 +21,7 @@ from pydantic import (
     model_validator,
 )
 
-from .._fields import Finite, NonNegative, Positive
-from ..config.scenario import DOC
+from .._fields import CONFIG, Finite, NonNegative, Positive
 from ..expressions import ExpressionError, parse
 from ..metrics import FaultMetrics
 from .draws import DISTRIBUTIONS, PLACEHOLDER
@@ -38,7 +37,7 @@ VarName = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
 
 
 class Campaign(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     name: Name = "campaign"
     base: str = Field(
         description="a built-in scenario ID or a scenario .toml (relative to this file)"
@@ -76,7 +75,7 @@ def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[B
     own |= {k: (types.get(k, Finite) | None, None) for k in opt}
     check = model_validator(mode="after")(_check_dist)
     return create_model(
-        kind, __config__=DOC, __validators__={"_check": check}, dist=(Literal[kind], ...), **own
+        kind, __config__=CONFIG, __validators__={"_check": check}, dist=(Literal[kind], ...), **own
     )
 
 
@@ -106,7 +105,7 @@ def _formula(form: str, doc: str) -> type[BaseModel]:
     ``vars`` drawn."""
     validators = {"_check": model_validator(mode="after")(_check_formula)}
     own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
-    return create_model(form, __config__=DOC, __validators__=validators, **own)
+    return create_model(form, __config__=CONFIG, __validators__=validators, **own)
 
 
 Template = _formula("template", "a string with {name} placeholders")
@@ -136,7 +135,7 @@ Draw = Annotated[
 class Metrics(BaseModel):
     """Arguments of :func:`arftc.metrics.fault_metrics`."""
 
-    model_config = DOC
+    model_config = CONFIG
     settle: Finite = 5.0
     peak_window: NonNegative = 10.0
     recovery_threshold: NonNegative = 0.05
@@ -145,14 +144,14 @@ class Metrics(BaseModel):
 class Success(BaseModel):
     """ok AND max|z1| <= bound on t >= settle, not counting [onset, onset + recovery)."""
 
-    model_config = DOC
+    model_config = CONFIG
     bound: Positive = 0.1
     settle: Finite = 5.0
     recovery: NonNegative = 0.0
 
 
 class Summary(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     worst: Annotated[int, Field(ge=0)] = 10
     scatter_metric: Literal[METRIC_NAMES] = "post_fault_peak"  # type: ignore[valid-type]
 
@@ -164,7 +163,7 @@ def _run_ids(v: int | list[int]) -> list[int]:
 class Debug(BaseModel):
     """Test hooks: kill a worker on these runs."""
 
-    model_config = DOC
+    model_config = CONFIG
     kill_worker_on_run: Annotated[
         Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]], AfterValidator(_run_ids)
     ] = []
@@ -174,7 +173,7 @@ class Debug(BaseModel):
 Overrides = dict[str, Any]
 CampaignDoc = create_model(
     "CampaignFile",
-    __config__=DOC,
+    __config__=CONFIG,
     campaign=(Campaign, ...),
     set=(Overrides, Field({}, description="scenario key path -> value")),
     draws=(dict[str, Draw], Field({}, description="key path -> draw")),

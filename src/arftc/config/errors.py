@@ -10,7 +10,7 @@ from __future__ import annotations
 import difflib
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from functools import cache, reduce
 from typing import Annotated, Any
 
@@ -18,9 +18,20 @@ from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from .._validation import ConfigError
 
-__all__ = ["ScenarioError", "join", "problems_of", "split_key_path", "validate_tables", "walk"]
+__all__ = [
+    "MAX_NESTING",
+    "ScenarioError",
+    "join",
+    "nodes",
+    "problems_of",
+    "split_key_path",
+    "validate_tables",
+    "walk",
+]
 
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
+MAX_NESTING = 32
+"""Deepest nesting of tables and arrays accepted in a document."""
 
 
 class ScenarioError(ValueError):
@@ -126,8 +137,17 @@ def child(node: dict[str, Any], seg: str | int, value: Any, root: dict[str, Any]
         extra = t.get("additionalProperties", not t.get("properties"))
         if extra is not False:
             return extra if isinstance(extra, dict) else {}
+    return unknown_key(seg, ts)
+
+
+def unknown_key(seg: str | int, ts: list[dict[str, Any]]) -> str:
+    """Why ``seg`` is no key of the tables ``ts``: their keys, and the closest."""
     known = list(dict.fromkeys(k for t in ts for k in t.get("properties", {})))
-    return f"unknown key{hint(seg, known)} (known keys: {', '.join(known)})"
+    return (
+        f"unknown key{hint(seg, known)} (known keys: {', '.join(known)})"
+        if known
+        else "unknown key"
+    )
 
 
 def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, str]:
@@ -149,15 +169,24 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
 # pydantic's errors as (key path, reason)
 # ---------------------------------------------------------------------------------------------
 
-_KINDS = "int_type int_from_float:an integer|float_type:a number|bool_type:true or false|string_type:a string|list_type tuple_type:an array|dict_type model_type dataclass_type model_attributes_type:a table"
-_KIND = {
-    t: kind for part in _KINDS.split("|") for ts, kind in [part.split(":")] for t in ts.split()
+_EXPECTED = {
+    "an integer": "int_type int_from_float",
+    "a number": "float_type",
+    "true or false": "bool_type",
+    "a string": "string_type",
+    "an array": "list_type tuple_type",
+    "a table": "dict_type model_type dataclass_type model_attributes_type",
 }
-_BOUND = {
-    "greater_than": ">",
-    "greater_than_equal": ">=",
-    "less_than": "<",
-    "less_than_equal": "<=",
+_MESSAGES = {  # formatted with the error's ctx, its input and ``seen`` (the input described)
+    **{t: f"expected {kind}, got {{seen}}" for kind, ts in _EXPECTED.items() for t in ts.split()},
+    "missing": "missing: this key is required",
+    "greater_than": "must be > {gt:g}, got {input:g}",
+    "greater_than_equal": "must be >= {ge:g}, got {input:g}",
+    "less_than": "must be < {lt:g}, got {input:g}",
+    "less_than_equal": "must be <= {le:g}, got {input:g}",
+    "finite_number": "must be finite, got {input}",
+    "too_short": "needs at least {min_length} entries, got {actual_length}",
+    "string_pattern_mismatch": "{input!r} is not allowed: use letters, digits, '.', '_' and '-'",
 }
 _OWN = {"controller", "plant", "simulation", "reference", "fault", "faults", "rbf"}
 
@@ -173,40 +202,27 @@ def remap(base: str, field: str) -> str:
     return f"{base}{field}" if field.startswith("[") or not base else f"{base}.{field}"
 
 
-def _choices(text: str) -> list[str]:
-    return [a or int(b) for a, b in re.findall(r"'([^']*)'|(-?\d+)", text)]
-
-
 def _reason(
     e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any]
 ) -> tuple[str, str]:
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
     path = reduce(join, segs, "")
-    if t in _KIND:
-        return path, f"expected {_KIND[t]}, got {describe(got)}"
-    if t == "missing":
-        return path, "missing: this key is required"
+    if t in _MESSAGES:
+        return path, _MESSAGES[t].format(**ctx, input=got, seen=describe(got))
     if t in ("extra_forbidden", "unexpected_keyword_argument"):
-        node = walk(segs[:-1], doc, root)[0]
-        why = node and child(node, segs[-1], value_at(doc, segs[:-1]), root)
-        return path, why if isinstance(why, str) else "unknown key"
+        node, table = walk(segs[:-1], doc, root)[0], value_at(doc, segs[:-1])
+        ts = tables(node, root, table) if node else []
+        refused = [t for t in ts if segs[-1] not in t.get("properties", {})]
+        return path, unknown_key(segs[-1], refused)
     if t in ("literal_error", "union_tag_invalid", "enum"):
         if t == "union_tag_invalid":
             path, got = join(path, _tag_key(ctx)), ctx.get("tag")
-        opts = _choices(ctx.get("expected") or ctx.get("expected_tags") or "")
+        text = ctx.get("expected") or ctx.get("expected_tags") or ""
+        opts = [a or int(b) for a, b in re.findall(r"'([^']*)'|(-?\d+)", text)]
         listed = ", ".join(map(repr, opts))
         return path, f"unknown value {got!r}; choose one of {listed}{hint(got, opts)}"
     if t == "union_tag_not_found":
         return join(path, _tag_key(ctx)), "missing: this key is required"
-    if t in _BOUND:
-        lim = next(iter(ctx.values()))
-        return path, f"must be {_BOUND[t]} {lim:g}, got {got:g}"
-    if t == "finite_number":
-        return path, f"must be finite, got {got}"
-    if t == "too_short":
-        return path, f"needs at least {ctx['min_length']} entries, got {ctx['actual_length']}"
-    if t == "string_pattern_mismatch":
-        return path, f"{got!r} is not allowed: use letters, digits, '.', '_' and '-'"
     err = ctx.get("error")
     if isinstance(err, ConfigError):
         return remap(path, err.field), err.reason
@@ -219,6 +235,15 @@ def _tag_key(ctx: dict[str, Any]) -> str:
     """The key naming the variant: ``'dist'`` for a field discriminator, else ``type``."""
     name = str(ctx.get("discriminator", ""))
     return name.strip("'") if name.startswith("'") else "type"
+
+
+def nodes(v: Any, path: str = "", depth: int = 0) -> Iterator[tuple[str, Any, int]]:
+    """``(key path, value, depth)`` of ``v`` and of everything in it, down to one level
+    below :data:`MAX_NESTING` (no deeper, so hostile documents cannot exhaust the stack)."""
+    yield path, v, depth
+    items = v.items() if isinstance(v, dict) else enumerate(v) if isinstance(v, list) else ()
+    for k, x in items if depth <= MAX_NESTING else ():
+        yield from nodes(x, join(path, k), depth + 1)
 
 
 def value_at(value: Any, segs: list[str | int]) -> Any:

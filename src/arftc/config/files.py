@@ -19,11 +19,10 @@ import tomli_w
 from .._version import __version__
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
-from .errors import ScenarioError, child, join, split_key_path, value_at, walk
+from .errors import MAX_NESTING, ScenarioError, child, join, nodes, split_key_path, value_at, walk
 from .scenario import scenario_from_dict, scenario_schema, scenario_to_dict
 
 __all__ = [
-    "MAX_NESTING",
     "apply_overrides",
     "dump_toml",
     "load_scenario",
@@ -33,21 +32,13 @@ __all__ = [
     "scenario_toml",
 ]
 
-MAX_NESTING = 32
-"""Deepest nesting of tables and arrays accepted in a document."""
-
 
 def nesting_problem(doc: Any) -> tuple[str, str] | None:
     """``(key path, reason)`` if ``doc`` nests deeper than :data:`MAX_NESTING`."""
-
-    def deep(v: Any, path: str, depth: int) -> str | None:  # (recursion stops at the limit)
-        if depth > MAX_NESTING:
-            return path
-        items = v.items() if isinstance(v, dict) else enumerate(v) if isinstance(v, list) else ()
-        return next((p for k, x in items if (p := deep(x, join(path, k), depth + 1))), None)
-
-    where = deep(doc, "", 0)
-    return where and (where, f"tables and arrays nest deeper than {MAX_NESTING} levels")
+    deep = next((p for p, _, depth in nodes(doc) if depth > MAX_NESTING), None)
+    return (
+        None if deep is None else (deep, f"tables and arrays nest deeper than {MAX_NESTING} levels")
+    )
 
 
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:

@@ -23,7 +23,6 @@ import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
-    ConfigDict,
     Discriminator,
     Field,
     Tag,
@@ -32,7 +31,7 @@ from pydantic import (
     model_validator,
 )
 
-from .._fields import Expr, Finite, Positive, num_or_list
+from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
 from .._functions import PYTHON_CALLABLE
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
@@ -42,7 +41,7 @@ from ..plant import Plant
 from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
-from .errors import ScenarioError, join, remap, validate_tables
+from .errors import ScenarioError, nodes, remap, validate_tables
 
 __all__ = [
     "OUTPUT_FORMATS",
@@ -55,7 +54,6 @@ __all__ = [
 OUTPUT_FORMATS = ("npz", "mat", "csv", "json")
 PAPER_RBF = {"low": -4.0, "high": 4.0, "nodes": 25, "width": 1.0}
 """The default RBF grid per ``f_i``: the paper's 25 nodes on [-4, 4], width 1 (sect. 4)."""
-DOC = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 def _own_fields(cls: type) -> list[Any]:
@@ -71,7 +69,7 @@ def _tagged(tag: str, cls: type, required: bool = False, **extra: Any) -> type[B
         factory = f.default_factory is not MISSING and Field(default_factory=f.default_factory)
         own[f.name] = (hints[f.name], f.default if f.default is not MISSING else factory or ...)
     kind = (Literal[tag], ... if required else tag)
-    return create_model(f"{cls.__name__}_{tag}", __config__=DOC, type=kind, **(own | extra))
+    return create_model(f"{cls.__name__}_{tag}", __config__=CONFIG, type=kind, **(own | extra))
 
 
 def _build(doc: BaseModel, cls: type, **kw: Any) -> Any:
@@ -111,7 +109,7 @@ ReferenceDoc = Annotated[Union[tuple(_REF_DOCS)], _by_type("sinusoid")]  # noqa:
 class RBFGrid(BaseModel):
     """``nodes`` centres evenly spaced on ``[low, high]``, one ``width``."""
 
-    model_config = DOC
+    model_config = CONFIG
     low: Finite
     high: Finite
     nodes: Annotated[int, Field(ge=1)]
@@ -121,7 +119,7 @@ class RBFGrid(BaseModel):
 class RBFCenters(BaseModel):
     """Given centres and widths (one, or one per centre)."""
 
-    model_config = DOC
+    model_config = CONFIG
     centers: Annotated[list[Finite], Field(min_length=1)]
     widths: num_or_list(Positive) = 1.0  # type: ignore[valid-type]
 
@@ -161,7 +159,7 @@ ControllerDoc = Annotated[Union[tuple(_CTRL_DOCS)], _by_type("ARFTC")]  # noqa: 
 class PlantDoc(BaseModel):
     """Eq. (1): functions are lists of numbers and expression strings."""
 
-    model_config = DOC
+    model_config = CONFIG
     n: Annotated[int, Field(ge=2, description="the order")]
     rho: Annotated[int, Field(ge=2, description="the relative degree, 2 <= rho <= n")]
     q: Annotated[int, Field(ge=1, description="the number of actuators")]
@@ -192,7 +190,7 @@ def _distinct(v: list[str]) -> list[str]:
 
 
 class Outputs(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     formats: Annotated[list[Literal["npz", "mat", "csv", "json"]], AfterValidator(_distinct)] = (
         list(OUTPUT_FORMATS)
     )
@@ -201,15 +199,15 @@ class Outputs(BaseModel):
 
 ScenarioDoc = create_model(
     "Scenario",
-    __config__=DOC,
+    __config__=CONFIG,
     id=(Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None, None),
     description=(str, ""),
-    x0=(list[Finite] | None, Field(None, description="initial state, n entries")),
     plant=(PlantDoc, ...),
     faults=(list[FaultDoc], []),
     reference=(ReferenceDoc, {"type": "sinusoid"}),
     controller=(ControllerDoc, {"type": "ARFTC"}),
     simulation=(SimulationOptions, Field(default_factory=SimulationOptions)),
+    x0=(list[Finite] | None, Field(None, description="initial state, n entries")),
     outputs=(Outputs, Field(default_factory=Outputs)),
 )
 
@@ -310,22 +308,22 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
         schedule = b("faults", lambda: FaultSchedule(tuple(faults), plant.q))
     reference = b("reference", lambda: _build(r, REFERENCE_TYPES[r.type])) if r else None
     controller = _controller(c, plant, fs or [], b) if c and plant else None
-    if problems:
-        raise ScenarioError(source, problems)
+
     parts = dict(plant=plant, controller=controller, reference=reference, faults=schedule)
-    sc = b(
-        "",
-        lambda: Scenario(
+
+    def scenario() -> Scenario:
+        sc = Scenario(
             docs["id"] or _default_id(source),
             **parts,
-            x0=tuple(x0) if x0 is not None else (0.0,) * plant.n,
+            x0=tuple(x0 or (0.0,) * plant.n),
             options=docs["simulation"],
             description=docs["description"],
             extra={"outputs": docs["outputs"].model_dump()},
-        ),
-    )
-    if sc is not None:
-        b("", lambda: sc.loop)  # plant, controller and faults agree
+        )
+        _ = sc.loop  # plant, controller and faults agree
+        return sc
+
+    sc = None if problems else b("", scenario)
     if problems:
         raise ScenarioError(source, problems)
     return sc
@@ -351,14 +349,6 @@ def _rbf_data(r: RBFNetwork | None) -> Any:
     return r.to_config()
 
 
-def _python_code(v: Any, path: str = "") -> list[str]:
-    """Key paths of the Python callables in a ``config()`` (see ``SymbolicFunction.to_config``)."""
-    if isinstance(v, str):
-        return [path] if v.startswith(PYTHON_CALLABLE) else []
-    items = v.items() if isinstance(v, dict) else enumerate(v) if isinstance(v, list) else ()
-    return [p for k, x in items for p in _python_code(x, join(path, k))]
-
-
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The fully resolved scenario as plain data; :func:`scenario_from_dict` of it builds an
     equivalent scenario (and the same dict again). It is the objects' own ``config()`` (which
@@ -373,7 +363,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     if not code:  # actuators are numbered 1..q, theta_hat0 and the networks as files give them
         cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
         cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": list(map(_rbf_data, ctrl.rbf))}
-        code = _python_code(cfg)
+        code = [p for p, v, _ in nodes(cfg) if isinstance(v, str) and v.startswith(PYTHON_CALLABLE)]
     if code:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"
         raise ScenarioError(sc.id, [(where, reason) for where in code])
