@@ -156,16 +156,13 @@ class Summary(BaseModel):
     scatter_metric: Literal[METRIC_NAMES] = "post_fault_peak"  # type: ignore[valid-type]
 
 
-def _run_ids(v: int | list[int]) -> list[int]:
-    return sorted({v} if isinstance(v, int) else set(v))
-
-
 class Debug(BaseModel):
     """Test hooks: kill a worker on these runs."""
 
     model_config = CONFIG
     kill_worker_on_run: Annotated[
-        Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]], AfterValidator(_run_ids)
+        Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]],
+        AfterValidator(lambda v: sorted({v} if isinstance(v, int) else set(v))),
     ] = []
     kill_worker_attempts: Literal["first", "always"] = "first"
 

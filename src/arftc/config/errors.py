@@ -18,16 +18,7 @@ from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from .._validation import ConfigError
 
-__all__ = [
-    "MAX_NESTING",
-    "ScenarioError",
-    "join",
-    "nodes",
-    "problems_of",
-    "split_key_path",
-    "validate_tables",
-    "walk",
-]
+__all__ = ["ScenarioError", "join", "problems_of", "split_key_path", "validate_tables", "walk"]
 
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
 MAX_NESTING = 32
@@ -214,7 +205,7 @@ def _reason(
         ts = tables(node, root, table) if node else []
         refused = [t for t in ts if segs[-1] not in t.get("properties", {})]
         return path, unknown_key(segs[-1], refused)
-    if t in ("literal_error", "union_tag_invalid", "enum"):
+    if t in ("literal_error", "union_tag_invalid"):
         if t == "union_tag_invalid":
             path, got = join(path, _tag_key(ctx)), ctx.get("tag")
         text = ctx.get("expected") or ctx.get("expected_tags") or ""

@@ -26,6 +26,7 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
+    ValidationError,
     ValidationInfo,
     create_model,
     model_validator,
@@ -41,7 +42,7 @@ from ..plant import Plant
 from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
-from .errors import ScenarioError, nodes, remap, validate_tables
+from .errors import ScenarioError, nodes, problems_of, remap, validate_tables
 
 __all__ = [
     "OUTPUT_FORMATS",
@@ -359,13 +360,17 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     parts = [("reference", sc.reference, REFERENCE_TYPES), ("controller", ctrl, CONTROLLER_TYPES)]
     parts += [(f"faults[{j}]", f, FAULT_TYPES) for j, f in enumerate(sc.faults.faults)]
     code = [where for where, obj, types in parts if type(obj) not in types.values()]
-    cfg = {} if code else sc.config()
     if not code:  # actuators are numbered 1..q, theta_hat0 and the networks as files give them
+        cfg = sc.config()
         cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
         cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": list(map(_rbf_data, ctrl.rbf))}
         code = [p for p, v, _ in nodes(cfg) if isinstance(v, str) and v.startswith(PYTHON_CALLABLE)]
     if code:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"
         raise ScenarioError(sc.id, [(where, reason) for where in code])
-    doc = ScenarioDoc.model_validate({k: cfg[k] for k in ScenarioDoc.model_fields if k in cfg})
+    cfg = {k: cfg[k] for k in ScenarioDoc.model_fields if k in cfg}
+    try:
+        doc = ScenarioDoc.model_validate(cfg)
+    except ValidationError as exc:  # e.g. an ID no file may have
+        raise ScenarioError(sc.id, problems_of(exc, [], cfg, scenario_schema())) from None
     return doc.model_dump(mode="json", by_alias=True, exclude_none=True)
