@@ -80,30 +80,24 @@ def hint(word: Any, choices: list[Any]) -> str:
 
 def variants(node: dict[str, Any], root: dict[str, Any]) -> list[dict[str, Any]]:
     """The alternatives of a schema node (refs followed, unions flattened, null dropped)."""
-    out, stack = [], [node]
-    while stack:
-        n = stack.pop(0)
-        while "$ref" in n:
-            n = root["$defs"][n["$ref"].rsplit("/", 1)[-1]]
-        subs = n.get("oneOf") or n.get("anyOf")
-        if subs:
-            stack = list(subs) + stack
-        elif n.get("type") != "null":
-            out.append(n)
-    return out
+    while "$ref" in node:
+        node = root["$defs"][node["$ref"].rsplit("/", 1)[-1]]
+    if subs := node.get("oneOf") or node.get("anyOf"):
+        return [v for sub in subs for v in variants(sub, root)]
+    return [] if node.get("type") == "null" else [node]
+
+
+def _tag(table: dict[str, Any]) -> Any:
+    return table.get("properties", {}).get("type", {}).get("const")
 
 
 def tables(node: dict[str, Any], root: dict[str, Any], value: Any) -> list[dict[str, Any]]:
-    """The table alternatives of ``node`` for ``value`` (its ``type`` picks among tagged ones)."""
+    """The table alternatives of ``node`` for ``value`` (its ``type`` picks among tagged ones,
+    the first by default)."""
     ts = [v for v in variants(node, root) if v.get("type") == "object"]
-    tagged = [t for t in ts if "const" in t.get("properties", {}).get("type", {})]
+    tagged = [t for t in ts if _tag(t) is not None]
     if tagged and isinstance(value, Mapping):
-        tag = value.get("type")
-        pick = (
-            tagged[:1]
-            if tag is None
-            else [t for t in tagged if t["properties"]["type"]["const"] == tag]
-        )
+        pick = [t for t in tagged if _tag(t) == value.get("type", _tag(tagged[0]))]
         if pick:
             return pick + [t for t in ts if t not in tagged]
     return ts
