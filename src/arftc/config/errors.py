@@ -10,7 +10,7 @@ from __future__ import annotations
 import difflib
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from functools import cache, reduce
 from typing import Annotated, Any
 
@@ -21,6 +21,8 @@ from .._validation import ConfigError
 __all__ = ["ScenarioError", "join", "problems_of", "split_key_path", "validate_tables", "walk"]
 
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
+MAX_NESTING = 32
+"""Deepest nesting of tables and arrays accepted in a document."""
 
 
 class ScenarioError(ValueError):
@@ -48,20 +50,11 @@ def join(path: str, seg: str | int) -> str:
     return f"{path}.{key}" if path else key
 
 
-def fmt(segs: list[str | int]) -> str:
-    return reduce(join, segs, "")
-
-
 def split_key_path(path: str) -> list[str | int] | None:
     """``"faults[0].eta"`` -> ``["faults", 0, "eta"]``; None if it is not a key path."""
-    segs: list[str | int] = []
-    for part in path.split("."):
-        m = re.fullmatch(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)", part)
-        if m is None:
-            return None
-        segs.append(m.group(1))
-        segs.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
-    return segs
+    if not re.fullmatch(r"[A-Za-z0-9_-]+(\[\d+\])*(\.[A-Za-z0-9_-]+(\[\d+\])*)*", path):
+        return None
+    return [int(i) if i else k for k, i in re.findall(r"([A-Za-z0-9_-]+)|\[(\d+)\]", path)]
 
 
 def describe(v: Any) -> str:
@@ -87,30 +80,24 @@ def hint(word: Any, choices: list[Any]) -> str:
 
 def variants(node: dict[str, Any], root: dict[str, Any]) -> list[dict[str, Any]]:
     """The alternatives of a schema node (refs followed, unions flattened, null dropped)."""
-    out, stack = [], [node]
-    while stack:
-        n = stack.pop(0)
-        while "$ref" in n:
-            n = root["$defs"][n["$ref"].rsplit("/", 1)[-1]]
-        subs = n.get("oneOf") or n.get("anyOf")
-        if subs:
-            stack = list(subs) + stack
-        elif n.get("type") != "null":
-            out.append(n)
-    return out
+    while "$ref" in node:
+        node = root["$defs"][node["$ref"].rsplit("/", 1)[-1]]
+    if subs := node.get("oneOf") or node.get("anyOf"):
+        return [v for sub in subs for v in variants(sub, root)]
+    return [] if node.get("type") == "null" else [node]
+
+
+def _tag(table: dict[str, Any]) -> Any:
+    return table.get("properties", {}).get("type", {}).get("const")
 
 
 def tables(node: dict[str, Any], root: dict[str, Any], value: Any) -> list[dict[str, Any]]:
-    """The table alternatives of ``node`` for ``value`` (its ``type`` picks among tagged ones)."""
+    """The table alternatives of ``node`` for ``value`` (its ``type`` picks among tagged ones,
+    the first by default)."""
     ts = [v for v in variants(node, root) if v.get("type") == "object"]
-    tagged = [t for t in ts if "const" in t.get("properties", {}).get("type", {})]
+    tagged = [t for t in ts if _tag(t) is not None]
     if tagged and isinstance(value, Mapping):
-        tag = value.get("type")
-        pick = (
-            tagged[:1]
-            if tag is None
-            else [t for t in tagged if t["properties"]["type"]["const"] == tag]
-        )
+        pick = [t for t in tagged if _tag(t) == value.get("type", _tag(tagged[0]))]
         if pick:
             return pick + [t for t in ts if t not in tagged]
     return ts
@@ -135,8 +122,17 @@ def child(node: dict[str, Any], seg: str | int, value: Any, root: dict[str, Any]
         extra = t.get("additionalProperties", not t.get("properties"))
         if extra is not False:
             return extra if isinstance(extra, dict) else {}
+    return unknown_key(seg, ts)
+
+
+def unknown_key(seg: str | int, ts: list[dict[str, Any]]) -> str:
+    """Why ``seg`` is no key of the tables ``ts``: their keys, and the closest."""
     known = list(dict.fromkeys(k for t in ts for k in t.get("properties", {})))
-    return f"unknown key{hint(seg, known)} (known keys: {', '.join(known)})"
+    return (
+        f"unknown key{hint(seg, known)} (known keys: {', '.join(known)})"
+        if known
+        else "unknown key"
+    )
 
 
 def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, str]:
@@ -158,15 +154,24 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
 # pydantic's errors as (key path, reason)
 # ---------------------------------------------------------------------------------------------
 
-_KINDS = "int_type int_from_float:an integer|float_type:a number|bool_type:true or false|string_type:a string|list_type tuple_type:an array|dict_type model_type dataclass_type model_attributes_type:a table"
-_KIND = {
-    t: kind for part in _KINDS.split("|") for ts, kind in [part.split(":")] for t in ts.split()
+_EXPECTED = {
+    "an integer": "int_type int_from_float",
+    "a number": "float_type",
+    "true or false": "bool_type",
+    "a string": "string_type",
+    "an array": "list_type tuple_type",
+    "a table": "dict_type model_type dataclass_type model_attributes_type",
 }
-_BOUND = {
-    "greater_than": ">",
-    "greater_than_equal": ">=",
-    "less_than": "<",
-    "less_than_equal": "<=",
+_MESSAGES = {  # formatted with the error's ctx, its input and ``seen`` (the input described)
+    **{t: f"expected {kind}, got {{seen}}" for kind, ts in _EXPECTED.items() for t in ts.split()},
+    "missing": "missing: this key is required",
+    "greater_than": "must be > {gt:g}, got {input:g}",
+    "greater_than_equal": "must be >= {ge:g}, got {input:g}",
+    "less_than": "must be < {lt:g}, got {input:g}",
+    "less_than_equal": "must be <= {le:g}, got {input:g}",
+    "finite_number": "must be finite, got {input}",
+    "too_short": "needs at least {min_length} entries, got {actual_length}",
+    "string_pattern_mismatch": "{input!r} is not allowed: use letters, digits, '.', '_' and '-'",
 }
 _OWN = {"controller", "plant", "simulation", "reference", "fault", "faults", "rbf"}
 
@@ -182,45 +187,27 @@ def remap(base: str, field: str) -> str:
     return f"{base}{field}" if field.startswith("[") or not base else f"{base}.{field}"
 
 
-def _choices(text: str) -> list[str]:
-    return [a or int(b) for a, b in re.findall(r"'([^']*)'|(-?\d+)", text)]
-
-
 def _reason(
-    e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any] | None
+    e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any]
 ) -> tuple[str, str]:
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
-    path = fmt(segs)
-    if t in _KIND:
-        return path, f"expected {_KIND[t]}, got {describe(got)}"
-    if t == "missing":
-        return path, "missing: this key is required"
+    path = reduce(join, segs, "")
+    if t in _MESSAGES:
+        return path, _MESSAGES[t].format(**ctx, input=got, seen=describe(got))
     if t in ("extra_forbidden", "unexpected_keyword_argument"):
-        known = ""
-        if root is not None:
-            node, _ = walk(segs[:-1], doc, root)
-            ts = tables(node, root, value_at(doc, segs[:-1])) if node else []
-            names = [k for t_ in ts for k in t_.get("properties", {})]
-            if names:
-                known = f"{hint(segs[-1], names)} (known keys: {', '.join(names)})"
-        return path, f"unknown key{known}"
-    if t in ("literal_error", "union_tag_invalid", "enum"):
+        node, table = walk(segs[:-1], doc, root)[0], value_at(doc, segs[:-1])
+        ts = tables(node, root, table) if node else []
+        refused = [t for t in ts if segs[-1] not in t.get("properties", {})]
+        return path, unknown_key(segs[-1], refused)
+    if t in ("literal_error", "union_tag_invalid"):
         if t == "union_tag_invalid":
             path, got = join(path, _tag_key(ctx)), ctx.get("tag")
-        opts = _choices(ctx.get("expected") or ctx.get("expected_tags") or "")
+        text = ctx.get("expected") or ctx.get("expected_tags") or ""
+        opts = [a or int(b) for a, b in re.findall(r"'([^']*)'|(-?\d+)", text)]
         listed = ", ".join(map(repr, opts))
         return path, f"unknown value {got!r}; choose one of {listed}{hint(got, opts)}"
     if t == "union_tag_not_found":
         return join(path, _tag_key(ctx)), "missing: this key is required"
-    if t in _BOUND:
-        lim = next(iter(ctx.values()))
-        return path, f"must be {_BOUND[t]} {lim:g}, got {got:g}"
-    if t == "finite_number":
-        return path, f"must be finite, got {got}"
-    if t == "too_short":
-        return path, f"needs at least {ctx['min_length']} entries, got {ctx['actual_length']}"
-    if t == "string_pattern_mismatch":
-        return path, f"{got!r} is not allowed: use letters, digits, '.', '_' and '-'"
     err = ctx.get("error")
     if isinstance(err, ConfigError):
         return remap(path, err.field), err.reason
@@ -233,6 +220,15 @@ def _tag_key(ctx: dict[str, Any]) -> str:
     """The key naming the variant: ``'dist'`` for a field discriminator, else ``type``."""
     name = str(ctx.get("discriminator", ""))
     return name.strip("'") if name.startswith("'") else "type"
+
+
+def nodes(v: Any, path: str = "", depth: int = 0) -> Iterator[tuple[str, Any, int]]:
+    """``(key path, value, depth)`` of ``v`` and of everything in it, down to one level
+    below :data:`MAX_NESTING` (no deeper, so hostile documents cannot exhaust the stack)."""
+    yield path, v, depth
+    items = v.items() if isinstance(v, dict) else enumerate(v) if isinstance(v, list) else ()
+    for k, x in items if depth <= MAX_NESTING else ():
+        yield from nodes(x, join(path, k), depth + 1)
 
 
 def value_at(value: Any, segs: list[str | int]) -> Any:
@@ -248,10 +244,7 @@ def value_at(value: Any, segs: list[str | int]) -> Any:
 
 
 def problems_of(
-    exc: ValidationError,
-    prefix: list[str | int],
-    doc: Any,
-    root: dict[str, Any] | None = None,
+    exc: ValidationError, prefix: list[str | int], doc: Any, root: dict[str, Any]
 ) -> list[tuple[str, str]]:
     """``exc``'s errors (of validating ``doc`` at ``prefix``) as ``(key path, reason)``.
 
