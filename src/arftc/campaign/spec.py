@@ -114,8 +114,15 @@ class CampaignSpec:
     def scenario(
         self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
     ) -> Scenario:
-        """The validated, runnable scenario of one run (raises ScenarioError): the base and
-        the override layers, each named in messages by where it comes from."""
+        """The validated, runnable scenario of one run (raises ScenarioError)."""
+        doc = self.scenario_doc(run_id, variant, params)
+        return scenario_from_dict(doc, source=f"{self.source} (run {run_id}, variant {variant})")
+
+    def scenario_doc(
+        self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """The scenario document of one run, unvalidated: the base and the override layers,
+        each named in messages by where it comes from."""
         if variant not in self.variants:
             raise CampaignError(f"no variant {variant!r}; have {', '.join(self.variants)}")
         drawn = self.params(run_id) if params is None else params
@@ -139,7 +146,7 @@ class CampaignSpec:
                 problems += [(_layer_path(where, p), r) for p, r in exc.problems]
         if problems:
             raise ScenarioError(self.source, problems)
-        return scenario_from_dict(doc, source=f"{self.source} (run {run_id}, variant {variant})")
+        return doc
 
 
 def _layer_path(where: str, path: str) -> str:

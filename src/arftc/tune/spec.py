@@ -29,13 +29,12 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, create_model, model_validator
 
-from .._fields import Finite, NonNegative, Positive
+from .._fields import CONFIG, Finite, NonNegative, Positive
 from ..campaign.file import Draw as DrawModel
 from ..campaign.file import Metrics
 from ..campaign.spec import CampaignSpec, spec_from_dict
 from ..config import ScenarioError, read_toml
 from ..config.errors import validate_tables
-from ..config.scenario import DOC
 from ..metrics import FaultMetrics
 
 __all__ = ["OBJECTIVE_METRICS", "SpaceEntry", "TuneSpec", "load_tune_spec", "tune_spec_from_dict"]
@@ -49,7 +48,7 @@ Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
 
 
 class Tune(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     name: Name = "tune"
     base: str = Field(description="a built-in scenario ID or a scenario .toml (relative)")
     trials: Annotated[int, Field(ge=1, le=100_000)] = 40
@@ -67,7 +66,7 @@ class Tune(BaseModel):
 class SpaceEntry(BaseModel):
     """One tuned constant: a float range (``log`` for a log scale) or a choice of values."""
 
-    model_config = DOC
+    model_config = CONFIG
     low: Finite | None = None
     high: Finite | None = None
     log: bool = False
@@ -91,7 +90,7 @@ class SpaceEntry(BaseModel):
 class DrawSet(BaseModel):
     """A set of draws: its own seed, the number of runs, and the distributions."""
 
-    model_config = DOC
+    model_config = CONFIG
     seed: Annotated[int, Field(ge=0)]
     runs: Annotated[int, Field(ge=1, le=1_000_000)] = 4
     draws: dict[str, DrawModel] = Field(  # type: ignore[valid-type]
@@ -100,7 +99,7 @@ class DrawSet(BaseModel):
 
 
 class Objective(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     metric: Literal[OBJECTIVE_METRICS] = "rms_z1_after"  # type: ignore[valid-type]
     aggregate: Literal["mean", "worst"] = "mean"
     control_weight: NonNegative = Field(
@@ -109,14 +108,14 @@ class Objective(BaseModel):
 
 
 class Constraints(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     max_abs_u: Positive | None = Field(None, description="budget on max |u_k| over the run")
     penalty: Positive = Field(1e3, description="a run's score when it fails or breaks a constraint")
 
 
 TuneDoc = create_model(
     "TuneFile",
-    __config__=DOC,
+    __config__=CONFIG,
     tune=(Tune, ...),
     set=(dict[str, Any], Field({}, description="scenario key path -> value")),
     space=(dict[str, SpaceEntry], Field(..., min_length=1)),
