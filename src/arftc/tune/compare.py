@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..config import ScenarioError, read_toml
-from .spec import TuneSpec, tune_spec_from_dict
+from ..config import ScenarioError
+from .spec import TuneSpec, read_with_sets, tune_spec_from_dict
 from .study import TuneResult, _strict, _write, run_tune
 
 __all__ = ["CompareSpec", "compare_report", "load_compare_spec", "run_compare"]
@@ -47,13 +47,8 @@ def load_compare_spec(
     path: str | Path, *, trials: int | None = None, sets: dict[str, Any] | None = None
 ) -> CompareSpec:
     """Read and validate a comparison file (``FILE: key.path: reason`` on problems)."""
-    src, p = str(path), Path(path)
-    if not p.exists():
-        raise ScenarioError(src, [("", "no such comparison file")])
-    doc = read_toml(p, "comparison file")
-    if sets and isinstance(doc.get("set", {}), dict):
-        doc["set"] = {**doc.get("set", {}), **sets}
-    return compare_spec_from_dict(doc, source=src, base_dir=p.parent, trials=trials)
+    doc = read_with_sets(path, "comparison file", sets)
+    return compare_spec_from_dict(doc, source=str(path), base_dir=Path(path).parent, trials=trials)
 
 
 def compare_spec_from_dict(

@@ -184,13 +184,20 @@ def load_tune_spec(
 ) -> TuneSpec:
     """Read and validate a tuning file (``trials`` overrides ``tune.trials``; ``sets`` join
     ``[set]``). Raises :class:`~arftc.config.ScenarioError` listing every problem."""
-    src, p = str(path), Path(path)
-    if not p.exists():
-        raise ScenarioError(src, [("", "no such tuning file")])
-    doc = read_toml(p, "tuning file")
+    doc = read_with_sets(path, "tuning file", sets)
+    return tune_spec_from_dict(doc, source=str(path), base_dir=Path(path).parent).with_trials(
+        trials
+    )
+
+
+def read_with_sets(path: str | Path, what: str, sets: dict[str, Any] | None) -> dict[str, Any]:
+    """The TOML document of a tuning or comparison file, ``sets`` joined to its ``[set]``."""
+    if not Path(path).exists():
+        raise ScenarioError(str(path), [("", f"no such {what}")])
+    doc = read_toml(Path(path), what)
     if sets and isinstance(doc.get("set", {}), dict):
         doc["set"] = {**doc.get("set", {}), **sets}
-    return tune_spec_from_dict(doc, source=src, base_dir=p.parent).with_trials(trials)
+    return doc
 
 
 def tune_spec_from_dict(
