@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -89,6 +90,63 @@ class SymbolicFunction:
         fn = ca.Function("f", syms, [self(*syms)])
         return np.array(fn(*[np.atleast_1d(np.asarray(a, dtype=float)) for a in args]))
 
+    def check_finite(
+        self, samples: dict[str, np.ndarray], where: str, *, scalar: bool = False
+    ) -> None:
+        """Evaluate every entry on sample points; refuse one non-finite at all of them.
+
+        Parameters
+        ----------
+        samples : dict[str, ndarray]
+            Per argument name, its sample values: shape (N,) for a scalar argument or
+            (size, N) for a vector one (all of the same N).
+        where : str
+            The sampled domain, for messages (``"y in [-10, 10]"``).
+        scalar : bool
+            The function is one value named by ``field`` itself (no ``[0]`` in messages).
+
+        Raises
+        ------
+        ConfigError
+            On the first entry (``plant.f[1]``) that is NaN or infinite at every point.
+
+        Warns
+        -----
+        ExpressionWarning
+            For an entry that is non-finite at some of the points, with the first of them.
+        """
+        from ._validation import ExpressionWarning
+
+        cols = [np.atleast_2d(np.asarray(samples[a], dtype=float)) for a in self.argnames]
+        npts = cols[0].shape[1]
+        syms = [ca.SX.sym(a, c.shape[0]) for a, c in zip(self.argnames, cols, strict=True)]
+        expr = self(*syms)
+        rows, ncols = self.shape
+        fn = ca.Function("check", syms, [ca.vec(expr.T)])
+        with np.errstate(all="ignore"):
+            vals = np.array(fn.map(npts)(*cols)).reshape(rows * ncols, npts)
+        for e in range(rows * ncols):
+            i, j = divmod(e, ncols)
+            field = self.field if scalar else f"{self.field}[{i}]"
+            field += f"[{j}]" if ncols > 1 else ""
+            bad = ~np.isfinite(vals[e])
+            if not bad.any():
+                continue
+            k = int(np.argmax(bad))
+            at = ", ".join(
+                f"{a} = {_point(c[:, k])}" for a, c in zip(self.argnames, cols, strict=True)
+            )
+            if bad.all():
+                raise ConfigError(
+                    field, f"is not finite anywhere on {where} (e.g. {vals[e, k]} at {at})"
+                )
+            warnings.warn(
+                f"{field}: is not finite at {at} ({int(bad.sum())} of {npts} sample points "
+                f"on {where}); the run fails if the loop gets there",
+                ExpressionWarning,
+                stacklevel=2,
+            )
+
     def to_config(self) -> Any:
         if callable(self.spec):
             return f"<python callable {getattr(self.spec, '__qualname__', repr(self.spec))}>"
@@ -105,6 +163,12 @@ class SymbolicFunction:
     @property
     def serializable(self) -> bool:
         return "<python callable" not in repr(self.to_config())
+
+
+def _point(v: np.ndarray) -> str:
+    if v.size == 1:
+        return f"{v[0]:.6g}"
+    return "[" + ", ".join(f"{x:.4g}" for x in v[:6]) + (", ...]" if v.size > 6 else "]")
 
 
 def expression_env(argnames: Sequence[str], args: Sequence[Any]) -> dict[str, Any]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["ConfigError"]
+__all__ = ["ConfigError", "ExpressionWarning"]
 
 
 class ConfigError(ValueError):
@@ -12,3 +12,7 @@ class ConfigError(ValueError):
         self.field = field
         self.reason = reason
         super().__init__(f"{field}: {reason}")
+
+
+class ExpressionWarning(UserWarning):
+    """An expression that is finite on part of its sampled domain only (see the message)."""

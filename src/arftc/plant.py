@@ -9,6 +9,7 @@ import casadi as ca
 import numpy as np
 
 from ._functions import SymbolicFunction
+from ._limits import check_limit, memory_mib
 from ._validation import ConfigError
 
 __all__ = ["KnownModel", "Plant"]
@@ -107,6 +108,10 @@ class Plant:
             raise ConfigError("plant.rho", f"must satisfy 2 <= rho <= n = {n}, got {rho}")
         if q < 1:
             raise ConfigError("plant.q", "must be >= 1")
+        # before anything of size n (the default n x n F) is allocated
+        check_limit("plant.n", "n", n)
+        check_limit("plant.q", "q", q)
+        memory_mib("plant.n", 400.0 * n * n, f"the n x n matrix F(y) (n = {n})")
         m = n - rho
         b = np.asarray(self.b, dtype=float) if not isinstance(self.b, str) else None
         if b is None or b.ndim != 2 or b.shape != (m + 1, q):
@@ -159,6 +164,12 @@ class Plant:
         bad = [s for s in ca.symvar(d) if not (s.name() == "t" or s.name().startswith("x"))]
         if bad:
             raise ConfigError("plant.disturbance", f"may depend on t and x only, found {bad}")
+        ys = np.linspace(-10.0, 10.0, 401)
+        for key in ("f", "phi0", "F"):
+            getattr(self, key).check_finite({"y": ys}, "y in [-10, 10]")
+        ts = np.linspace(0.0, 100.0, 401)
+        xs = np.stack([np.roll(ys, 37 * i) for i in range(n)])
+        self.disturbance.check_finite({"t": ts, "x": xs}, "t in [0, 100], x in [-10, 10]^n")
         beta_fn = ca.Function("beta", [y], [self.beta(y)])
         grid = np.linspace(-10.0, 10.0, 4001)
         values = np.array(beta_fn.map(grid.size)(grid.reshape(1, -1)))

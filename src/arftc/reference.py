@@ -200,6 +200,7 @@ class ExpressionReference(Reference):
         fn = SymbolicFunction([self.spec], (1, 1), ("t",), "reference.expression")
         object.__setattr__(self, "_fn", fn)
         fn(ca.SX.sym("t"))
+        fn.check_finite({"t": np.linspace(0.0, 100.0, 401)}, "t in [0, 100]", scalar=True)
 
     def expression(self, t: ca.SX) -> ca.SX:
         return self._fn(t)[0]  # type: ignore[attr-defined]

@@ -1,26 +1,174 @@
-"""What every command shares: the click group, ``_fail``, the ``--set`` option, error exits."""
+"""What every command shares: the click group, exit codes, ``_fail``, ``--set``, error exits.
+
+Exit codes (:data:`EXIT_CODES`): 0 the command ran and succeeded; 1 it ran and the simulation
+failed (the status is in its output); 2 bad input or usage (one line per problem, naming the
+key path); 3 an internal error (one line; ``--debug`` shows the traceback). No traceback
+reaches the user without ``--debug``.
+"""
 
 from __future__ import annotations
 
+import os
 import sys
+import traceback
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
 import click
 
+from .._limits import DEFAULT_LIMITS, LIMITS_DOC, set_limit
 from .._validation import ConfigError
 from .._version import __version__
 
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_CODES = {
+    EXIT_OK: "ran and succeeded",
+    EXIT_FAILED: "ran and the simulation failed (its status is in the output)",
+    EXIT_INPUT: "bad input or usage (one line per problem, naming the key path)",
+    EXIT_INTERNAL: "internal error (one line; --debug shows the traceback)",
+}
+MAX_ECHO = 300
+"""Longest message line echoed to the user (longer values are cut, the length is said)."""
+MAX_WARNINGS = 5
+"""Repeats of one warning shown before the rest are only counted."""
 
-def _fail(msg: str, code: int = 2) -> None:
-    click.echo(f"error: {msg}", err=True)
+
+def clip(text: str, limit: int = MAX_ECHO) -> str:
+    """``text`` cut to ``limit`` characters, saying how much was left out.
+
+    Parameters
+    ----------
+    text : str
+    limit : int
+
+    Returns
+    -------
+    str
+    """
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text) - limit} more characters)"
+
+
+def _fail(msg: str, code: int = EXIT_INPUT) -> None:
+    for line in str(msg).splitlines()[:50] or [""]:
+        click.echo(clip(f"error: {line}"), err=True)
     sys.exit(code)
 
 
-@click.group()
+class _Warnings:
+    """``warnings.showwarning`` for the CLI: ``warning: message`` lines, repeats capped."""
+
+    def __init__(self) -> None:
+        self.seen: dict[str, int] = {}
+
+    def __call__(self, message: Any, category: Any, *args: Any, **kw: Any) -> None:
+        text = clip(str(message))
+        n = self.seen[text] = self.seen.get(text, 0) + 1
+        if n <= MAX_WARNINGS:
+            click.echo(f"warning: {text}", err=True)
+
+    def summary(self) -> None:
+        extra = sum(n - MAX_WARNINGS for n in self.seen.values() if n > MAX_WARNINGS)
+        if extra:
+            click.echo(f"warning: {extra} repeated warnings not shown", err=True)
+
+
+def _debug_requested(ctx: click.Context) -> bool:
+    root = ctx.find_root()
+    return bool(root.params.get("debug")) or os.environ.get("ARFTC_DEBUG", "") not in ("", "0")
+
+
+class ArftcGroup(click.Group):
+    """The ``arftc`` group: maps every way of failing onto the documented exit codes."""
+
+    def main(self, args: Any = None, *a: Any, **kw: Any) -> Any:
+        # ``--debug`` is accepted anywhere on the line (``arftc run X --debug``)
+        argv = list(sys.argv[1:] if args is None else args)
+        if "--debug" in argv:
+            argv = ["--debug", *(x for x in argv if x != "--debug")]
+        return super().main(argv, *a, **kw)
+
+    def invoke(self, ctx: click.Context) -> Any:
+        shown = _Warnings()
+        old = warnings.showwarning
+        warnings.showwarning = shown
+        try:
+            return super().invoke(ctx)
+        except (click.exceptions.Exit, click.Abort):
+            raise
+        except click.ClickException as exc:
+            if exc.exit_code == EXIT_FAILED:  # e.g. click.FileError: bad input, not a failed run
+                exc.exit_code = EXIT_INPUT
+            raise
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            sys.exit(130)
+        except ConfigError as exc:  # bad input found late: still exit 2, no traceback
+            _fail(str(exc))
+        except Exception as exc:  # noqa: BLE001  (the one place that turns bugs into exit 3)
+            if _debug_requested(ctx):
+                traceback.print_exc()
+            what = clip(
+                f"{type(exc).__name__}: {exc}".strip().splitlines()[0]
+                if str(exc)
+                else type(exc).__name__
+            )
+            hint = "" if _debug_requested(ctx) else "; run again with --debug to see the traceback"
+            click.echo(f"internal error: {what}{hint}", err=True)
+            sys.exit(EXIT_INTERNAL)
+        finally:
+            warnings.showwarning = old
+            shown.summary()
+
+
+def _set_limits(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) -> None:
+    for item in values:
+        key, sep, raw = item.partition("=")
+        try:
+            value = int(raw.strip().replace("_", "")) if sep else None
+        except ValueError:
+            value = None
+        if value is None or key.strip() not in DEFAULT_LIMITS or value < 1:
+            raise click.BadParameter(
+                clip(
+                    f"expected KEY=N with N a positive integer and KEY one of "
+                    f"{', '.join(DEFAULT_LIMITS)}; got {item!r}"
+                ),
+                param_hint="--limit",
+            )
+        set_limit(key.strip(), value)
+
+
+EPILOG = (
+    "Exit codes: "
+    + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
+    + ". Limits (raise with --limit KEY=N or ARFTC_LIMIT_KEY=N): "
+    + LIMITS_DOC
+    + "."
+)
+
+
+@click.group(cls=ArftcGroup, epilog=EPILOG)
 @click.version_option(__version__, prog_name="arftc")
-def main() -> None:
+@click.option(
+    "--debug",
+    is_flag=True,
+    help="Show the traceback of an internal error (exit 3); accepted anywhere on the line.",
+)
+@click.option(
+    "--limit",
+    "limits",
+    multiple=True,
+    metavar="KEY=N",
+    callback=_set_limits,
+    expose_value=False,
+    help="Raise (or lower) a resource limit for this command (repeatable); see below.",
+)
+def main(debug: bool) -> None:
     """Adaptive robust fault-tolerant control (ARFTC): simulate, reproduce, compare."""
 
 
@@ -43,9 +191,11 @@ def user_errors() -> Iterator[None]:
     try:
         yield
     except ScenarioError as exc:
-        for line in exc.lines():
-            click.echo(line, err=True)
-        sys.exit(2)
+        for line in exc.lines()[:50]:
+            click.echo(clip(line), err=True)
+        if len(exc.lines()) > 50:
+            click.echo(f"... and {len(exc.lines()) - 50} more problems", err=True)
+        sys.exit(EXIT_INPUT)
     except ConfigError as exc:
         _fail(str(exc))
 

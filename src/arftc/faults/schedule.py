@@ -8,6 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._limits import check_limit
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault
 
@@ -36,6 +37,7 @@ class FaultSchedule:
 
     def __post_init__(self) -> None:
         faults = tuple(self.faults)
+        check_limit("faults", "faults", len(faults), "the number of faults")
         for j, f in enumerate(faults):
             if not isinstance(f, ActuatorFault):
                 raise ConfigError(f"faults[{j}]", f"not an actuator fault: {f!r}")

@@ -63,6 +63,8 @@ class StuckActuator(ActuatorFault):
         fn = SymbolicFunction(list(sigs), (len(sigs), 1), ("t",), "fault.signals") if sigs else None
         if fn is not None:
             fn(ca.SX.sym("t"))  # parse now: bad input fails before any work
+            t0 = float(self.onset)
+            fn.check_finite({"t": np.linspace(t0, t0 + 100.0, 401)}, f"t in [{t0:g}, {t0 + 100:g}]")
         object.__setattr__(self, "_signal_fn", fn)
 
     def basis(self, t: Any) -> ca.SX:

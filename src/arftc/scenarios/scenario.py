@@ -8,12 +8,13 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import ConfigError
 from ..controllers.base import Controller
 from ..faults import FaultSchedule
 from ..plant import Plant
 from ..reference import Reference
 from ..simulate.closed_loop import ClosedLoop
-from ..simulate.integrate import SimulationOptions, default_config, simulate
+from ..simulate.integrate import SimulationOptions, check_run_memory, default_config, simulate
 from ..simulate.result import Result
 
 __all__ = ["Scenario"]
@@ -45,9 +46,22 @@ class Scenario:
     description: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        x0 = np.asarray(self.x0, dtype=float).ravel()
+        bound = self.options.max_state
+        for i, v in enumerate(x0):
+            if not np.isfinite(v) or abs(v) > bound:
+                raise ConfigError(
+                    f"x0[{i}]",
+                    f"{v:g} is beyond simulation.max_state = {bound:g} (the bound of divergence)",
+                )
+
     @cached_property
     def loop(self) -> ClosedLoop:
-        return ClosedLoop(self.plant, self.controller, self.reference, self.faults)
+        """The closed loop; its size is checked against the memory limit before any run."""
+        loop = ClosedLoop(self.plant, self.controller, self.reference, self.faults)
+        check_run_memory(loop, self.options)
+        return loop
 
     def config(self) -> dict[str, Any]:
         cfg = default_config(self.loop, self.x0, self.options)

@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import Field
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
+from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from .._version import __version__
 from .cache import CACHE
@@ -103,6 +104,7 @@ class SimulationOptions:
                 raise ConfigError(f"simulation.{k}", "must be finite and > 0")
         if not np.isfinite(self.t0) or self.t_final <= self.t0:
             raise ConfigError("simulation.t_final", "must be greater than t0")
+        self._check_grid()
         if self.dt > self.t_final - self.t0:
             raise ConfigError("simulation.dt", "is longer than the horizon")
         tl = self.time_limit
@@ -112,6 +114,32 @@ class SimulationOptions:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"simulation.{k}", "must be an integer >= 1")
+
+    def _check_grid(self) -> None:
+        """Refuse a grid that overflows, cannot resolve its times or is too long (no allocation)."""
+        t0, t1, dt = self.t0, self.t_final, self.dt
+        span = t1 - t0
+        field = "simulation.t0" if abs(t0) > abs(t1) else "simulation.t_final"
+        if not np.isfinite(span):
+            raise ConfigError(field, f"the horizon t_final - t0 = {t1:g} - {t0:g} overflows")
+        field = field if span > 1e6 or abs(t0) > abs(t1) else "simulation.dt"
+        check_limit(
+            field,
+            "grid_points",
+            span / dt,
+            f"the output grid (t_final - t0) / dt = {span:g} / {dt:g}",
+        )
+        scale = max(1.0, abs(t0), abs(t1))
+        if dt < 1e-9 * scale:
+            raise ConfigError(
+                "simulation.dt",
+                f"{dt:g} is too small for times of magnitude {scale:g}: grid times would not "
+                f"differ in floating point (need dt >= {1e-9 * scale:g})",
+            )
+
+    def n_points(self) -> int:
+        """Points of the output grid (without the fault onsets added to it)."""
+        return int(round((self.t_final - self.t0) / self.dt)) + 2
 
     def grid(self) -> np.ndarray:
         n = int(round((self.t_final - self.t0) / self.dt))
@@ -124,6 +152,21 @@ class SimulationOptions:
     def to_config(self) -> dict[str, Any]:
         d = asdict(self)
         return d
+
+
+def check_run_memory(loop: ClosedLoop, opts: SimulationOptions) -> None:
+    """Refuse a run whose logged states and signals would exceed the memory limit.
+
+    The estimate counts the integrated states and every logged signal at each output point,
+    eight bytes each, times six (the state list, its array, the mapped outputs, the result's
+    arrays and the files' copies).
+    """
+    fn, _ = loop.outputs
+    width = loop.layout.size + sum(fn.numel_out(i) for i in range(fn.n_out()))
+    points = opts.n_points() + 2 * len(loop.schedule.faults)
+    field = "simulation.dt" if opts.t_final - opts.t0 < 1e6 else "simulation.t_final"
+    what = f"the run ({points} output points x {width} logged values)"
+    memory_mib(field, 48.0 * points * width, what)
 
 
 def cache_info() -> dict[str, int]:
