@@ -33,6 +33,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from arftc.core.files import atomic_path
 from arftc.simulate.result import Result
 
 __all__ = [
@@ -540,6 +541,7 @@ def save_figure(
         for out, fmt in targets:
             # reproducible PDFs: no creation date
             meta = {"CreationDate": None} if fmt == "pdf" else None
-            fig.savefig(out, format=fmt, dpi=dpi, metadata=meta)
+            with atomic_path(out) as tmp:
+                fig.savefig(tmp, format=fmt, dpi=dpi, metadata=meta)
             written.append(out)
     return written

@@ -65,6 +65,9 @@ from typing import Any
 
 import numpy as np
 
+from .._limits import check_limit, memory_mib
+from .._validation import ConfigError
+from ..config import ScenarioError
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario
 from ..simulate.cache import CACHE
@@ -574,6 +577,25 @@ def _maxrss_mib(who: int) -> float:
     return kb / 1024.0 if sys.platform != "darwin" else kb / 2**20
 
 
+def check_campaign_size(spec: CampaignSpec) -> None:
+    """Refuse a campaign over the ``runs`` or memory limit before anything is allocated.
+
+    Raises
+    ------
+    ScenarioError
+        On ``campaign.runs``, naming the limit and how to raise it.
+    """
+    n_var = len(spec.variant_names)
+    total = spec.total_runs * n_var
+    what = f"the campaign's runs ({spec.runs} draws x {spec.n_cells} grid cells x {n_var} variants)"
+    try:
+        check_limit("campaign.runs", "runs", total, what)
+        # the run list, the store's rows and the summary's copies: about 4 KiB a run
+        memory_mib("campaign.runs", 4096.0 * total, f"the campaign's {total} runs")
+    except ConfigError as exc:
+        raise ScenarioError(spec.source, [(exc.field, exc.reason)]) from None
+
+
 def run_campaign(
     spec: CampaignSpec,
     out: str | Path,
@@ -591,6 +613,7 @@ def run_campaign(
     one without ``resume``.
     """
     wall0 = time.perf_counter()
+    check_campaign_size(spec)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     store = Store(out)

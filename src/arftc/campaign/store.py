@@ -45,9 +45,16 @@ import numpy as np
 from .._version import __version__
 from ..metrics import FaultMetrics
 
-__all__ = ["METRIC_COLUMNS", "RUN_COLUMNS", "STORE_NAME", "Store"]
+__all__ = ["METRIC_COLUMNS", "RUN_COLUMNS", "SCHEMA_VERSION", "STORE_NAME", "Store", "StoreError"]
 
 STORE_NAME = "campaign.sqlite"
+SCHEMA_VERSION = 1
+"""Version of the store's tables (meta ``schema_version``; stores without it are version 1)."""
+
+
+class StoreError(ValueError):
+    """A campaign store that cannot be used: corrupt, foreign, or of a newer schema."""
+
 
 #: Scalar metric columns (the fields of FaultMetrics but the per-actuator max_abs_u).
 METRIC_COLUMNS: tuple[str, ...] = tuple(
@@ -97,14 +104,48 @@ class Store:
             p = p / STORE_NAME
         if not create and not p.is_file():
             raise FileNotFoundError(f"{p}: no campaign store here")
+        existed = p.is_file() and p.stat().st_size > 0
         p.parent.mkdir(parents=True, exist_ok=True)
         self.path = p
         self.conn = sqlite3.connect(p, timeout=60.0, isolation_level=None)
-        self.conn.execute("PRAGMA journal_mode=WAL")
-        # WAL + NORMAL: a committed transaction survives a crash of the process (not
-        # necessarily of the machine), at a fraction of the cost of FULL.
-        self.conn.execute("PRAGMA synchronous=NORMAL")
-        self._create()
+        try:
+            if existed:
+                self._check()
+            self.conn.execute("PRAGMA journal_mode=WAL")
+            # WAL + NORMAL: a committed transaction survives a crash of the process (not
+            # necessarily of the machine), at a fraction of the cost of FULL.
+            self.conn.execute("PRAGMA synchronous=NORMAL")
+            self._create()
+            if not existed:
+                self.set_meta("schema_version", SCHEMA_VERSION)
+        except sqlite3.DatabaseError as exc:
+            self.conn.close()
+            raise StoreError(f"{p}: not a readable campaign store ({exc})") from None
+        except StoreError:
+            self.conn.close()
+            raise
+
+    def _check(self) -> None:
+        """Refuse a corrupt file, a foreign SQLite database or a newer store's schema."""
+        try:
+            ok = self.conn.execute("PRAGMA quick_check").fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: not a readable campaign store ({exc})") from None
+        if ok is None or ok[0] != "ok":
+            why = ok[0] if ok else "no answer"
+            raise StoreError(f"{self.path}: the campaign store is corrupt (integrity check: {why})")
+        names = {r[0] for r in self.conn.execute("SELECT name FROM sqlite_master")}
+        if not {"meta", "runs"} <= names:
+            raise StoreError(
+                f"{self.path}: an SQLite file but not an arftc campaign store "
+                f"(tables: {', '.join(sorted(names)) or 'none'})"
+            )
+        version = self.get_meta("schema_version", 1)
+        if not isinstance(version, int) or version > SCHEMA_VERSION:
+            raise StoreError(
+                f"{self.path}: written with store schema {version!r}, newer than this arftc's "
+                f"({SCHEMA_VERSION}); use a newer arftc"
+            )
 
     # -- schema ---------------------------------------------------------------------------
     def _create(self) -> None:

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.files import write_text_atomic
 from .spec import CampaignError, CampaignSpec, spec_from_payload
 from .store import METRIC_COLUMNS, Store
 
@@ -181,7 +182,7 @@ def summarize(out: str | Path, *, plots: bool = True) -> Summary:
     finally:
         store.close()
     summ.markdown = _markdown(summ)
-    (out / "summary.md").write_text(summ.markdown)
+    write_text_atomic(out / "summary.md", summ.markdown)
     return summ
 
 

@@ -109,20 +109,30 @@ class ArftcGroup(click.Group):
             sys.exit(130)
         except ConfigError as exc:  # bad input found late: still exit 2, no traceback
             _fail(str(exc))
+        except ValueError as exc:
+            from ..config import ScenarioError
+
+            if not isinstance(exc, ScenarioError):
+                _internal(ctx, exc)
+            with user_errors():
+                raise
         except Exception as exc:  # noqa: BLE001  (the one place that turns bugs into exit 3)
-            if _debug_requested(ctx):
-                traceback.print_exc()
-            what = clip(
-                f"{type(exc).__name__}: {exc}".strip().splitlines()[0]
-                if str(exc)
-                else type(exc).__name__
-            )
-            hint = "" if _debug_requested(ctx) else "; run again with --debug to see the traceback"
-            click.echo(f"internal error: {what}{hint}", err=True)
-            sys.exit(EXIT_INTERNAL)
+            _internal(ctx, exc)
         finally:
             warnings.showwarning = old
             shown.summary()
+
+
+def _internal(ctx: click.Context, exc: BaseException) -> None:
+    """Exit 3 with one line (the traceback only with ``--debug``)."""
+    debug = _debug_requested(ctx)
+    if debug:
+        traceback.print_exception(exc)
+    text = str(exc).strip().splitlines()
+    what = clip(f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__)
+    hint = "" if debug else "; run again with --debug to see the traceback"
+    click.echo(f"internal error: {what}{hint}", err=True)
+    sys.exit(EXIT_INTERNAL)
 
 
 def _set_limits(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) -> None:

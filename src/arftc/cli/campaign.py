@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from ..campaign.store import StoreError
 from ._common import _fail, main, parse_sets, sets_option, user_errors
 
 # ---------------------------------------------------------------------------------------------
@@ -77,7 +78,7 @@ def campaign(
             sp, outdir, workers=workers, dask=dask_address, resume=resume, progress=progress
         )
         summ = summarize(outdir)
-    except CampaignError as exc:
+    except (CampaignError, StoreError) as exc:
         _fail(str(exc))
         return
     click.echo(
@@ -101,7 +102,7 @@ def summarize(directory: str, no_plots: bool) -> None:
 
     try:
         summ = run_summary(directory, plots=not no_plots)
-    except CampaignError as exc:
+    except (CampaignError, StoreError) as exc:
         _fail(str(exc))
         return
     click.echo(summ.markdown)
@@ -126,7 +127,7 @@ def rerun(directory: str, run_id: int, variants: tuple[str, ...], out: str | Non
 
     try:
         done = run_again(directory, run_id, variants or None, dest=out)
-    except (CampaignError, FileNotFoundError) as exc:
+    except (CampaignError, StoreError, FileNotFoundError) as exc:
         _fail(str(exc))
         return
     for r in done:

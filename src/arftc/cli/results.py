@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import click
 
-from ._common import _fail, main
+from ._common import _fail, clip, main
 
 FORMATS = ("mat", "csv", "npz", "hdf5", "json")
 
@@ -19,8 +20,8 @@ def _load(path: str):  # type: ignore[no-untyped-def]
         _fail(f"{path}: no result here (expected {p.with_suffix('.npz')}, written by `arftc run`)")
     try:
         return Result.load(p)
-    except (OSError, ValueError, KeyError) as exc:
-        _fail(f"{path}: not a readable arftc result ({exc})")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        _fail(f"{clip(path)}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})")
 
 
 @main.command()
@@ -38,7 +39,12 @@ def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     """Convert a saved RESULT (path with or without .npz) to other formats."""
     r = _load(result)
     base = Path(out) if out else Path(result).with_suffix("")
-    for f in r.save(base, formats=formats):
+    try:
+        files = r.save(base, formats=formats)
+    except OSError as exc:
+        _fail(f"{clip(str(base))}: cannot write: {exc.strerror or exc}")
+        return
+    for f in files:
         click.echo(f"wrote {f}")
 
 
@@ -64,4 +70,6 @@ def plot(result: str, signals: str, out: str | None) -> None:
         plot_run(r, path, signals=names)
     except ValueError as exc:
         _fail(str(exc))
+    except OSError as exc:
+        _fail(f"{clip(str(path))}: cannot write: {exc.strerror or exc}")
     click.echo(f"wrote {path}{'' if path.suffix else '.png, .pdf'}")

@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import click
 import numpy as np
 
 from .._validation import ConfigError
-from ._common import _fail, load_scenario_or_exit, main, sets_option, user_errors
+from ..core.files import check_writable, write_text_atomic
+from ._common import _fail, clip, load_scenario_or_exit, main, sets_option, user_errors
 
 
 @main.command("list")
@@ -42,21 +44,29 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
     extra = {} if t_final is None else {"simulation.t_final": t_final}
     sc = load_scenario_or_exit(scenario, sets, extra)
     outputs = sc.extra.get("outputs") or {}
+    outdir = Path(out)
+    try:  # before simulating: an unwritable --out is reported at once
+        check_writable(outdir)
+    except OSError as exc:
+        _fail(f"{clip(out)}: cannot write the results: {exc.strerror or exc}")
+        return
     try:
         result = sc.run()
     except ConfigError as exc:
         _fail(str(exc))
         return
-    outdir = Path(out)
     try:
         files = result.save(outdir / sc.id, tuple(outputs.get("formats", OUTPUT_FORMATS)))
-        if outputs.get("figure", True):
-            fig_base = outdir / f"{sc.id}_figure"
+    except OSError as exc:
+        _fail(f"{clip(out)}: cannot write the results: {exc.strerror or exc}")
+        return
+    if outputs.get("figure", True):
+        fig_base = outdir / f"{sc.id}_figure"
+        try:
             plot_run(result, fig_base)
             files += [fig_base.with_suffix(".png"), fig_base.with_suffix(".pdf")]
-    except OSError as exc:
-        _fail(f"{out}: cannot write the results: {exc.strerror or exc}")
-        return
+        except Exception as exc:  # noqa: BLE001  (the results are written; the figure is extra)
+            click.echo(clip(f"warning: figure not written ({type(exc).__name__}: {exc})"), err=True)
     _summary(sc.id, result)
     click.echo(f"wrote {', '.join(str(f) for f in files)}")
     if not result.ok:
@@ -84,9 +94,9 @@ def show(scenario: str, out: str | None, sets: tuple[str, ...]) -> None:
         click.echo(text, nl=False)
         return
     try:
-        Path(out).write_text(text)
+        write_text_atomic(out, text)
     except OSError as exc:
-        _fail(f"{out}: cannot write: {exc.strerror or exc}")
+        _fail(f"{clip(out)}: cannot write: {exc.strerror or exc}")
     click.echo(f"wrote {out}")
 
 
@@ -112,23 +122,35 @@ def schema(kind: str, out: str | None) -> None:
         click.echo(text)
         return
     try:
-        Path(out).write_text(text + "\n")
+        write_text_atomic(out, text + "\n")
     except OSError as exc:
-        _fail(f"{out}: cannot write: {exc.strerror or exc}")
+        _fail(f"{clip(out)}: cannot write: {exc.strerror or exc}")
     click.echo(f"wrote {out}")
+
+
+def strict_json(v: Any) -> Any:
+    """``v`` with every non-finite float as None, so that it is strict JSON (no NaN)."""
+    if isinstance(v, dict):
+        return {str(k): strict_json(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [strict_json(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if np.isfinite(v) else None
+    return v
 
 
 def _summary(name: str, result) -> None:  # type: ignore[no-untyped-def]
     t, z1 = result.t, result.z1
     m = t >= 5.0
+    u = result["u"]
     info = {
         "scenario": name,
         "status": result.status.value,
-        "max|z1| (t>=5)": float(np.max(np.abs(z1[m]))) if m.any() else float("nan"),
-        "rms z1 (t>=5)": float(np.sqrt(np.mean(z1[m] ** 2))) if m.any() else float("nan"),
-        "max|u_k|": np.max(np.abs(result["u"]), axis=0).round(3).tolist(),
+        "max|z1| (t>=5)": float(np.max(np.abs(z1[m]))) if m.any() else None,
+        "rms z1 (t>=5)": float(np.sqrt(np.mean(z1[m] ** 2))) if m.any() else None,
+        "max|u_k|": np.max(np.abs(u), axis=0).round(3).tolist() if len(u) else None,
         "wall time (s)": round(result.meta["wall_time"], 3),
     }
     if result.failure:
         info["failure"] = result.failure.to_dict()
-    click.echo(json.dumps(info, indent=2))
+    click.echo(json.dumps(strict_json(info), indent=2, allow_nan=False))

@@ -16,6 +16,7 @@ from .._version import __version__
 from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
 from ..config.errors import split_key_path, walk
 from ..controllers.rac import RACParameters
+from ..core.files import atomic_path, write_text_atomic
 from ..metrics import fault_metrics
 from ..scenarios.paper import paper_scenario
 from ..scenarios.scenario import Scenario
@@ -174,7 +175,7 @@ def reproduce(
     rep.files.append(_write_claims(rep, out, t_final))
     rep.wall_time = time.perf_counter() - wall0
     report = out / "report.md"
-    report.write_text(_report(rep, params, t_final, ov))
+    write_text_atomic(report, _report(rep, params, t_final, ov))
     rep.files.append(report)
     return rep
 
@@ -188,11 +189,11 @@ def _fmt(v: Any, fmt: str) -> str:
 def _write_table(rep: Reproduction, out: Path) -> list[Path]:
     csv_path, md_path = out / "metrics.csv", out / "metrics.md"
     keys = list(rep.rows[0])
-    with csv_path.open("w", newline="") as fh:
+    with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(rep.rows)
-    md_path.write_text(_markdown_table(rep.rows) + "\n")
+    write_text_atomic(md_path, _markdown_table(rep.rows) + "\n")
     return [csv_path, md_path]
 
 
@@ -410,7 +411,7 @@ def _strict_json(v: Any) -> Any:
 def _write_claims(rep: Reproduction, out: Path, t_final: float) -> Path:
     path = out / "claims.json"
     doc = {"preset": CLAIM_PRESET, "t_final": t_final, "claims": rep.claims}
-    path.write_text(json.dumps(_strict_json(doc), indent=2, allow_nan=False) + "\n")
+    write_text_atomic(path, json.dumps(_strict_json(doc), indent=2, allow_nan=False) + "\n")
     return path
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.files import atomic_path
+
 __all__ = ["Failure", "Result", "Status"]
 
 
@@ -161,44 +163,47 @@ class Result:
         written = []
         meta_json = json.dumps(self.metadata(), indent=2)
         for fmt in formats:
-            out = base.with_suffix(f".{fmt}")
-            if fmt == "npz":
-                np.savez_compressed(out, t=self.t, **self.signals, __metadata__=np.array(meta_json))
-            elif fmt == "mat":
-                from scipy.io import savemat
-
-                savemat(
-                    out,
-                    {
-                        "t": self.t,
-                        **{k.replace(".", "_"): v for k, v in self.signals.items()},
-                        "metadata_json": meta_json,
-                    },
-                    do_compression=True,
-                )
-            elif fmt == "csv":
-                cols = self.columns()
-                with out.open("w", newline="") as fh:
-                    w = csv.writer(fh)
-                    w.writerow(["t", *cols])
-                    data = np.column_stack([self.t, *cols.values()]) if cols else self.t[:, None]
-                    w.writerows(data.tolist())
-            elif fmt == "json":
-                out.write_text(meta_json)
-            elif fmt == "hdf5":
-                import h5py
-
-                out = base.with_suffix(".h5")
-                with h5py.File(out, "w") as h5:
-                    h5.create_dataset("t", data=self.t)
-                    grp = h5.create_group("signals")
-                    for k, v in self.signals.items():
-                        grp.create_dataset(k, data=v, compression="gzip")
-                    h5.attrs["metadata_json"] = meta_json
-            else:
+            if fmt not in ("npz", "mat", "csv", "json", "hdf5"):
                 raise ValueError(f"unknown format {fmt!r}; use npz, mat, csv, json or hdf5")
+            out = base.with_suffix(".h5" if fmt == "hdf5" else f".{fmt}")
+            with atomic_path(out) as tmp:  # a killed run leaves no partial file under `out`
+                self._write(tmp, fmt, meta_json)
             written.append(out)
         return written
+
+    def _write(self, out: Path, fmt: str, meta_json: str) -> None:
+        if fmt == "npz":
+            np.savez_compressed(out, t=self.t, **self.signals, __metadata__=np.array(meta_json))
+        elif fmt == "mat":
+            from scipy.io import savemat
+
+            savemat(
+                out,
+                {
+                    "t": self.t,
+                    **{k.replace(".", "_"): v for k, v in self.signals.items()},
+                    "metadata_json": meta_json,
+                },
+                do_compression=True,
+            )
+        elif fmt == "csv":
+            cols = self.columns()
+            with out.open("w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["t", *cols])
+                data = np.column_stack([self.t, *cols.values()]) if cols else self.t[:, None]
+                w.writerows(data.tolist())
+        elif fmt == "json":
+            out.write_text(meta_json)
+        else:
+            import h5py
+
+            with h5py.File(out, "w") as h5:
+                h5.create_dataset("t", data=self.t)
+                grp = h5.create_group("signals")
+                for k, v in self.signals.items():
+                    grp.create_dataset(k, data=v, compression="gzip")
+                h5.attrs["metadata_json"] = meta_json
 
     def columns(self) -> dict[str, np.ndarray]:
         """Every scalar component as its own column (``z_1``, ``theta_hat_12``, ...)."""

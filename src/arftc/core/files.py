@@ -1,0 +1,105 @@
+"""Atomic output files: written under a temporary name, then renamed over the final one.
+
+A process killed while writing (``kill -9``, a full disk, an exception) leaves at most a
+hidden ``.NAME.part-PID.SUFFIX`` file next to the target, never a partial file under the
+final name; the next write of the same target removes such leftovers. Every command that
+writes results (``arftc run``, ``export``, ``campaign``/``summarize``, ``reproduce``, and
+later ``tune``) goes through :func:`atomic_path` or :func:`write_text_atomic`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+__all__ = ["atomic_path", "check_writable", "partial_files", "write_text_atomic"]
+
+_PART = ".part-"
+
+
+def partial_files(final: str | Path) -> list[Path]:
+    """Leftover temporary files of ``final`` (from killed writers).
+
+    Parameters
+    ----------
+    final : str or Path
+
+    Returns
+    -------
+    list of Path
+    """
+    p = Path(final)
+    if not p.parent.is_dir():
+        return []
+    return sorted(p.parent.glob(f".{p.stem}{_PART}*{p.suffix}"))
+
+
+@contextmanager
+def atomic_path(final: str | Path) -> Iterator[Path]:
+    """A temporary path to write ``final`` to; renamed onto ``final`` if the block succeeds.
+
+    The temporary name keeps the suffix (writers such as ``numpy.savez`` or
+    ``scipy.io.savemat`` append their own otherwise) and lives in the same directory, so the
+    rename is atomic. On an exception the temporary file is removed and the exception
+    propagates; ``final`` is untouched.
+
+    Parameters
+    ----------
+    final : str or Path
+        The file to produce.
+
+    Yields
+    ------
+    Path
+        Where to write.
+    """
+    p = Path(final)
+    for old in partial_files(p):  # a killed writer's leftovers
+        old.unlink(missing_ok=True)
+    tmp = p.with_name(f".{p.stem}{_PART}{os.getpid()}{p.suffix}")
+    try:
+        yield tmp
+        if not tmp.exists():
+            raise FileNotFoundError(f"{tmp}: the writer produced no file")
+        os.replace(tmp, p)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_text_atomic(final: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``final`` atomically; returns ``final`` as a Path.
+
+    Parameters
+    ----------
+    final : str or Path
+    text : str
+
+    Returns
+    -------
+    Path
+    """
+    p = Path(final)
+    with atomic_path(p) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return p
+
+
+def check_writable(directory: str | Path) -> None:
+    """Raise OSError unless files can be created in ``directory`` (created if missing).
+
+    Checked before long work (a simulation, a campaign) so that an unwritable output
+    place is reported at once rather than after the work.
+
+    Parameters
+    ----------
+    directory : str or Path
+    """
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    probe = d / f".arftc-write-test-{os.getpid()}"
+    with open(probe, "w") as fh:
+        fh.write("")
+    probe.unlink()
