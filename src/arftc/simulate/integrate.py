@@ -13,7 +13,7 @@ import os
 import subprocess
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -27,6 +27,7 @@ from .._validation import ConfigError
 from .._version import __version__
 from .cache import CACHE
 from .closed_loop import ClosedLoop
+from .diagnose import capped_output, locate_nonfinite
 from .result import Failure, Result, Status
 
 __all__ = ["SimulationOptions", "cache_info", "simulate"]
@@ -277,6 +278,53 @@ def simulate(
     keep_state: bool = False,
     b: np.ndarray | None = None,
 ) -> Result:
+    opts = options or SimulationOptions()
+    with capped_output() as solver:
+        r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b)
+    X = r.signals["state"] if keep_state else r.signals.pop("state")
+    if solver.suppressed:
+        r.meta["solver_lines_suppressed"] = solver.suppressed
+    fail = r.failure
+    if fail is not None and r.status is not Status.TIMEOUT and len(X) and solver.nonfinite:
+        where = _explain(loop, float(r.t[-1]), X[-1], loop.parameters(float(r.t[-1]), b), opts)
+        if where is not None:
+            path = where.split(" = ", 1)[0].split(":", 1)[0]
+            msg = f"{where} (the first non-finite signal); {fail.message}"
+            r = replace(r, failure=Failure(fail.time, path, msg))
+    return r
+
+
+simulate.__doc__ = None  # set below, from _simulate
+
+
+def _explain(
+    loop: ClosedLoop, t: float, X: np.ndarray, P: np.ndarray, opts: SimulationOptions
+) -> str | None:
+    """Where the right-hand side turns non-finite: at the last good state or just after it."""
+    where = locate_nonfinite(loop, t, X, P)
+    if where is not None:
+        return where
+    with np.errstate(all="ignore"):
+        dX = np.asarray(loop.rhs(t, X, P)).ravel()
+        if not np.all(np.isfinite(dX)):
+            return None
+        for s in opts.dt * np.geomspace(1e-4, 1.0, 25):
+            where = locate_nonfinite(loop, t + s, X + s * dX, P)
+            if where is not None:
+                return where
+    return None
+
+
+def _simulate(
+    loop: ClosedLoop,
+    x0: Any,
+    options: SimulationOptions | None = None,
+    *,
+    seed: int | None = None,
+    config: dict[str, Any] | None = None,
+    keep_state: bool = False,
+    b: np.ndarray | None = None,
+) -> Result:
     """Integrate the closed loop and log its signals on the output grid.
 
     Parameters
@@ -299,7 +347,11 @@ def simulate(
     Result
         Status OK, DIVERGED (non-finite or above ``max_state``; the offending
         state block is named) or SOLVER_FAILURE (with the solver's message);
-        signals up to the last valid time either way.
+        signals up to the last valid time either way. When the right-hand side
+        turned non-finite, the failure names the first non-finite signal in
+        data-flow order by its key path (``plant.f[0]``, ``faults[0]``, ...; see
+        :func:`~arftc.simulate.diagnose.locate_nonfinite`). Solver messages are
+        capped (:func:`~arftc.simulate.diagnose.capped_output`).
     """
     opts = options or SimulationOptions()
     wall0 = time.perf_counter()
@@ -400,6 +452,9 @@ def simulate(
         meta["theta_blocks"] = {k: [s.start, s.stop] for k, s in th().items()}
     cfg = config if config is not None else default_config(loop, x0, opts)
     return Result(T, signals, status, failure, cfg, seed, __version__, meta)
+
+
+simulate.__doc__ = _simulate.__doc__
 
 
 def default_config(loop: ClosedLoop, x0: Any, opts: SimulationOptions) -> dict[str, Any]:

@@ -1,0 +1,179 @@
+"""Failures explained: solver output capped, and a non-finite right-hand side traced to its source.
+
+:class:`CappedOutput` stands in for ``sys.stderr`` and ``sys.stdout`` while a run integrates
+(CasADi and CVODES print through them): the first :data:`MAX_SOLVER_LINES` lines pass, the
+rest are counted and summarised in one line, so a diverging run cannot print megabytes.
+
+:func:`locate_nonfinite` names the first non-finite signal at a state, in data-flow order:
+the plant's expressions (``plant.f[0]``, ``plant.F[1][1]``, ...), the reference, the actuators
+and their faults (``faults[0]``), the K-filters, then the controller, each by its key path.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from .closed_loop import ClosedLoop
+
+__all__ = ["MAX_SOLVER_LINES", "CappedOutput", "capped_output", "locate_nonfinite"]
+
+MAX_SOLVER_LINES = 20
+"""Solver message lines shown per run; the others are counted."""
+
+_NONFINITE_MARKS = ("NaN detected", "Inf detected", "RHSFUNC")
+
+
+class CappedOutput:
+    """A text stream that passes its first ``limit`` lines to ``target`` and counts the rest.
+
+    Parameters
+    ----------
+    target : text stream
+    limit : int
+    """
+
+    def __init__(self, target: Any, limit: int = MAX_SOLVER_LINES) -> None:
+        self.target, self.limit = target, limit
+        self.lines = 0
+        self.suppressed = 0
+        self.nonfinite = False
+        self.open_line = False
+
+    def write(self, text: str) -> int:
+        if not self.nonfinite and any(m in text for m in _NONFINITE_MARKS):
+            self.nonfinite = True
+        if self.lines < self.limit:
+            self.target.write(text)
+            self.open_line = bool(text) and not text.endswith("\n")
+        else:
+            self.suppressed += text.count("\n")
+        self.lines += text.count("\n")
+        return len(text)
+
+    def flush(self) -> None:
+        self.target.flush()
+
+    def __getattr__(self, name: str) -> Any:  # isatty, encoding, ...
+        return getattr(self.target, name)
+
+
+@contextmanager
+def capped_output(limit: int = MAX_SOLVER_LINES) -> Iterator[CappedOutput]:
+    """Cap what is printed on stdout and stderr inside the block (one shared count).
+
+    Parameters
+    ----------
+    limit : int
+        Lines passed through; a summary line reports how many more there were.
+
+    Yields
+    ------
+    CappedOutput
+        The stderr stand-in (``suppressed``, ``nonfinite``: a NaN or Inf was reported).
+    """
+    old_err, old_out = sys.stderr, sys.stdout
+    err = CappedOutput(old_err, limit)
+    out = CappedOutput(old_out, limit)
+    sys.stderr, sys.stdout = err, out
+    try:
+        yield err
+    finally:
+        sys.stderr, sys.stdout = old_err, old_out
+        err.suppressed += out.suppressed
+        err.nonfinite |= out.nonfinite
+        if err.suppressed:
+            if err.open_line or out.open_line:
+                print(file=old_err)
+            print(
+                f"arftc: {err.suppressed} more solver message lines not shown "
+                f"(first {limit} shown)",
+                file=old_err,
+            )
+
+
+def _first_bad(values: np.ndarray) -> int | None:
+    bad = ~np.isfinite(np.asarray(values, dtype=float).ravel())
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+def locate_nonfinite(loop: ClosedLoop, t: float, X: np.ndarray, P: np.ndarray) -> str | None:
+    """The first non-finite signal at ``(t, X, P)`` in data-flow order, as a sentence.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    t : float
+    X : ndarray
+        Full integrated state.
+    P : ndarray
+        Runtime parameters in force at ``t``.
+
+    Returns
+    -------
+    str or None
+        ``"plant.f[0] = nan at t = 1.2, y = -0.5"`` (key path first), or None if every
+        signal is finite there.
+    """
+    plant = loop.plant
+    X = np.asarray(X, dtype=float).ravel()
+    if not np.all(np.isfinite(X)):
+        return None
+    x = X[: plant.n]
+    y = float(x[0])
+    at = f"at t = {t:.6g}, y = {y:.6g}"
+    with np.errstate(all="ignore"):
+        for key in ("phi0", "f", "F", "beta"):
+            fn = getattr(plant, key)
+            v = fn.numeric(y)
+            i = _first_bad(v)
+            if i is not None:
+                r, c = divmod(i, fn.shape[1]) if fn.shape[1] > 1 else (i, None)
+                path = f"plant.{key}[{r}]" + (f"[{c}]" if c is not None else "")
+                return f"{path} = {v.ravel()[i]} {at}"
+        d = plant.disturbance.numeric(t, x)
+        i = _first_bad(d)
+        if i is not None:
+            return f"plant.disturbance[{i}] = {d.ravel()[i]} {at}"
+        yr = loop.reference(t, plant.rho)
+        i = _first_bad(yr)
+        if i is not None:
+            return f"reference (derivative {i}) = {np.ravel(yr)[i]} {at}"
+        fn, names = loop.outputs
+        vals = dict(zip(names, (np.asarray(v) for v in fn(t, X, P)), strict=True))
+        u, v = vals.get("u"), vals.get("v")
+        if u is not None and v is not None:
+            k = _first_bad(u)
+            if k is not None and np.isfinite(np.ravel(v)[k]):
+                active = [
+                    j
+                    for j, f in enumerate(loop.schedule.faults)
+                    if f.actuator == k and f.onset <= t
+                ]
+                path = f"faults[{active[-1]}]" if active else f"actuator u_{k + 1}"
+                return f"{path}: actuator output u_{k + 1} = {np.ravel(u)[k]} {at}"
+        dX = np.asarray(loop.rhs(t, X, P)).ravel()
+        blocks = loop.layout.slices()
+        flt = getattr(getattr(loop.controller, "filters", None), "layout", None)
+        flt = flt() if callable(flt) else flt
+        filters = set(getattr(flt, "names", ()))
+        order = [b for b in blocks if b == "x"] + [b for b in blocks if b in filters]
+        order += [b for b in blocks if b != "x" and b not in filters]
+        for b in order:
+            i = _first_bad(dX[blocks[b]])
+            if i is None:
+                continue
+            if b == "x":
+                return f"plant (x{i + 1}') = {dX[blocks[b]][i]} {at}"
+            kind = "K-filter state" if b in filters else "controller state"
+            return f"controller ({kind} {b}[{i}], its derivative) = {dX[blocks[b]][i]} {at}"
+        for name in ("u_star", "v", *names):
+            val = vals.get(name)
+            i = _first_bad(val) if val is not None else None
+            if i is not None:
+                return f"controller (signal {name}[{i}]) = {np.ravel(val)[i]} {at}"
+    return None
