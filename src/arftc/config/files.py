@@ -57,8 +57,10 @@ def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     """A TOML document; every way of failing is a :class:`ScenarioError` naming the file."""
     src, p = str(path), Path(path)
     try:
-        with p.open("rb") as fh:
-            doc = tomllib.load(fh)
+        raw = p.read_bytes()
+        if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark (Windows editors)
+            raw = raw[3:]
+        doc = tomllib.loads(raw.decode("utf-8"))
     except (RecursionError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
         why = {
             RecursionError: "not valid TOML: nested too deeply",

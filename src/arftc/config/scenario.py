@@ -34,6 +34,7 @@ from pydantic import (
 
 from .._fields import Expr, Finite, Positive, num_or_list
 from .._functions import SymbolicFunction
+from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
 from ..controllers import CONTROLLER_TYPES as _CONTROLLERS
@@ -230,6 +231,10 @@ class _Builder:
             self.problems.append((where, f"{type(exc).__name__}: {exc}".strip()))
 
 
+def _nodes(e: Any) -> int:
+    return len(e.centers) if isinstance(e, RBFCenters) else 0 if e == "none" else e.nodes
+
+
 def _rbf(e: Any) -> RBFNetwork | None:
     if isinstance(e, RBFCenters):
         return RBFNetwork(e.centers, e.widths)
@@ -245,6 +250,16 @@ def _build(doc: BaseModel, cls: type, **kw: Any) -> Any:
 def _controller(c: BaseModel, plant: Plant, basis: tuple, b: _Builder) -> Any:
     ccls, pcls = CONTROLLER_TYPES[c.type]  # type: ignore[attr-defined]
     rbf_docs = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n  # type: ignore[attr-defined]
+    n0 = len(b.problems)
+    for i, e in enumerate(rbf_docs):  # sizes first: nothing is allocated before they pass
+        field = "nodes" if isinstance(e, RBFGrid) else "centers"
+        b(f"controller.rbf[{i}]", lambda e=e, f=field: check_limit(f, "rbf_nodes", _nodes(e)))
+    total = sum(_nodes(e) for e in rbf_docs)
+    what = f"the controller ({total} RBF centres, n = {plant.n}, rho = {plant.rho})"
+    if len(b.problems) == n0:
+        b("controller.rbf", lambda: memory_mib("", 4096.0 * total * plant.n * plant.rho, what))
+    if len(b.problems) > n0:
+        return None
     rbfs = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(rbf_docs)]
     params = b("controller", lambda: _build(c, pcls))
     if params is None or any(
