@@ -11,6 +11,7 @@ and their faults (``faults[0]``), the K-filters, then the controller, each by it
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -20,12 +21,13 @@ import numpy as np
 
 from .closed_loop import ClosedLoop
 
-__all__ = ["MAX_SOLVER_LINES", "CappedOutput", "capped_output", "locate_nonfinite"]
+__all__ = ["MAX_SOLVER_LINES", "CappedOutput", "capped_output", "describe_row", "locate_nonfinite"]
 
 MAX_SOLVER_LINES = 20
 """Solver message lines shown per run; the others are counted."""
 
 _NONFINITE_MARKS = ("NaN detected", "Inf detected", "RHSFUNC")
+_ROW = re.compile(r"detected for output ode, at \(row (\d+)")
 
 
 class CappedOutput:
@@ -43,10 +45,14 @@ class CappedOutput:
         self.suppressed = 0
         self.nonfinite = False
         self.open_line = False
+        self.row: int | None = None
 
     def write(self, text: str) -> int:
         if not self.nonfinite and any(m in text for m in _NONFINITE_MARKS):
             self.nonfinite = True
+        if self.row is None and "detected for output ode" in text:
+            m = _ROW.search(text)
+            self.row = int(m.group(1)) if m else None
         if self.lines < self.limit:
             self.target.write(text)
             self.open_line = bool(text) and not text.endswith("\n")
@@ -86,6 +92,7 @@ def capped_output(limit: int = MAX_SOLVER_LINES) -> Iterator[CappedOutput]:
         sys.stderr, sys.stdout = old_err, old_out
         err.suppressed += out.suppressed
         err.nonfinite |= out.nonfinite
+        err.row = err.row if err.row is not None else out.row
         if err.suppressed:
             if err.open_line or out.open_line:
                 print(file=old_err)
@@ -158,9 +165,7 @@ def locate_nonfinite(loop: ClosedLoop, t: float, X: np.ndarray, P: np.ndarray) -
                 return f"{path}: actuator output u_{k + 1} = {np.ravel(u)[k]} {at}"
         dX = np.asarray(loop.rhs(t, X, P)).ravel()
         blocks = loop.layout.slices()
-        flt = getattr(getattr(loop.controller, "filters", None), "layout", None)
-        flt = flt() if callable(flt) else flt
-        filters = set(getattr(flt, "names", ()))
+        filters = _filter_blocks(loop)
         order = [b for b in blocks if b == "x"] + [b for b in blocks if b in filters]
         order += [b for b in blocks if b != "x" and b not in filters]
         for b in order:
@@ -176,4 +181,33 @@ def locate_nonfinite(loop: ClosedLoop, t: float, X: np.ndarray, P: np.ndarray) -
             i = _first_bad(val) if val is not None else None
             if i is not None:
                 return f"controller (signal {name}[{i}]) = {np.ravel(val)[i]} {at}"
+    return None
+
+
+def _filter_blocks(loop: ClosedLoop) -> set[str]:
+    flt = getattr(getattr(loop.controller, "filters", None), "layout", None)
+    flt = flt() if callable(flt) else flt
+    return set(getattr(flt, "names", ()))
+
+
+def describe_row(loop: ClosedLoop, row: int) -> str | None:
+    """The state entry whose derivative the solver reported non-finite (``"plant (x2')"``).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    row : int
+        Row of the right-hand side, as in CasADi's ``NaN detected ... at (row R, col 0)``.
+
+    Returns
+    -------
+    str or None
+    """
+    for name, sl in loop.layout.slices().items():
+        if sl.start <= row < sl.stop:
+            i = row - sl.start
+            if name == "x":
+                return f"plant (x{i + 1}')"
+            kind = "K-filter state" if name in _filter_blocks(loop) else "controller state"
+            return f"controller ({kind} {name}[{i}], its derivative)"
     return None

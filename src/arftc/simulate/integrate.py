@@ -27,7 +27,7 @@ from .._validation import ConfigError
 from .._version import __version__
 from .cache import CACHE
 from .closed_loop import ClosedLoop
-from .diagnose import capped_output, locate_nonfinite
+from .diagnose import capped_output, describe_row, locate_nonfinite
 from .result import Failure, Result, Status
 
 __all__ = ["SimulationOptions", "cache_info", "simulate"]
@@ -287,8 +287,15 @@ def simulate(
     fail = r.failure
     if fail is not None and r.status is not Status.TIMEOUT and len(X) and solver.nonfinite:
         where = _explain(loop, float(r.t[-1]), X[-1], loop.parameters(float(r.t[-1]), b), opts)
+        path = where.split(" = ", 1)[0].split(":", 1)[0] if where else None
+        if where is None and solver.row is not None:  # the solver's row: its state block
+            found = describe_row(loop, solver.row)
+            if found is not None:
+                path = next(
+                    k for k, sl in loop.layout.slices().items() if sl.start <= solver.row < sl.stop
+                )
+                where = f"{found} = non-finite after t = {float(r.t[-1]):.6g}"
         if where is not None:
-            path = where.split(" = ", 1)[0].split(":", 1)[0]
             msg = f"{where} (the first non-finite signal); {fail.message}"
             r = replace(r, failure=Failure(fail.time, path, msg))
     return r

@@ -1,0 +1,86 @@
+"""Failures explained (arftc.simulate.diagnose): capped solver output, and a non-finite
+right-hand side blamed on the first non-finite signal in data-flow order by key path."""
+
+from __future__ import annotations
+
+import io
+import sys
+import warnings
+
+import numpy as np
+
+from arftc.config import load_scenario
+from arftc.simulate.diagnose import CappedOutput, capped_output, locate_nonfinite
+from arftc.simulate.result import Status
+
+
+def test_capped_output_passes_the_first_lines_and_counts_the_rest(capsys):
+    with capped_output(limit=3) as err:
+        for i in range(1000):
+            print(f"line {i}", file=sys.stderr)
+        print("NaN detected for output ode", file=sys.stderr)
+    captured = capsys.readouterr().err.splitlines()
+    assert captured[:3] == ["line 0", "line 1", "line 2"]
+    assert captured[3:] == ["arftc: 998 more solver message lines not shown (first 3 shown)"]
+    assert err.suppressed == 998 and err.nonfinite
+
+
+def test_capped_output_restores_the_streams():
+    old = sys.stderr, sys.stdout
+    with capped_output():
+        assert isinstance(sys.stderr, CappedOutput)
+    assert (sys.stderr, sys.stdout) == old
+    buf = io.StringIO()
+    s = CappedOutput(buf, 1)
+    s.write("a\nb\n")
+    s.write("c\n")
+    assert buf.getvalue() == "a\nb\n" and s.suppressed == 1
+
+
+def _run(overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = load_scenario("paper-case1-v1", {"simulation.t_final": 2.0, **overrides})
+    return sc, sc.run()
+
+
+def test_nan_from_a_plant_expression_names_it_not_a_controller_state(capfd):
+    sc, r = _run({"plant.f": ["log(y)", 0]})  # y(0) = 0: -inf at the first call
+    assert r.status is Status.SOLVER_FAILURE
+    assert r.failure.signal == "plant.f[0]"
+    assert r.failure.message.startswith("plant.f[0] = -inf at t = 0, y = 0")
+    assert "v_kappa" not in r.failure.signal
+
+
+def test_nan_reached_later_is_traced_to_the_plant_expression():
+    # sqrt(y + 1.5): finite while y > -1.5; the reference swings y below it after a fault
+    sc, r = _run({"plant.f": ["sqrt(y + 0.9)", 0], "x0": [0.0, -3.0], "simulation.t_final": 3.0})
+    if r.ok:  # the loop never got there: nothing to explain
+        return
+    assert r.failure.signal == "plant.f[0]", r.failure
+    assert "nan" in r.failure.message
+
+
+def test_locate_nonfinite_follows_data_flow_order():
+    sc = load_scenario("paper-case2-v1", {"simulation.t_final": 1.0})
+    loop = sc.loop
+    X = loop.initial_state(np.asarray(sc.x0), 0.0)
+    P = loop.parameters(0.0)
+    assert locate_nonfinite(loop, 0.0, X, P) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bad = load_scenario(
+            "paper-case2-v1", {"plant.beta": ["1 + abs(y*cos(y))", "abs(1/(y - 0.2501)) + 5"]}
+        )
+    # beta is checked on [-10, 10] only at its sample points; at y = 0.2501 it is inf
+    X = bad.loop.initial_state(np.asarray([0.2501, 1.0]), 0.0)
+    where = locate_nonfinite(bad.loop, 0.0, X, bad.loop.parameters(0.0))
+    assert where is not None and where.startswith("plant.beta[1] = inf")
+
+
+def test_an_escape_whose_nonfinite_point_is_not_found_names_the_solver_row():
+    sc, r = _run({"plant.f": ["5*y^3", 0], "x0": [2.0, 0.0], "simulation.max_state": 1e6})
+    assert r.status in (Status.DIVERGED, Status.SOLVER_FAILURE)
+    # CVODES reports the Inf in row 1 (x2'), which is the plant's, not a controller state's
+    assert r.failure.signal == "x", r.failure
+    assert r.failure.message.startswith("plant (x2') = non-finite after t = ")
