@@ -53,12 +53,16 @@ def test_nan_from_a_plant_expression_names_it_not_a_controller_state(capfd):
 
 
 def test_nan_reached_later_is_traced_to_the_plant_expression():
-    # sqrt(y + 1.5): finite while y > -1.5; the reference swings y below it after a fault
-    sc, r = _run({"plant.f": ["sqrt(y + 0.9)", 0], "x0": [0.0, -3.0], "simulation.t_final": 3.0})
-    if r.ok:  # the loop never got there: nothing to explain
-        return
+    # sqrt(y + 0.5) is NaN once y < -0.5, which this start reaches within 0.02 s; the
+    # solver's own report blames the largest state (v_kappa)
+    sc, r = _run(
+        {"plant.f": ["sqrt(y + 0.5)", 0], "x0": [-0.45, -5.0], "simulation.max_num_steps": 5000}
+    )
+    assert r.status is Status.SOLVER_FAILURE
     assert r.failure.signal == "plant.f[0]", r.failure
-    assert "nan" in r.failure.message
+    assert r.failure.message.startswith("plant.f[0] = nan at t = ")
+    y = float(r.failure.message.split("y = ")[1].split(" ")[0])
+    assert y < -0.5
 
 
 def test_locate_nonfinite_follows_data_flow_order():
@@ -79,7 +83,15 @@ def test_locate_nonfinite_follows_data_flow_order():
 
 
 def test_an_escape_whose_nonfinite_point_is_not_found_names_the_solver_row():
-    sc, r = _run({"plant.f": ["5*y^3", 0], "x0": [2.0, 0.0], "simulation.max_state": 1e6})
+    sc, r = _run(
+        {
+            "plant.f": ["5*y^3", 0],
+            "x0": [2.0, 0.0],
+            "simulation.max_state": 1e6,
+            "simulation.t_final": 0.1,
+            "simulation.max_num_steps": 5000,
+        }
+    )
     assert r.status in (Status.DIVERGED, Status.SOLVER_FAILURE)
     # CVODES reports the Inf in row 1 (x2'), which is the plant's, not a controller state's
     assert r.failure.signal == "x", r.failure
