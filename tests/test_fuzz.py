@@ -314,4 +314,4 @@ def test_fuzz_full_set_under_a_memory_cap(tmp_path):
     )  # fmt: skip
     assert res.returncode == 0, res.stdout[-5000:] + res.stderr[-2000:]
     assert "1 passed" in res.stdout
-    assert "520 passing examples" in res.stdout, res.stdout[-3000:]
+    assert "520 passing, 0 failing" in res.stdout, res.stdout[-3000:]
