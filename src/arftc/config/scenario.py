@@ -34,6 +34,7 @@ from pydantic import (
 
 from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
 from .._functions import PYTHON_CALLABLE
+from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
 from ..controllers import CONTROLLER_TYPES
@@ -246,6 +247,10 @@ class _Builder:
             self.problems.append((where, f"{type(exc).__name__}: {exc}".strip()))
 
 
+def _nodes(e: Any) -> int:
+    return len(e.centers) if isinstance(e, RBFCenters) else 0 if e == "none" else e.nodes
+
+
 def _rbf(e: Any) -> RBFNetwork | None:
     if isinstance(e, RBFCenters):
         return RBFNetwork(e.centers, e.widths)
@@ -257,6 +262,16 @@ def _controller(c: Any, plant: Plant, faults: list[Any], b: _Builder) -> Any:
     if basis is None:  # the faults' signals, each once
         basis = list(dict.fromkeys(s for f in faults for s in getattr(f, "signals", ())))
     entries = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n
+    n0 = len(b.problems)
+    for i, e in enumerate(entries):  # sizes first: nothing is allocated before they pass
+        field = "nodes" if isinstance(e, RBFGrid) else "centers"
+        b(f"controller.rbf[{i}]", lambda e=e, f=field: check_limit(f, "rbf_nodes", _nodes(e)))
+    total = sum(_nodes(e) for e in entries)
+    what = f"the controller ({total} RBF centres, n = {plant.n}, rho = {plant.rho})"
+    if len(b.problems) == n0:
+        b("controller.rbf", lambda: memory_mib("", 4096.0 * total * plant.n * plant.rho, what))
+    if len(b.problems) > n0:
+        return None
     rbfs = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(entries)]
     params = b("controller", lambda: _build(c, _params(cls)))
     if params is None or any(r is None and e != "none" for r, e in zip(rbfs, entries, strict=True)):

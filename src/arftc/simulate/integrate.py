@@ -13,7 +13,7 @@ import os
 import subprocess
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -22,10 +22,12 @@ import numpy as np
 from pydantic import Field
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
+from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from .._version import __version__
 from .cache import CACHE
 from .closed_loop import ClosedLoop
+from .diagnose import capped_output, describe_row, locate_nonfinite
 from .result import Failure, Result, Status
 
 __all__ = ["SimulationOptions", "cache_info", "simulate"]
@@ -111,6 +113,7 @@ class SimulationOptions:
                 raise ConfigError(f"simulation.{k}", "must be finite and > 0")
         if not np.isfinite(self.t0) or self.t_final <= self.t0:
             raise ConfigError("simulation.t_final", "must be greater than t0")
+        self._check_grid()
         if self.dt > self.t_final - self.t0:
             raise ConfigError("simulation.dt", "is longer than the horizon")
         tl = self.time_limit
@@ -124,6 +127,32 @@ class SimulationOptions:
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"simulation.{k}", "must be an integer >= 1")
 
+    def _check_grid(self) -> None:
+        """Refuse a grid that overflows, cannot resolve its times or is too long (no allocation)."""
+        t0, t1, dt = self.t0, self.t_final, self.dt
+        span = t1 - t0
+        field = "simulation.t0" if abs(t0) > abs(t1) else "simulation.t_final"
+        if not np.isfinite(span):
+            raise ConfigError(field, f"the horizon t_final - t0 = {t1:g} - {t0:g} overflows")
+        field = field if span > 1e6 or abs(t0) > abs(t1) else "simulation.dt"
+        check_limit(
+            field,
+            "grid_points",
+            span / dt,
+            f"the output grid (t_final - t0) / dt = {span:g} / {dt:g}",
+        )
+        scale = max(1.0, abs(t0), abs(t1))
+        if dt < 1e-9 * scale:
+            raise ConfigError(
+                "simulation.dt",
+                f"{dt:g} is too small for times of magnitude {scale:g}: grid times would not "
+                f"differ in floating point (need dt >= {1e-9 * scale:g})",
+            )
+
+    def n_points(self) -> int:
+        """Points of the output grid (without the fault onsets added to it)."""
+        return int(round((self.t_final - self.t0) / self.dt)) + 2
+
     def grid(self) -> np.ndarray:
         n = int(round((self.t_final - self.t0) / self.dt))
         g = self.t0 + self.dt * np.arange(n + 1)
@@ -135,6 +164,21 @@ class SimulationOptions:
     def to_config(self) -> dict[str, Any]:
         d = asdict(self)
         return d
+
+
+def check_run_memory(loop: ClosedLoop, opts: SimulationOptions) -> None:
+    """Refuse a run whose logged states and signals would exceed the memory limit.
+
+    The estimate counts the integrated states and every logged signal at each output point,
+    eight bytes each, times six (the state list, its array, the mapped outputs, the result's
+    arrays and the files' copies).
+    """
+    fn, _ = loop.outputs
+    width = loop.layout.size + sum(fn.numel_out(i) for i in range(fn.n_out()))
+    points = opts.n_points() + 2 * len(loop.schedule.faults)
+    field = "simulation.dt" if opts.t_final - opts.t0 < 1e6 else "simulation.t_final"
+    what = f"the run ({points} output points x {width} logged values)"
+    memory_mib(field, 48.0 * points * width, what)
 
 
 def cache_info() -> dict[str, int]:
@@ -245,6 +289,60 @@ def simulate(
     keep_state: bool = False,
     b: np.ndarray | None = None,
 ) -> Result:
+    opts = options or SimulationOptions()
+    with capped_output() as solver:
+        r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b)
+    X = r.signals["state"] if keep_state else r.signals.pop("state")
+    if solver.suppressed:
+        r.meta["solver_lines_suppressed"] = solver.suppressed
+    fail = r.failure
+    if fail is not None and r.status is not Status.TIMEOUT and len(X) and solver.nonfinite:
+        where = _explain(loop, float(r.t[-1]), X[-1], loop.parameters(float(r.t[-1]), b), opts)
+        path = where.split(" = ", 1)[0].split(":", 1)[0] if where else None
+        if where is None and solver.row is not None:  # the solver's row: its state block
+            found = describe_row(loop, solver.row)
+            if found is not None:
+                path = next(
+                    k for k, sl in loop.layout.slices().items() if sl.start <= solver.row < sl.stop
+                )
+                where = f"{found} = non-finite after t = {float(r.t[-1]):.6g}"
+        if where is not None:
+            msg = f"{where} (the first non-finite signal); {fail.message}"
+            r = replace(r, failure=Failure(fail.time, path, msg))
+    return r
+
+
+simulate.__doc__ = None  # set below, from _simulate
+
+
+def _explain(
+    loop: ClosedLoop, t: float, X: np.ndarray, P: np.ndarray, opts: SimulationOptions
+) -> str | None:
+    """Where the right-hand side turns non-finite: at the last good state or just after it."""
+    where = locate_nonfinite(loop, t, X, P)
+    if where is not None:
+        return where
+    with np.errstate(all="ignore"):
+        dX = np.asarray(loop.rhs(t, X, P)).ravel()
+        if not np.all(np.isfinite(dX)):
+            return None
+        for s in opts.dt * np.geomspace(1e-4, 1.0, 25):
+            where = locate_nonfinite(loop, t + s, X + s * dX, P)
+            if where is not None:
+                return where
+    return None
+
+
+def _simulate(
+    loop: ClosedLoop,
+    x0: Any,
+    options: SimulationOptions | None = None,
+    *,
+    seed: int | None = None,
+    config: dict[str, Any] | None = None,
+    keep_state: bool = False,
+    b: np.ndarray | None = None,
+) -> Result:
     """Integrate the closed loop and log its signals on the output grid.
 
     Parameters
@@ -267,7 +365,11 @@ def simulate(
     Result
         Status OK, DIVERGED (non-finite or above ``max_state``; the offending
         state block is named) or SOLVER_FAILURE (with the solver's message);
-        signals up to the last valid time either way.
+        signals up to the last valid time either way. When the right-hand side
+        turned non-finite, the failure names the first non-finite signal in
+        data-flow order by its key path (``plant.f[0]``, ``faults[0]``, ...; see
+        :func:`~arftc.simulate.diagnose.locate_nonfinite`). Solver messages are
+        capped (:func:`~arftc.simulate.diagnose.capped_output`).
     """
     opts = options or SimulationOptions()
     wall0 = time.perf_counter()
@@ -378,6 +480,9 @@ def simulate(
         meta["theta_blocks"] = {k: [s.start, s.stop] for k, s in th().items()}
     cfg = config if config is not None else default_config(loop, x0, opts)
     return Result(T, signals, status, failure, cfg, seed, __version__, meta)
+
+
+simulate.__doc__ = _simulate.__doc__
 
 
 def default_config(loop: ClosedLoop, x0: Any, opts: SimulationOptions) -> dict[str, Any]:
