@@ -230,7 +230,8 @@ def test_a_killed_study_resumes_to_its_exact_budget(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (out / "best.toml").exists()  # killed before the end: no final file
-    assert not list(out.glob(".*.tmp*"))
+    assert not (out / "summary.md").exists()
+    assert not list(out.glob(".*.part-*"))  # no temporary file left by a finished write
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     with sqlite3.connect(out / "study.sqlite") as con:
@@ -239,3 +240,11 @@ def test_a_killed_study_resumes_to_its_exact_budget(tmp_path):
     assert states.get("RUNNING", 0) == 0
     sc = load_scenario(str(out / "best.toml"))
     assert np.isfinite(sc.controller.params.c[0])
+
+
+def test_cli_tune_unwritable_out_exits_2_before_any_trial(tmp_path):
+    spec = _write(tmp_path)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    r = CliRunner().invoke(main, ["tune", str(spec), "--out", str(blocker / "sub")])
+    assert r.exit_code == 2 and "--out" in r.output

@@ -39,8 +39,8 @@ def tune(
         spec = load_tune_spec(spec_file, trials=trials, sets=parse_sets(sets))
     try:
         res = run_tune(spec, out, workers=workers, progress=not no_progress, evaluate=not no_test)
-    except TuneError as exc:
-        _fail(str(exc))
+    except (TuneError, OSError) as exc:
+        _fail(f"--out {out}: {exc}" if isinstance(exc, OSError) else str(exc))
         return
     click.echo(f"best trial {res.trial}: training value {res.value:.6g}")
     for k, v in res.best.items():
@@ -82,7 +82,7 @@ def compare(
         spec = load_compare_spec(spec_file, trials=trials, sets=parse_sets(sets))
     try:
         run_compare(spec, out, workers=workers, progress=not no_progress)
-    except TuneError as exc:
-        _fail(str(exc))
+    except (TuneError, OSError) as exc:
+        _fail(f"--out {out}: {exc}" if isinstance(exc, OSError) else str(exc))
         return
     click.echo((Path(out) / "comparison.md").read_text())

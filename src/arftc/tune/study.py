@@ -34,6 +34,7 @@ import numpy as np
 
 from .._version import __version__
 from ..config import ScenarioError, scenario_from_dict, scenario_toml
+from ..core.files import atomic_path, check_writable, write_text_atomic
 from .objective import RunScore, aggregate, evaluate_run, trial_spec
 from .spec import TuneSpec
 
@@ -285,7 +286,7 @@ def run_tune(
     and ``importance.png``. Every file is written to a temporary name and renamed.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_writable(out)
     with _lock(out):
         study = _open_study(spec, out)
         _release_stale(study)
@@ -418,9 +419,7 @@ def _best_toml(spec: TuneSpec, best: dict[str, Any], bt: Any) -> str:
 
 
 def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
 
 
 def _strict(x: Any) -> Any:
@@ -435,8 +434,7 @@ def _strict(x: Any) -> Any:
 
 
 def _write_trials(path: Path, study: Any, keys: list[str]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["number", "state", "value", "feasible", *keys])
         for t in study.get_trials(deepcopy=False):
@@ -449,7 +447,6 @@ def _write_trials(path: Path, study: Any, keys: list[str]) -> None:
                     *[t.params.get(k, "") for k in keys],
                 ]
             )
-    os.replace(tmp, path)
 
 
 def _plots(study: Any, out: Path) -> None:
@@ -470,10 +467,9 @@ def _plots(study: Any, out: Path) -> None:
             except (ValueError, RuntimeError, ZeroDivisionError):
                 continue  # e.g. importance with fewer than two finished trials
             fig = ax.figure if hasattr(ax, "figure") else ax[0].figure
-            tmp = out / f".{name}.tmp.png"
-            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+            with atomic_path(out / f"{name}.png") as tmp:
+                fig.savefig(tmp, dpi=110, bbox_inches="tight")
             plt.close(fig)
-            os.replace(tmp, out / f"{name}.png")
 
 
 def _fmt(v: Any) -> str:
