@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import re
 from functools import cache
 from typing import Annotated, Any, Literal, Union
 
@@ -22,11 +21,10 @@ from pydantic import (
     model_validator,
 )
 
-from .._fields import Finite, NonNegative, Positive
-from ..config.scenario import DOC
+from .._fields import CONFIG, Finite, NonNegative, Positive
 from ..expressions import ExpressionError, parse
 from ..metrics import FaultMetrics
-from .draws import DISTRIBUTIONS
+from .draws import DISTRIBUTIONS, PLACEHOLDER
 
 __all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema"]
 
@@ -39,7 +37,7 @@ VarName = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
 
 
 class Campaign(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     name: Name = "campaign"
     base: str = Field(
         description="a built-in scenario ID or a scenario .toml (relative to this file)"
@@ -75,9 +73,9 @@ def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[B
     types = {"values": Annotated[list[Any], Field(min_length=1)], "weights": list[NonNegative]}
     own: dict[str, Any] = {k: (types.get(k, Finite), ...) for k in req}
     own |= {k: (types.get(k, Finite) | None, None) for k in opt}
-    check = model_validator(mode="after")(lambda self: _check_dist(self))
+    check = model_validator(mode="after")(_check_dist)
     return create_model(
-        kind, __config__=DOC, __validators__={"_check": check}, dist=(Literal[kind], ...), **own
+        kind, __config__=CONFIG, __validators__={"_check": check}, dist=(Literal[kind], ...), **own
     )
 
 
@@ -87,42 +85,36 @@ Dist = Annotated[
 ]
 
 
-def _placeholders(d: Any) -> Any:
-    for missing in sorted(
-        set(re.findall(r"\{([A-Za-z_][A-Za-z0-9_]*)\}", d.template)) - set(d.vars)
-    ):
-        raise ValueError(f"template: placeholder {{{missing}}} is not in vars")
-    return _no_grid(d)
-
-
-def _parses(d: Any) -> Any:
-    try:
-        parse(d.expr, list(d.vars))
-    except ExpressionError as exc:
-        raise ValueError(f"expr: invalid expression {d.expr!r}: {exc}") from None
-    return _no_grid(d)
-
-
-def _formula(form: str, check: Any, doc: str) -> type[BaseModel]:
-    """A string ``form`` (a template with ``{name}`` placeholders or an expression), each of
-    ``vars`` drawn."""
-    validators = {"_check": model_validator(mode="after")(lambda self: check(self))}
-    own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
-    return create_model(form, __config__=DOC, __validators__=validators, **own)
-
-
-Template = _formula("template", _placeholders, "a string with {name} placeholders")
-Expr = _formula("expr", _parses, "a number: an expression of the vars")
-
-
-def _no_grid(d: Any) -> Any:
+def _check_formula(d: Any) -> Any:
+    if hasattr(d, "template"):
+        missing = sorted(set(PLACEHOLDER.findall(d.template)) - set(d.vars))
+        if missing:
+            raise ValueError(f"template: placeholder {{{missing[0]}}} is not in vars")
+    else:
+        try:
+            parse(d.expr, list(d.vars))
+        except ExpressionError as exc:
+            raise ValueError(f"expr: invalid expression {d.expr!r}: {exc}") from None
     if any(v.dist == "grid" for v in d.vars.values()):
         raise ValueError("a grid cannot be a template variable")
     return d
 
 
-def _form(v: Any) -> str | None:
-    forms = [k for k in ("dist", "template", "expr") if isinstance(v, dict) and k in v]
+def _formula(form: str, doc: str) -> type[BaseModel]:
+    """A string ``form`` (a template with ``{name}`` placeholders or an expression), each of
+    ``vars`` drawn."""
+    validators = {"_check": model_validator(mode="after")(_check_formula)}
+    own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
+    return create_model(form, __config__=CONFIG, __validators__=validators, **own)
+
+
+Template = _formula("template", "a string with {name} placeholders")
+Expr = _formula("expr", "a number: an expression of the vars")
+
+
+def _form(v: Any) -> str | None:  # of a table being read, or of a model being written
+    keys = v if isinstance(v, dict) else dict(v) if isinstance(v, BaseModel) else ()
+    forms = [k for k in ("dist", "template", "expr") if k in keys]
     return f"a {forms[0]}" if len(forms) == 1 else None
 
 
@@ -143,7 +135,7 @@ Draw = Annotated[
 class Metrics(BaseModel):
     """Arguments of :func:`arftc.metrics.fault_metrics`."""
 
-    model_config = DOC
+    model_config = CONFIG
     settle: Finite = 5.0
     peak_window: NonNegative = 10.0
     recovery_threshold: NonNegative = 0.05
@@ -152,28 +144,25 @@ class Metrics(BaseModel):
 class Success(BaseModel):
     """ok AND max|z1| <= bound on t >= settle, not counting [onset, onset + recovery)."""
 
-    model_config = DOC
+    model_config = CONFIG
     bound: Positive = 0.1
     settle: Finite = 5.0
     recovery: NonNegative = 0.0
 
 
 class Summary(BaseModel):
-    model_config = DOC
+    model_config = CONFIG
     worst: Annotated[int, Field(ge=0)] = 10
     scatter_metric: Literal[METRIC_NAMES] = "post_fault_peak"  # type: ignore[valid-type]
-
-
-def _run_ids(v: int | list[int]) -> list[int]:
-    return sorted({v} if isinstance(v, int) else set(v))
 
 
 class Debug(BaseModel):
     """Test hooks: kill a worker on these runs."""
 
-    model_config = DOC
+    model_config = CONFIG
     kill_worker_on_run: Annotated[
-        Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]], AfterValidator(_run_ids)
+        Annotated[int, Field(ge=0)] | list[Annotated[int, Field(ge=0)]],
+        AfterValidator(lambda v: sorted({v} if isinstance(v, int) else set(v))),
     ] = []
     kill_worker_attempts: Literal["first", "always"] = "first"
 
@@ -181,7 +170,7 @@ class Debug(BaseModel):
 Overrides = dict[str, Any]
 CampaignDoc = create_model(
     "CampaignFile",
-    __config__=DOC,
+    __config__=CONFIG,
     campaign=(Campaign, ...),
     set=(Overrides, Field({}, description="scenario key path -> value")),
     draws=(dict[str, Draw], Field({}, description="key path -> draw")),

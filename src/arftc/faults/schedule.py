@@ -8,6 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._limits import check_limit
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault
 
@@ -36,6 +37,7 @@ class FaultSchedule:
 
     def __post_init__(self) -> None:
         faults = tuple(self.faults)
+        check_limit("faults", "faults", len(faults), "the number of faults")
         for j, f in enumerate(faults):
             if not isinstance(f, ActuatorFault):
                 raise ConfigError(f"faults[{j}]", f"not an actuator fault: {f!r}")
@@ -61,6 +63,12 @@ class FaultSchedule:
     def breakpoints(self, t_final: float, t0: float = 0.0) -> list[float]:
         """Distinct onset times strictly inside ``(t0, t_final)``."""
         return sorted({f.onset for f in self.faults if t0 < f.onset < t_final})
+
+    @property
+    def first_onset(self) -> float | None:
+        """The earliest onset of a failure (a return to healthy is no onset); None if none."""
+        onsets = [f.onset for f in self.faults if f.mode != 0]
+        return float(min(onsets)) if onsets else None
 
     def active(self, t: float) -> dict[int, ActuatorFault]:
         """The fault in force on each actuator at time ``t`` (onset <= t; healthy ones left out)."""

@@ -16,7 +16,7 @@ import shlex
 import subprocess
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -25,10 +25,12 @@ import numpy as np
 from pydantic import Field
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
+from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from .._version import __version__
 from .cache import CACHE
 from .closed_loop import ClosedLoop
+from .diagnose import capped_output, describe_row, locate_nonfinite
 from .lean import lean, select_outputs
 from .result import Failure, Result, Status
 
@@ -82,6 +84,13 @@ class SimulationOptions:
         signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
         limit. (A number rather than ``None`` for "no limit", because the
         scenario-file schema and its TOML writer take every field's default.)
+    max_steps : int
+        Budget of CVODES steps for the whole run, checked between integration
+        chunks (so it may be exceeded by at most one chunk's ``max_num_steps``);
+        when it is used up the run stops with status TIMEOUT and a failure of
+        signal ``"step_budget"``. Unlike ``time_limit`` it does not depend on the
+        machine or its load, so tuning and campaign results are reproducible.
+        ``0`` (default): no budget.
     signals : tuple of str
         The signals to log. Empty (default) means ``("default",)``: every signal of
         the loop except the diagnostics in :data:`DIAGNOSTICS` (``alpha_dot``), plus
@@ -106,6 +115,7 @@ class SimulationOptions:
     max_num_steps: Annotated[int, Field(ge=1)] = 200000
     jit: bool = False
     time_limit: NonNegative = 0.0
+    max_steps: Annotated[int, Field(ge=0)] = 0
     signals: tuple[str, ...] = ()
     METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk")
 
@@ -122,11 +132,15 @@ class SimulationOptions:
                 raise ConfigError(f"simulation.{k}", "must be finite and > 0")
         if not np.isfinite(self.t0) or self.t_final <= self.t0:
             raise ConfigError("simulation.t_final", "must be greater than t0")
+        self._check_grid()
         if self.dt > self.t_final - self.t0:
             raise ConfigError("simulation.dt", "is longer than the horizon")
         tl = self.time_limit
         if isinstance(tl, bool) or not isinstance(tl, (int, float)) or not 0 <= tl < np.inf:
             raise ConfigError("simulation.time_limit", "must be a finite number >= 0 (0: no limit)")
+        ms = self.max_steps
+        if isinstance(ms, bool) or not isinstance(ms, int) or ms < 0:
+            raise ConfigError("simulation.max_steps", "must be an integer >= 0 (0: no budget)")
         sig = self.signals
         if isinstance(sig, str) or not all(isinstance(v, str) and v for v in sig):
             raise ConfigError("simulation.signals", "must be a list of signal names")
@@ -135,6 +149,32 @@ class SimulationOptions:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"simulation.{k}", "must be an integer >= 1")
+
+    def _check_grid(self) -> None:
+        """Refuse a grid that overflows, cannot resolve its times or is too long (no allocation)."""
+        t0, t1, dt = self.t0, self.t_final, self.dt
+        span = t1 - t0
+        field = "simulation.t0" if abs(t0) > abs(t1) else "simulation.t_final"
+        if not np.isfinite(span):
+            raise ConfigError(field, f"the horizon t_final - t0 = {t1:g} - {t0:g} overflows")
+        field = field if span > 1e6 or abs(t0) > abs(t1) else "simulation.dt"
+        check_limit(
+            field,
+            "grid_points",
+            span / dt,
+            f"the output grid (t_final - t0) / dt = {span:g} / {dt:g}",
+        )
+        scale = max(1.0, abs(t0), abs(t1))
+        if dt < 1e-9 * scale:
+            raise ConfigError(
+                "simulation.dt",
+                f"{dt:g} is too small for times of magnitude {scale:g}: grid times would not "
+                f"differ in floating point (need dt >= {1e-9 * scale:g})",
+            )
+
+    def n_points(self) -> int:
+        """Points of the output grid (without the fault onsets added to it)."""
+        return int(round((self.t_final - self.t0) / self.dt)) + 2
 
     def grid(self) -> np.ndarray:
         n = int(round((self.t_final - self.t0) / self.dt))
@@ -148,6 +188,21 @@ class SimulationOptions:
         d = asdict(self)
         d["signals"] = list(self.signals)
         return d
+
+
+def check_run_memory(loop: ClosedLoop, opts: SimulationOptions) -> None:
+    """Refuse a run whose logged states and signals would exceed the memory limit.
+
+    The estimate counts the integrated states and every logged signal at each output point,
+    eight bytes each, times six (the state list, its array, the mapped outputs, the result's
+    arrays and the files' copies).
+    """
+    fn, _ = loop.outputs
+    width = loop.layout.size + sum(fn.numel_out(i) for i in range(fn.n_out()))
+    points = opts.n_points() + 2 * len(loop.schedule.faults)
+    field = "simulation.dt" if opts.t_final - opts.t0 < 1e6 else "simulation.t_final"
+    what = f"the run ({points} output points x {width} logged values)"
+    memory_mib(field, 48.0 * points * width, what)
 
 
 def cache_info() -> dict[str, int]:
@@ -404,6 +459,60 @@ def simulate(
     keep_state: bool = False,
     b: np.ndarray | None = None,
 ) -> Result:
+    opts = options or SimulationOptions()
+    with capped_output() as solver:
+        r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b)
+    X = r.signals["state"] if keep_state else r.signals.pop("state")
+    if solver.suppressed:
+        r.meta["solver_lines_suppressed"] = solver.suppressed
+    fail = r.failure
+    if fail is not None and r.status is not Status.TIMEOUT and len(X) and solver.nonfinite:
+        where = _explain(loop, float(r.t[-1]), X[-1], loop.parameters(float(r.t[-1]), b), opts)
+        path = where.split(" = ", 1)[0].split(":", 1)[0] if where else None
+        if where is None and solver.row is not None:  # the solver's row: its state block
+            found = describe_row(loop, solver.row)
+            if found is not None:
+                path = next(
+                    k for k, sl in loop.layout.slices().items() if sl.start <= solver.row < sl.stop
+                )
+                where = f"{found} = non-finite after t = {float(r.t[-1]):.6g}"
+        if where is not None:
+            msg = f"{where} (the first non-finite signal); {fail.message}"
+            r = replace(r, failure=Failure(fail.time, path, msg))
+    return r
+
+
+simulate.__doc__ = None  # set below, from _simulate
+
+
+def _explain(
+    loop: ClosedLoop, t: float, X: np.ndarray, P: np.ndarray, opts: SimulationOptions
+) -> str | None:
+    """Where the right-hand side turns non-finite: at the last good state or just after it."""
+    where = locate_nonfinite(loop, t, X, P)
+    if where is not None:
+        return where
+    with np.errstate(all="ignore"):
+        dX = np.asarray(loop.rhs(t, X, P)).ravel()
+        if not np.all(np.isfinite(dX)):
+            return None
+        for s in opts.dt * np.geomspace(1e-4, 1.0, 25):
+            where = locate_nonfinite(loop, t + s, X + s * dX, P)
+            if where is not None:
+                return where
+    return None
+
+
+def _simulate(
+    loop: ClosedLoop,
+    x0: Any,
+    options: SimulationOptions | None = None,
+    *,
+    seed: int | None = None,
+    config: dict[str, Any] | None = None,
+    keep_state: bool = False,
+    b: np.ndarray | None = None,
+) -> Result:
     """Integrate the closed loop and log its signals on the output grid.
 
     Parameters
@@ -426,7 +535,11 @@ def simulate(
     Result
         Status OK, DIVERGED (non-finite or above ``max_state``; the offending
         state block is named) or SOLVER_FAILURE (with the solver's message);
-        signals up to the last valid time either way.
+        signals up to the last valid time either way. When the right-hand side
+        turned non-finite, the failure names the first non-finite signal in
+        data-flow order by its key path (``plant.f[0]``, ``faults[0]``, ...; see
+        :func:`~arftc.simulate.diagnose.locate_nonfinite`). Solver messages are
+        capped (:func:`~arftc.simulate.diagnose.capped_output`).
     """
     opts = options or SimulationOptions()
     wall0 = time.perf_counter()
@@ -441,6 +554,7 @@ def simulate(
     times = [grid[0]]
     status, failure = Status.OK, None
     X = X0
+    n_steps = 0
     for a_seg, b_seg in zip(edges[:-1], edges[1:], strict=True):
         P = loop.parameters(0.5 * (a_seg + b_seg), b)
         pts = grid[(grid > a_seg) & (grid <= b_seg)]
@@ -451,7 +565,10 @@ def simulate(
             norm = tuple(np.round((chunk - start) / h, 12))
             try:
                 F = _integrator(loop, opts, norm)
-                Xs = evaluate(F, {"x0": X, "p": np.concatenate([[start, h], P])}, ("xf",))[0]
+                st: dict[str, Any] = {}
+                args = {"x0": X, "p": np.concatenate([[start, h], P])}
+                Xs = evaluate(F, args, ("xf",), stats=st)[0]
+                n_steps += int(st.get("nsteps", 0))
                 fail_msg = None
             except RuntimeError as exc:
                 Xs, fail_msg = None, str(exc).strip().splitlines()[-1][:500]
@@ -501,6 +618,14 @@ def simulate(
                 break
             X = Xs[:, -1]
             start = float(chunk[-1])
+            if opts.max_steps and n_steps > opts.max_steps and start < opts.t_final:
+                status = Status.TIMEOUT
+                failure = Failure(
+                    float(times[-1]),
+                    "step_budget",
+                    f"step budget max_steps = {opts.max_steps} used up ({n_steps} solver steps)",
+                )
+                break
             elapsed = time.perf_counter() - wall0
             if opts.time_limit and elapsed > opts.time_limit and start < opts.t_final:
                 status = Status.TIMEOUT
@@ -518,6 +643,7 @@ def simulate(
     meta: dict[str, Any] = {
         "wall_time": time.perf_counter() - wall0,
         "n_states": int(X0.size),
+        "n_steps": n_steps,
         "breakpoints": list(bps),
         "state_blocks": {k: [s.start, s.stop] for k, s in loop.layout.slices().items()},
     }
@@ -526,6 +652,9 @@ def simulate(
         meta["theta_blocks"] = {k: [s.start, s.stop] for k, s in th().items()}
     cfg = config if config is not None else default_config(loop, x0, opts)
     return Result(T, signals, status, failure, cfg, seed, __version__, meta)
+
+
+simulate.__doc__ = _simulate.__doc__
 
 
 def default_config(loop: ClosedLoop, x0: Any, opts: SimulationOptions) -> dict[str, Any]:
