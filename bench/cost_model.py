@@ -202,7 +202,8 @@ class _Recorder:
         if fn.name() != "closed_loop":  # the signal map: timed by signals()
             return self._evaluate(fn, *a, **k)
         t1 = time.process_time()
-        st: dict[str, Any] = {}
+        st: dict[str, Any] | None = k.pop("stats", None)
+        st = {} if st is None else st  # the simulator's own dict, when it passes one
         try:
             return self._evaluate(fn, *a, stats=st, **k)
         finally:
