@@ -96,6 +96,7 @@ import arftc  # noqa: E402
 from arftc.faults import FaultSchedule, StuckActuator  # noqa: E402
 from arftc.metrics import fault_metrics  # noqa: E402
 from arftc.scenarios.paper import STUCK_SIGNAL, paper_scenario  # noqa: E402
+from arftc.simulate.cache import CACHE  # noqa: E402
 from arftc.simulate.integrate import SimulationOptions, cache_info  # noqa: E402
 from bench import batch, cost_model  # noqa: E402
 from bench import reference_numpy as ref  # noqa: E402
@@ -365,6 +366,8 @@ def bench_campaign(n: int, budget: float | None, names: list[str]) -> dict[str, 
 
         t0 = time.perf_counter()
         ctx = multiprocessing.get_start_method()
+        # forked workers inherit this process's counter: their compiles are counted above it
+        inherited = cache_info()["jit_compiled"] if ctx == "fork" else 0
         ex = cf.ProcessPoolExecutor(max_workers=2)
         futures = [ex.submit(campaign_run, float(v), options=kw) for v in values]
         try:
@@ -386,7 +389,7 @@ def bench_campaign(n: int, budget: float | None, names: list[str]) -> dict[str, 
             # each worker's counter is cumulative: its last value is its number of compiles
             "compiles": int(
                 sum(
-                    max(r["jit_compiled"] for r in done if r["pid"] == pid)
+                    max(r["jit_compiled"] for r in done if r["pid"] == pid) - inherited
                     for pid in {r["pid"] for r in done}
                 )
             ),
@@ -544,6 +547,7 @@ def bench_tuning(n: int) -> dict[str, Any]:
     old = os.environ.get("ARFTC_CACHE_DIR")
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["ARFTC_CACHE_DIR"] = tmp
+        CACHE.clear()  # nothing compiled in this process counts: the study compiles afresh
         try:
             c0 = cache_info()["jit_compiled"]
             t0 = time.perf_counter()
@@ -829,7 +833,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, N = 20")
     ap.add_argument("--full", action="store_true", help="no campaign cap, 10000-run memory loop")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
-    ap.add_argument("--only", default="single,startup,campaign,memory,costmodel,tuning,breakdown")
+    ap.add_argument(
+        "--only", default="single,startup,campaign,memory,costmodel,batch,tuning,breakdown"
+    )
     ap.add_argument("--memory-child", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--memory-options", default="{}", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
