@@ -21,11 +21,21 @@ from ._common import main, parse_sets, user_errors
     help="Horizon (s); the fault is at 30 s.",
 )
 @click.option(
+    "--protocol",
     "--preset",
-    "presets",
+    "protocols",
     multiple=True,
-    type=click.Choice(["default", "printed"]),
-    help="Parameter set(s) (default: both).",
+    type=click.Choice(["printed", "default", "gain-matched", "tuned"]),
+    help="Protocol(s), i.e. constant sets (default: all four; `tuned` is skipped when no "
+    "tuned constants are recorded).",
+)
+@click.option(
+    "--tuned",
+    "tuned",
+    type=click.Path(exists=True),
+    default=None,
+    help="An `arftc compare` output directory (or a record file) for the `tuned` protocol "
+    "(default: the package's arftc/report/tuned.toml, if it exists).",
 )
 @click.option(
     "--set",
@@ -35,22 +45,33 @@ from ._common import main, parse_sets, user_errors
     help="Override a key of every run's scenario that has it, e.g. controller.c=[2.0,12.0] "
     "(both controllers), controller.l=2.0 (RAC only: ARFTC has no l), simulation.rtol=1e-7.",
 )
-def reproduce(out: str, t_final: float, presets: tuple[str, ...], sets: tuple[str, ...]) -> None:
-    """Reproduce the paper: Cases 1-3 with ARFTC and RAC, Figs. 1-4, metrics table and report.md."""
+def reproduce(
+    out: str,
+    t_final: float,
+    protocols: tuple[str, ...],
+    tuned: str | None,
+    sets: tuple[str, ...],
+) -> None:
+    """Reproduce the paper: Cases 1-3 with ARFTC and RAC under each protocol (printed, default,
+    gain-matched, tuned), Figs. 1-4 and diagnostics, metrics, claims.json and report.md."""
     from ..report import reproduce as run_reproduction
+    from ..report.reproduce import PROTOCOLS
 
     overrides = parse_sets(sets)
     with user_errors():
         rep = run_reproduction(
             out,
             t_final=t_final,
-            presets=presets or ("default", "printed"),
+            protocols=protocols or PROTOCOLS,
             overrides=overrides,
+            tuned=tuned,
             progress=click.echo,
         )
     click.echo((Path(out) / "metrics.md").read_text())
+    for p, why in rep.skipped.items():
+        click.echo(f"protocol {p} skipped: {why}")
     for c in rep.claims:
-        click.echo(f"[{c['verdict']}] {c['id']}: {c['statement']} {c['numbers']}")
+        click.echo(f"[{c['verdict']}] {c['protocol']} {c['id']}: {c['statement']} {c['numbers']}")
     click.echo(
         f"wrote {len(rep.files)} files under {out} in {rep.wall_time:.1f} s; see {Path(out) / 'report.md'}"
     )

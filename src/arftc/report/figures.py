@@ -14,7 +14,7 @@ from ..plots import (
 )
 from ..simulate.result import Result
 
-__all__ = ["figure1", "figure2", "figure_comparison"]
+__all__ = ["figure1", "figure2", "figure_comparison", "figure_diagnostics"]
 
 COLORS = {"ARFTC": "#0072B2", "RAC": "#D55E00"}
 STYLES = {"ARFTC": "-", "RAC": (0, (5, 1.5))}
@@ -97,4 +97,52 @@ def figure_comparison(
             ax.set_xlim(first.t[0], first.t[-1])
             ax.set_title(f"({tag})", fontsize=8)
             _mark_faults(ax, _onsets(first), label=ax is ax_e)
+        return save_figure(fig, path)
+
+
+def figure_diagnostics(s: dict, path: Path) -> list[Path]:
+    """Diagnostics of one protocol's Case 2 runs (the series of
+    :func:`arftc.report.reproduce.diagnostics`): (a) the learned ``W_i' phi(y)`` at the end
+    of the run against the true ``f_i(y)`` over the range of ``y`` visited; (b) the
+    approximation error ``f_i(y(t)) - W_i(t)' phi(y(t))``; (c) ``N(k(t))`` of ARFTC; (d) the
+    effective step-1 gains, ARFTC ``|N(k)| (c1 + d1)`` and RAC ``|rhohat| (c1 + d1)``."""
+    import numpy as np
+
+    with journal_style():
+        fig = new_figure(DOUBLE_COLUMN, 4.6)
+        axes = fig.subplots(2, 2)
+        ax_f, ax_e, ax_n, ax_g = axes.ravel()
+        fit, t = s["fit"], s["t"]
+        for i in range(fit["truth"].shape[1]):
+            c = f"C{i}"
+            ax_f.plot(fit["y"], fit["truth"][:, i], color=c, label=f"$f_{i + 1}(y)$")
+            ax_f.plot(
+                fit["y"], fit["learned"][:, i], color=c, ls=(0, (4, 1.5)),
+                label=rf"$\hat W_{i + 1}^\top\phi(y)$ (end)",
+            )  # fmt: skip
+            ax_e.plot(t, s["truth"][:, i] - s["learned"][:, i], color=c, lw=0.8,
+                      label=rf"$f_{i + 1} - \hat W_{i + 1}^\top\phi$")  # fmt: skip
+        ax_f.set_xlabel("$y$")
+        ax_f.set_ylabel("true and learned $f_i$")
+        ax_f.legend(loc="best", fontsize=6)
+        ax_e.axvline(s["window_from"], color="0.5", lw=0.6, ls=":")
+        ax_e.set_ylabel("approximation error")
+        ax_e.legend(loc="best", fontsize=6)
+        ax_n.plot(t, s["N"], color=COLORS["ARFTC"])
+        ax_n.axhline(0.0, color="0.5", lw=0.6)
+        ax_n.set_ylabel("$N(k(t))$ (ARFTC)")
+        ax_g.plot(t, s["gain_arftc"], color=COLORS["ARFTC"], label=r"ARFTC $|N(k)|(c_1+d_1)$")
+        ax_g.plot(s["t_rac"], s["gain_rac"], color=COLORS["RAC"], ls=STYLES["RAC"],
+                  label=r"RAC $|\hat\varrho|(c_1+d_1)$")  # fmt: skip
+        pos = np.concatenate([s["gain_arftc"], s["gain_rac"]])
+        if np.all(pos > 0):
+            ax_g.set_yscale("log")
+        ax_g.set_ylabel("step-1 gain")
+        ax_g.legend(loc="best", fontsize=6)
+        for ax in (ax_e, ax_n, ax_g):
+            ax.set_xlabel("$t$ (s)")
+            ax.set_xlim(t[0], t[-1])
+            _mark_faults(ax, s["onsets"], label=False)
+        for ax, tag in zip(axes.ravel(), "abcd", strict=True):
+            ax.set_title(f"({tag}) {s['title']}" if tag == "a" else f"({tag})", fontsize=8)
         return save_figure(fig, path)
