@@ -198,7 +198,8 @@ def scenario_toml(scenario: Scenario) -> str:
     header = (
         f"# Scenario {scenario.id}, fully resolved (every default filled in) by arftc "
         f"{__version__}.\n"
-        "# Actuators are numbered 1..q (faults.actuator = 1 is u_1); key paths in messages\n"
+        + (f"# Description: {scenario.description}\n" if scenario.description else "")
+        + "# Actuators are numbered 1..q (faults.actuator = 1 is u_1); key paths in messages\n"
         "# use 0-based list indices (faults[0] is the first [[faults]] table).\n"
         "# Expressions: f, phi0, F, beta, dynamic_gain.gamma in y; disturbance in t, y, x1..xn;\n"
         "# fault signals, stuck_basis and reference.expression in t.\n"
