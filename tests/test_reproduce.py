@@ -467,6 +467,7 @@ def test_report_text_follows_the_numbers(short_pair):
         u_a = max(float(row[("default", 1, "ARFTC")][k]) for k in ("max_abs_u1", "max_abs_u2"))
         u_r = max(float(row[("default", 1, "RAC")][k]) for k in ("max_abs_u1", "max_abs_u2"))
         s = _line(text, "`default`: shared constants")
+        s = s.split("Case 1 max |u| over the run: ")[1].split(";")[0]
         assert f"ARFTC {u_a:.3g}, RAC {u_r:.3g}" in s
         ratio = max(u_a, u_r) / min(u_a, u_r)
         assert ("of similar size" in s) == (ratio < 1.5)
