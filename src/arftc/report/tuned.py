@@ -107,7 +107,9 @@ def _read_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
-        raise ScenarioError(str(path), [("", "no such file (not an `arftc compare` output?)")]) from None
+        raise ScenarioError(
+            str(path), [("", "no such file (not an `arftc compare` output?)")]
+        ) from None
     except ValueError as exc:
         raise ScenarioError(str(path), [("", f"not JSON: {exc}")]) from None
 
