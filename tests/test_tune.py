@@ -120,9 +120,19 @@ def test_a_run_scores_its_metric_and_the_penalty_when_it_breaks_the_budget(tmp_p
     over = evaluate_run(
         spec.train, 0, {"controller.c[0]": 2.0}, objective=spec.objective, constraints=tight
     )
-    assert not over.feasible and over.score == 77.0 and over.metric == ok.metric
+    # graded: log10(max|u| / budget) = log10(2) over the budget, the horizon completed
+    assert not over.feasible and over.metric == ok.metric
+    assert over.score == pytest.approx(77.0 * (1 + math.log10(2.0)), rel=1e-12)
+    far = evaluate_run(
+        spec.train,
+        0,
+        {"controller.c[0]": 2.0},
+        objective=spec.objective,
+        constraints={**tight, "max_abs_u": 1e-3 * ok.max_abs_u},
+    )
+    assert far.score == 2 * 77.0  # violation capped at 1
     bad = evaluate_run(spec.train, 0, {"controller.c[0]": -1.0}, **kw)  # refused by the model
-    assert bad.status == "error" and bad.score == spec.constraints["penalty"]
+    assert bad.status == "error" and bad.score == 2 * spec.constraints["penalty"]
     assert "controller" in bad.message
     weighted = evaluate_run(
         spec.train,

@@ -18,7 +18,13 @@ __all__ = ["RunScore", "aggregate", "evaluate_run", "trial_spec"]
 
 @dataclass(frozen=True)
 class RunScore:
-    """The score of one run: ``metric + control_weight * control_energy``, or the penalty.
+    """The score of one run: ``metric + control_weight * control_energy``, or a graded penalty.
+
+    An infeasible run scores ``penalty * (1 + v)``, ``v`` in [0, 1] the violation: the
+    share of the horizon it did not complete plus ``log10(max|u| / budget)`` when over the
+    |u| budget, capped at 1; a run that could not be built or measured scores
+    ``2 * penalty``. Graded, so a sampler can move towards feasibility when no trial is
+    feasible yet (a flat penalty gives it nothing to learn from).
 
     Attributes
     ----------
@@ -27,7 +33,8 @@ class RunScore:
     status : str
         The simulation status (``ok``, ``diverged``, ...) or ``error``.
     score : float
-        What the objective aggregates (the penalty when the run failed or broke a constraint).
+        What the objective aggregates (the graded penalty when the run failed or broke a
+        constraint).
     metric, control_energy, max_abs_u : float
         The raw numbers (``nan`` when the run could not be measured).
     feasible : bool
@@ -71,7 +78,8 @@ def evaluate_run(
 
     def fail(status: str, message: str) -> RunScore:
         wt = time.perf_counter() - wall0
-        return RunScore(run_id, sign, status, penalty, nan, nan, nan, False, wt, message[:500])
+        score = 2.0 * penalty  # the worst grade: nothing could be measured
+        return RunScore(run_id, sign, status, score, nan, nan, nan, False, wt, message[:500])
 
     try:
         doc = trial_spec(spec, overrides).scenario_doc(run_id, "trial")
@@ -97,10 +105,9 @@ def evaluate_run(
             )
         except ValueError:
             fm = None
-    wt = time.perf_counter() - wall0
     if fm is None:
-        msg = result.failure.message if result.failure else "too short to measure"
-        return RunScore(run_id, sign, result.status.value, penalty, nan, nan, nan, False, wt, msg)
+        return fail(result.status.value, result.failure.message if result.failure else "too short")
+    wt = time.perf_counter() - wall0
     metric = float(getattr(fm, objective["metric"]))
     energy = float(fm.control_energy)
     umax = float(max(fm.max_abs_u)) if fm.max_abs_u else 0.0
@@ -108,7 +115,13 @@ def evaluate_run(
     feasible = bool(
         result.ok and math.isfinite(metric) and (budget is None or umax <= float(budget))
     )
-    score = metric + float(objective["control_weight"]) * energy if feasible else penalty
+    if feasible:
+        score = metric + float(objective["control_weight"]) * energy
+    else:
+        opts = sc.options
+        missing = 1.0 - (float(result.t[-1]) - opts.t0) / (opts.t_final - opts.t0)
+        over = math.log10(umax / float(budget)) if budget is not None and umax > budget else 0.0
+        score = penalty * (1.0 + min(1.0, max(0.0, missing) + over))
     msg = "" if feasible else (result.failure.message if result.failure else "over the |u| budget")
     return RunScore(
         run_id, sign, result.status.value, score, metric, energy, umax, feasible, wt, msg[:500]

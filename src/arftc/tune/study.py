@@ -487,7 +487,8 @@ def summary(spec: TuneSpec, res: TuneResult) -> str:
         f"- Objective: {o['aggregate']} over the draws of `{o['metric']}`"
         + (f" + {o['control_weight']:g} x control energy" if o["control_weight"] else "")
         + f", each draw run {signs}; a failed run or one over the |u| budget "
-        f"({_fmt(spec.constraints['max_abs_u'])}) scores {spec.constraints['penalty']:g}.",
+        f"({_fmt(spec.constraints['max_abs_u'])}) scores a penalty graded by its violation, "
+        f"from {spec.constraints['penalty']:g} to {2 * spec.constraints['penalty']:g}.",
         f"- Trials: {c.get('complete', 0)} complete, {c.get('pruned', 0)} pruned, "
         f"{c.get('fail', 0)} failed (budget {spec.trials}; sampler "
         f"{spec.doc['tune']['sampler']}); training set: {spec.train.runs} draws, seed "
