@@ -67,6 +67,8 @@ def test_toml_example_runs(path, tmp_path):
     text = path.read_text()
     runner = CliRunner()
     short = ["--set", "simulation.t_final=2", "--no-progress", "--out", str(tmp_path / "t")]
+    # a wrong-signed start of the Nussbaum gain (a drawn k0, or -b) stops at a small budget
+    cheap = ["--set", "simulation.max_steps=3000", "--set", "simulation.max_num_steps=3000"]
     if re.search(r"^\[campaign\]", text, flags=re.M):
         res = runner.invoke(
             main,
@@ -74,10 +76,9 @@ def test_toml_example_runs(path, tmp_path):
             + ["--out", str(tmp_path / "c")],
         )
     elif re.search(r"^\[tune\]", text, flags=re.M):
-        cheap = ["--set", "simulation.max_steps=20000"]  # a wrong-signed draw of k0 stops early
         res = runner.invoke(main, ["tune", str(path), "--trials", "1", "--no-test", *short, *cheap])
     elif re.search(r"^\[compare\]", text, flags=re.M):
-        res = runner.invoke(main, ["compare", str(path), "--trials", "1", *short])
+        res = runner.invoke(main, ["compare", str(path), "--trials", "1", *short, *cheap])
     else:
         res = runner.invoke(main, ["run", str(path), "--out", str(tmp_path), "--t-final", "2"])
     assert res.exit_code == 0, res.output
