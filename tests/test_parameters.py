@@ -133,3 +133,61 @@ def test_reference_values_match_the_numeric_reference():
     for t in (0.0, 1.3, 7.7):
         out = dict(zip(names, fn(t, X, b.parameters(t)), strict=True))
         assert float(out["y_r"]) == pytest.approx(float(b.reference(t)[0, 0]), abs=1e-14)
+
+
+def _names(ctrl) -> list[str]:
+    return list(ctrl.expressions().param_names)
+
+
+def test_every_design_constant_is_named_by_its_key_path():
+    """The exact list: a renamed or dropped constant would leave P unaddressable by key."""
+    sc = paper_scenario(2)
+    ctrl = sc.controller
+    names = _names(ctrl)
+    p = ctrl.filters.n_theta
+    centres = [
+        f"controller.rbf[{i}].{k}[{j}]"
+        for i in (0, 1)
+        for j in range(25)
+        for k in ("centers", "widths")
+    ]
+    expected = (
+        centres
+        + ["controller.q[0]", "controller.q[1]"]
+        + ["controller.c[0]", "controller.c[1]", "controller.d[0]", "controller.d[1]"]
+        + [f"controller.Gamma[{i}]" for i in range(p)]
+        + ["controller.delta[0]", "controller.delta[1]", "controller.r_psi", "controller.sigma_psi"]
+        + ["controller.sigma.sigma0", "controller.sigma.M", "controller.dynamic_gain.kappa"]
+    )
+    assert sorted(names) == sorted(expected) and len(names) == len(set(names))
+    values = dict(zip(names, ctrl.expressions().param_values, strict=True))
+    prm = ctrl.params
+    assert values["controller.r_psi"] == prm.r_psi
+    assert values["controller.sigma_psi"] == prm.sigma_psi
+    assert values["controller.sigma.M"] == prm.sigma.M
+    assert values["controller.dynamic_gain.kappa"] == prm.dynamic_gain.kappa
+    assert values["controller.delta[1]"] == ctrl._delta[1]  # type: ignore[attr-defined]
+    assert values["controller.rbf[1].widths[24]"] == ctrl.rbf[1].widths[24]
+    rac = paper_scenario(2, controller="RAC").controller
+    rnames = _names(rac)
+    assert {"controller.gamma_rho", "controller.sign"} <= set(rnames)
+    assert sorted(rnames) == sorted(
+        expected[: len(expected) - 7] + ["controller.gamma_rho", "controller.sign"]
+    )
+    rvalues = dict(zip(rnames, rac.expressions().param_values, strict=True))
+    assert rvalues["controller.sign"] == rac.params.sign
+    assert rvalues["controller.gamma_rho"] == rac.params.gamma_rho
+
+
+def test_a_known_zero_function_has_no_network_and_no_parameters():
+    """``rbf[i] = None`` (f_i known to be 0): nothing to lift for that entry."""
+    sc = paper_scenario(1)
+    ctrl = sc.controller
+    assert isinstance(ctrl, ARFTC)
+    one = ARFTC(ctrl.model, (ctrl.rbf[0], None), ctrl.params, ctrl.stuck_basis)
+    names = _names(one)
+    assert not any(n.startswith("controller.rbf[1]") for n in names)
+    assert sum(n.startswith("controller.rbf[0]") for n in names) == 50
+    loop = ClosedLoop(sc.plant, one, sc.reference, sc.faults)
+    X = loop.initial_state([0.0, 1.0])
+    assert np.all(np.isfinite(np.asarray(loop.rhs(0.3, X, loop.parameters(0.3)))))
