@@ -546,6 +546,10 @@ def evaluate_claim(claim: Claim, cell: Any, t_final: float, protocol: str) -> di
     }
 
 
+def _share(v: Any) -> str:
+    return "an unknown share" if v is None or not np.isfinite(v) else f"{v:.0%}"
+
+
 def _held_out(rep: Reproduction) -> dict[str, Any]:
     """The tuned protocol's held-out evaluation per controller (from the record)."""
     if rep.tuned is None:
@@ -564,6 +568,7 @@ def _held_out(rep: Reproduction) -> dict[str, Any]:
                 "ci95": list(tc.held_out_ci95),
                 "worst": tc.held_out_worst,
                 "max_abs_u": tc.held_out_max_abs_u,
+                "feasible": tc.held_out_feasible,
                 "training_value": tc.training_value,
                 "constants": dict(tc.constants),
             }
@@ -1148,9 +1153,12 @@ def _claim_details(rep: Reproduction) -> str:
         for r in recs:
             line = f"   - `{r['protocol']}`: **{r['verdict'].capitalize()}.** {r['numbers']}."
             if r["protocol"] == "tuned" and r.get("held_out"):
-                line += " Held-out (the comparison's draws): " + "; ".join(
-                    f"{k} {h['aggregate']} {h['metric']} = {h['mean']:.4g}, 95% CI "
-                    f"[{h['ci95'][0]:.4g}, {h['ci95'][1]:.4g}] over {h['draws']} draws"
+                line += " Held-out (the comparison's draws; a run's score is its metric, or a "
+                line += "graded penalty when it fails or breaks a budget): " + "; ".join(
+                    f"{k} {h['aggregate']} score of {h['metric']} = {h['mean']:.4g}, 95% CI "
+                    f"[{h['ci95'][0]:.4g}, {h['ci95'][1]:.4g}] over {h['draws']} draws, "
+                    f"{_share(h.get('feasible'))} of them within the budgets, max |u| "
+                    f"{h['max_abs_u']:.3g}"
                     + (" (sign-neutral)" if h["sign_neutral"] else " (told the sign)")
                     for k, h in r["held_out"].items()
                 )
