@@ -258,3 +258,17 @@ def test_cli_tune_unwritable_out_exits_2_before_any_trial(tmp_path):
     blocker.write_text("")
     r = CliRunner().invoke(main, ["tune", str(spec), "--out", str(blocker / "sub")])
     assert r.exit_code == 2 and "--out" in r.output
+
+
+def test_trials_run_on_a_dask_cluster_to_the_exact_budget(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = load_tune_spec(_write(tmp_path, trials=3))
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        res = run_tune(
+            spec, tmp_path / "out", progress=False, evaluate=False, dask=cluster.scheduler_address
+        )
+    assert res.counts["complete"] + res.counts["pruned"] == 3
+    assert res.counts["running"] == 0
+    assert (tmp_path / "out" / "best.toml").exists()

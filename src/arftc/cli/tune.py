@@ -16,6 +16,13 @@ from ._common import _fail, main, parse_sets, sets_option, user_errors
 @click.option("--trials", type=click.IntRange(1), default=None, help="Override tune.trials.")
 @click.option("--no-test", is_flag=True, help="Skip the held-out evaluation.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@click.option(
+    "--dask",
+    "dask_address",
+    default=None,
+    metavar="ADDRESS",
+    help="Run the trials on this distributed scheduler's workers (OUT on a shared file system).",
+)
 @sets_option
 def tune(
     spec_file: str,
@@ -24,6 +31,7 @@ def tune(
     trials: int | None,
     no_test: bool,
     no_progress: bool,
+    dask_address: str | None,
     sets: tuple[str, ...],
 ) -> None:
     """Tune the design constants of SPEC_FILE's [space] on its training draws.
@@ -38,7 +46,14 @@ def tune(
     with user_errors():
         spec = load_tune_spec(spec_file, trials=trials, sets=parse_sets(sets))
     try:
-        res = run_tune(spec, out, workers=workers, progress=not no_progress, evaluate=not no_test)
+        res = run_tune(
+            spec,
+            out,
+            workers=workers,
+            progress=not no_progress,
+            evaluate=not no_test,
+            dask=dask_address,
+        )
     except (TuneError, OSError) as exc:
         _fail(f"--out {out}: {exc}" if isinstance(exc, OSError) else str(exc))
         return
@@ -61,6 +76,13 @@ def tune(
 @click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True)
 @click.option("--trials", type=click.IntRange(1), default=None, help="Override compare.trials.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@click.option(
+    "--dask",
+    "dask_address",
+    default=None,
+    metavar="ADDRESS",
+    help="Run the trials on this distributed scheduler's workers (OUT on a shared file system).",
+)
 @sets_option
 def compare(
     spec_file: str,
@@ -68,6 +90,7 @@ def compare(
     workers: int,
     trials: int | None,
     no_progress: bool,
+    dask_address: str | None,
     sets: tuple[str, ...],
 ) -> None:
     """Tune every controller of SPEC_FILE with equal budgets and compare them on held-out draws.
@@ -81,7 +104,7 @@ def compare(
     with user_errors():
         spec = load_compare_spec(spec_file, trials=trials, sets=parse_sets(sets))
     try:
-        run_compare(spec, out, workers=workers, progress=not no_progress)
+        run_compare(spec, out, workers=workers, progress=not no_progress, dask=dask_address)
     except (TuneError, OSError) as exc:
         _fail(f"--out {out}: {exc}" if isinstance(exc, OSError) else str(exc))
         return

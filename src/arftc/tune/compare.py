@@ -113,14 +113,19 @@ def _where(path: str, cname: str) -> str:
 
 
 def run_compare(
-    spec: CompareSpec, out: str | Path, *, workers: int = 1, progress: bool = True
+    spec: CompareSpec,
+    out: str | Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    dask: str | None = None,
 ) -> dict[str, TuneResult]:
     """Tune every controller with the same budget (``OUT/NAME/``), evaluate each on the same
     held-out draws, and write ``OUT/comparison.md`` and ``comparison.json``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = {
-        name: run_tune(s, out / name, workers=workers, progress=progress)
+        name: run_tune(s, out / name, workers=workers, progress=progress, dask=dask)
         for name, s in spec.specs.items()
     }
     table = comparison_table(spec, results)

@@ -278,12 +278,17 @@ def run_tune(
     workers: int = 1,
     progress: bool = True,
     evaluate: bool = True,
+    dask: str | None = None,
 ) -> TuneResult:
     """Run (or resume) the study, then evaluate the best constants on the held-out draws.
 
     Writes ``OUT/study.sqlite``, ``best.toml`` (a ready scenario file), ``best.json``,
-    ``trials.csv``, ``test.json``, ``summary.md`` and, with matplotlib, ``history.png``
-    and ``importance.png``. Every file is written to a temporary name and renamed.
+    ``trials.csv``, ``summary.md`` and, with matplotlib, ``history.png`` and
+    ``importance.png``. Every file is written to a temporary name and renamed.
+
+    ``workers`` local processes share the study; with ``dask`` (a scheduler address) the
+    trials run on that cluster's workers instead (one study loop per worker thread), which
+    must see ``OUT`` (the SQLite store) on a shared file system.
     """
     out = Path(out)
     check_writable(out)
@@ -291,7 +296,9 @@ def run_tune(
         study = _open_study(spec, out)
         _release_stale(study)
     bar = _progress(progress, spec.trials, _counted(study))
-    if workers <= 1:
+    if dask is not None:
+        _run_on_dask(spec, out, dask, lambda: _update(bar, study))
+    elif workers <= 1:
         while _run_trial(spec, study, out):
             _update(bar, study)
     else:
@@ -306,6 +313,29 @@ def run_tune(
     if bar is not None:
         bar.close()
     return finish(spec, out, study, evaluate=evaluate, workers=workers)
+
+
+def _run_on_dask(spec: TuneSpec, out: Path, address: str, tick: Any) -> None:
+    """One study loop per thread of every worker of the cluster at ``address``."""
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise TuneError(
+            "--dask needs the 'distributed' package: pip install 'arftc[dask]'"
+        ) from exc
+    client = Client(address, set_as_default=False)
+    try:
+        slots = sum(client.nthreads().values()) or 1
+        futs = [
+            client.submit(_worker, spec, str(out.resolve()), w, pure=False) for w in range(slots)
+        ]
+        while not all(f.done() for f in futs):
+            time.sleep(0.5)
+            tick()
+        for f in futs:
+            f.result()  # a worker's own exception surfaces here
+    finally:
+        client.close()
 
 
 def finish(
