@@ -1,14 +1,17 @@
 """`arftc reproduce` end to end: the paper's claims under four protocols.
 
-The fast run covers every protocol (printed, default, gain-matched and tuned, the last from a
-tiny `arftc compare` output: 1 trial per controller, 2 s horizon) at a short horizon (33 s)
+The 33 s run (marked slow: about 70 s, which the README test command's 3-minute budget cannot
+carry; CI runs it with the slow set) covers every protocol (printed, default, gain-matched and
+tuned, the last from a tiny `arftc compare` output: 1 trial per controller, 2 s horizon) at a
+short horizon (33 s)
 that still contains the failure at 30 s: its files, its table, each claim's verdict per
 protocol re-derived from ``metrics.csv``, and the table cells from the saved results. Over
 33 s the post-failure windows are [30, 33] s, which hold the first RAC deviation after the
 failure but not its later burst, so the slow tests run the README's main job at its own 60 s
 horizon (with the same tiny tuned record) and assert the verdicts there.
 
-Short runs (8 s, `default` only) check that the report's sentences follow the numbers: the
+Short runs (8 s, `default` only; in the default test command) check that the report's
+sentences follow the numbers: the
 same command with ``--set controller.c=[2.0,12.0]`` changes the numbers, and each changed
 sentence carries the new ones; the `tuned` protocol without a record is skipped, with the
 commands that produce one.
@@ -197,6 +200,7 @@ def _check_claim(out, output, protocol: str, cid: str, t_final: float, expected:
     assert f"[{c['verdict']}] {protocol} {cid}: {c['statement']} {c['numbers']}" in output
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 @pytest.mark.parametrize("protocol", PROTOCOLS)
 @pytest.mark.parametrize("cid", CLAIM_IDS)
 def test_claim_verdict_follows_from_the_table(repro, protocol, cid):
@@ -214,6 +218,7 @@ def test_paper_horizon_verdicts(repro_60, protocol, cid):
     assert "The horizon here is" not in (out / "report.md").read_text()
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_tuned_claims_carry_the_held_out_evaluation(repro, compare_dir):
     out, _ = repro
     table = json.loads((compare_dir / "comparison.json").read_text())
@@ -228,6 +233,7 @@ def test_tuned_claims_carry_the_held_out_evaluation(repro, compare_dir):
     assert "sign-neutral" in text and "told the sign" in text
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_claim_cells_follow_from_the_saved_results(repro):
     """The table cells the claims use, recomputed from the saved NPZ results."""
     out, _ = repro
@@ -254,6 +260,7 @@ def test_claim_cells_follow_from_the_saved_results(repro):
             ), (key, metric)
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_tuned_runs_use_the_recorded_constants(repro, compare_dir):
     out, _ = repro
     best = json.loads((compare_dir / "ARFTC" / "best.json").read_text())["best"]
@@ -262,6 +269,7 @@ def test_tuned_runs_use_the_recorded_constants(repro, compare_dir):
     assert f"{best['controller.c[0]']}" in text  # the tuned c1 is in the run's configuration
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_case3_explanation_numbers_come_from_the_runs(repro):
     out, _ = repro
     text = (out / "report.md").read_text()
@@ -279,6 +287,7 @@ def test_case3_explanation_numbers_come_from_the_runs(repro):
         assert m.group(1) == f"{abs(r.z1[after][i]):.3f}" and m.group(2) == f"{r.t[after][i]:.1f}"
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_diagnostics_numbers_come_from_the_runs(repro):
     """rms(f1 - W1hat' phi) after t = 20 s and the step-1 gains, recomputed from the NPZ."""
     out, _ = repro
@@ -364,10 +373,12 @@ def _check_table(out, protocols) -> None:
     assert len(md) == 2 + 6 * len(protocols)
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_every_file_exists(repro):
     _check_files(repro[0], PROTOCOLS)
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_metrics_table_has_one_row_per_protocol_case_and_controller(repro):
     _check_table(repro[0], PROTOCOLS)
 
@@ -379,6 +390,7 @@ def test_main_job_writes_every_file_and_the_full_table(repro_60):
     _check_table(repro_60[0], PROTOCOLS)
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_report_embeds_figures_and_states_claims(repro):
     out, output = repro
     text = (out / "report.md").read_text()
@@ -399,12 +411,14 @@ FIXED_PHRASES = ("l ~ 150", "|z1| ~ 2", "10^3-10^4", "roughly 17-23", "holds for
                  "are of the same size", "re-adaptation of rhohat")  # fmt: skip
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_no_fixed_narrative(repro):
     text = (repro[0] / "report.md").read_text()
     for phrase in FIXED_PHRASES:
         assert phrase not in text, phrase
 
 
+@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
 def test_figures_have_the_stated_size(repro):
     out, _ = repro
     for name, width in (
