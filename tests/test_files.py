@@ -152,3 +152,19 @@ def test_kill_9_while_a_campaign_writes_its_summary_then_resume_completes(tmp_pa
     assert res.returncode == 0, res.stderr
     text = (out / "summary.md").read_text()
     assert "kill" in text and not partial_files(out / "summary.md")
+
+
+def test_strict_json_and_its_atomic_writer(tmp_path):
+    import json
+    import math
+
+    import numpy as np
+
+    from arftc.core.files import strict_json, write_json_atomic
+
+    doc = {1: [math.nan, np.float64(2.5), np.inf], "k": (np.int64(3), "s", None)}
+    assert strict_json(doc) == {"1": [None, 2.5, None], "k": [3, "s", None]}
+    path = write_json_atomic(tmp_path / "d.json", doc)
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text and text.endswith("\n")
+    assert json.loads(text) == strict_json(doc)

@@ -5,13 +5,12 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 import click
 import numpy as np
 
 from .._validation import ConfigError
-from ..core.files import check_writable, write_text_atomic
+from ..core.files import check_writable, strict_json, write_text_atomic
 from ._common import _fail, clip, load_scenario_or_exit, main, sets_option, user_errors
 
 
@@ -126,17 +125,6 @@ def schema(kind: str, out: str | None) -> None:
     except OSError as exc:
         _fail(f"{clip(out)}: cannot write: {exc.strerror or exc}")
     click.echo(f"wrote {out}")
-
-
-def strict_json(v: Any) -> Any:
-    """``v`` with every non-finite float as None, so that it is strict JSON (no NaN)."""
-    if isinstance(v, dict):
-        return {str(k): strict_json(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [strict_json(x) for x in v]
-    if isinstance(v, (float, np.floating)):
-        return float(v) if np.isfinite(v) else None
-    return v
 
 
 def _summary(name: str, result) -> None:  # type: ignore[no-untyped-def]

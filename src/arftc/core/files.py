@@ -9,12 +9,23 @@ later ``tune``) goes through :func:`atomic_path` or :func:`write_text_atomic`.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
-__all__ = ["atomic_path", "check_writable", "partial_files", "write_text_atomic"]
+import numpy as np
+
+__all__ = [
+    "atomic_path",
+    "check_writable",
+    "partial_files",
+    "strict_json",
+    "write_json_atomic",
+    "write_text_atomic",
+]
 
 _PART = ".part-"
 
@@ -103,3 +114,41 @@ def check_writable(directory: str | Path) -> None:
     with open(probe, "w") as fh:
         fh.write("")
     probe.unlink()
+
+
+def strict_json(v: Any) -> Any:
+    """``v`` with every non-finite float as ``None`` (strict JSON has no NaN or inf), NumPy
+    scalars as Python numbers and mapping keys as strings.
+
+    Parameters
+    ----------
+    v : Any
+
+    Returns
+    -------
+    Any
+    """
+    if isinstance(v, dict):
+        return {str(k): strict_json(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [strict_json(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if np.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def write_json_atomic(final: str | Path, doc: Any) -> Path:
+    """Write ``doc`` as strict, indented JSON to ``final`` atomically; returns ``final``.
+
+    Parameters
+    ----------
+    final : str or Path
+    doc : Any
+
+    Returns
+    -------
+    Path
+    """
+    return write_text_atomic(final, json.dumps(strict_json(doc), indent=2, allow_nan=False) + "\n")

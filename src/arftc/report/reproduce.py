@@ -27,7 +27,7 @@ from .._version import __version__
 from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
 from ..config.errors import split_key_path, walk
 from ..controllers.rac import RACParameters
-from ..core.files import atomic_path, write_text_atomic
+from ..core.files import atomic_path, write_json_atomic, write_text_atomic
 from ..metrics import fault_metrics
 from ..scenarios.paper import PRESET_LABELS, paper_scenario
 from ..scenarios.scenario import Scenario
@@ -293,7 +293,7 @@ def reproduce(
     rep.files += _write_table(rep, out)
     rep.claims = _claims(rep)
     rep.files.append(_write_claims(rep, out))
-    rep.files.append(_write_json(out / "diagnostics.json", _diag_doc(rep)))
+    rep.files.append(write_json_atomic(out / "diagnostics.json", _diag_doc(rep)))
     rep.wall_time = time.perf_counter() - wall0
     report = out / "report.md"
     write_text_atomic(report, _report(rep, ov))
@@ -304,15 +304,6 @@ def reproduce(
 # ---------------------------------------------------------------------------------------------
 # Files
 # ---------------------------------------------------------------------------------------------
-
-
-def _write_text(path: Path, text: str) -> None:
-    write_text_atomic(path, text)
-
-
-def _write_json(path: Path, doc: Any) -> Path:
-    _write_text(path, json.dumps(_strict_json(doc), indent=2, allow_nan=False) + "\n")
-    return path
 
 
 def _fmt(v: Any, fmt: str) -> str:
@@ -347,19 +338,6 @@ def _get(rep: Reproduction, protocol: str, case: int, ctrl: str, key: str) -> fl
         if (r["protocol"], r["case"], r["controller"]) == (protocol, case, ctrl):
             return float(r[key])
     return float("nan")
-
-
-def _strict_json(v: Any) -> Any:
-    """``v`` with non-finite floats as ``None`` (strict JSON has no NaN or inf)."""
-    if isinstance(v, dict):
-        return {str(k): _strict_json(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_strict_json(x) for x in v]
-    if isinstance(v, (float, np.floating)):
-        return float(v) if np.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
 
 
 # ---------------------------------------------------------------------------------------------
@@ -598,7 +576,7 @@ def _write_claims(rep: Reproduction, out: Path) -> Path:
     }
     if rep.tuned is not None:
         doc["tuned"] = {"source": rep.tuned.source, "provenance": rep.tuned.provenance}
-    return _write_json(out / "claims.json", doc)
+    return write_json_atomic(out / "claims.json", doc)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -19,15 +19,15 @@ report says so: it is that controller's advantage.
 from __future__ import annotations
 
 import copy
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..config import ScenarioError
+from ..core.files import write_json_atomic, write_text_atomic
 from .spec import TuneSpec, read_with_sets, tune_spec_from_dict
-from .study import TuneResult, _strict, _write, run_tune
+from .study import TuneResult, run_tune
 
 __all__ = ["CompareSpec", "compare_report", "load_compare_spec", "run_compare"]
 
@@ -129,8 +129,8 @@ def run_compare(
         for name, s in spec.specs.items()
     }
     table = comparison_table(spec, results)
-    _write(out / "comparison.json", json.dumps(_strict(table), indent=2, allow_nan=False))
-    _write(out / "comparison.md", compare_report(spec, table))
+    write_json_atomic(out / "comparison.json", table)
+    write_text_atomic(out / "comparison.md", compare_report(spec, table))
     return results
 
 

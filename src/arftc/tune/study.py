@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import fcntl
-import json
 import math
 import multiprocessing as mp
 import os
@@ -34,7 +33,7 @@ import numpy as np
 
 from .._version import __version__
 from ..config import ScenarioError, scenario_from_dict, scenario_toml
-from ..core.files import atomic_path, check_writable, write_text_atomic
+from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
 from .objective import RunScore, aggregate, evaluate_run, trial_spec
 from .spec import TuneSpec
 
@@ -347,7 +346,7 @@ def finish(
         raise TuneError("no trial finished: nothing to report (see trials.csv)")
     best = dict(bt.params)
     _write_trials(out / "trials.csv", study, list(spec.space))
-    _write(out / "best.toml", _best_toml(spec, best, bt))
+    write_text_atomic(out / "best.toml", _best_toml(spec, best, bt))
     test: dict[str, Any] = {}
     base: dict[str, Any] = {}
     if evaluate:
@@ -357,8 +356,8 @@ def finish(
         best, float(bt.value), int(bt.number), bool(bt.user_attrs.get("feasible")),
         counts(study), test, base, out,
     )  # fmt: skip
-    _write(out / "best.json", json.dumps(_strict(res.to_dict()), indent=2, allow_nan=False))
-    _write(out / "summary.md", summary(spec, res))
+    write_json_atomic(out / "best.json", res.to_dict())
+    write_text_atomic(out / "summary.md", summary(spec, res))
     _plots(study, out)
     return res
 
@@ -446,21 +445,6 @@ def _best_toml(spec: TuneSpec, best: dict[str, Any], bt: Any) -> str:
     head = "# Written by `arftc tune`: the base scenario with the best trial's constants.\n"
     head += "".join(f"#   {k} = {v!r}\n" for k, v in best.items())
     return head + scenario_toml(sc)
-
-
-def _write(path: Path, text: str) -> None:
-    write_text_atomic(path, text)
-
-
-def _strict(x: Any) -> Any:
-    """JSON-safe: non-finite floats become null."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    return x
 
 
 def _write_trials(path: Path, study: Any, keys: list[str]) -> None:
