@@ -2,28 +2,56 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import click
 
 from ._common import _fail, main, parse_sets, sets_option, user_errors
 
 
+def study_options(table: str) -> Callable[[Any], Any]:
+    """The options `tune` and `compare` share (``table``: the file's table of the budget)."""
+
+    def wrap(fn: Any) -> Any:
+        for opt in reversed(
+            (
+                click.argument("spec_file", type=click.Path(dir_okay=False)),
+                click.option("--out", required=True, type=click.Path(file_okay=False),
+                             help="Output directory (the studies, resumable)."),
+                click.option("--workers", type=click.IntRange(1, 256), default=1,
+                             show_default=True),
+                click.option("--trials", type=click.IntRange(1), default=None,
+                             help=f"Override {table}.trials."),
+                click.option("--no-progress", is_flag=True, help="No progress bar."),
+                click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
+                             help="Run the trials on this distributed scheduler's workers "
+                             "(OUT on a shared file system)."),
+                sets_option,
+            )
+        ):  # fmt: skip
+            fn = opt(fn)
+        return fn
+
+    return wrap
+
+
+@contextmanager
+def study_errors(out: str) -> Iterator[None]:
+    """A study's own user errors (a foreign store, an unwritable OUT): one line, exit 2."""
+    from ..tune import TuneError
+
+    try:
+        yield
+    except (TuneError, OSError) as exc:
+        _fail(f"--out {out}: {exc}" if isinstance(exc, OSError) else str(exc))
+
+
 @main.command()
-@click.argument("spec_file", type=click.Path(dir_okay=False))
-@click.option("--out", required=True, type=click.Path(file_okay=False), help="Study directory.")
-@click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True)
-@click.option("--trials", type=click.IntRange(1), default=None, help="Override tune.trials.")
+@study_options("tune")
 @click.option("--no-test", is_flag=True, help="Skip the held-out evaluation.")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
-@click.option(
-    "--dask",
-    "dask_address",
-    default=None,
-    metavar="ADDRESS",
-    help="Run the trials on this distributed scheduler's workers (OUT on a shared file system).",
-)
-@sets_option
 def tune(
     spec_file: str,
     out: str,
@@ -41,11 +69,11 @@ def tune(
     file), best.json, trials.csv, summary.md (held-out mean, 95% CI, worst, beside the
     base scenario's constants) and history.png / importance.png.
     """
-    from ..tune import TuneError, load_tune_spec, run_tune
+    from ..tune import load_tune_spec, run_tune
 
     with user_errors():
         spec = load_tune_spec(spec_file, trials=trials, sets=parse_sets(sets))
-    try:
+    with study_errors(out):
         res = run_tune(
             spec,
             out,
@@ -54,9 +82,6 @@ def tune(
             evaluate=not no_test,
             dask=dask_address,
         )
-    except (TuneError, OSError) as exc:
-        _fail(f"--out {out}: {exc}" if isinstance(exc, OSError) else str(exc))
-        return
     click.echo(f"best trial {res.trial}: training value {res.value:.6g}")
     for k, v in res.best.items():
         click.echo(f"  {k} = {v!r}")
@@ -71,19 +96,7 @@ def tune(
 
 
 @main.command()
-@click.argument("spec_file", type=click.Path(dir_okay=False))
-@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
-@click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True)
-@click.option("--trials", type=click.IntRange(1), default=None, help="Override compare.trials.")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
-@click.option(
-    "--dask",
-    "dask_address",
-    default=None,
-    metavar="ADDRESS",
-    help="Run the trials on this distributed scheduler's workers (OUT on a shared file system).",
-)
-@sets_option
+@study_options("compare")
 def compare(
     spec_file: str,
     out: str,
@@ -98,14 +111,10 @@ def compare(
     Each controller's study is OUT/NAME (resumable, as `arftc tune`); the table of held-out
     means, 95% confidence intervals, worst cases and max |u| is OUT/comparison.md (and .json).
     """
-    from ..tune import TuneError
     from ..tune.compare import load_compare_spec, run_compare
 
     with user_errors():
         spec = load_compare_spec(spec_file, trials=trials, sets=parse_sets(sets))
-    try:
+    with study_errors(out):
         run_compare(spec, out, workers=workers, progress=not no_progress, dask=dask_address)
-    except (TuneError, OSError) as exc:
-        _fail(f"--out {out}: {exc}" if isinstance(exc, OSError) else str(exc))
-        return
     click.echo((Path(out) / "comparison.md").read_text())
