@@ -29,7 +29,7 @@ from ..config.errors import split_key_path, walk
 from ..controllers.rac import RACParameters
 from ..core.files import atomic_path, write_json_atomic, write_text_atomic
 from ..metrics import fault_metrics
-from ..scenarios.paper import PRESET_LABELS, paper_scenario
+from ..scenarios.paper import PRESET_LABELS, paper_scenario, step1
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
@@ -591,12 +591,8 @@ def _vector_fn(fn: Any, y: np.ndarray) -> np.ndarray:
     return np.array(f.map(int(y.size))(np.asarray(y, dtype=float).reshape(1, -1))).T
 
 
-def _first(v: Any) -> float:
-    return float(v[0]) if isinstance(v, (tuple, list, np.ndarray)) else float(v)
-
-
 def _c1d1(params: Any) -> float:
-    return _first(params.c) + _first(params.d)
+    return step1(params.c) + step1(params.d)
 
 
 def _learned(r: Result, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

@@ -19,6 +19,8 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum
 from ..blocks.rbf import RBFNetwork
@@ -127,18 +129,19 @@ def paper_arftc_parameters(preset: str = "default") -> ARFTCParameters:
     raise ValueError(f"unknown preset {preset!r}; choose from {PRESETS}")
 
 
+def step1(v: Any) -> float:
+    """The step-1 entry of a per-step constant (``c``, ``d``: a scalar or one value per step)."""
+    return float(np.atleast_1d(np.asarray(v, dtype=float)).ravel()[0])
+
+
 def arftc_step1_gain(p: ARFTCParameters) -> float:
     """ARFTC's step-1 gain at the start, ``|N(k0)| (c1 + d1)`` (``alpha_1 = N(k) taubar_1``)."""
-    c1 = p.c[0] if isinstance(p.c, tuple) else p.c
-    d1 = p.d[0] if isinstance(p.d, tuple) else p.d
-    return abs(float(p.nussbaum(p.k0))) * (float(c1) + float(d1))
+    return abs(float(p.nussbaum(p.k0))) * (step1(p.c) + step1(p.d))
 
 
 def rac_step1_gain(p: RACParameters) -> float:
     """RAC's step-1 gain at the start, ``|rhohat(0)| (c1 + d1)`` (``alpha_1 = rhohat alphabar_1``)."""
-    c1 = p.c[0] if isinstance(p.c, tuple) else p.c
-    d1 = p.d[0] if isinstance(p.d, tuple) else p.d
-    return abs(float(p.rho_hat0)) * (float(c1) + float(d1))
+    return abs(float(p.rho_hat0)) * (step1(p.c) + step1(p.d))
 
 
 def paper_rac_parameters(preset: str = "default") -> RACParameters:
@@ -165,8 +168,7 @@ def paper_rac_parameters(preset: str = "default") -> RACParameters:
         zero_initial_errors=True,
     )
     if preset == "gain-matched":
-        d1 = rac.d[0] if isinstance(rac.d, tuple) else rac.d
-        c1 = arftc_step1_gain(a) / abs(rac.rho_hat0) - float(d1)
+        c1 = arftc_step1_gain(a) / abs(rac.rho_hat0) - step1(rac.d)
         return replace(rac, c=(c1, *tuple(rac.c)[1:]))
     return rac
 
