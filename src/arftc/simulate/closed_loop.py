@@ -76,10 +76,14 @@ class ClosedLoop:
         return self.controller.expressions().param_values.size + len(self._reference_params)
 
     @cached_property
-    def _reference_params(self) -> RuntimeParameters:
+    def _lifted_reference(self) -> tuple[Reference, RuntimeParameters]:
+        """The reference with its parameters as symbols, and those parameters."""
         ps = RuntimeParameters("reference")
-        object.__setattr__(self, "_reference_symbolic", self.reference.lifted(ps))
-        return ps
+        return self.reference.lifted(ps), ps
+
+    @property
+    def _reference_params(self) -> RuntimeParameters:
+        return self._lifted_reference[1]
 
     @cached_property
     def parameter_names(self) -> tuple[str, ...]:
@@ -115,8 +119,8 @@ class ClosedLoop:
         b = ca.reshape(P[:nb], m + 1, q)
         pf = P[nb : nb + nf]
         pc = P[nb + nf : nb + nf + nc]
-        ref_ps = self._reference_params
-        yr = self._reference_symbolic.derivatives(t, rho)  # type: ignore[attr-defined]
+        ref, ref_ps = self._lifted_reference
+        yr = ref.derivatives(t, rho)
         yr = ca.substitute(yr, ref_ps.symbols, P[nb + nf + nc :])
         y = x[0]
         sig_names = list(e.signals)
