@@ -34,7 +34,7 @@ import numpy as np
 from .._version import __version__
 from ..config import ScenarioError, scenario_from_dict, scenario_toml
 from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
-from .objective import RunScore, aggregate, evaluate_run, trial_spec
+from .objective import RunScore, aggregate, evaluate_run
 from .spec import TuneSpec
 
 __all__ = [
@@ -46,8 +46,6 @@ __all__ = [
     "finish",
     "run_tune",
     "summary",
-    "trial_overrides",
-    "trial_spec",
 ]
 
 STORE = "study.sqlite"
@@ -545,8 +543,3 @@ def _update(bar: Any, study: Any) -> None:
     bt = best_trial(study)
     bar.set_postfix(best=_fmt(bt.value) if bt is not None else "-", pruned=c["pruned"])
     bar.refresh()
-
-
-def trial_overrides(study: Any, number: int) -> dict[str, Any]:
-    """The constants of trial ``number`` (for ``arftc run --set`` or :func:`trial_spec`)."""
-    return dict(study.trials[number].params)
