@@ -95,7 +95,7 @@ def test_every_registered_fault_type_is_a_file_type(tmp_path: Path) -> None:
     sc = load_scenario(path)
     assert sc.faults.faults[0].actuator == 1 and sc.faults.faults[0].bias == 0.4
     assert scenario_to_dict(sc)["faults"] == [
-        {"type": "bias", "actuator": 2, "onset": 5.0, "bias": 0.4}
+        {"type": "bias", "actuator": 2, "onset": 5.0, "outside_class": False, "bias": 0.4}
     ]
     path.write_text(base + '[[faults]]\ntype = "bias"\nactuator = 2\nonset = 5.0\nbiass = 1\n')
     res = CliRunner().invoke(main, ["validate", str(path)])

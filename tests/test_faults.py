@@ -8,6 +8,8 @@ actuators and ``u_k = ubar + sum_l dbar_l f_l(t)`` for a stuck one.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -367,3 +369,59 @@ def test_effects_give_the_true_theta_inputs(schedule):
     assert (e[0].gain, e[0].offset, e[0].amplitudes) == (0.0, UBAR, DBAR)
     assert (e[1].gain, e[1].offset) == (ETA, 0.0) and e[2].gain == 1.0
     assert [x.removes_actuator for x in e] == [True, False, False]
+
+
+# ---------------------------------------------------------------------------
+# the class of the paper: outside_class, end times, time-varying effects
+# ---------------------------------------------------------------------------
+
+
+def test_breaking_assumption_1_needs_outside_class_and_is_reported():
+    faults = (
+        StuckActuator(actuator=0, onset=10.0, value=1.0),
+        StuckActuator(actuator=1, onset=20.0, value=2.0),
+    )
+    with pytest.raises(ConfigError) as exc:
+        FaultSchedule(faults, 2)
+    assert "outside_class = true on one of faults[0], faults[1]" in exc.value.reason
+    marked = (faults[0], StuckActuator(actuator=1, onset=20.0, value=2.0, outside_class=True))
+    s = FaultSchedule(marked, 2)
+    assert s.outside_class == (
+        "2 actuators lost at t = 20 (faults[0], faults[1]) but at most q - 1 = 1 may be "
+        "(Assumption 1)",
+    )
+    assert FaultSchedule(faults[:1], 2).outside_class == ()
+
+
+def test_outside_class_must_be_a_boolean():
+    with pytest.raises(ConfigError) as exc:
+        StuckActuator(actuator=0, onset=1.0, value=1.0, outside_class="yes")
+    assert exc.value.field == "fault.outside_class"
+
+
+class _Pulse(ActuatorFault):
+    """Test-only (unregistered): u = 0 on [onset, onset + 2), then out of force."""
+
+    kind = "_pulse"
+    mode = 99
+
+    def output(self, t, v, p):
+        return 0.0 * v
+
+    def effect(self):
+        from arftc.faults import ActuatorEffect
+
+        return ActuatorEffect(gain=0.0)
+
+    def end_time(self):
+        return self.onset + 2.0
+
+
+def test_a_fault_with_an_end_time_hands_back_to_the_one_it_covered():
+    pulse = dataclass(frozen=True)(_Pulse)(actuator=1, onset=12.0)
+    s = FaultSchedule((loe(), pulse), 3)
+    assert s.breakpoints(100.0) == [10.0, 12.0, 14.0] and s.change_times() == [10.0, 12.0, 14.0]
+    assert s.active(13.0)[1] is pulse and s.active(14.0)[1] is s.faults[0]  # LOE is back
+    np.testing.assert_array_equal(s.parameters(13.0), [0.0, ETA, 1.0])
+    np.testing.assert_array_equal(s.parameters(14.0), [1.0, ETA, 0.0])
+    assert [e.gain for e in s.effects(13.0)] == [1.0, 0.0, 1.0]

@@ -152,7 +152,12 @@ def test_rac_and_other_references_round_trip(base: dict[str, Any]) -> None:
         out = scenario_to_dict(scenario_from_dict(d))
         assert out["reference"]["type"] == ref["type"]
         assert out["controller"]["sign"] == -1 and out["controller"]["gamma_rho"] == 1.0
-        assert out["faults"][1] == {"type": "healthy", "actuator": 1, "onset": 40.0}
+        assert out["faults"][1] == {
+            "type": "healthy",
+            "actuator": 1,
+            "onset": 40.0,
+            "outside_class": False,  # every default is written
+        }
         text = dump_toml(out)
         assert scenario_to_dict(scenario_from_dict(tomllib.loads(text))) == out
 

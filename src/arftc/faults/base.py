@@ -5,12 +5,17 @@ with their ranges as ``pydantic.Field`` annotations), its symbolic output given 
 command and the time, and its effect on the unknown-parameter vector theta of
 eq. (33). Register it with :func:`register_fault`; the schedule, the configuration
 files and the logs use only this protocol.
+
+A fault the paper's theorem does not cover (its :meth:`ActuatorFault.class_violation`
+gives the reason) is refused unless built with ``outside_class=True``; the schedule
+applies the same rule to Assumption 1 (at most q - 1 actuators lost at once).
 """
 
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, fields
+import math
+from dataclasses import dataclass, field, fields
 from typing import Annotated, Any, ClassVar
 
 import numpy as np
@@ -55,6 +60,14 @@ class ActuatorFault(abc.ABC):
 
     actuator: Annotated[int, Field(ge=0, description="actuator index (0-based in code)")]
     onset: Annotated[float, Field(ge=0, allow_inf_nan=False, description="failure time")]
+    # keyword-only: it follows every type's own fields, positional construction unchanged
+    outside_class: Annotated[
+        bool,
+        Field(
+            description="accept a fault (or a schedule) outside the paper's class: "
+            "the theorem does not cover the run"
+        ),
+    ] = field(default=False, kw_only=True)
 
     def __post_init__(self) -> None:
         if isinstance(self.actuator, bool) or not isinstance(self.actuator, (int, np.integer)):
@@ -63,6 +76,41 @@ class ActuatorFault(abc.ABC):
             raise ConfigError("fault.actuator", "must be >= 0")
         if not np.isfinite(self.onset) or self.onset < 0:
             raise ConfigError("fault.onset", "must be finite and >= 0")
+        if not isinstance(self.outside_class, (bool, np.bool_)):
+            raise ConfigError(
+                "fault.outside_class", f"must be true or false, got {self.outside_class!r}"
+            )
+
+    def check_class(self) -> None:
+        """Refuse a fault outside the paper's class unless ``outside_class`` is set.
+
+        Types that can leave the class call it at the end of their ``__post_init__``
+        (after their own fields are validated); the schedule calls it again.
+        """
+        reason = self.class_violation()
+        if reason is not None and not self.outside_class:
+            raise ConfigError(
+                "fault.outside_class",
+                f"{reason}; the paper's theorem does not cover this fault: set "
+                "outside_class = true to run it anyway",
+            )
+
+    def class_violation(self) -> str | None:
+        """Why this fault lies outside the paper's class (eqs. 2-4, 10), or None if inside."""
+        return None
+
+    def end_time(self) -> float:
+        """When the fault stops being in force (``inf``: never; a later fault may still replace it)."""
+        return math.inf
+
+    def times(self) -> tuple[float, ...]:
+        """The fault's integration breakpoints: its onset, its end, and any kink of its output."""
+        end = self.end_time()
+        return (float(self.onset),) + ((float(end),) if math.isfinite(end) else ())
+
+    def effect_at(self, t: float) -> ActuatorEffect:
+        """Its contribution to theta at time ``t`` (a time-varying fault's theta moves)."""
+        return self.effect()
 
     def values(self) -> tuple[float, ...]:
         """The fault's runtime parameters (entries of ``P``, changeable without a rebuild)."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -20,7 +20,9 @@ class FaultSchedule:
     """All actuator failures of one run.
 
     Several faults may hit one actuator (e.g. loss of effectiveness, then stuck);
-    the latest onset wins. The schedule only concatenates its faults: each fault
+    the latest onset among the faults in force wins (a fault with an end time, such
+    as ``intermittent``, is in force on ``[onset, end)``; after it, the fault it
+    covered, or the healthy actuator, is back). The schedule only concatenates its faults: each fault
     contributes ``(active, *fault.values())`` to the parameters ``P`` of the
     closed-loop right-hand side, piecewise constant between breakpoints, and
     ``u_k = (1 - sum active) v_k + sum active * fault.output(t, v_k, values)``.
@@ -34,6 +36,7 @@ class FaultSchedule:
 
     faults: tuple[ActuatorFault, ...]
     q: int
+    _outside: tuple[str, ...] = field(default=(), init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         faults = tuple(self.faults)
@@ -49,20 +52,53 @@ class FaultSchedule:
         seen = {(f.actuator, f.onset) for f in faults}
         if len(seen) != len(faults):
             raise ConfigError("faults", "two faults on one actuator at the same onset")
+        outside = []
+        for j, f in enumerate(faults):
+            try:
+                f.check_class()  # a type that forgot to call it is still held to the rule
+            except ConfigError as exc:
+                raise ConfigError(f"faults[{j}].outside_class", exc.reason) from None
+            reason = f.class_violation()
+            if reason is not None:
+                outside.append(f"faults[{j}] ({f.kind}): {reason}")
         object.__setattr__(self, "faults", tuple(sorted(faults, key=lambda f: f.onset)))
-        # Assumption 1: at most q - 1 actuators lost (stuck) at the same time.
+        # Assumption 1: at most q - 1 actuators lost (stuck) at the same time; more only
+        # with outside_class = true on one of the faults that remove them.
+        index = {id(f): j for j, f in enumerate(faults)}
         for t in self.breakpoints(np.inf) + [0.0]:
-            lost = [k for k, f in self.active(t).items() if f.effect().removes_actuator]
-            if len(lost) > self.q - 1:
+            lost = [f for f in self.active(t).values() if f.effect_at(t).removes_actuator]
+            if len(lost) <= self.q - 1:
+                continue
+            names = ", ".join(f"faults[{index[id(f)]}]" for f in lost)
+            what = (
+                f"{len(lost)} actuators lost at t = {t:g} ({names}) but at most q - 1 = "
+                f"{self.q - 1} may be (Assumption 1)"
+            )
+            if not any(f.outside_class for f in lost):
                 raise ConfigError(
                     "faults",
-                    f"{len(lost)} actuators stuck at t = {t:g} but at most q - 1 = {self.q - 1} "
-                    "may be (Assumption 1)",
+                    f"{what}; the paper's theorem does not cover it: set outside_class = true "
+                    f"on one of {names} to run it anyway",
                 )
+            outside.append(what)
+        object.__setattr__(self, "_outside", tuple(dict.fromkeys(outside)))
+
+    @property
+    def outside_class(self) -> tuple[str, ...]:
+        """Why the paper's theorem does not cover this schedule (empty: it does).
+
+        One line per fault outside the class (``faults[j] (type): reason``, ``j`` as given)
+        and per time Assumption 1 is broken; results and summaries repeat them.
+        """
+        return self._outside
 
     def breakpoints(self, t_final: float, t0: float = 0.0) -> list[float]:
-        """Distinct onset times strictly inside ``(t0, t_final)``."""
-        return sorted({f.onset for f in self.faults if t0 < f.onset < t_final})
+        """Distinct fault times (onsets, ends, kinks) strictly inside ``(t0, t_final)``."""
+        return sorted({t for f in self.faults for t in f.times() if t0 < t < t_final})
+
+    def change_times(self) -> list[float]:
+        """Every time at which the faults in force (or their parameters) may change."""
+        return sorted({t for f in self.faults for t in f.times()})
 
     @property
     def first_onset(self) -> float | None:
@@ -74,14 +110,14 @@ class FaultSchedule:
         """The fault in force on each actuator at time ``t`` (onset <= t; healthy ones left out)."""
         out: dict[int, ActuatorFault] = {}
         for f in self.faults:
-            if f.onset <= t:
+            if f.onset <= t < f.end_time():
                 out[f.actuator] = f
         return {k: f for k, f in out.items() if f.mode != 0}
 
     def effects(self, t: float) -> list[ActuatorEffect]:
         """Per actuator, the effect in force at ``t`` (for the true theta of eq. 33)."""
         act = self.active(t)
-        return [act[k].effect() if k in act else ActuatorEffect() for k in range(self.q)]
+        return [act[k].effect_at(t) if k in act else ActuatorEffect() for k in range(self.q)]
 
     # -- parameterisation of the right-hand side --------------------------------------
     @property

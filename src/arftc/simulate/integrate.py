@@ -645,6 +645,7 @@ def _simulate(
         "n_states": int(X0.size),
         "n_steps": n_steps,
         "breakpoints": list(bps),
+        "outside_class": list(schedule.outside_class),  # empty: the theorem covers the faults
         "state_blocks": {k: [s.start, s.stop] for k, s in loop.layout.slices().items()},
     }
     th = getattr(loop.controller, "theta_slices", None)
@@ -674,7 +675,7 @@ def _phases(loop: ClosedLoop, T: np.ndarray, b: Any) -> tuple[np.ndarray, np.nda
     Evaluated once per phase between onsets (an onset time already belongs to
     the new phase), then spread over the grid.
     """
-    onsets = np.asarray(sorted({f.onset for f in loop.schedule.faults}), dtype=float)
+    onsets = np.asarray(loop.schedule.change_times(), dtype=float)  # onsets and ends
     starts = np.concatenate([[-np.inf], onsets])
     phase = np.searchsorted(onsets, T, side="right")
     P = np.column_stack(
