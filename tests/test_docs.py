@@ -104,3 +104,35 @@ def test_docstring_examples(module, tmp_path, monkeypatch):
     for test in finder.find(mod, module):
         runner.run(test)
     assert runner.failures == 0, f"{runner.failures} docstring example(s) failed in {module}"
+
+
+def test_faults_beyond_paper_example_runs_and_says_what_the_theorem_covers(tmp_path):
+    """examples/faults_beyond_paper.toml over its whole 20 s: each fault applies its own u
+    (hand-computed below) and the two outside the class are reported as such."""
+    import json
+
+    import numpy as np
+
+    from arftc.simulate.result import Result
+
+    res = CliRunner().invoke(
+        main, ["run", str(ROOT / "examples" / "faults_beyond_paper.toml"), "--out", str(tmp_path)]
+    )
+    assert res.exit_code == 0, res.output
+    assert "warning: the paper's theorem does not cover this run" in res.stderr
+    info = json.loads(res.stdout[res.stdout.index("{") : res.stdout.rindex("}") + 1])
+    assert [s.split(" ")[0] for s in info["outside_class"]] == ["faults[0]", "faults[2]"]
+    r = Result.load(tmp_path / "faults-beyond-paper.npz")
+    assert r.ok and r.meta["breakpoints"] == [2.0, 4.0, 7.0, 10.0, 14.0]
+    t, u, v = r.t, np.asarray(r["u"]), np.asarray(r["v"])
+    eta = np.where(t >= 2.0, 0.7 + 0.2 * np.cos(0.5 * t), 1.0)
+    np.testing.assert_allclose(u[:, 1], eta * v[:, 1], rtol=1e-13, atol=1e-13)
+    limp = (t >= 4.0) & (t < 7.0)
+    drift = t >= 10.0
+    assert np.all(u[limp, 0] == 0.0)
+    np.testing.assert_allclose(
+        u[drift, 0], np.minimum(1.0 + 0.5 * (t[drift] - 10.0), 3.0), atol=1e-12
+    )
+    healthy = ~limp & ~drift
+    np.testing.assert_array_equal(u[healthy, 0], v[healthy, 0])
+    assert np.abs(r.z1[t >= 5.0]).max() < 0.1

@@ -9,6 +9,7 @@ from arftc._validation import ConfigError
 from arftc.campaign.runner import run_campaign
 from arftc.campaign.spec import load_spec
 from arftc.campaign.store import Store
+from arftc.campaign.summary import summarize
 from arftc.faults import FAULT_TYPES, FaultSchedule
 from arftc.faults.drift import Drift
 from arftc.simulate.integrate import cache_info
@@ -72,7 +73,7 @@ def test_closed_loop_applies_the_drift_and_reports_it_outside_the_class():
     fault = {"type": "drift", "actuator": 1, "onset": 2.0, "value": 1.0, "rate": 0.5}
     r = case2([fault | {"max": 3.0, "outside_class": True}], t_final=8.0).run()
     assert r.ok and r.meta["breakpoints"] == [2.0, 6.0]
-    assert r.meta["outside_class"][0].startswith("faults[0] (drift): a drift (rate = 0.5)")
+    assert r.meta["outside_class"][0].startswith("faults[0] (drift): a drift (rate != 0)")
     u, after = np.asarray(r["u"]), r.t >= 2.0
     np.testing.assert_allclose(
         u[after, 0], np.minimum(1.0 + 0.5 * (r.t[after] - 2.0), 3.0), rtol=0, atol=1e-12
@@ -121,3 +122,7 @@ def test_a_campaign_draws_the_rate(tmp_path):
     rates = [r["params"]["faults[0].rate"] for r in rows]
     assert len(rows) == 3 and len(set(rates)) == 3 and all(-1 <= x <= 1 for x in rates)
     assert all(r["status"] == "ok" for r in rows)
+    assert all(r["outside_class"][0].startswith("faults[0] (drift)") for r in rows)
+    text = summarize(tmp_path / "out", plots=False).markdown
+    assert "## Outside the paper's class" in text
+    assert "- `default`: 3 of 3 runs: faults[0] (drift): a drift (rate != 0)" in text

@@ -573,3 +573,20 @@ def test_list_and_show_name_each_constant_set():
     res = CliRunner().invoke(main, ["show", "paper-case2-printed-v1"])
     head = "\n".join(res.output.splitlines()[:3])
     assert "# Description: " in head and PRESET_LABELS["printed"] in head
+
+
+def test_report_says_when_the_theorem_does_not_cover_a_run(tmp_path):
+    """The report's class sentence is computed from each result's meta["outside_class"]."""
+    from arftc.report.reproduce import Reproduction, _class_text
+    from arftc.simulate.result import Status
+
+    def res(outside):
+        return Result(np.zeros(1), {}, Status.OK, None, {}, None, "", {"outside_class": outside})
+
+    rep = Reproduction(out=tmp_path)
+    rep.results = {("default", 1, "ARFTC"): res([]), ("default", 2, "ARFTC"): res([])}
+    assert _class_text(rep).startswith("Every run's faults lie in the paper's class")
+    rep.results[("default", 2, "RAC")] = res(["faults[0] (drift): a drift (rate = 0.2) ..."])
+    text = _class_text(rep)
+    assert "the theorem does not cover 1 of 3 runs** (Case 2 RAC (`default`))" in text
+    assert "faults[0] (drift): a drift (rate = 0.2)" in text

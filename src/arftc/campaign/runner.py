@@ -192,6 +192,7 @@ def execute_run(
         rec["failure_message"] = result.failure.message[:2000]
     rec["onset"] = math.nan if onset is None else onset
     rec["t_end"] = float(result.t[-1]) if result.t.size else math.nan
+    rec["outside_class"] = json.dumps(result.meta.get("outside_class", []))
     if result.t.size >= 2:
         m = spec.metrics
         try:

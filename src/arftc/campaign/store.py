@@ -79,6 +79,7 @@ RUN_COLUMNS: tuple[tuple[str, str], ...] = (
     ("seed", "INTEGER NOT NULL"),
     ("attempts", "INTEGER NOT NULL"),
     ("wall_time", "REAL"),
+    ("outside_class", "TEXT"),  # JSON list: why the paper's theorem does not cover the run
 )
 _NAMES = tuple(c for c, _ in RUN_COLUMNS)
 _REAL = {c for c, t in RUN_COLUMNS if t.startswith("REAL")}
@@ -258,6 +259,7 @@ class Store:
             d["params"] = json.loads(d["params"])
             d["max_abs_u"] = json.loads(d["max_abs_u"]) if d["max_abs_u"] else []
             d["success"] = bool(d["success"])
+            d["outside_class"] = json.loads(d["outside_class"]) if d["outside_class"] else []
             out.append(d)
         return out
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -61,6 +62,7 @@ class VariantSummary:
     successes: int
     quantiles: dict[str, tuple[int, list[float]]]  # metric -> (values used, quantiles)
     worst: list[dict[str, Any]]
+    outside_class: dict[str, int] = field(default_factory=dict)  # reason -> runs
 
     @property
     def success_rate(self) -> float:
@@ -175,6 +177,7 @@ def summarize(out: str | Path, *, plots: bool = True) -> Summary:
                 sum(1 for r in rows if r["success"]),
                 quant,
                 _worst(rows, int(spec.summary["worst"])),
+                _outside(rows),
             )
         summ = Summary(out, spec, variants, spec.total_runs, sessions)
         if plots and any(by_variant.values()):
@@ -184,6 +187,16 @@ def summarize(out: str | Path, *, plots: bool = True) -> Summary:
     summ.markdown = _markdown(summ)
     write_text_atomic(out / "summary.md", summ.markdown)
     return summ
+
+
+def _outside(rows: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """Per reason the paper's theorem does not cover a run, how many runs it concerns."""
+    out: dict[str, int] = {}
+    for r in rows:
+        for reason in r.get("outside_class") or []:
+            reason = re.sub(r"t = [-+0-9.e]+", "t = ...", reason)  # drawn times: one line
+            out[reason] = out.get(reason, 0) + 1
+    return out
 
 
 def _fmt(x: float) -> str:
@@ -220,6 +233,18 @@ def _markdown(s: Summary) -> str:
         s.table(),
         "",
     ]
+    outside = [(v.name, v.n, v.outside_class) for v in s.variants.values() if v.outside_class]
+    if outside:
+        lines += [
+            "## Outside the paper's class",
+            "",
+            "The paper's theorem does not cover these runs (their faults were accepted with "
+            "`outside_class = true`): their success rates are measurements, not guarantees.",
+            "",
+        ]
+        for name, n, reasons in outside:
+            lines += [f"- `{name}`: {k} of {n} runs: {why}" for why, k in reasons.items()]
+        lines.append("")
     for v in s.variants.values():
         lines += [
             f"## {v.name}: quantiles over the runs with status ok",

@@ -141,4 +141,7 @@ def _summary(name: str, result) -> None:  # type: ignore[no-untyped-def]
     }
     if result.failure:
         info["failure"] = result.failure.to_dict()
+    if result.meta.get("outside_class"):  # accepted with outside_class = true: say so
+        info["outside_class"] = list(result.meta["outside_class"])
+        click.echo("warning: the paper's theorem does not cover this run (outside_class)", err=True)
     click.echo(json.dumps(strict_json(info), indent=2, allow_nan=False))

@@ -75,7 +75,7 @@ class Drift(ActuatorFault):
         if self.rate == 0.0:
             return None
         return (
-            f"a drift (rate = {self.rate:g}) is a time-varying stuck value outside the known "
+            "a drift (rate != 0) is a time-varying stuck value outside the known "
             "basis of eq. (3): mu (eq. 33) moves between fault times (write a known ramp as a "
             "stuck fault with its signal in stuck_basis instead)"
         )

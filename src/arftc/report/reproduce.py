@@ -1185,6 +1185,21 @@ def _plant_text(rep: Reproduction) -> str:
     return " ".join(lines)
 
 
+def _class_text(rep: Reproduction) -> str:
+    """Whether the paper's theorem covers every run's faults (``Result.meta["outside_class"]``)."""
+    hit = {k: r.meta.get("outside_class") or [] for k, r in rep.results.items()}
+    hit = {k: v for k, v in hit.items() if v}
+    if not hit:
+        return "Every run's faults lie in the paper's class (eqs. 2-4, Assumption 1)."
+    reasons = sorted({why for v in hit.values() for why in v})
+    runs = ", ".join(f"Case {c} {ctrl} (`{p}`)" for (p, c, ctrl) in sorted(hit))
+    return (
+        f"**Outside the paper's class: the theorem does not cover {len(hit)} of "
+        f"{len(rep.results)} runs** ({runs}), whose faults were accepted with "
+        "`outside_class = true`: " + "; ".join(reasons) + "."
+    )
+
+
 def _report(rep: Reproduction, ov: dict[str, Any]) -> str:
     t_final = rep.t_final
     horizon_note = (
@@ -1245,6 +1260,8 @@ horizon {t_final:g} s, output grid {o.dt:g} s, {o.method} ({o.multistep}, rtol {
 configuration) is under `results/`; the tables below are also in `metrics.csv` and `metrics.md`, the
 verdicts with every number in `claims.json`, the diagnostics in `diagnostics.json`. How the protocols
 are built and how to read the verdicts: `docs/comparison.md`.
+
+{_class_text(rep)}
 
 {_plant_text(rep)}
 
