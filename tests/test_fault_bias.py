@@ -60,3 +60,24 @@ def test_lyapunov_identity_holds_under_a_bias_fault(n_rho):
     res = residuals(arftc_identity(loop, np.random.default_rng(11)), np.random.default_rng(3))
     for r, scale, _ in res:
         assert abs(r) <= REL_TOL * scale
+
+
+def test_closed_loop_adds_the_bias_and_new_values_never_rebuild():
+    """Case 2's plant and ARFTC with u_2 = v_2 + bias from t = 2 (the bias is a runtime
+    parameter: another value reuses the integrators)."""
+    from arftc.simulate.integrate import cache_info
+    from tests.fault_cases import case2
+
+    def run(bias):
+        return case2([{"type": "bias", "actuator": 2, "onset": 2.0, "bias": bias}], 5.0).run()
+
+    r = run(0.8)
+    assert r.ok and r.meta["outside_class"] == []
+    u, v, after = np.asarray(r["u"]), np.asarray(r["v"]), r.t >= 2.0
+    np.testing.assert_allclose(u[after, 1], v[after, 1] + 0.8, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(u[~after, 1], v[~after, 1])
+    before = cache_info()["integrators_built"]
+    r2 = run(-1.5)
+    u2, v2 = np.asarray(r2["u"]), np.asarray(r2["v"])
+    np.testing.assert_allclose(u2[after, 1], v2[after, 1] - 1.5, rtol=0, atol=1e-12)
+    assert cache_info()["integrators_built"] == before
