@@ -136,3 +136,11 @@ def test_faults_beyond_paper_example_runs_and_says_what_the_theorem_covers(tmp_p
     healthy = ~limp & ~drift
     np.testing.assert_array_equal(u[healthy, 0], v[healthy, 0])
     assert np.abs(r.z1[t >= 5.0]).max() < 0.1
+
+
+def test_every_fault_type_is_in_the_docs_table():
+    from arftc.faults import FAULT_TYPES
+
+    text = (ROOT / "docs" / "scenarios.md").read_text()
+    rows = re.findall(r"^\| `([a-z_]+)` \|", text, flags=re.M)
+    assert sorted(rows) == sorted(FAULT_TYPES)
