@@ -114,3 +114,69 @@ def test_campaign_takes_the_same_set_grammar(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, [*args, "--set", "controller.sigma.MM=1"])
     assert res.exit_code == 2 and "controller.sigma.MM" in res.output and not out.exists()
     assert "Traceback" not in res.output
+
+
+# -- named coefficients: [parameters] ---------------------------------------------------------
+
+PARAMETERISED = EXAMPLES / "paper_case2_parameters.toml"
+
+
+def test_parameters_table_round_trips_and_validates_against_the_schema(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["show", str(PARAMETERISED), "--set", "parameters.a1=2.5"])
+    assert res.exit_code == 0, res.output
+    doc = tomllib.loads(res.stdout)
+    assert doc["parameters"] == {"a1": 2.5, "a2": 1.0, "a3": 1.0, "a4": 1.0, "f_scale": 1.0}
+    jsonschema.validate(doc, schema("scenario"))
+    again = tmp_path / "again.toml"
+    again.write_text(res.stdout)
+    assert CliRunner().invoke(main, ["show", str(again)]).stdout == res.stdout
+    bad = dict(doc, parameters={"a1": "big"})
+    assert list(jsonschema.Draft202012Validator(schema("scenario")).iter_errors(bad))
+
+
+def test_parameters_are_runtime_parameters_of_the_loop() -> None:
+    """Nominal values: the right-hand side of paper-case2-v1; other values: one structure."""
+    import numpy as np
+
+    from arftc.scenarios.builtin import get_builtin
+
+    a, ref = load_scenario(PARAMETERISED), get_builtin("paper-case2-v1")
+    names = a.loop.parameter_names
+    assert names[-5:] == tuple(f"parameters.{k}" for k in ("a1", "a2", "a3", "a4", "f_scale"))
+    assert a.loop.n_params == ref.loop.n_params + 5
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        X = rng.normal(size=a.loop.layout.size)
+        np.testing.assert_allclose(
+            a.loop.rhs(31.0, X, a.loop.parameters(31.0)),
+            ref.loop.rhs(31.0, X, ref.loop.parameters(31.0)),
+            rtol=1e-13,
+            atol=1e-13,
+        )
+    b = load_scenario(PARAMETERISED, {"parameters.a3": 4.0, "parameters.f_scale": 0.2})
+    assert b.loop.structure_key == a.loop.structure_key
+    P = b.loop.parameters(0.0)
+    assert P[names.index("parameters.a3")] == 4.0 and P[names.index("parameters.f_scale")] == 0.2
+    X = rng.normal(size=a.loop.layout.size)
+    assert not np.allclose(b.loop.rhs(0.0, X, P), a.loop.rhs(0.0, X, a.loop.parameters(0.0)))
+
+
+@pytest.mark.parametrize(
+    ("sets", "where", "why"),
+    [
+        ({"parameters.cos": 1.0}, "parameters.cos", "function of the expression grammar"),
+        ({"parameters.x1": 1.0}, "parameters.x1", "variable of the expressions"),
+        ({"parameters.a1": "big"}, "parameters.a1", "number"),
+        ({"plant.f[1]": "a5*y"}, "plant.f[1]", "[parameters]"),
+    ],
+)
+def test_bad_parameters_name_the_key_path(sets: dict, where: str, why: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(PARAMETERISED, sets)
+    assert any(p == where and why in r for p, r in info.value.problems), info.value.problems
+
+
+def test_unused_parameter_is_a_warning() -> None:
+    res = CliRunner().invoke(main, ["show", str(PARAMETERISED), "--set", "parameters.b9=1"])
+    assert res.exit_code == 0
+    assert "parameters.b9: is used by no expression" in res.stderr

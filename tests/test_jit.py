@@ -101,3 +101,61 @@ def test_a_forty_trial_study_compiles_once_per_structure():
     assert after["jit_compiled"] - before["jit_compiled"] == 2  # right-hand side + signals
     assert after["integrators_built"] - before["integrators_built"] == 1  # one chunk shape
     assert len(finals) == 40  # and every trial's constants did reach the compiled code
+
+
+def test_a_campaign_drawing_plant_coefficients_compiles_once(tmp_path):
+    """Twelve draws of the named coefficients of the plant ([parameters]): one compile."""
+    from pathlib import Path
+
+    from arftc.campaign.runner import execute_run
+    from arftc.campaign.spec import load_spec
+
+    base = Path(__file__).parent.parent / "examples" / "paper_case2_parameters.toml"
+    spec_file = tmp_path / "c.toml"
+    spec_file.write_text(
+        f"""
+[campaign]
+name = "coefficients"
+base = "{base}"
+seed = 11
+runs = 12
+jit = true
+
+[set]
+"simulation.t_final" = 0.2
+"simulation.dt" = 0.05
+
+[draws."parameters.a1"]
+dist = "loguniform"
+low = 0.4
+high = 4.0
+
+[draws."parameters.f_scale"]
+dist = "loguniform"
+low = 0.2
+high = 5.0
+
+[variants.ARFTC]
+"""
+    )
+    spec = load_spec(spec_file)
+    before = cache_info()
+    finals, drawn = set(), set()
+    for run_id in range(spec.runs):
+        rec, res, sc = execute_run(spec, run_id, "ARFTC")
+        assert rec["status"] == "ok", rec["failure_message"]
+        assert sc is not None and res is not None
+        assert sc.plant.parameters["a1"] == rec_params(rec)["parameters.a1"]
+        drawn.add(sc.loop.structure_key)
+        finals.add(round(float(res["y"][-1]), 12))
+    after = cache_info()
+    assert len(drawn) == 1  # one structure for every draw
+    assert after["jit_compiled"] - before["jit_compiled"] == 2  # right-hand side + signals
+    assert after["integrators_built"] - before["integrators_built"] == 1
+    assert len(finals) == spec.runs  # and every draw's coefficients reached the compiled code
+
+
+def rec_params(rec: dict) -> dict:
+    import json
+
+    return json.loads(rec["params"])

@@ -360,3 +360,101 @@ def test_wrong_number_of_entries():
     with pytest.raises(ConfigError) as exc:
         Plant(n=2, rho=2, q=1, b=[[1.0]], f=["y"])
     assert exc.value.field == "plant.f"
+
+
+# ---------------------------------------------------------------------------
+# named coefficients ([parameters])
+# ---------------------------------------------------------------------------
+
+
+def coefficient_plant(**kw) -> Plant:
+    """Eq. (63) with its coefficients named; ``k`` scales the known F(y)."""
+    params = {"a1": 1.2, "a2": 1.0, "a3": 1.0, "a4": 1.0, "s": 1.0, "k": 1.0} | kw
+    return Plant(
+        n=2,
+        rho=2,
+        q=2,
+        b=[[1.0, 0.3]],
+        f=["s*3*y^2 + a1*y - a2*sin(y)", "s*y^3 + a3*y^2 - a4*y"],
+        F=[[0.0, 0.0], [0.0, "k*y"]],
+        beta=["1 + abs(y*cos(y))"] * 2,
+        parameters=params,
+    )
+
+
+def test_named_coefficients_give_the_paper_plant_and_their_values_enter():
+    rng = np.random.default_rng(3)
+    nominal, paper = dynamics_fn(coefficient_plant()), dynamics_fn(paper_plant(1))
+    for _ in range(5):
+        t, x, u = rng.uniform(0, 9), rng.normal(size=2), rng.normal(size=2)
+        np.testing.assert_allclose(nominal(t, x, u), paper(t, x, u), rtol=1e-14)
+    # other values: the hand-written right-hand side with a1 = 2, a4 = 0.1, s = 5, k = 3
+    fn = dynamics_fn(coefficient_plant(a1=2.0, a4=0.1, s=5.0, k=3.0))
+    y, x2 = 0.7, -0.4
+    beta = 1 + abs(y * np.cos(y))
+    want = [
+        x2 + 5 * 3 * y**2 + 2.0 * y - np.sin(y),
+        5 * y**3 + y**2 - 0.1 * y + 3 * y * x2 + beta * 1.0 + 0.3 * beta * 2.0,
+    ]
+    np.testing.assert_allclose(np.ravel(fn(0.0, [y, x2], [1.0, 2.0])), want, rtol=1e-14)
+
+
+def test_symbolic_coefficients_replace_the_values():
+    plant = coefficient_plant()
+    t, x, u = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("u", 2)
+    syms = {k: ca.SX.sym(f"parameters.{k}") for k in plant.parameters}
+    rhs = plant.dynamics(t, x, u, parameters=syms)
+    names = {s.name() for s in ca.symvar(rhs)}
+    assert {f"parameters.{k}" for k in plant.parameters} <= names
+    fn = ca.Function("rhs", [t, x, u, *syms.values()], [rhs])
+    vals = {"a1": 2.0, "a2": 1.0, "a3": 1.0, "a4": 0.1, "s": 5.0, "k": 3.0}
+    got = fn(0.0, [0.7, -0.4], [1.0, 2.0], *[vals[k] for k in syms])
+    want = dynamics_fn(coefficient_plant(**vals))(0.0, [0.7, -0.4], [1.0, 2.0])
+    np.testing.assert_allclose(got, want, rtol=1e-14)
+
+
+def test_known_model_gets_only_the_coefficients_of_known_functions():
+    plant = coefficient_plant(k=2.5)
+    known = plant.known
+    assert known.F.parameters == {"k": 2.5}  # F(y) is known, so is its coefficient
+    assert known.phi0.parameters == {} and known.beta.parameters == {}
+    y = ca.SX.sym("y")
+    for fn in (known.phi0, known.F, known.beta):  # numbers, nothing symbolic but y
+        assert {s.name() for s in ca.symvar(ca.vec(fn(y)))} <= {"y"}
+    assert float(known.F.numeric(2.0)[1, 1]) == 5.0
+    assert plant.f.parameters["a1"] == 1.2  # the truth keeps them all
+
+
+def test_unused_coefficient_warns_and_unknown_name_is_refused():
+    from arftc._validation import ExpressionWarning
+
+    with pytest.warns(ExpressionWarning, match=r"parameters\.zz: is used by no expression"):
+        coefficient_plant(zz=1.0)
+    with pytest.raises(ConfigError) as info:
+        Plant(n=2, rho=2, q=1, b=[[1.0]], f=["a9*y", 0.0], parameters={"a1": 1.0})
+    assert info.value.field == "plant.f[0]"
+    assert "unknown identifier 'a9'" in info.value.reason and "[parameters]" in info.value.reason
+
+
+@pytest.mark.parametrize(
+    ("name", "why"),
+    [
+        ("sin", "function"),
+        ("pi", "constant"),
+        ("y", "variable"),
+        ("t", "variable"),
+        ("x3", "variable"),
+        ("1a", "letters"),
+        ("a-b", "letters"),
+    ],
+)
+def test_coefficient_names_may_not_clash_with_the_grammar(name, why):
+    with pytest.raises(ConfigError) as info:
+        Plant(n=2, rho=2, q=1, b=[[1.0]], parameters={name: 1.0})
+    assert info.value.field == f"parameters.{name}" and why in info.value.reason
+
+
+def test_coefficient_values_must_be_finite_numbers():
+    for bad in (float("nan"), "1", True):
+        with pytest.raises(ConfigError, match="parameters.a"):
+            Plant(n=2, rho=2, q=1, b=[[1.0]], f=["a*y", 0.0], parameters={"a": bad})

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from dataclasses import field as dataclass_field
 from typing import Any
 
 import casadi as ca
@@ -12,7 +13,7 @@ import numpy as np
 
 from ._validation import ConfigError
 
-__all__ = ["PYTHON_CALLABLE", "SymbolicFunction"]
+__all__ = ["PYTHON_CALLABLE", "SymbolicFunction", "check_parameter_names"]
 
 PYTHON_CALLABLE = "<python callable"
 """How :meth:`SymbolicFunction.to_config` writes a Python callable (which no file can hold)."""
@@ -31,7 +32,10 @@ def _scalar(item: Any, env: dict[str, Any], args: tuple[Any, ...], field: str) -
         try:
             return compile_expression(item, env)
         except ExpressionError as exc:
-            raise ConfigError(field, str(exc)) from None
+            hint = ""
+            if "unknown identifier" in str(exc) and field.startswith("plant."):
+                hint = " (a named coefficient must be declared in the [parameters] table)"
+            raise ConfigError(field, str(exc) + hint) from None
     if callable(item):
         return item(*args)
     raise ConfigError(field, f"expected a number, an expression string or a callable, got {item!r}")
@@ -50,8 +54,12 @@ class SymbolicFunction:
     shape: tuple[int, int]
     argnames: tuple[str, ...]
     field: str
+    parameters: Mapping[str, Any] = dataclass_field(default_factory=dict)
+    """Named coefficients the expression strings may use (``a1``): numbers, or CasADi
+    symbols when the function is built as part of a compiled loop (see :meth:`bind`)."""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "parameters", dict(self.parameters))
         if not callable(self.spec) and not isinstance(self.spec, Sequence):
             raise ConfigError(self.field, "expected a callable or a list")
         if isinstance(self.spec, str):
@@ -67,8 +75,24 @@ class SymbolicFunction:
                     if isinstance(row, str) or not isinstance(row, Sequence) or len(row) != cols:
                         raise ConfigError(f"{self.field}[{i}]", f"expected a row of {cols} entries")
 
+    def bind(self, parameters: Mapping[str, Any]) -> SymbolicFunction:
+        """The same function with its named coefficients taken from ``parameters``
+        (numbers or CasADi symbols); only the names it already has are bound."""
+        return replace(self, parameters={k: parameters[k] for k in self.parameters})
+
+    def used_parameters(self) -> frozenset[str]:
+        """The names of :attr:`parameters` that some entry of the function uses."""
+        if not self.parameters:
+            return frozenset()
+        syms = {k: ca.SX.sym(f"__param_{k}") for k in self.parameters}
+        args = [ca.SX.sym(a, self.shape[0] if a == "x" else 1) for a in self.argnames]
+        expr = self.bind(syms)(*args)
+        names = {s.name() for s in ca.symvar(ca.vec(expr))}
+        return frozenset(k for k in self.parameters if f"__param_{k}" in names)
+
     def __call__(self, *args: Any) -> ca.SX:
         env = expression_env(self.argnames, args)
+        env.update(self.parameters)
         rows, cols = self.shape
         if callable(self.spec):
             try:
@@ -165,6 +189,35 @@ class SymbolicFunction:
     @property
     def serializable(self) -> bool:
         return PYTHON_CALLABLE not in repr(self.to_config())
+
+
+def check_parameter_names(names: Sequence[str], n: int | None = None) -> None:
+    """Refuse a coefficient name that is no identifier of the expression grammar, or that
+    is one of its functions, constants or variables (``y``, ``t``, ``x``, ``x1..xn``).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``parameters.NAME`` and the reason.
+    """
+    import re
+
+    from .expressions import CONSTANTS, FUNCTIONS
+
+    for name in names:
+        key = f"parameters.{name}"
+        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
+            raise ConfigError(
+                key, "a name must be ASCII letters, digits and underscores, starting with a letter"
+            )
+        if name in FUNCTIONS:
+            raise ConfigError(key, f"{name!r} is a function of the expression grammar")
+        if name in CONSTANTS:
+            raise ConfigError(key, f"{name!r} is a constant of the expression grammar")
+        if name in ("y", "t", "x") or re.fullmatch(r"x[0-9]+", name):
+            raise ConfigError(
+                key, f"{name!r} is a variable of the expressions (y, t, x, x1..xn are taken)"
+            )
 
 
 def _point(v: np.ndarray) -> str:

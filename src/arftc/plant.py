@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from ._functions import SymbolicFunction
+from ._functions import SymbolicFunction, check_parameter_names
 from ._limits import check_limit, memory_mib
-from ._validation import ConfigError
+from ._validation import ConfigError, ExpressionWarning
 
 __all__ = ["KnownModel", "Plant"]
 
@@ -79,6 +81,13 @@ class Plant:
         ``d_i(t, x)`` (hidden from controllers).
     name : str
         A label for results.
+    parameters : mapping of str to float, optional
+        Named numeric coefficients the expression strings may use
+        (``{"a1": 1.2}`` and ``f = ["a1*y + 3*y^2", ...]``). In a compiled loop they
+        are runtime parameters (entries ``parameters.a1`` of ``P``), so changing them
+        never recompiles. Those used by the known functions (``phi0``, ``F``,
+        ``beta``) are known to the designer: :attr:`known` carries their values and
+        nothing else; those used only by ``f`` and ``disturbance`` stay unknown.
 
     References
     ----------
@@ -95,8 +104,20 @@ class Plant:
     beta: SymbolicFunction = field(default=None)  # type: ignore[assignment]
     disturbance: SymbolicFunction = field(default=None)  # type: ignore[assignment]
     name: str = "plant"
+    parameters: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.parameters, Mapping):
+            raise ConfigError("parameters", "expected a table of name = number")
+        check_parameter_names(list(self.parameters))
+        params: dict[str, float] = {}
+        for key, v in self.parameters.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ConfigError(f"parameters.{key}", f"expected a number, got {v!r}")
+            if not np.isfinite(v):
+                raise ConfigError(f"parameters.{key}", "must be finite")
+            params[key] = float(v)
+        object.__setattr__(self, "parameters", params)
         for key in ("n", "rho", "q"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
@@ -124,9 +145,9 @@ class Plant:
 
         def fn(value: Any, default: Any, shape: tuple[int, int], args: tuple[str, ...], key: str):
             if isinstance(value, SymbolicFunction):
-                return value
+                return replace(value, parameters=params) if params else value
             return SymbolicFunction(
-                default if value is None else value, shape, args, f"plant.{key}"
+                default if value is None else value, shape, args, f"plant.{key}", params
             )
 
         object.__setattr__(self, "f", fn(self.f, _zeros(n), (n, 1), ("y",), "f"))
@@ -139,6 +160,14 @@ class Plant:
             self, "disturbance", fn(self.disturbance, _zeros(n), (n, 1), ("t", "x"), "disturbance")
         )
         self._validate()
+        used = set().union(*(getattr(self, k).used_parameters() for k in _FUNCTIONS))
+        for key in params:
+            if key not in used:
+                warnings.warn(
+                    f"parameters.{key}: is used by no expression of the plant",
+                    ExpressionWarning,
+                    stacklevel=3,
+                )
 
     # -- validation -----------------------------------------------------------------
     def _validate(self) -> None:
@@ -209,23 +238,45 @@ class Plant:
 
     @property
     def known(self) -> KnownModel:
-        """The designer's model: structure and known functions only."""
-        return KnownModel(self.n, self.rho, self.q, self.phi0, self.F, self.beta)
+        """The designer's model: structure and known functions only.
 
-    def dynamics(self, t: Any, x: Any, u: Any, b: Any | None = None) -> ca.SX:
+        Each known function keeps only the named coefficients it uses, with their
+        values; a coefficient used only by ``f`` or ``disturbance`` is not reachable.
+        """
+        kept = {}
+        for key in ("phi0", "F", "beta"):
+            fn = getattr(self, key)
+            used = fn.used_parameters()
+            drop = set(fn.parameters) - used
+            kept[key] = replace(fn, parameters={k: fn.parameters[k] for k in used}) if drop else fn
+        return KnownModel(self.n, self.rho, self.q, kept["phi0"], kept["F"], kept["beta"])
+
+    def dynamics(
+        self,
+        t: Any,
+        x: Any,
+        u: Any,
+        b: Any | None = None,
+        parameters: Mapping[str, Any] | None = None,
+    ) -> ca.SX:
         """Right-hand side of eq. (1) for actual actuator outputs ``u`` (q-vector).
 
         ``b`` may be a symbolic (m + 1) x q matrix (so campaigns can vary gains
-        without rebuilding); defaults to the plant's own ``b``.
+        without rebuilding); defaults to the plant's own ``b``. ``parameters`` maps
+        the names of :attr:`parameters` to values or symbols (the same purpose for
+        the named coefficients of the expressions); defaults to their values.
         """
         n, m = self.n, self.m
         y = x[0]
         bm = ca.DM(np.asarray(self.b)) if b is None else b
-        beta = self.beta(y)
+        fns = {k: getattr(self, k) for k in _FUNCTIONS}
+        if parameters is not None:
+            fns = {k: fn.bind(parameters) for k, fn in fns.items()}
+        beta = fns["beta"](y)
         dx = ca.SX.zeros(n, 1)
         for i in range(n - 1):
             dx[i] = x[i + 1]
-        dx += self.phi0(y) + self.f(y) + ca.mtimes(self.F(y), x) + self.disturbance(t, x)
+        dx += fns["phi0"](y) + fns["f"](y) + ca.mtimes(fns["F"](y), x) + fns["disturbance"](t, x)
         for i in range(m + 1):
             row = n - i - 1
             dx[row] += sum(bm[i, k] * beta[k] * u[k] for k in range(self.q))
@@ -243,7 +294,11 @@ class Plant:
             "F": self.F.to_config(),
             "beta": self.beta.to_config(),
             "disturbance": self.disturbance.to_config(),
+            **({"parameters": dict(self.parameters)} if self.parameters else {}),
         }
+
+
+_FUNCTIONS = ("f", "phi0", "F", "beta", "disturbance")
 
 
 def _hurwitz(coeffs_low_to_high: np.ndarray) -> bool:

@@ -183,6 +183,7 @@ def scenario_toml(scenario: Scenario) -> str:
         "# use 0-based list indices (faults[0] is the first [[faults]] table).\n"
         "# Expressions: f, phi0, F, beta, dynamic_gain.gamma in y; disturbance in t, y, x1..xn;\n"
         "# fault signals, stuck_basis and reference.expression in t.\n"
+        "# The plant's expressions may also use the names of [parameters] (runtime parameters).\n"
         "# Editors: `arftc schema --out scenario.schema.json` and a first line\n"
         "# `#:schema ./scenario.schema.json` (docs/scenarios.md).\n\n"
     )

@@ -33,7 +33,7 @@ from pydantic import (
 )
 
 from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
-from .._functions import PYTHON_CALLABLE
+from .._functions import PYTHON_CALLABLE, check_parameter_names
 from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
@@ -191,6 +191,11 @@ def _distinct(v: list[str]) -> list[str]:
     return v
 
 
+_PARAMETER_NAME = r"^[A-Za-z][A-Za-z0-9_]*$"
+"""A ``[parameters]`` key: an identifier of the expression grammar (its own names are
+refused when the plant is built, :func:`arftc._functions.check_parameter_names`)."""
+
+
 class Outputs(BaseModel):
     model_config = CONFIG
     formats: Annotated[list[Literal["npz", "mat", "csv", "json"]], AfterValidator(_distinct)] = (
@@ -204,6 +209,13 @@ ScenarioDoc = create_model(
     __config__=CONFIG,
     id=(Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None, None),
     description=(str, ""),
+    parameters=(
+        dict[Annotated[str, Field(pattern=_PARAMETER_NAME)], Finite],
+        Field(
+            default_factory=dict,
+            description="named coefficients of the plant's expressions (runtime parameters)",
+        ),
+    ),
     plant=(PlantDoc, ...),
     faults=(list[FaultDoc], []),
     reference=(ReferenceDoc, {"type": "sinusoid"}),
@@ -314,7 +326,12 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
         problems.append(("x0", f"expected {dims['n']} entries (n = {dims['n']}), got {len(x0)}"))
     b = _Builder(problems)
     p, r, c, fs = (docs.get(k) for k in ("plant", "reference", "controller", "faults"))
-    plant = b("plant", lambda: Plant(**{k: v for k, v in p if v is not None})) if p else None
+    coeffs, n0 = docs.get("parameters") or {}, len(problems)
+    b("", lambda: check_parameter_names(list(coeffs)))
+    plant = None
+    if p and len(problems) == n0:
+        kw = {k: v for k, v in p if v is not None}
+        plant = b("plant", lambda: Plant(**kw, parameters=coeffs))
     faults = [
         b(f"faults[{j}]", lambda f=f: _build(f, FAULT_TYPES[f.type], actuator=f.actuator - 1))
         for j, f in enumerate(fs or [])
@@ -378,6 +395,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     if not code:  # actuators are numbered 1..q, theta_hat0 and the networks as files give them
         cfg = sc.config()
         cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
+        cfg["parameters"] = cfg["plant"].pop("parameters", {})  # a table of its own in files
         cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": list(map(_rbf_data, ctrl.rbf))}
         code = [p for p, v, _ in nodes(cfg) if isinstance(v, str) and v.startswith(PYTHON_CALLABLE)]
     if code:
@@ -388,4 +406,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         doc = ScenarioDoc.model_validate(cfg)
     except ValidationError as exc:  # e.g. an ID no file may have
         raise ScenarioError(sc.id, problems_of(exc, [], cfg, scenario_schema())) from None
-    return doc.model_dump(mode="json", by_alias=True, exclude_none=True)
+    out = doc.model_dump(mode="json", by_alias=True, exclude_none=True)
+    if not out["parameters"]:
+        del out["parameters"]  # files without named coefficients stay as they were
+    return out

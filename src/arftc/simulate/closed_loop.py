@@ -25,7 +25,9 @@ class ClosedLoop:
     """The closed loop as one symbolic right-hand side ``X' = f(t, X, P)``.
 
     ``X = [x; s]`` (plant state, controller state); ``P = [vec(b); fault
-    parameters]``, piecewise constant between fault onsets. The controller
+    parameters; controller; reference; plant coefficients]``, piecewise constant
+    between fault onsets (the last block: the named coefficients of the plant's
+    expressions, ``parameters.a1``, so drawing them never recompiles). The controller
     receives only ``y = x_1``, ``t`` and ``y_r`` with its derivatives.
 
     Parameters
@@ -73,7 +75,17 @@ class ClosedLoop:
 
     @property
     def _n_runtime(self) -> int:
-        return self.controller.expressions().param_values.size + len(self._reference_params)
+        return (
+            self.controller.expressions().param_values.size
+            + len(self._reference_params)
+            + len(self.plant.parameters)
+        )
+
+    @property
+    def _coefficients(self) -> tuple[str, ...]:
+        """The plant's named coefficients in ``P`` order (sorted: the structure does not
+        depend on the order a file lists them in)."""
+        return tuple(sorted(self.plant.parameters))
 
     @cached_property
     def _lifted_reference(self) -> tuple[Reference, RuntimeParameters]:
@@ -92,7 +104,8 @@ class ClosedLoop:
         m1, q = self.plant.m + 1, self.plant.q
         names = [f"plant.b[{i}][{k}]" for k in range(q) for i in range(m1)]
         names += [f"faults.p[{j}]" for j in range(self.schedule.n_params)]
-        return (*names, *self.controller.expressions().param_names, *self._reference_params.names)
+        names += [*self.controller.expressions().param_names, *self._reference_params.names]
+        return (*names, *(f"parameters.{k}" for k in self._coefficients))
 
     def parameters(self, t: float, b: np.ndarray | None = None) -> np.ndarray:
         """Numeric ``P`` in force at time ``t``: ``[vec(b); faults; controller; reference]``."""
@@ -103,6 +116,7 @@ class ClosedLoop:
                 self.schedule.parameters(t),
                 self.controller.expressions().param_values,
                 self._reference_params.values,
+                np.array([self.plant.parameters[k] for k in self._coefficients], dtype=float),
             ]
         )
 
@@ -121,7 +135,10 @@ class ClosedLoop:
         pc = P[nb + nf : nb + nf + nc]
         ref, ref_ps = self._lifted_reference
         yr = ref.derivatives(t, rho)
-        yr = ca.substitute(yr, ref_ps.symbols, P[nb + nf + nc :])
+        nr = len(ref_ps)
+        yr = ca.substitute(yr, ref_ps.symbols, P[nb + nf + nc : nb + nf + nc + nr])
+        coeffs = P[nb + nf + nc + nr :]
+        plant_ps = {k: coeffs[j] for j, k in enumerate(self._coefficients)}
         y = x[0]
         sig_names = list(e.signals)
         ctrl_fn = e.function(
@@ -131,7 +148,7 @@ class ClosedLoop:
         )
         sdot, u_star, v, *sig_vals = ctrl_fn(t, y, yr, s, pc)
         u = self.schedule.actuator_outputs(t, v, pf)
-        xdot = plant.dynamics(t, x, u, b=b)
+        xdot = plant.dynamics(t, x, u, b=b, parameters=plant_ps)
         X = ca.vertcat(x, s)
         Xdot = ca.vertcat(xdot, sdot)
         signals: dict[str, ca.SX] = {
