@@ -507,3 +507,39 @@ def test_summarize_and_rerun_cli(reference, tmp_path):
     assert res.exit_code == 2 and "not in this campaign" in res.output
     res = runner.invoke(main, ["summarize", str(tmp_path / "nothing")])
     assert res.exit_code == 2
+
+
+def test_robustness_family_end_to_end(tmp_path):
+    """A tiny family over the plant's named coefficients (the robustness example's draws, a
+    short horizon): both variants run on the same draws, and the summary gives success
+    against each drawn parameter, consistent with the per-variant totals."""
+    example = (Path(__file__).parent.parent / "examples" / "robustness_case2.toml").read_text()
+    text = example.replace('base = "paper_case2_parameters.toml"', f'base = "{PARAMETERISED_BASE}"')
+    text = text.replace("runs = 200", "runs = 4").replace('"simulation.t_final" = 60.0', "")
+    text = text.replace("[set]", '[set]\n"simulation.t_final" = 3.0\n"faults[0].onset" = 1.0')
+    text = text.replace("settle = 5.0", "settle = 0.5").replace("recovery = 10.0", "recovery = 1.0")
+    spec = tmp_path / "family.toml"
+    spec.write_text(text)
+    out = tmp_path / "out"
+    rep = run_campaign(load_spec(spec), out, workers=1, progress=False)
+    assert rep.done_now == 8
+    rows = Store(out, create=False).rows()
+    for r in rows:
+        assert 0.2 <= r["params"]["parameters.f_scale"] <= 5.0
+        assert 0.4 <= r["params"]["parameters.a1"] <= 4.0
+    s = summarize(out)
+    keys = [c.key for c in s.curves]
+    assert keys[:5] == [f"parameters.{k}" for k in ("a1", "a2", "a3", "a4", "f_scale")]
+    assert {"plant.b[0][1]", "faults[0].value"} <= set(keys)
+    for c in s.curves:
+        assert len(c.edges) == 6 and set(c.variants) == {"ARFTC", "RAC"}
+        for name, bins in c.variants.items():
+            assert sum(b.n for b in bins) == 4
+            assert sum(b.successes for b in bins) == s.variants[name].successes
+    md = (out / "summary.md").read_text()
+    assert "## Success against each drawn parameter" in md
+    assert "### `parameters.f_scale` (5 log-spaced bins on [0.2, 5])" in md
+    assert (out / "plots" / "success_by_parameter.png").exists()
+
+
+PARAMETERISED_BASE = Path(__file__).parent.parent / "examples" / "paper_case2_parameters.toml"

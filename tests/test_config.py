@@ -180,3 +180,11 @@ def test_unused_parameter_is_a_warning() -> None:
     res = CliRunner().invoke(main, ["show", str(PARAMETERISED), "--set", "parameters.b9=1"])
     assert res.exit_code == 0
     assert "parameters.b9: is used by no expression" in res.stderr
+
+
+def test_campaign_schema_validates_the_robustness_example() -> None:
+    doc = tomllib.loads((EXAMPLES / "robustness_case2.toml").read_text())
+    jsonschema.validate(doc, schema("campaign"))
+    assert doc["summary"]["bins"] == 5
+    doc["summary"]["bins"] = 0
+    assert list(jsonschema.Draft202012Validator(schema("campaign")).iter_errors(doc))

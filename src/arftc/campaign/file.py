@@ -154,6 +154,9 @@ class Summary(BaseModel):
     model_config = CONFIG
     worst: Annotated[int, Field(ge=0)] = 10
     scatter_metric: Literal[METRIC_NAMES] = "post_fault_peak"  # type: ignore[valid-type]
+    bins: Annotated[
+        int, Field(ge=1, le=50, description="bins of the success curves per drawn parameter")
+    ] = 5
 
 
 class Debug(BaseModel):

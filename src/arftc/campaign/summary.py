@@ -17,7 +17,10 @@ Plots (PNG and PDF in ``DIR/plots``):
 * ``envelope``: median and 5-95 % band of ``z1`` over time per variant, against absolute
   time and against time since the fault onset (from the stored downsampled trajectories);
 * ``scatter_<metric>``: the chosen metric (``summary.scatter_metric``) against each
-  numeric drawn parameter, per variant (failed runs marked with x).
+  numeric drawn parameter, per variant (failed runs marked with x);
+* ``success_by_parameter``: the success rate against each numeric drawn parameter in
+  ``summary.bins`` bins, per variant, with 95 % Wilson intervals (also a table per
+  parameter in ``summary.md``; see :mod:`arftc.campaign.binned`).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..core.files import write_text_atomic
+from .binned import SuccessCurve, curves_markdown, plot_curves, success_curves, wilson
 from .spec import CampaignError, CampaignSpec, spec_from_payload
 from .store import METRIC_COLUMNS, Store
 
@@ -40,17 +44,6 @@ __all__ = ["QUANTILES", "Summary", "VariantSummary", "quantiles", "summarize", "
 
 QUANTILES = (0.05, 0.25, 0.50, 0.75, 0.95)
 STATUSES = ("ok", "diverged", "solver_failure", "timeout", "error", "worker_died")
-
-
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The Wilson score interval (95 % by default) of a success rate ``k / n``."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
 
 
 @dataclass
@@ -80,6 +73,8 @@ class Summary:
     sessions: list[dict[str, Any]] = field(default_factory=list)
     plots: list[Path] = field(default_factory=list)
     markdown: str = ""
+    curves: list[SuccessCurve] = field(default_factory=list)
+    """Success against each numeric drawn parameter (:mod:`arftc.campaign.binned`)."""
 
     def table(self) -> str:
         """The per-variant success table (Markdown)."""
@@ -177,8 +172,10 @@ def summarize(out: str | Path, *, plots: bool = True) -> Summary:
                 _worst(rows, int(spec.summary["worst"])),
             )
         summ = Summary(out, spec, variants, spec.total_runs, sessions)
+        bins = int(spec.summary.get("bins", 5))
+        summ.curves = success_curves(by_variant, _numeric_params(by_variant), spec.draws, bins)
         if plots and any(by_variant.values()):
-            summ.plots = _plots(store, spec, by_variant, out / "plots")
+            summ.plots = _plots(store, spec, by_variant, out / "plots", summ.curves)
     finally:
         store.close()
     summ.markdown = _markdown(summ)
@@ -219,6 +216,7 @@ def _markdown(s: Summary) -> str:
         "",
         s.table(),
         "",
+        *curves_markdown(s.curves),
     ]
     for v in s.variants.values():
         lines += [
@@ -293,6 +291,7 @@ def _plots(
     spec: CampaignSpec,
     rows: Mapping[str, list[dict[str, Any]]],
     outdir: Path,
+    curves: list[SuccessCurve] = (),  # type: ignore[assignment]
 ) -> list[Path]:
     from ..plots import DOUBLE_COLUMN, journal_style, new_figure, save_figure
 
@@ -405,6 +404,10 @@ def _plots(
                         ax.set_yscale("log")
             axes[0].legend(loc="best", markerscale=2)
             files += save_figure(fig, outdir / f"scatter_{metric}")
+
+        # Success against each drawn parameter -----------------------------------------
+        if curves:
+            files += save_figure(plot_curves(curves, col), outdir / "success_by_parameter")
     return files
 
 
