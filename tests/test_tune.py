@@ -272,3 +272,37 @@ def test_trials_run_on_a_dask_cluster_to_the_exact_budget(tmp_path):
     assert res.counts["complete"] + res.counts["pruned"] == 3
     assert res.counts["running"] == 0
     assert (tmp_path / "out" / "best.toml").exists()
+
+
+PARAMETERISED = Path(__file__).parent.parent / "examples" / "paper_case2_parameters.toml"
+
+
+def test_plant_coefficients_in_the_space_and_the_draws(tmp_path):
+    """``parameters.*`` key paths work in [space] and in the train/test draws."""
+    from arftc.tune.objective import trial_spec
+
+    doc = _doc(
+        tune={"name": "t", "base": str(PARAMETERISED)},
+        set={"simulation.t_final": 2.0, "faults[0].onset": 1.0},
+        space={"controller.k0": {"low": -1.0, "high": 1.0}, "parameters.a1": {"values": [0.5, 2]}},
+        train={
+            "seed": 1,
+            "runs": 2,
+            "draws": {"parameters.f_scale": {"dist": "loguniform", "low": 0.5, "high": 1.5}},
+        },
+    )
+    spec = tune_spec_from_dict(doc, source="t.toml")
+    drawn = [spec.train.params(i)["parameters.f_scale"] for i in range(2)]
+    assert all(0.5 <= v <= 1.5 for v in drawn) and drawn[0] != drawn[1]
+    trial = trial_spec(spec.train, {"controller.k0": 0.3, "parameters.a1": 2.0})
+    sc = trial.scenario(1, "trial")
+    assert sc.plant.parameters["a1"] == 2.0 and sc.plant.parameters["f_scale"] == drawn[1]
+    over = {"controller.k0": 0.3, "parameters.a1": 2.0}
+    score = evaluate_run(
+        spec.train, 1, over, objective=spec.objective, constraints=spec.constraints
+    )
+    assert score.status == "ok" and np.isfinite(score.score)
+    bad = dict(doc, space={"parameters.sin": {"low": 0.5, "high": 2.0}})
+    with pytest.raises(ScenarioError) as info:
+        tune_spec_from_dict(bad, source="t.toml")
+    assert "function of the expression grammar" in "\n".join(info.value.lines())
