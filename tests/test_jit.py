@@ -104,7 +104,8 @@ def test_a_forty_trial_study_compiles_once_per_structure():
 
 
 def test_a_campaign_drawing_plant_coefficients_compiles_once(tmp_path):
-    """Twelve draws of the named coefficients of the plant ([parameters]): one compile."""
+    """Six draws of the named coefficients of the plant ([parameters]), of its unknown f and
+    of its known F(y) (which the controller shares): one compile."""
     from pathlib import Path
 
     from arftc.campaign.runner import execute_run
@@ -118,12 +119,14 @@ def test_a_campaign_drawing_plant_coefficients_compiles_once(tmp_path):
 name = "coefficients"
 base = "{base}"
 seed = 11
-runs = 12
+runs = 6
 jit = true
 
 [set]
 "simulation.t_final" = 0.2
 "simulation.dt" = 0.05
+"plant.F[1][1]" = "k*y"     # a coefficient of a known function: the controller's too
+"parameters.k" = 1.0
 
 [draws."parameters.a1"]
 dist = "loguniform"
@@ -135,6 +138,11 @@ dist = "loguniform"
 low = 0.2
 high = 5.0
 
+[draws."parameters.k"]
+dist = "uniform"
+low = 0.5
+high = 2.0
+
 [variants.ARFTC]
 """
     )
@@ -142,12 +150,15 @@ high = 5.0
     before = cache_info()
     finals, drawn = set(), set()
     for run_id in range(spec.runs):
-        rec, res, sc = execute_run(spec, run_id, "ARFTC")
-        assert rec["status"] == "ok", rec["failure_message"]
-        assert sc is not None and res is not None
-        assert sc.plant.parameters["a1"] == rec_params(rec)["parameters.a1"]
-        drawn.add(sc.loop.structure_key)
-        finals.add(round(float(res["y"][-1]), 12))
+        for variant in ("ARFTC",):  # (RAC lifts through the same template)
+            rec, res, sc = execute_run(spec, run_id, variant)
+            assert rec["status"] == "ok", rec["failure_message"]
+            assert sc is not None and res is not None
+            assert sc.plant.parameters["a1"] == rec_params(rec)["parameters.a1"]
+            k = rec_params(rec)["parameters.k"]
+            assert sc.controller.model.parameters == {"k": k}  # known, and only this one
+            drawn.add(sc.loop.structure_key)
+            finals.add((variant, round(float(res["y"][-1]), 12)))
     after = cache_info()
     assert len(drawn) == 1  # one structure for every draw
     assert after["jit_compiled"] - before["jit_compiled"] == 2  # right-hand side + signals

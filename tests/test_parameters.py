@@ -191,3 +191,53 @@ def test_a_known_zero_function_has_no_network_and_no_parameters():
     loop = ClosedLoop(sc.plant, one, sc.reference, sc.faults)
     X = loop.initial_state([0.0, 1.0])
     assert np.all(np.isfinite(np.asarray(loop.rhs(0.3, X, loop.parameters(0.3)))))
+
+
+@pytest.mark.parametrize("cls", [ARFTC, RAC])
+def test_known_coefficients_are_runtime_parameters_of_the_controller(cls):
+    """F(y) = [[0, 0], [0, k y]], phi0 = (0, c y), beta_1 = (1 + g |y cos y|) with named k, c, g:
+    the controller built with k = 2, c = 0.5, g = 1 and its parameter vector set to k = 3,
+    c = -0.2, g = 0.4 gives the law of the controller built with those numbers written out."""
+    from arftc.plant import Plant
+
+    def plant(F: str, phi: str, beta: str, **params: float) -> Plant:
+        return Plant(
+            n=2,
+            rho=2,
+            q=2,
+            b=[[1.0, 0.3]],
+            f=["3*y^2", "y^3"],
+            phi0=[0.0, phi],
+            F=[[0.0, 0.0], [0.0, F]],
+            beta=[beta, "1 + abs(y*cos(y))"],
+            parameters=params,
+        )
+
+    sc = paper_scenario(2)
+    prm = (
+        RAC.__dataclass_fields__["params"].default_factory() if cls is RAC else sc.controller.params
+    )
+    rbf = [RBFNetwork.grid(-4, 4, 5, 1.0)] * 2
+    named = plant("k*y", "c*y", "1 + g*abs(y*cos(y))", k=2.0, c=0.5, g=1.0)
+    ctrl = cls(named.known, rbf, prm, ("0.5*sin(t)",))
+    literal = cls(plant("3*y", "-0.2*y", "1 + 0.4*abs(y*cos(y))").known, rbf, prm, ("0.5*sin(t)",))
+    e, e_lit = ctrl.expressions(), literal.expressions()
+    names = e.param_names
+    assert [n for n in names if ".known." in n] == [
+        "controller.known.c",
+        "controller.known.g",
+        "controller.known.k",
+    ]
+    p = np.array(e.param_values, dtype=float)
+    for key, v in (("c", -0.2), ("g", 0.4), ("k", 3.0)):
+        assert p[names.index(f"controller.known.{key}")] == {"c": 0.5, "g": 1.0, "k": 2.0}[key]
+        p[names.index(f"controller.known.{key}")] = v
+    fn = e.function("c", [e.derivative, e.commands], parametric=True)
+    ref = e_lit.function("c", [e_lit.derivative, e_lit.commands])
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        t, y = rng.uniform(0, 5), rng.normal()
+        yr, s = rng.normal(size=3), rng.normal(size=e.state_flat.numel()) * 0.3
+        got, want = fn(t, y, yr, s, p), ref(t, y, yr, s)
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-12)

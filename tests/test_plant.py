@@ -458,3 +458,16 @@ def test_coefficient_values_must_be_finite_numbers():
     for bad in (float("nan"), "1", True):
         with pytest.raises(ConfigError, match="parameters.a"):
             Plant(n=2, rho=2, q=1, b=[[1.0]], f=["a*y", 0.0], parameters={"a": bad})
+
+
+def test_lifted_known_model_takes_its_coefficients_from_runtime_parameters():
+    from arftc.core.parameters import RuntimeParameters
+
+    ps = RuntimeParameters("controller")
+    known = coefficient_plant(k=2.5).known
+    lifted = known.lifted(ps)
+    assert ps.names == ("controller.known.k",) and ps.values.tolist() == [2.5]
+    y = ca.SX.sym("y")
+    fn = ca.Function("F", [y, ps.symbols], [lifted.F(y)])
+    assert float(fn(2.0, 4.0)[1, 1]) == 8.0  # k * y at the parameter's value, not 2.5
+    assert paper_plant(1).known.lifted(ps) == paper_plant(1).known  # nothing to lift

@@ -13,6 +13,7 @@ import numpy as np
 from ._functions import SymbolicFunction, check_parameter_names
 from ._limits import check_limit, memory_mib
 from ._validation import ConfigError, ExpressionWarning
+from .core.parameters import RuntimeParameters
 
 __all__ = ["KnownModel", "Plant"]
 
@@ -55,6 +56,27 @@ class KnownModel:
     def input_row(self, i: int) -> int:
         """0-based state row where ``b_i`` enters: ``e_{n-i}`` (1-based row n - i)."""
         return self.n - i - 1
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """The named coefficients of the known functions (``[parameters]`` entries that
+        ``phi0``, ``F`` or ``beta`` use), with their values."""
+        out: dict[str, float] = {}
+        for fn in (self.phi0, self.F, self.beta):
+            out.update(fn.parameters)
+        return out
+
+    def lifted(self, ps: RuntimeParameters) -> KnownModel:
+        """A copy whose named coefficients are runtime parameters of ``ps`` (entries
+        ``<prefix>.known.NAME``), so a controller built from it compiles once for every
+        value of them; ``self`` when it has none."""
+        values = self.parameters
+        if not values:
+            return self
+        syms = {k: ps.scalar(f"known.{k}", values[k]) for k in sorted(values)}
+        return replace(
+            self, phi0=self.phi0.bind(syms), F=self.F.bind(syms), beta=self.beta.bind(syms)
+        )
 
 
 @dataclass(frozen=True)

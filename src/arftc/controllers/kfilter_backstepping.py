@@ -170,13 +170,15 @@ class KFilterBackstepping(Controller):
     def _lift(self, ps: RuntimeParameters) -> tuple[KFilters, dict[str, Any]]:
         """Every design constant that enters the law, as a runtime parameter.
 
-        Structural choices (sizes, laws, kinds, flags, expressions) stay constants.
+        Structural choices (sizes, laws, kinds, flags, expressions) stay constants; the
+        named coefficients of the known functions (``[parameters]``) are lifted too.
         """
         rbf = tuple(
             None if r is None else ps.lift(r, f"rbf[{i}]", ("centers", "widths"))
             for i, r in enumerate(self.filters.rbf)
         )
-        flt = ps.lift(symbolic_copy(self.filters, rbf=rbf), "", {"q_gain": "q"})
+        model = self.filters.model.lifted(ps)
+        flt = ps.lift(symbolic_copy(self.filters, rbf=rbf, model=model), "", {"q_gain": "q"})
         p = {
             "c": ps.vector("c", self._c),  # type: ignore[attr-defined]
             "d": ps.vector("d", self._d),  # type: ignore[attr-defined]
@@ -186,10 +188,10 @@ class KFilterBackstepping(Controller):
         return flt, p
 
     def _build(self) -> ControllerExpressions:
-        model = self.model
-        n, m, rho = model.n, model.m, model.rho
         ps = RuntimeParameters("controller")
         flt, p = self._lift(ps)
+        model = flt.model  # its known coefficients are runtime parameters too
+        n, m, rho = model.n, model.m, model.rho
         c, d = p["c"], p["d"]
         layout = self.layout()
         s = layout.symbols()
