@@ -148,8 +148,8 @@ def test_parameters_are_runtime_parameters_of_the_loop() -> None:
     for _ in range(3):
         X = rng.normal(size=a.loop.layout.size)
         np.testing.assert_allclose(
-            a.loop.rhs(31.0, X, a.loop.parameters(31.0)),
-            ref.loop.rhs(31.0, X, ref.loop.parameters(31.0)),
+            np.array(a.loop.rhs(31.0, X, a.loop.parameters(31.0))),
+            np.array(ref.loop.rhs(31.0, X, ref.loop.parameters(31.0))),
             rtol=1e-13,
             atol=1e-13,
         )
@@ -158,7 +158,8 @@ def test_parameters_are_runtime_parameters_of_the_loop() -> None:
     P = b.loop.parameters(0.0)
     assert P[names.index("parameters.a3")] == 4.0 and P[names.index("parameters.f_scale")] == 0.2
     X = rng.normal(size=a.loop.layout.size)
-    assert not np.allclose(b.loop.rhs(0.0, X, P), a.loop.rhs(0.0, X, a.loop.parameters(0.0)))
+    other = np.array(b.loop.rhs(0.0, X, P))
+    assert not np.allclose(other, np.array(a.loop.rhs(0.0, X, a.loop.parameters(0.0))))
 
 
 @pytest.mark.parametrize(

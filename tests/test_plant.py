@@ -387,7 +387,7 @@ def test_named_coefficients_give_the_paper_plant_and_their_values_enter():
     nominal, paper = dynamics_fn(coefficient_plant()), dynamics_fn(paper_plant(1))
     for _ in range(5):
         t, x, u = rng.uniform(0, 9), rng.normal(size=2), rng.normal(size=2)
-        np.testing.assert_allclose(nominal(t, x, u), paper(t, x, u), rtol=1e-14)
+        np.testing.assert_allclose(np.array(nominal(t, x, u)), np.array(paper(t, x, u)), rtol=1e-14)
     # other values: the hand-written right-hand side with a1 = 2, a4 = 0.1, s = 5, k = 3
     fn = dynamics_fn(coefficient_plant(a1=2.0, a4=0.1, s=5.0, k=3.0))
     y, x2 = 0.7, -0.4
@@ -396,7 +396,7 @@ def test_named_coefficients_give_the_paper_plant_and_their_values_enter():
         x2 + 5 * 3 * y**2 + 2.0 * y - np.sin(y),
         5 * y**3 + y**2 - 0.1 * y + 3 * y * x2 + beta * 1.0 + 0.3 * beta * 2.0,
     ]
-    np.testing.assert_allclose(np.ravel(fn(0.0, [y, x2], [1.0, 2.0])), want, rtol=1e-14)
+    np.testing.assert_allclose(np.array(fn(0.0, [y, x2], [1.0, 2.0])).ravel(), want, rtol=1e-14)
 
 
 def test_symbolic_coefficients_replace_the_values():
@@ -410,7 +410,7 @@ def test_symbolic_coefficients_replace_the_values():
     vals = {"a1": 2.0, "a2": 1.0, "a3": 1.0, "a4": 0.1, "s": 5.0, "k": 3.0}
     got = fn(0.0, [0.7, -0.4], [1.0, 2.0], *[vals[k] for k in syms])
     want = dynamics_fn(coefficient_plant(**vals))(0.0, [0.7, -0.4], [1.0, 2.0])
-    np.testing.assert_allclose(got, want, rtol=1e-14)
+    np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-14)
 
 
 def test_known_model_gets_only_the_coefficients_of_known_functions():
