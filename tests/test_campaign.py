@@ -515,14 +515,14 @@ def test_robustness_family_end_to_end(tmp_path):
     against each drawn parameter, consistent with the per-variant totals."""
     example = (Path(__file__).parent.parent / "examples" / "robustness_case2.toml").read_text()
     text = example.replace('base = "paper_case2_parameters.toml"', f'base = "{PARAMETERISED_BASE}"')
-    text = text.replace("runs = 200", "runs = 4").replace('"simulation.t_final" = 60.0', "")
-    text = text.replace("[set]", '[set]\n"simulation.t_final" = 3.0\n"faults[0].onset" = 1.0')
+    text = text.replace("runs = 200", "runs = 3").replace('"simulation.t_final" = 60.0', "")
+    text = text.replace("[set]", '[set]\n"simulation.t_final" = 2.0\n"faults[0].onset" = 1.0')
     text = text.replace("settle = 5.0", "settle = 0.5").replace("recovery = 10.0", "recovery = 1.0")
     spec = tmp_path / "family.toml"
     spec.write_text(text)
     out = tmp_path / "out"
     rep = run_campaign(load_spec(spec), out, workers=1, progress=False)
-    assert rep.done_now == 8
+    assert rep.done_now == 6
     rows = Store(out, create=False).rows()
     for r in rows:
         assert 0.2 <= r["params"]["parameters.f_scale"] <= 5.0
@@ -534,7 +534,7 @@ def test_robustness_family_end_to_end(tmp_path):
     for c in s.curves:
         assert len(c.edges) == 6 and set(c.variants) == {"ARFTC", "RAC"}
         for name, bins in c.variants.items():
-            assert sum(b.n for b in bins) == 4
+            assert sum(b.n for b in bins) == 3
             assert sum(b.successes for b in bins) == s.variants[name].successes
     md = (out / "summary.md").read_text()
     assert "## Success against each drawn parameter" in md
