@@ -4,7 +4,7 @@ One module per command group, each registering its commands on the one click gro
 :func:`main` of :mod:`._common` (which imports none of them: no import cycle).
 """
 
-from . import campaign, reproduce, results, scenario, tune  # noqa: F401  (register the commands)
+from . import campaign, check, reproduce, results, scenario, tune  # noqa: F401  (register the commands)
 from ._common import main
 
 __all__ = ["main"]

@@ -49,11 +49,13 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
     except OSError as exc:
         _fail(f"{clip(out)}: cannot write the results: {exc.strerror or exc}")
         return
+    findings = _check_warnings(sc)
     try:
         result = sc.run()
     except ConfigError as exc:
         _fail(str(exc))
         return
+    _record_check(sc, result, findings)
     try:
         files = result.save(outdir / sc.id, tuple(outputs.get("formats", OUTPUT_FORMATS)))
     except OSError as exc:
@@ -125,6 +127,40 @@ def schema(kind: str, out: str | None) -> None:
     except OSError as exc:
         _fail(f"{clip(out)}: cannot write: {exc.strerror or exc}")
     click.echo(f"wrote {out}")
+
+
+def _check_warnings(sc):  # type: ignore[no-untyped-def]
+    """The theorem's conditions that need no run (`arftc check`): FAILs as warnings, first."""
+    from ..check import static_findings
+
+    try:
+        findings = static_findings(sc)
+    except Exception as exc:  # noqa: BLE001  (a check that cannot be computed never stops a run)
+        click.echo(
+            clip(f"warning: arftc check not computed ({type(exc).__name__}: {exc})"), err=True
+        )
+        return []
+    for f in findings:
+        if f.verdict == "FAIL":
+            click.echo(clip(f"warning: check {f.key}: FAIL: {f.summary}"), err=True)
+    if any(f.verdict == "FAIL" for f in findings):
+        click.echo(
+            "warning: the Theorem's conditions above do not hold (details: arftc check)", err=True
+        )
+    return findings
+
+
+def _record_check(sc, result, findings) -> None:  # type: ignore[no-untyped-def]
+    """The findings, and the RBF set against the run, in the result's metadata."""
+    from ..check import check_rbf_domain, findings_json
+
+    try:
+        rbf = check_rbf_domain(sc.controller, result)
+    except Exception:  # noqa: BLE001
+        rbf = None
+    if rbf is not None and rbf.verdict == "FAIL":
+        click.echo(clip(f"warning: check {rbf.key}: FAIL: {rbf.summary}"), err=True)
+    result.meta["check"] = findings_json([*findings, *([rbf] if rbf is not None else [])])
 
 
 def _summary(name: str, result) -> None:  # type: ignore[no-untyped-def]

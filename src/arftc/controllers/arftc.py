@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, final
+from typing import Any, ClassVar, Literal, final
 
 import casadi as ca
 import numpy as np
@@ -32,6 +32,13 @@ class ARFTCParameters:
         ``c_i > 0``, step gains (eqs. 35, 43, 48).
     d : float or sequence
         ``d_i > 0``, damping of the observer error (``d_1 z_1``; ``d_i (d alpha/dy)^2 z_i``).
+    damping : {"constant", "observer_gain_weighted"}
+        ``"constant"`` (default): the damping gains are ``d_i``. ``"observer_gain_weighted"``:
+        they are ``d_i l^p`` (``p = damping_exponent``), the l-weighted term of eqs. (35), (39)
+        with which the Young cross term ``xtilde_2^2 / (4 d_i l^p)`` stays inside the K-filter
+        budget ``(l/2) |xbar|^2`` of eq. (26) for every ``l`` (docs/paper-map.md, reading 10).
+    damping_exponent : float
+        ``p`` of the weighted damping (``2 mu + 1`` with the mu of eq. 19; default 3, mu = 1).
     delta : float or sequence
         ``delta_i > 0``, widths of the robust ``tanh`` terms (eq. 36).
     gamma_W, gamma_kappa, gamma_mu, gamma_nu : float
@@ -69,6 +76,8 @@ class ARFTCParameters:
     __pydantic_config__ = CONFIG
     c: PerStep = (1.0, 12.0)
     d: PerStep = 0.5
+    damping: Literal["constant", "observer_gain_weighted"] = "constant"
+    damping_exponent: NonNegative = 3.0
     delta: PerStep = 0.5
     gamma_W: NonNegative = 0.5
     gamma_kappa: NonNegative = 1.0
@@ -86,6 +95,7 @@ class ARFTCParameters:
     theta_hat0: ThetaInit | None = None
     zero_initial_errors: bool = True
     robust: bool = True
+    DAMPINGS: ClassVar[tuple[str, ...]] = ("constant", "observer_gain_weighted")
 
     def __post_init__(self) -> None:
         for key in (
@@ -96,6 +106,7 @@ class ARFTCParameters:
             "r_psi",
             "sigma_psi",
             "psi_hat0",
+            "damping_exponent",
         ):
             v = getattr(self, key)
             if (
@@ -105,6 +116,11 @@ class ARFTCParameters:
                 or v < 0
             ):
                 raise ConfigError(f"controller.{key}", f"must be a finite number >= 0, got {v!r}")
+        if self.damping not in self.DAMPINGS:
+            raise ConfigError(
+                "controller.damping",
+                f"unknown damping {self.damping!r}; choose from {self.DAMPINGS}",
+            )
         if not np.isfinite(self.k0):
             raise ConfigError("controller.k0", "must be finite")
         for key, typ in (
@@ -120,6 +136,8 @@ class ARFTCParameters:
         return {
             "c": as_list(self.c),
             "d": as_list(self.d),
+            "damping": self.damping,
+            "damping_exponent": self.damping_exponent,
             "delta": as_list(self.delta),
             "gamma_W": self.gamma_W,
             "gamma_kappa": self.gamma_kappa,
@@ -187,7 +205,13 @@ class ARFTC(KFilterBackstepping):
 
     def _runtime(self, ps: RuntimeParameters) -> dict[str, Any]:
         prm = self.params
+        weighted = prm.damping == "observer_gain_weighted"
         return {
+            **(
+                {"damping_exponent": ps.scalar("damping_exponent", prm.damping_exponent)}
+                if weighted
+                else {}
+            ),
             "delta": ps.vector("delta", self._delta),  # type: ignore[attr-defined]
             "r_psi": ps.scalar("r_psi", prm.r_psi),
             "sigma_psi": ps.scalar("sigma_psi", prm.sigma_psi),
@@ -201,8 +225,9 @@ class ARFTC(KFilterBackstepping):
         psi, k, theta = ctx.s["psi_hat"], ctx.s["k"], ctx.theta
         robust = 1.0 if prm.robust else 0.0
         z1 = ctx.z[0]
+        dw = self._damping_weight(ctx)
         taubar1 = (
-            T("taubar1.damping", (c[0] + d[0]) * z1)
+            T("taubar1.damping", (c[0] + (d[0] if dw is None else d[0] * dw)) * z1)
             + T("taubar1.omega0", ctx.omega0)
             + T("taubar1.regressor", ca.dot(ctx.omegabar, theta))
             + T("taubar1.reference", -ctx.yr[1])
@@ -221,6 +246,12 @@ class ARFTC(KFilterBackstepping):
         )
         ctx.signals.update(N=N, sigma=sigma, taubar1=taubar1)
         return T("alpha1.nussbaum", N * taubar1)
+
+    def _damping_weight(self, ctx: BuildContext) -> Any:
+        """``l^p`` for the observer-gain-weighted damping, None for constant ``d_i``."""
+        if self.params.damping == "observer_gain_weighted":
+            return ctx.s["l"] ** ctx.p["damping_exponent"]
+        return None
 
     def _step_terms(self, ctx: BuildContext, i: int, zi: ca.SX, dady: ca.SX) -> dict[str, Any]:
         T, ex = self._term, ctx.extra

@@ -128,6 +128,10 @@ class KFilterBackstepping(Controller):
         """The subclass's own signed terms of ``alpha_i`` (may update its tuning functions)."""
         return {}
 
+    def _damping_weight(self, ctx: BuildContext) -> Any:
+        """A factor of the damping gains ``d_i`` (None: none, the constant reading)."""
+        return None
+
     def _u_star_terms(self, ctx: BuildContext) -> Any:
         """Terms the subclass adds to ``u*`` (0 by default)."""
         return 0.0
@@ -239,9 +243,11 @@ class KFilterBackstepping(Controller):
                 cross_theta -= ctx.z[j + 1] * ca.mtimes(dth, ctx.G * omega) * dady
             dtheta.append(partial(a_prev, ctx.theta))
             row = i - 1
+            dw = self._damping_weight(ctx)
+            d_i = d[i - 1] if dw is None else d[i - 1] * dw
             terms = {
                 "coupling": -coupling,
-                "damping": -(c[i - 1] + d[i - 1] * dady**2) * zi,
+                "damping": -(c[i - 1] + d_i * dady**2) * zi,
                 "filter_q": flt.q_gain[row] * l ** (row + 1) * vm[0],
                 "filter_F": -Fvm[row],
                 "regressor": dady * (omega0 + ca.dot(omega, ctx.theta)),

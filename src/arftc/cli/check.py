@@ -1,0 +1,164 @@
+"""``arftc check``: the theorem's conditions for a scenario (and a run), PASS / FAIL / UNKNOWN.
+
+Exit codes: 0 every finding PASS or UNKNOWN, 1 at least one FAIL, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import zipfile
+from pathlib import Path
+
+import click
+
+from ..core.files import strict_json
+from ._common import _fail, clip, load_scenario_or_exit, main, sets_option
+
+RESULT_SUFFIXES = (".npz",)
+
+
+def _result_path(target: str) -> Path | None:
+    """The result file ``target`` names (a .npz file, or a directory holding one), else None."""
+    p = Path(target)
+    if p.is_dir():
+        found = sorted(p.glob("*.npz"))
+        if len(found) != 1:
+            _fail(
+                f"{clip(target)}: expected one result (.npz) in this directory, found {len(found)}"
+                + (f": {', '.join(f.name for f in found[:5])}" if found else "")
+            )
+        return found[0]
+    if p.suffix in RESULT_SUFFIXES and p.exists():
+        return p
+    if p.suffix in (".json", ".mat", ".csv") and p.with_suffix(".npz").exists():
+        return p.with_suffix(".npz")
+    return None
+
+
+def _load_result(path: Path):  # type: ignore[no-untyped-def]
+    from ..simulate.result import Result
+
+    try:
+        return Result.load(path)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        _fail(
+            f"{clip(str(path))}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})"
+        )
+
+
+def _parse_range(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        _fail(f"--y-range: expected two numbers 'A,B', got {clip(text)!r}")
+        raise AssertionError from None  # pragma: no cover
+    if not a < b:
+        _fail(f"--y-range: needs A < B, got {a:g},{b:g}")
+    return a, b
+
+
+@main.command("check")
+@click.argument("target")
+@click.option("--run", "do_run", is_flag=True, help="Simulate the scenario and check the run too.")
+@click.option(
+    "--result",
+    "result_path",
+    type=click.Path(),
+    default=None,
+    help="A saved result (.npz or its directory) of SCENARIO to check against.",
+)
+@click.option(
+    "--confirm",
+    is_flag=True,
+    help="Confirm the sample-period estimate with the step-wise API (slow).",
+)
+@click.option("--fix", is_flag=True, help="Print suggestions where a condition fails.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable findings on stdout.")
+@click.option("--y-range", default=None, metavar="A,B", help="y range of the sect. 3.1 check.")
+@click.option(
+    "--mu", type=float, default=1.0, show_default=True, help="The analysis constant mu of eq. (19)."
+)
+@click.option(
+    "--sample-rate",
+    type=float,
+    default=1000.0,
+    show_default=True,
+    help="Target sample rate (Hz) of a sampled controller; 0 for none.",
+)
+@click.option("--t-final", type=float, default=None, help="Override the horizon of --run (s).")
+@sets_option
+def check_cmd(
+    target: str,
+    do_run: bool,
+    result_path: str | None,
+    confirm: bool,
+    fix: bool,
+    as_json: bool,
+    y_range: str | None,
+    mu: float,
+    sample_rate: float,
+    t_final: float | None,
+    sets: tuple[str, ...],
+) -> None:
+    """Check TARGET (a scenario ID or file, or a saved result) against the Theorem's conditions.
+
+    Prints PASS / FAIL / UNKNOWN with the numbers for the dynamic-gain condition of
+    sect. 3.1, Assumptions 1-3, the RBF set against the run's y, and the linearised loop
+    along the run with its largest stable sample period. Exit 0: every finding PASS or
+    UNKNOWN; 1: at least one FAIL; 2: bad input.
+    """
+    from ..check import check_scenario, exit_code, findings_json, format_findings
+
+    if not mu > 0:
+        _fail(f"--mu: must be > 0, got {mu:g}")
+    if sample_rate < 0:
+        _fail(f"--sample-rate: must be >= 0, got {sample_rate:g}")
+    yr = _parse_range(y_range)
+    result = None
+    rpath = _result_path(target)
+    if rpath is not None:
+        result = _load_result(rpath)
+        sid = result.config.get("id")
+        overrides = result.config.get("overrides") or {}
+        from ..scenarios.builtin import BUILTIN
+
+        if sid not in BUILTIN:
+            _fail(
+                f"{clip(target)}: the result's scenario {sid!r} is not built in; "
+                "give it: arftc check SCENARIO --result RESULT"
+            )
+        extra = dict(overrides)
+        sc = load_scenario_or_exit(sid, sets, extra)
+    else:
+        extra = {} if t_final is None else {"simulation.t_final": t_final}
+        sc = load_scenario_or_exit(target, sets, extra)
+        if result_path is not None:
+            rp = _result_path(result_path)
+            if rp is None:
+                _fail(f"--result: {clip(result_path)}: no result (.npz) there")
+            result = _load_result(rp)  # type: ignore[arg-type]
+    if do_run:
+        if not as_json:
+            click.echo(f"running {sc.id} (t_final = {sc.options.t_final:g} s) ...", err=True)
+        result = sc.run(keep_state=True)
+    findings = check_scenario(
+        sc, result, y_range=yr, mu=mu, confirm=confirm, sample_rate=sample_rate or None
+    )
+    if as_json:
+        doc = {
+            "scenario": sc.id,
+            "run": None if result is None else {"status": result.status.value},
+            "findings": findings_json(findings),
+            "exit_code": exit_code(findings),
+        }
+        click.echo(json.dumps(strict_json(doc), indent=2, allow_nan=False))
+    else:
+        click.echo(
+            f"arftc check {sc.id}" + ("" if result is None else f" (run: {result.status.value})")
+        )
+        click.echo("")
+        click.echo(format_findings(findings, fix=fix))
+    sys.exit(exit_code(findings))
