@@ -161,3 +161,97 @@ def test_stuck_basis_in_theta_and_unknown_actuator():
     assert th[sl["kappa"]][0] == pytest.approx(b[0])
     assert th[sl["mu"]].tolist() == pytest.approx([0.0, b[1] * 0.5])
     assert th[sl["nu"]].tolist() == pytest.approx([0.0, 0.0, b[1] * 0.1, b[1] * 0.2])
+
+
+# -- the damping readings against the K-filter budget of eq. (26) (paper-map reading 10) ---
+def _damping_terms(params):
+    """The paper plant's ARFTC with the damping terms of its law recorded (named terms)."""
+    import casadi as ca
+
+    from arftc.scenarios.paper import paper_plant, paper_rbf
+
+    seen: dict[str, ca.SX] = {}
+
+    class Recording(ARFTC):
+        def _term(self, name, value):
+            if name.endswith(".damping"):
+                seen[name] = value
+            return value
+
+    Recording.__name__ = "ARFTC"
+    ctrl = Recording(paper_plant(2).known, paper_rbf(), params, stuck_basis=["0.5*sin(t)"])
+    e = ctrl.expressions()
+    fn = ca.Function(
+        "d",
+        [e.t, e.y, e.yr, e.state_flat, e.params],
+        [seen["taubar1.damping"], seen["alpha2.damping"], e.signals["z"], e.signals["dalpha_dy"]],
+    )
+    return ctrl, e, fn
+
+
+def _gains_at(ctrl, e, fn, l_value, seed):
+    """``D_1, D_2``: the coefficients of ``-z_1^2`` and ``-(d alpha_1/dy)^2 z_2^2`` in the law,
+    read off the controller's own damping terms at a random state with ``l = l_value``."""
+    rng = np.random.default_rng(seed)
+    s = ctrl.layout().unflatten(rng.normal(scale=0.3, size=ctrl.layout().size))
+    s["l"] = np.array([[l_value]])
+    x = ctrl.layout().flatten(s)
+    y, yr = 0.4, np.array([0.1, 0.3, -0.2])
+    t1, t2, z, a = (np.asarray(v).ravel() for v in fn(0.0, y, yr, x, e.param_values))
+    c = np.asarray(ctrl.params.c, dtype=float)
+    D1 = t1[0] / z[0] - c[0]
+    D2 = (-t2[0] / z[1] - c[1]) / a[0] ** 2
+    return D1, D2
+
+
+def _worst_cross_term(D, l_value, mu=1.0):
+    """Largest eigenvalue of the quadratic form in ``w = (z_1, a_1 z_2)`` left after the worst
+    ``xtilde_2``: ``max_x [(w_1 - w_2) x - sum D_i w_i^2 - beta x^2]`` with the K-filter budget
+    ``beta = (1/2) l^-(2 mu + 1)`` (``xtilde_2 = l^(mu+1) xbar_2``, eqs. 19, 26). The proof closes
+    iff it is <= 0."""
+    beta = 0.5 * l_value ** -(2 * mu + 1)
+    k = 1.0 / (4 * beta)
+    M = np.array([[k - D[0], -k], [-k, k - D[1]]])
+    return float(np.max(np.linalg.eigvalsh(M))), beta
+
+
+@pytest.mark.parametrize("damping", ["constant", "observer_gain_weighted"])
+def test_damping_cross_term_budget(damping):
+    """The cross terms ``z_1 xtilde_2 - z_2 (d alpha_1/dy) xtilde_2`` of V' (eqs. 34, 41) are
+    absorbed by the damping and the budget of V_x (eq. 26) iff ``1/D_1 + 1/D_2 <= 4 beta(l)``.
+    With d = 2 both readings close at l = 1; for constant d_i it fails once l grows, for
+    ``d_i l^3`` (mu = 1) it holds for every l."""
+    params = ARFTCParameters(q=(1, 1), d=2.0, damping=damping, damping_exponent=3.0)
+    ctrl, e, fn = _damping_terms(params)
+    worst = {}
+    for j, lv in enumerate((1.0, 2.0, 10.0, 100.0)):
+        D1, D2 = _gains_at(ctrl, e, fn, lv, seed=j)
+        weight = lv**3 if damping == "observer_gain_weighted" else 1.0
+        # the gains the law really applies: d_i times the reading's weight
+        np.testing.assert_allclose([D1, D2], [2.0 * weight, 2.0 * weight], rtol=1e-9)
+        lam, beta = _worst_cross_term((D1, D2), lv)
+        # the eigenvalue test and the closed form 1/D_1 + 1/D_2 <= 4 beta agree
+        assert (lam <= 1e-12 * abs(1 / (4 * beta))) == (1 / D1 + 1 / D2 <= 4 * beta * (1 + 1e-12))
+        worst[lv] = lam
+    assert worst[1.0] < 0  # 1/2 + 1/2 = 1 < 4 * 1/2
+    if damping == "constant":
+        assert worst[2.0] > 0 and worst[10.0] > 0 and worst[100.0] > 0
+    else:
+        assert max(worst.values()) < 0
+
+
+def test_damping_option_is_a_runtime_parameter():
+    """``damping_exponent`` is a runtime parameter of the weighted reading only; the default
+    law keeps its parameter vector."""
+    base = ARFTCParameters(q=(1, 1))
+    assert base.damping == "constant"
+    ctrl, e, _ = _damping_terms(base)
+    assert "controller.damping_exponent" not in e.param_names
+    w = ARFTCParameters(q=(1, 1), damping="observer_gain_weighted", damping_exponent=2.5)
+    _, ew, _ = _damping_terms(w)
+    i = ew.param_names.index("controller.damping_exponent")
+    assert ew.param_values[i] == 2.5
+    from arftc._validation import ConfigError
+
+    with pytest.raises(ConfigError, match="damping"):
+        ARFTCParameters(damping="l_weighted")
