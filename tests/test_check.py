@@ -1,0 +1,247 @@
+"""``arftc check`` (src/arftc/check): sect. 3.1, Assumptions 1-3, RBF set, sampled loop."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from arftc.blocks.dynamic_gain import DynamicGain
+from arftc.check import check_scenario, exit_code, static_findings
+from arftc.check.assumptions import check_assumptions
+from arftc.check.dynamic_gain import (
+    check_dynamic_gain,
+    gamma_F_values,
+    lyapunov_P,
+    sigma_bounds,
+)
+from arftc.check.rbf_domain import check_rbf_domain, time_outside
+from arftc.check.sampled import Linearisation, sampled_map, sampled_period, stepwise_run
+from arftc.cli import main
+from arftc.controllers.arftc import ARFTC, ARFTCParameters
+from arftc.faults import FaultSchedule, LossOfEffectiveness
+from arftc.plant import Plant
+from arftc.scenarios.builtin import get_builtin
+from arftc.scenarios.paper import paper_plant
+
+
+def by_key(findings):
+    return {f.key: f for f in findings}
+
+
+# -- sect. 3.1 ---------------------------------------------------------------------------
+def test_paper_P_and_sigmas_by_hand():
+    """q = (1, 1): A - q c^T = [[-1, 1], [-1, 0]]; P and D P + P D + 2 P = [[2, -1.5], [-1.5, 6]]
+    (eigenvalues (8 +- 5)/2) worked out by hand."""
+    P = lyapunov_P([1.0, 1.0])
+    np.testing.assert_allclose(P, [[1.0, -0.5], [-0.5, 1.5]], atol=1e-12)
+    Aq = np.array([[-1.0, 1.0], [-1.0, 0.0]])
+    np.testing.assert_allclose(P @ Aq + Aq.T @ P, -np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(sigma_bounds(P, 1.0), (1.5, 6.5), atol=1e-12)
+    with pytest.raises(ValueError, match="Hurwitz"):
+        lyapunov_P([-1.0, 1.0])
+
+
+def test_gamma_F_bounds_L_inverse_F_L_for_every_l():
+    """|| L^-1 F(y) L || <= gamma_F(y) for l >= 1 (n = 3, F with an off-diagonal entry), with
+    equality at l = 1 for the paper's diagonal F."""
+    F = [[0, 0, 0], [0, "y", 0], [0, "2*y^2", "-y"]]
+    plant = Plant(n=3, rho=2, q=1, b=[[1.0], [1.0]], F=F)
+    ys = np.linspace(-3, 3, 61)
+    gF = gamma_F_values(plant.F, 3, ys)
+    Ffn = plant.F.numeric
+    for j, y in enumerate(ys):
+        M = np.asarray(Ffn(y), dtype=float).reshape(3, 3)
+        for lv in (1.0, 1.5, 4.0, 100.0):
+            L = np.diag([1.0, lv, lv**2])
+            assert np.linalg.norm(np.linalg.inv(L) @ M @ L, 2) <= gF[j] * (1 + 1e-12) + 1e-15
+    pF = paper_plant(2).F
+    np.testing.assert_allclose(gamma_F_values(pF, 2, ys), np.abs(ys), atol=1e-15)
+
+
+def _dg(gamma, kappa=0.5, law="bounded"):
+    return check_dynamic_gain(
+        paper_plant(2).known, (1.0, 1.0), DynamicGain(law, kappa, gamma, 1.0), (-4.0, 4.0)
+    )
+
+
+def test_dynamic_gain_condition_on_the_paper_example():
+    """Required: gamma >= (2 ||P|| / sigma_1) |y| = 2.412 |y| at mu = 1; y^2 fails on (0, 2.41],
+    2.42 |y| passes, 2.40 |y| fails; kappa < 1/(2 * 6.5)."""
+    f = by_key(_dg("y^2"))
+    g = f["dynamic_gain.gamma"]
+    coef = 2 * np.linalg.norm(lyapunov_P([1, 1]), 2) / 1.5
+    assert g.verdict == "FAIL"
+    assert g.numbers["gamma_required_coefficient"] == pytest.approx(coef, rel=1e-12)
+    assert coef == pytest.approx(2.4120, abs=1e-4)
+    hi = max(b for _, b in g.numbers["fails_on"])
+    assert hi == pytest.approx(coef, abs=4e-3)  # y^2 < c |y| exactly for |y| < c
+    sm = g.numbers["smallest_coefficients"]
+    assert sm["c*abs(y)"] == pytest.approx(coef, rel=1e-6)
+    assert sm["c*(1 + y^2)"] == pytest.approx(coef / 2, rel=1e-4)  # (1 + y^2)/2 >= |y|, = at 1
+    assert sm["c*y^2"] == np.inf
+    assert any("abs(y)" in s for s in g.fix)
+    assert by_key(_dg(f"{coef * 1.004}*abs(y)"))["dynamic_gain.gamma"].verdict == "PASS"
+    assert by_key(_dg(f"{coef * 0.996}*abs(y)"))["dynamic_gain.gamma"].verdict == "FAIL"
+    k = f["dynamic_gain.kappa"]
+    assert k.verdict == "FAIL" and k.numbers["kappa_bound"] == pytest.approx(1 / 13, rel=1e-12)
+    assert by_key(_dg("y^2", kappa=0.07))["dynamic_gain.kappa"].verdict == "PASS"
+    # literal law: kappa o_2 (1 - 1/l) <= l o_2 / 4, so kappa < 2 / o_2
+    lit = by_key(_dg("y^2", kappa=0.3, law="literal"))["dynamic_gain.kappa"]
+    assert lit.verdict == "PASS" and lit.numbers["kappa_bound"] == pytest.approx(2 / 6.5)
+
+
+def test_constant_observer_gain_condition():
+    """RAC's constant l = 3 against l >= 4 ||P|| |y|: holds for |y| <= 3/(4 * 1.809)."""
+    sc = get_builtin("paper-case2-rac-v1")
+    f = by_key(static_findings(sc, y_range=(-0.4, 0.4)))["dynamic_gain.constant_l"]
+    assert f.verdict == "PASS"
+    f = by_key(static_findings(sc, y_range=(-0.5, 0.5)))["dynamic_gain.constant_l"]
+    assert f.verdict == "FAIL"
+    assert f.numbers["l_required_max"] == pytest.approx(4 * 1.8090169943749475 * 0.5)
+
+
+# -- Assumptions --------------------------------------------------------------------------
+def _m1_plant():
+    """m = 1: B_1 = 1 + s, B_2 = -0.5 - 0.05 s (each Hurwitz, healthy sum 0.5 + 0.95 s);
+    with eta_1 = 0.4 the sum is -0.1 + 0.35 s: not Hurwitz."""
+    return Plant(n=3, rho=2, q=2, b=[[1.0, -0.5], [1.0, -0.05]])
+
+
+def test_assumption1_every_working_set():
+    plant = _m1_plant()
+    ctrl = ARFTC(plant.known, (None, None, None), ARFTCParameters())
+    ok = FaultSchedule([LossOfEffectiveness(0, onset=1.0, eta=0.9, eta_min=0.9)], q=2)
+    f = by_key(check_assumptions(plant, ctrl, ok, (0, 10)))["assumption1"]
+    assert f.verdict == "PASS" and f.numbers["combinations"] == 3  # t = 0; eta in {0.9, 1}
+    bad = FaultSchedule([LossOfEffectiveness(0, onset=1.0, eta=0.4, eta_min=0.4)], q=2)
+    f = by_key(check_assumptions(plant, ctrl, bad, (0, 10)))["assumption1"]
+    assert f.verdict == "FAIL"
+    assert [x["label"] for x in f.numbers["failing"]] == ["u1:eta=0.4 u2:ok"]
+    # no schedule: every set, eta in {0.1, 0.5, 1}: eta_1 = 0.1 or 0.5 with u2 healthy fails
+    f = by_key(check_assumptions(plant, ctrl, None, (0, 10)))["assumption1"]
+    assert f.verdict == "FAIL" and f.numbers["combinations"] == 9 + 3 + 3
+    labels = {x["label"] for x in f.numbers["failing"]}
+    assert labels == {"u1:eta=0.1 u2:ok", "u1:eta=0.5 u2:ok", "u1:eta=0.1 u2:eta=0.5"}
+
+
+def test_assumption3_depends_on_x_is_unknown():
+    plant = Plant(n=2, rho=2, q=1, b=[[1.0]], disturbance=["0.5*sin(3*t)", "0.1*x2"])
+    ctrl = ARFTC(plant.known, (None, None), ARFTCParameters())
+    f = by_key(check_assumptions(plant, ctrl, None, (0, 10)))["assumption3"]
+    assert f.verdict == "UNKNOWN" and f.numbers["depends_on_x"]
+    plant = Plant(n=2, rho=2, q=1, b=[[1.0]], disturbance=["0.5*sin(3*t)", "0.3*sin(5*t)"])
+    f = by_key(check_assumptions(plant, ctrl, None, (0, 10)))["assumption3"]
+    assert f.verdict == "PASS"
+    np.testing.assert_allclose(f.numbers["sup_sampled"], [0.5, 0.3], rtol=1e-3)
+
+
+# -- RBF set ------------------------------------------------------------------------------
+@dataclasses.dataclass
+class _Run:
+    t: np.ndarray
+    y: np.ndarray
+
+    def __getitem__(self, k):
+        return self.y
+
+
+def test_rbf_domain_fraction_outside():
+    t = np.linspace(0, 10, 1001)
+    y = 5 * np.sin(2 * np.pi * t / 10)  # |y| > 4 where |sin| > 0.8
+    frac = time_outside(t, y, -4, 4)
+    exact = 2 * (0.5 - np.arcsin(0.8) / np.pi)  # share of a period with |sin| > 0.8
+    assert frac == pytest.approx(exact, abs=2e-3)
+    sc = get_builtin("paper-case2-v1")
+    f = check_rbf_domain(sc.controller, _Run(t, y))
+    assert f.verdict == "FAIL" and f.numbers["fraction_outside"] == pytest.approx(frac)
+    assert f.numbers["domain"] == [-4.0, 4.0]
+    assert check_rbf_domain(sc.controller, _Run(t, 0.5 * y)).verdict == "PASS"
+    assert check_rbf_domain(sc.controller, None).verdict == "UNKNOWN"
+
+
+# -- sampled loop -------------------------------------------------------------------------
+def test_sampled_period_of_a_zoh_integrator_loop():
+    """x' = v, v = -K y held: x_{k+1} = (1 - h K) x_k, stable iff h < 2/K (analytic)."""
+    K = 100.0
+    lin = Linearisation(
+        t=0.0,
+        A_full=np.array([[-K, 0.0], [0.0, -1.0]]),
+        A_p=np.zeros((1, 1)),
+        B_p=np.ones((1, 1)),
+        A_c=-np.ones((1, 1)),
+        b_c=np.zeros(1),
+        G_s=np.zeros((1, 1)),
+        g_y=np.array([-K]),
+    )
+    h = 0.015
+    ev = np.linalg.eigvals(sampled_map(lin, h))
+    x = -h
+    rk4 = 1 + x + x**2 / 2 + x**3 / 6 + x**4 / 24
+    np.testing.assert_allclose(np.sort(ev.real), np.sort([1 - h * K, rk4]), atol=1e-12)
+    # growth tolerance 1/s: boundary where |1 - h K| = e^h, just above 2/K
+    assert sampled_period(lin) == pytest.approx(2 / K, rel=0.03)
+    assert sampled_period(lin) > 2 / K
+
+
+def test_exit_code():
+    sc = get_builtin("paper-case2-v1")
+    fs = check_scenario(sc)
+    assert exit_code(fs) == 1
+    assert {f.verdict for f in fs if f.key in ("rbf_domain", "sampled")} == {"UNKNOWN"}
+
+
+# -- CLI ------------------------------------------------------------------------------------
+def cli(*args):
+    return CliRunner().invoke(main, list(args))
+
+
+def test_cli_check_json_and_exit_codes():
+    r = cli("check", "paper-case2-v1", "--json")
+    assert r.exit_code == 1, r.output
+    doc = json.loads(r.output)
+    v = {f["key"]: f["verdict"] for f in doc["findings"]}
+    assert v["dynamic_gain.gamma"] == "FAIL" and v["assumption1"] == "PASS"
+    good = cli(
+        "check",
+        "paper-case2-v1",
+        "--set",
+        "controller.dynamic_gain.gamma=2.42*abs(y)",
+        "--set",
+        "controller.dynamic_gain.kappa=0.07",
+    )
+    assert good.exit_code == 0, good.output
+    assert "0 FAIL" in good.output
+    assert cli("check", "paper-case2-v1", "--y-range", "3,1").exit_code == 2
+    assert cli("check", "no-such-scenario").exit_code == 2
+    assert cli("check", "paper-case2-v1", "--mu", "0").exit_code == 2
+
+
+def test_cli_run_records_the_findings(tmp_path):
+    r = CliRunner().invoke(
+        main, ["run", "paper-case1-v1", "--out", str(tmp_path), "--t-final", "1"]
+    )
+    assert r.exit_code == 0, r.output
+    assert "warning: check dynamic_gain.gamma: FAIL" in r.output
+    meta = json.loads((tmp_path / "paper-case1-v1.json").read_text())["meta"]["check"]
+    assert {f["key"]: f["verdict"] for f in meta}["rbf_domain"] == "PASS"
+    c = cli("check", str(tmp_path))
+    assert c.exit_code == 1 and "RBF approximation set" in c.output
+
+
+@pytest.mark.slow
+def test_sampled_estimate_confirmed_by_the_stepwise_api():
+    """Default constants, Case 2: the frozen-time estimate h_max along the first 3 s is
+    confirmed within a factor 2 by the step-wise API (stable at h/2, diverged at 2h)."""
+    sc = get_builtin("paper-case2-v1")
+    r = sc.run(keep_state=True, options=dataclasses.replace(sc.options, t_final=3.0))
+    f = by_key(check_scenario(sc, r))["sampled"]
+    h = f.numbers["h_max_estimate"]
+    assert 2e-5 < h < 5e-4  # docs/stepwise.md: 1 kHz and 5 kHz diverge
+    assert abs(complex(*f.numbers["fastest_mode"])) > 1000
+    t_end = f.numbers["h_time"] + 1.0
+    assert not stepwise_run(sc, h / 2, t_end)["diverged"]
+    assert stepwise_run(sc, 2 * h, t_end)["diverged"]
