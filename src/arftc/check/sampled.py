@@ -171,7 +171,15 @@ def linearise_run(
         raise ValueError("the result has no closed-loop state (run with keep_state=True)")
     jac = _Jacobians(scenario)
     T, X = result.t, result["state"]
-    idx = np.unique(np.linspace(0, T.size - 1, points).round().astype(int))
+    idx = np.linspace(0, T.size - 1, points).round().astype(int)
+    # and where the control moves fastest and is largest (start-up sweeps, failures)
+    if "u_star" in result.signals and T.size > 2:
+        u = np.nan_to_num(np.asarray(result["u_star"], dtype=float).ravel())
+        du = np.abs(np.gradient(u, T))
+        idx = np.concatenate(
+            [idx, np.argsort(-du)[: points // 3], np.argsort(-np.abs(u))[: points // 3]]
+        )
+    idx = np.unique(idx)
     lins = []
     for j in idx:
         if np.all(np.isfinite(X[j])):
@@ -190,7 +198,9 @@ def analyse_sampled(
         maxre.append(float(np.max(ev.real)))
     fast_a = np.array(fast)
     order = np.argsort(-np.abs(fast_a))[:candidates]
-    hs = [(sampled_period(lins[j]), lins[j].t) for j in order]
+    # the fastest modes, and where the frozen loop is least stable (start-up sweeps)
+    cand = np.unique(np.concatenate([order, np.argsort(-np.array(maxre))[:candidates]]))
+    hs = [(sampled_period(lins[j]), lins[j].t) for j in cand]
     h, th = min(hs)
     jf = int(order[0])
     mode = complex(fast_a[jf])
@@ -266,7 +276,7 @@ def check_sampled(
     zeta = -a.mode.real / abs(a.mode)
     details = [
         f"linearised at {a.times.size} times of t in [{fmt(float(a.times[0]))}, {fmt(float(a.times[-1]))}] "
-        "(Jacobian by AD)",
+        "(uniform, and where u* is largest and moves fastest; Jacobian by AD)",
         f"fastest mode {a.mode.real:.4g} {'+-' if a.mode.imag else '+'} {abs(a.mode.imag):.4g}i at t = {fmt(a.t_fast)}: "
         f"|lambda| = {fmt(abs(a.mode))} rad/s, damping zeta = {fmt(zeta)}",
         f"largest real part over the run: {fmt(float(np.max(a.max_real)))} 1/s (frozen-time, adaptive "
