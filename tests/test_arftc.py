@@ -251,7 +251,12 @@ def test_damping_option_is_a_runtime_parameter():
     _, ew, _ = _damping_terms(w)
     i = ew.param_names.index("controller.damping_exponent")
     assert ew.param_values[i] == 2.5
+    cfg = w.to_config()
+    assert (cfg["damping"], cfg["damping_exponent"]) == ("observer_gain_weighted", 2.5)
+    assert base.to_config()["damping"] == "constant"
     from arftc._validation import ConfigError
 
     with pytest.raises(ConfigError, match="damping"):
         ARFTCParameters(damping="l_weighted")
+    with pytest.raises(ConfigError, match="controller.damping_exponent"):
+        ARFTCParameters(damping_exponent=-1.0)

@@ -210,6 +210,8 @@ def arftc_identity(loop: ClosedLoop, rng: np.random.Generator) -> Identity:
     W += 0.5 * psi_tilde**2 / prm.r_psi - kappa_m * nus.antiderivative(k) - k
 
     c, d, delta = ctrl._c, ctrl._d, ctrl._delta
+    if prm.damping == "observer_gain_weighted":  # d_i l^p (paper-map reading 10)
+        d = [di * blocks["l"] ** prm.damping_exponent for di in d]
     aa = [ca.SX(1.0), *a]
     w = [aa[i] * z[i] for i in range(ctrl.rho)]
     terms = {
@@ -350,6 +352,28 @@ def test_lyapunov_identity_holds_with_every_term_on(identity):
     # every term of the closed form is exercised (nonzero somewhere)
     for name in identity.names:
         assert max(abs(t[name]) for _, _, t in res) > 1e-3, name
+
+
+@pytest.mark.parametrize("plant_name", ["rho2", "rho3_m1", "rho4"])
+def test_weighted_damping_identity(plant_name):
+    """The same identity for ``damping = "observer_gain_weighted"``: the damping gains are
+    ``d_i l^p`` at every state (l varies over the random states)."""
+    plant = make_plant(*PLANTS[plant_name])
+    base = arftc_controller(plant)
+    params = dataclasses.replace(
+        base.params, damping="observer_gain_weighted", damping_exponent=1.7
+    )
+    ctrl = ARFTC(plant.known, base.rbf, params, stuck_basis=base.stuck_basis)
+    identity = arftc_identity(ClosedLoop(plant, ctrl, REFERENCE, FAULTS), np.random.default_rng(11))
+    res = residuals(identity, np.random.default_rng(3))
+    for r, scale, terms in res:
+        assert scale > 1e-3
+        assert abs(r) <= REL_TOL * scale, (r, scale, terms)
+    ls = [
+        identity.loop.layout.unflatten(X)["l"].item()
+        for _, X in random_states(identity.loop, np.random.default_rng(3), 5)
+    ]
+    assert max(ls) - min(ls) > 0.1 and max(ls) > 1.2
 
 
 def test_kfilter_error_identity_pointwise(identity):
