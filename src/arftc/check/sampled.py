@@ -283,7 +283,11 @@ def check_sampled(
         "modes near 0 included)",
         f"sampled-period estimate (frozen-time ZOH + RK4 map): h_max = {fmt(a.h_max)} s "
         f"({fmt(1.0 / a.h_max)} Hz), deciding time t = {fmt(a.h_time)}; rule of thumb "
-        f"2 zeta/|lambda| = {fmt(a.rule_of_thumb)} s",
+        + (
+            f"2 zeta/|lambda| = {fmt(a.rule_of_thumb)} s"
+            if np.isfinite(a.rule_of_thumb)
+            else "2 zeta/|lambda|: n/a (the fastest frozen mode is unstable)"
+        ),
     ]
     numbers: dict[str, Any] = {
         "fastest_mode": [a.mode.real, a.mode.imag],
