@@ -230,6 +230,8 @@ def test_gain_l_constant_for_rac_dynamic_for_arftc(kind):
 ARFTC_PARAMS = ARFTCParameters(
     c=(1.5, 2.5),
     d=(0.25, 0.75),
+    damping="observer_gain_weighted",
+    damping_exponent=2.5,
     delta=0.4,
     gamma_W=0.1,
     gamma_kappa=0.2,
@@ -251,6 +253,8 @@ ARFTC_PARAMS = ARFTCParameters(
 ARFTC_CONFIG = {
     "c": [1.5, 2.5],
     "d": [0.25, 0.75],
+    "damping": "observer_gain_weighted",
+    "damping_exponent": 2.5,
     "delta": 0.4,
     "gamma_W": 0.1,
     "gamma_kappa": 0.2,
@@ -316,7 +320,16 @@ def _same_types(a: Any, b: Any) -> bool:
 def _arftc_from_config(cfg: dict[str, Any]) -> ARFTCParameters:
     dg = cfg["dynamic_gain"]
     keys = ("c", "d", "delta", "gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "Gamma")
-    keys += ("r_psi", "sigma_psi", "q", "k0", "psi_hat0", "theta_hat0")
+    keys += (
+        "r_psi",
+        "sigma_psi",
+        "q",
+        "k0",
+        "psi_hat0",
+        "theta_hat0",
+        "damping",
+        "damping_exponent",
+    )
     return ARFTCParameters(
         **{k: cfg[k] for k in keys},
         sigma=SwitchingSigma(**cfg["sigma"]),
