@@ -384,6 +384,7 @@ def plot_run(
                 )
                 ylabel = f"{sig.ylabel}, {ref.ylabel}"
                 n_lines += 1
+            n_lines += _overlay_implementation(ax, sig.name, result, t, ax.get_lines())
             if step:
                 ax.set_yticks([0, 1, 2])
             ax.set_ylabel(ylabel)
@@ -399,6 +400,43 @@ def plot_run(
         if path is not None:
             save_figure(fig, path)
     return fig
+
+
+def _overlay_implementation(ax: Axes, name: str, result: Result, t: np.ndarray, lines: Any) -> int:
+    """On a sampled run (``[implementation]``): the measured ``y`` under the true one, the
+    controller's commands ``v`` (dotted) with the applied ``u``, the actuator limits and the
+    start of a loss of stability. Returns the number of labelled lines added."""
+    info = result.meta.get("implementation")
+    if not info:
+        return 0
+    added = 0
+    if name == "y" and "y_meas" in result.signals:
+        ym = result.signals["y_meas"]
+        ax.plot(t[: len(ym)], ym, lw=0.5, color="0.55", alpha=0.8, label="$y$ measured", zorder=1)
+        added += 1
+    if name == "u" and "v" in result.signals:
+        v = np.asarray(result.signals["v"]).reshape(len(result.signals["v"]), -1)
+        colors = [ln.get_color() for ln in lines]
+        for j in range(v.shape[1]):
+            c = colors[j] if j < len(colors) else None
+            lab = "commanded $v$" if j == 0 else None
+            ax.plot(t[: len(v)], v[:, j], ls=":", lw=0.8, color=c, label=lab)
+        added += 1
+        lim = info.get("limits", 0)
+        lims = lim if isinstance(lim, list) else [lim] * v.shape[1]
+        for j, U in enumerate(lims if len(lims) == v.shape[1] else lims * v.shape[1]):
+            if U and U > 0:
+                c = colors[j] if j < len(colors) else "0.3"
+                for sgn in (1, -1):
+                    ax.axhline(sgn * U, color=c, lw=0.6, ls="-.", alpha=0.7, gid="actuator-limit")
+        if v.size:
+            lo, hi = np.nanmin(result.signals["u"]), np.nanmax(result.signals["u"])
+            top = max(abs(lo), abs(hi), *(U for U in lims if U)) if np.isfinite(lo) else 1.0
+            ax.set_ylim(-1.3 * top, 1.3 * top)  # the applied u in view; v may exceed it
+    t_unst = info.get("unstable_from")
+    if t_unst is not None and np.isfinite(t_unst):
+        ax.axvline(t_unst, color="#CC79A7", lw=0.7, ls="--", gid="unstable-from")
+    return added
 
 
 def plot_comparison(

@@ -2,8 +2,9 @@
 
 :class:`StepwiseController` takes output samples ``(t, y)`` at any rate and returns
 the actuator commands, integrating its own filters and estimates between samples
-(fixed-step RK4 on the controller's ODE, with ``y`` interpolated linearly between
-the previous and the current sample, so it uses only data already measured).
+(:class:`~arftc.simulate.sampled.ControllerStep`: fixed-step RK4 on the controller's ODE,
+with ``y`` interpolated linearly between the previous and the current sample, so it uses
+only data already measured; the same discretisation as the simulator's sampled loop).
 :class:`SampledPlant` is the matching plant simulator: it holds the commands
 constant over a sample period (zero-order hold) and integrates plant, actuator
 faults and disturbances exactly between samples, with fault onsets as breakpoints.
@@ -21,6 +22,7 @@ from .controllers.base import Controller
 from .faults import FaultSchedule
 from .plant import Plant
 from .reference import Reference
+from .simulate.sampled import ControllerStep
 
 __all__ = ["SampledPlant", "StepwiseController"]
 
@@ -39,6 +41,10 @@ class StepwiseController:
     max_step : float
         Largest RK4 step (s); longer sample gaps are split (a slow or irregular sampler
         stays stable).
+    hold : {"linear", "zoh"}
+        ``y`` between two samples in the discretisation (see
+        :class:`~arftc.simulate.sampled.ControllerStep`, which this class and the sampled-loop
+        simulator, ``[implementation] sample_rate``, share).
 
     Examples
     --------
@@ -55,6 +61,7 @@ class StepwiseController:
         *,
         substeps: int = 1,
         max_step: float = 2e-3,
+        hold: str = "linear",
     ) -> None:
         if substeps < 1:
             raise ConfigError("stepwise.substeps", "must be >= 1")
@@ -64,24 +71,10 @@ class StepwiseController:
         self.reference = reference
         self.substeps = int(substeps)
         self.max_step = float(max_step)
-        e = controller.expressions()
-        rho = controller.rho
-        t, s = ca.SX.sym("t"), ca.SX.sym("s", e.state_flat.numel())
-        y0, y1, h = ca.SX.sym("y0"), ca.SX.sym("y1"), ca.SX.sym("h")
-        yr_of = ca.Function("yr", [t], [reference.derivatives(t, rho)])
-        f = e.function("f", [e.derivative])
-        out = e.function("v", [e.commands, e.u_star])
-
-        def rhs(tau: Any, x: Any) -> Any:  # tau in [0, 1] over one RK4 step
-            tt = t + tau * h
-            return f(tt, y0 + tau * (y1 - y0), yr_of(tt), x)
-
-        k1 = rhs(0.0, s)
-        k2 = rhs(0.5, s + 0.5 * h * k1)
-        k3 = rhs(0.5, s + 0.5 * h * k2)
-        k4 = rhs(1.0, s + h * k3)
-        self._rk4 = ca.Function("rk4", [t, s, y0, y1, h], [s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
-        self._out = lambda tt, yy, ss: out(tt, yy, yr_of(tt), ss)
+        # the one discretisation, shared with the sampled-loop simulator
+        self._disc = ControllerStep(controller, reference, hold)
+        p = self._disc.param_values
+        self._pc, self._pr = p[: self._disc.n_pc], p[self._disc.n_pc :]
         self.layout = controller.layout()
         self.state: np.ndarray | None = None
         self.t: float | None = None
@@ -105,16 +98,15 @@ class StepwiseController:
             raise ValueError(f"non-finite measurement y = {y} at t = {t}")
         n = max(self.substeps, int(np.ceil(dt / self.max_step))) if dt > 0 else 0
         s = self.state
-        for j in range(n):
-            a, b = j / n, (j + 1) / n
-            ya, yb = self.y + a * (y - self.y), self.y + b * (y - self.y)
-            s = np.asarray(self._rk4(self.t + a * dt, s, ya, yb, dt / n)).ravel()
+        if n:
+            p = self._disc.param_values
+            s = np.asarray(self._disc.advance(self.t, dt, s, self.y, float(y), n, p)).ravel()
         self.state, self.t, self.y = s, float(t), float(y)
         return self.commands()
 
     def commands(self) -> np.ndarray:
         """Commands ``v_k = u*/beta_k(y)`` at the current sample."""
-        v, _ = self._out(self.t, self.y, self.state)
+        v, _ = self._disc.command(self.t, self.y, self.state, self._pc, self._pr)
         return np.asarray(v).ravel()
 
     def estimates(self) -> dict[str, np.ndarray]:

@@ -39,7 +39,16 @@ from .store import METRIC_COLUMNS, Store
 __all__ = ["QUANTILES", "Summary", "VariantSummary", "quantiles", "summarize", "wilson"]
 
 QUANTILES = (0.05, 0.25, 0.50, 0.75, 0.95)
-STATUSES = ("ok", "diverged", "solver_failure", "timeout", "error", "worker_died")
+STATUSES = (
+    "ok",
+    "diverged",
+    "solver_failure",
+    "timeout",
+    "unstable",
+    "saturated",
+    "error",
+    "worker_died",
+)
 
 
 def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:

@@ -42,6 +42,7 @@ from ..faults import FAULT_TYPES, FaultSchedule
 from ..plant import Plant
 from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
+from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
 from .errors import ScenarioError, nodes, problems_of, remap, validate_tables
 
@@ -209,6 +210,7 @@ ScenarioDoc = create_model(
     reference=(ReferenceDoc, {"type": "sinusoid"}),
     controller=(ControllerDoc, {"type": "ARFTC"}),
     simulation=(SimulationOptions, Field(default_factory=SimulationOptions)),
+    implementation=(Implementation, Field(default_factory=Implementation)),
     x0=(list[Finite] | None, Field(None, description="initial state, n entries")),
     outputs=(Outputs, Field(default_factory=Outputs)),
 )
@@ -334,6 +336,7 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
             x0=tuple(x0 or (0.0,) * plant.n),
             options=docs["simulation"],
             description=docs["description"],
+            implementation=docs["implementation"],
             extra={"outputs": docs["outputs"].model_dump()},
         )
         _ = sc.loop  # plant, controller and faults agree

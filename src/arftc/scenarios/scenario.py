@@ -14,8 +14,10 @@ from ..faults import FaultSchedule
 from ..plant import Plant
 from ..reference import Reference
 from ..simulate.closed_loop import ClosedLoop
+from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions, check_run_memory, default_config, simulate
 from ..simulate.result import Result
+from ..simulate.sampled import simulate_sampled
 
 __all__ = ["Scenario"]
 
@@ -34,6 +36,8 @@ class Scenario:
         Initial plant state.
     options : SimulationOptions
     description : str
+    implementation : Implementation
+        Sampling, actuator and sensor models (default: the continuous ideal loop).
     """
 
     id: str
@@ -45,8 +49,10 @@ class Scenario:
     options: SimulationOptions = field(default_factory=SimulationOptions)
     description: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    implementation: Implementation = field(default_factory=Implementation)
 
     def __post_init__(self) -> None:
+        self.implementation.check(self.plant.q)
         x0 = np.asarray(self.x0, dtype=float).ravel()
         bound = self.options.max_state
         for i, v in enumerate(x0):
@@ -65,6 +71,8 @@ class Scenario:
 
     def config(self) -> dict[str, Any]:
         cfg = default_config(self.loop, self.x0, self.options)
+        if self.implementation.active:  # absent for the continuous loop: its results unchanged
+            cfg["implementation"] = self.implementation.to_config()
         return {"id": self.id, "description": self.description, **cfg, **self.extra}
 
     def run(
@@ -78,6 +86,16 @@ class Scenario:
         opts = options or self.options
         cfg = self.config()
         cfg["simulation"] = opts.to_config()
+        if self.implementation.active:
+            return simulate_sampled(
+                self.loop,
+                np.asarray(self.x0),
+                self.implementation,
+                opts,
+                seed=seed,
+                config=cfg,
+                keep_state=keep_state,
+            )
         return simulate(
             self.loop, np.asarray(self.x0), opts, seed=seed, config=cfg, keep_state=keep_state
         )

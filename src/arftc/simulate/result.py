@@ -24,6 +24,10 @@ class Status(enum.StrEnum):
     DIVERGED = "diverged"
     SOLVER_FAILURE = "solver_failure"
     TIMEOUT = "timeout"
+    #: The sampled-data loop lost stability (see :mod:`arftc.simulate.sampled`).
+    UNSTABLE = "unstable"
+    #: Control was lost while an actuator was saturated for most of the growth.
+    SATURATED = "saturated"
 
 
 @dataclass(frozen=True)
