@@ -142,6 +142,9 @@ def base_record(spec: CampaignSpec, run_id: int, variant: str, params: Mapping[s
         "failure_signal": None,
         "failure_message": None,
         **_nan_metrics(),
+        "saturated_samples": None,
+        "saturated_time": math.nan,
+        "unstable_from": math.nan,
     }
 
 
@@ -191,6 +194,12 @@ def execute_run(
         rec["failure_signal"] = result.failure.signal
         rec["failure_message"] = result.failure.message[:2000]
     rec["onset"] = math.nan if onset is None else onset
+    impl = result.meta.get("implementation")
+    if impl:  # a sampled loop: its saturation and where it lost stability
+        rec["saturated_samples"] = json.dumps(impl["saturated_samples"])
+        rec["saturated_time"] = float(max(impl["saturated_time"], default=0.0))
+        unst = impl.get("unstable_from")
+        rec["unstable_from"] = math.nan if unst is None else float(unst)
     rec["t_end"] = float(result.t[-1]) if result.t.size else math.nan
     if result.t.size >= 2:
         m = spec.metrics

@@ -79,6 +79,11 @@ RUN_COLUMNS: tuple[tuple[str, str], ...] = (
     ("seed", "INTEGER NOT NULL"),
     ("attempts", "INTEGER NOT NULL"),
     ("wall_time", "REAL"),
+    # a sampled loop ([implementation]): samples with |v_k| > U_k per actuator (JSON list),
+    # the longest saturated time of an actuator (s), when a loss of stability began (s)
+    ("saturated_samples", "TEXT"),
+    ("saturated_time", "REAL"),
+    ("unstable_from", "REAL"),
 )
 _NAMES = tuple(c for c, _ in RUN_COLUMNS)
 _REAL = {c for c, t in RUN_COLUMNS if t.startswith("REAL")}
