@@ -504,3 +504,15 @@ def test_fault_metrics_validation(kwargs: dict, match: str) -> None:
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         fault_metrics(**args)
+
+
+def test_saturated_samples_counts_by_hand():
+    from arftc.metrics import saturated_samples
+
+    v = np.array([[1.0, -3.0], [2.5, 0.0], [-2.5, 4.0], [2.0, -4.0]])
+    # actuator 1: |v| > 2 at samples 1 and 2 (2.0 itself is not over); actuator 2: no limit
+    assert saturated_samples(v, [2.0, 0.0]).tolist() == [2, 0]
+    assert saturated_samples(v, [2.0, 3.5]).tolist() == [2, 2]
+    assert saturated_samples(v[:, 0], [1.5]).tolist() == [3]
+    with pytest.raises(ValueError, match="actuators"):
+        saturated_samples(v, [1.0])

@@ -38,6 +38,7 @@ __all__ = [
     "post_fault_peak",
     "recovery_time",
     "rms",
+    "saturated_samples",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -647,3 +648,27 @@ def fault_metrics(
         max_l=max_l,
         max_abs_k=max_abs_k,
     )
+
+
+def saturated_samples(v: ArrayLike, limits: ArrayLike) -> NDArray[np.int64]:
+    """Samples whose command exceeds its actuator limit, per actuator.
+
+    Parameters
+    ----------
+    v : array_like, shape (n,) or (n, q)
+        Commands ``v_k`` at the sample instants (every sample, not a subsample).
+    limits : array_like, shape (q,)
+        Limits ``U_k`` (``0``: no limit, never saturated).
+
+    Returns
+    -------
+    ndarray of int, shape (q,)
+        ``#{k : |v_k| > U_k}``; times the sample period it is the time spent saturated.
+    """
+    lim = _as_float_array(limits, "limits").ravel()
+    vv = _as_float_array(v, "v")
+    vv = vv.reshape(-1, 1) if vv.ndim == 1 else vv
+    if vv.shape[1] != lim.size:
+        raise ValueError(f"v has {vv.shape[1]} actuators, limits {lim.size}")
+    over = (lim > 0) & (np.abs(vv) > lim)
+    return np.asarray(over.sum(axis=0), dtype=np.int64)

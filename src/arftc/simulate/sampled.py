@@ -37,6 +37,7 @@ from .._validation import ConfigError
 from .._version import __version__
 from ..controllers.base import Controller
 from ..core.parameters import RuntimeParameters
+from ..metrics import saturated_samples
 from ..reference import Reference
 from .closed_loop import ClosedLoop
 from .diagnose import capped_output
@@ -291,7 +292,10 @@ class _Hybrid:
 
         self.step = build(False)
         self.step_split = build(True)
-        if opts.jit:  # compiled C, cached on disk by the function's own hash
+        # compiled C, cached on disk by the function's own hash; CVODES cannot be generated
+        # as C, so with method "cvodes" the sampled loop runs in CasADi's virtual machine
+        self.jit = bool(opts.jit and opts.method == "rk")
+        if self.jit:
             import hashlib
 
             from .integrate import compile_function
@@ -349,7 +353,7 @@ def noise_at(impl: Implementation, times: np.ndarray, run_seed: int | None) -> n
 
 def _segments(loop: ClosedLoop, times: np.ndarray) -> tuple[list[int], dict[int, float]]:
     """Interval indices where the fault phase changes, and intervals split by an onset
-    (index -> fraction of the interval before the onset)."""
+    (index -> fraction of the interval before the onset, the onset)."""
     h = times[1] - times[0] if times.size > 1 else 1.0
     starts: set[int] = set()
     split: dict[int, float] = {}
@@ -360,7 +364,7 @@ def _segments(loop: ClosedLoop, times: np.ndarray) -> tuple[list[int], dict[int,
             starts.add(j)  # on a sample instant: the new phase from that interval on
         else:
             j = int(np.floor(x))
-            split[j] = float(x - j)
+            split[j] = (float(x - j), float(f))
             starts.add(j + 1)
     return sorted(starts), split
 
@@ -489,11 +493,11 @@ def _simulate_sampled(
     k = 0
     bounds = sorted({*starts, *split, *(j + 1 for j in split), K + 1})
     while k <= K:
-        P = loop.parameters(float(times[k] + 0.5 * h), b)
         hc = np.where(np.arange(k, k + 1) == 0, 0.0, h)
-        if k in split:
-            Pb = loop.parameters(float(times[k] + h), b)
-            args = [Z, times[k], hc[0], h, h, noise[k], P, U, R, tau, Pb, split[k]]
+        if k in split:  # the phase at t_k until the onset, the new one from it
+            frac, onset = split[k]
+            P, Pb = loop.parameters(float(times[k]), b), loop.parameters(onset, b)
+            args = [Z, times[k], hc[0], h, h, noise[k], P, U, R, tau, Pb, frac]
             try:
                 Zn, lg = (np.asarray(v) for v in hy.step_split(*args))
             except RuntimeError as exc:
@@ -502,6 +506,7 @@ def _simulate_sampled(
             err = lg if Zn is None else None
             N = 1
         else:
+            P = loop.parameters(float(times[k] + 0.5 * h), b)
             end = min(b_ for b_ in bounds if b_ > k)
             N = min(end - k, MAX_BLOCK)
             tk = times[k : k + N]
@@ -547,7 +552,7 @@ def _simulate_sampled(
         v = good[i_y + 2 : i_y + 2 + q]
         cmd = good[i_y + 2 + q : i_y + 2 + 2 * q]
         s_flag = lim[:, None] & (np.abs(v) > U[:, None])
-        sat += s_flag.sum(axis=1)
+        sat += saturated_samples(v.T, U)
         clipped = np.where(lim[:, None], np.clip(v, -U[:, None], U[:, None]), v)
         r_flag = (R[:, None] > 0) & (np.abs(cmd - clipped) > 1e-12 * np.maximum(1, np.abs(cmd)))
         rate_n += r_flag.sum(axis=1)
@@ -642,6 +647,7 @@ def _simulate_sampled(
         "breakpoints": list(loop.schedule.breakpoints(opts.t_final, opts.t0)),
         "state_blocks": {k_: [s_.start, s_.stop] for k_, s_ in loop.layout.slices().items()},
         "implementation": info,
+        "jit": hy.jit,
     }
     th = getattr(loop.controller, "theta_slices", None)
     if th is not None:
