@@ -42,8 +42,9 @@ def test_docs_python_blocks_compile(doc):
 
 PY_EXAMPLES = sorted(EXAMPLES.glob("*.py"))
 TOML_EXAMPLES = [
-    # a comparison runs ARFTC with b and -b (a stiff start-up): one trial takes minutes
-    pytest.param(p, marks=pytest.mark.slow) if p.name.startswith("compare") else p
+    # a comparison runs ARFTC with b and -b (a stiff start-up): one trial takes minutes; a
+    # deployment study's one draw is a whole grid of 30 s sampled runs (up to 5 kHz)
+    pytest.param(p, marks=pytest.mark.slow) if p.name.startswith(("compare", "deploy")) else p
     for p in sorted(EXAMPLES.glob("*.toml"))
 ]
 

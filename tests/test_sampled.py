@@ -219,3 +219,33 @@ def test_noisy_campaign_is_bit_identical_on_one_and_two_workers(tmp_path):
     assert all(r[cols.index("saturated_samples")] is not None for r in runs)
     # runs 0 and 1: the same draw, noise seeds 1 and 2 (grid cells): different noise, runs
     assert runs[0][cols.index("iae")] != runs[1][cols.index("iae")]
+
+
+@pytest.mark.slow  # ~15 s: 20 s at 1 kHz
+def test_zero_order_hold_of_y_in_the_discretisation_loses_stability_where_linear_does_not():
+    base = {**G3, **RK, "simulation.t_final": 20.0, "implementation.sample_rate": 1000.0}
+    zoh = _run({**base, "implementation.hold": "zoh"})
+    lin = _run(base)
+    assert zoh.status is Status.UNSTABLE and zoh.failure.time < 20.0
+    assert lin.ok
+
+
+def test_lost_at_the_actuator_limit_is_reported_saturated():
+    """RAC's post-fault burst needs |u_2| of several hundred; at U_2 = 50 control is lost."""
+    r = _run(
+        {
+            **RK,
+            "controller.type": "RAC",
+            "faults[0].onset": 6.0,
+            "simulation.t_final": 12.0,
+            "implementation.sample_rate": 1000.0,
+            "implementation.limits": [0.0, 50.0],
+        }
+    )
+    assert r.status is Status.SATURATED
+    info = r.meta["implementation"]
+    assert 6.0 <= info["unstable_from"] <= r.failure.time < 12.0
+    assert info["saturated_samples"][0] == 0 < info["saturated_samples"][1]
+    assert info["saturated_fraction_during_growth"] >= 0.25
+    assert "saturated" in r.failure.message and "held at its limit" in r.failure.message
+    assert np.all(np.abs(r["u_cmd"][:, 1]) <= 50.0)

@@ -164,6 +164,25 @@ def markdown(results: dict[str, object]) -> str:
     return "\n".join(lines)
 
 
+BEGIN = "<!-- results: written by tools/deployment_study.py, do not edit -->"
+END = "<!-- end of results -->"
+
+
+def limit_markdown(res: dict) -> str:
+    sets = ", ".join(f"`{k} = {v}`" for k, v in res["sets"].items()) or "the default constants"
+    rows = "\n".join(
+        f"| {e['rate']:g} | {e['status']} | {e['t_end']:g} |"
+        for e in sorted(res["log"], key=lambda e: e["rate"])
+    )
+    return (
+        f"**Stability limit ({sets})**, bisection on Case 2 with the fault at 4 s, 10 s, "
+        f"linear hold, plant by RK4 (2 steps per sample): unstable at "
+        f"**{res['unstable_at']:g} Hz**, stable at **{res['stable_at']:g} Hz** "
+        f"({res['wall_time']:.0f} s of wall time).\n\n| sample rate (Hz) | status | t reached (s) |"
+        f"\n|---:|---|---:|\n{rows}\n"
+    )
+
+
 def stable_at(rate: float, sets: dict[str, object]) -> tuple[bool, str, float]:
     from arftc.config.files import load_scenario
 
@@ -205,22 +224,62 @@ def limit(lo: float, hi: float, step: float, sets: dict[str, object], out: Path)
     return res
 
 
+EXAMPLE = {
+    "controller.gamma_mu": 3.0,
+    "controller.gamma_nu": 3.0,
+    "simulation.t_final": 40.0,
+    "simulation.method": "rk",
+    "simulation.rk_substeps": 2,
+    "implementation.sample_rate": 1000.0,
+    "implementation.limits": [0.0, 35.0],
+    "implementation.tau": 0.002,
+    "implementation.noise_std": 0.002,
+    "implementation.delay": 1,
+}
+
+
+def figure(out: Path) -> dict:
+    """One sampled run of Case 2 with every option on, drawn by arftc.plots.plot_run."""
+    from arftc.config.files import load_scenario
+    from arftc.plots import plot_run
+
+    r = load_scenario("paper-case2-v1", EXAMPLE).run()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plot_run(r, out, signals=("y", "z1", "u"), title="Case 2, sampled at 1 kHz (see EXAMPLE)")
+    info = r.meta["implementation"]
+    return {"status": r.status.value, "t_end": float(r.t[-1]), **info}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("curves")
     c.add_argument("root", type=Path)
     c.add_argument("--out", type=Path, default=Path("docs/deployment"))
+    c.add_argument("--limit", type=Path, help="the JSON of `limit`, quoted on the page")
+    c.add_argument("--page", type=Path, help="rewrite the block between the results markers")
     m = sub.add_parser("limit")
     m.add_argument("--lo", type=float, required=True)
     m.add_argument("--hi", type=float, required=True)
     m.add_argument("--step", type=float, default=250.0)
     m.add_argument("--set", action="append", default=[], help="KEY=JSON_VALUE")
     m.add_argument("--out", type=Path, required=True)
+    f = sub.add_parser("figure")
+    f.add_argument("--out", type=Path, default=Path("docs/deployment/example_run.png"))
     a = ap.parse_args(argv)
-    if a.cmd == "curves":
+    if a.cmd == "figure":
+        print(json.dumps(figure(a.out), indent=1))
+    elif a.cmd == "curves":
         res = curves(a.root, a.out)
-        print(markdown(res))
+        text = markdown(res)
+        if a.limit is not None:
+            text = limit_markdown(json.loads(a.limit.read_text())) + "\n" + text
+        print(text)
+        if a.page is not None:
+            page = a.page.read_text()
+            head, rest = page.split(BEGIN, 1)
+            _, tail = rest.split(END, 1)
+            a.page.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
     else:
         sets = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
         print(json.dumps(limit(a.lo, a.hi, a.step, sets, a.out), indent=1))

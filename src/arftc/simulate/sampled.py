@@ -447,7 +447,7 @@ def _simulate_sampled(
         the applied actuator outputs, ``y`` the true and ``y_meas`` the measured output, and
         ``saturated`` (N, q) the samples whose command exceeded its limit. Status OK;
         UNSTABLE when the sampled loop lost stability (states non-finite or above
-        ``max_state``), SATURATED when that happened with an actuator saturated for most of
+        ``max_state``), SATURATED when that happened with an actuator saturated in >= 25% of
         the growth; TIMEOUT. ``meta["implementation"]`` holds the saturation counts and times,
         the rate-limited counts and ``unstable_from`` (start of the final growth of the
         commands), ``failure`` the last good time, the block and the reason.
@@ -485,6 +485,7 @@ def _simulate_sampled(
     env_t: list[np.ndarray] = []  # per-sample max |v| (for the growth onset)
     env_v: list[np.ndarray] = []
     sat_flags: list[np.ndarray] = []  # per sample: an actuator held saturated (same sign)
+    sat_any: list[np.ndarray] = []  # per sample: an actuator saturated
     last_sign = np.zeros(q)
     status, failure = Status.OK, None
     lim = U > 0
@@ -561,6 +562,7 @@ def _simulate_sampled(
         signed = np.sign(v) * s_flag
         prev = np.column_stack([last_sign, signed[:, :-1]]) if signed.size else signed
         sat_flags.append(((signed != 0) & (signed == prev)).any(axis=0))
+        sat_any.append(s_flag.any(axis=0))
         if signed.size:
             last_sign = signed[:, -1]
         pick = (kk % every == 0) | (kk == K)
@@ -592,7 +594,7 @@ def _simulate_sampled(
     T = np.asarray(log_t)
     C = np.concatenate(logs, axis=1) if logs else np.zeros((hy.n_log, 0))
     et, ev = np.concatenate(env_t), np.concatenate(env_v)
-    sf = np.concatenate(sat_flags)
+    sf, sa = np.concatenate(sat_flags), np.concatenate(sat_any)
     info: dict[str, Any] = {
         **impl.to_config(),
         "samples": int(et.size),
@@ -607,16 +609,23 @@ def _simulate_sampled(
         t_last, blk, why = failure
         onset = _growth_onset(et, ev) if et.size else float("nan")
         info["unstable_from"] = onset
-        during = sf[et >= onset]
-        frac = float(during.mean()) if during.size else 0.0
+        growing = et >= onset
+        frac = float(sa[growing].mean()) if growing.any() else 0.0
+        held = float(sf[growing].mean()) if growing.any() else 0.0
         info["saturated_fraction_during_growth"] = frac
+        info["held_saturated_fraction_during_growth"] = held
         rate_txt = f"{impl.sample_rate:g} Hz, {impl.hold}"
-        if frac > 0.5:  # held at a limit, not a sample-to-sample oscillation through it
+        if frac >= 0.25:  # lost while saturated: the limit is part of the story
             status = Status.SATURATED
+            how = (
+                f"held at its limit in {held:.0%}"
+                if held >= frac / 2
+                else f"at its limit, its sign alternating, in {frac:.0%}"
+            )
             msg = (
-                f"control lost with an actuator held saturated in {frac:.0%} of the samples since "
-                f"the commands began to grow at t = {onset:.4g} s ({rate_txt}); {why} after "
-                f"t = {t_last:.6g}"
+                f"control lost with an actuator saturated in {frac:.0%} of the samples since "
+                f"the commands began to grow at t = {onset:.4g} s ({how}; {rate_txt}); {why} "
+                f"after t = {t_last:.6g}"
             )
         else:
             msg = (
