@@ -231,10 +231,8 @@ EXAMPLE = {
     "simulation.method": "rk",
     "simulation.rk_substeps": 2,
     "implementation.sample_rate": 1000.0,
-    "implementation.limits": [0.0, 35.0],
-    "implementation.tau": 0.002,
-    "implementation.noise_std": 0.002,
-    "implementation.delay": 1,
+    "implementation.limits": [0.0, 40.0],
+    "implementation.noise_std": 0.0005,
 }
 
 
