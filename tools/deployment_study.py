@@ -76,6 +76,15 @@ def smallest_keeping(cells: dict[float, dict[str, object]], target: float) -> fl
     return best
 
 
+def read_baseline(store: Path) -> dict[str, tuple[int, int]]:
+    """Successes and runs per variant of the continuous baseline campaign."""
+    if not store.exists():
+        return {}
+    conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
+    rows = conn.execute("SELECT variant, SUM(success), COUNT(*) FROM runs GROUP BY variant")
+    return {v: (int(k), int(n)) for v, k, n in rows.fetchall()}
+
+
 def curves(root: Path, out: Path) -> dict[str, object]:
     import matplotlib
 
@@ -84,11 +93,16 @@ def curves(root: Path, out: Path) -> dict[str, object]:
 
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, object] = {}
+    base = read_baseline(root / "deploy_baseline" / "campaign.sqlite")
+    if base:
+        results["baseline"] = {v: {"success": k, "n": n} for v, (k, n) in base.items()}
     for axis, (key, label, logx) in AXES.items():
         store = root / f"deploy_{axis}" / "campaign.sqlite"
         if not store.exists():
             continue
         data = read_axis(store, key)
+        if not data:
+            continue
         fig = Figure(figsize=(5.0, 3.0))
         ax = fig.subplots()
         res_axis: dict[str, object] = {}
@@ -99,6 +113,9 @@ def curves(root: Path, out: Path) -> dict[str, object]:
             ci = [wilson(cells[x]["success"], cells[x]["n"]) for x in xs]
             xp = [x if not (logx is False and axis == "noise" and x == 0) else x for x in xs]
             line = ax.plot(xp, rates, marker="o", label=variant)[0]
+            if variant in base:  # the continuous ideal loop on the same draws
+                k, n = base[variant]
+                ax.axhline(k / n, color=line.get_color(), lw=0.8, ls=":")
             ax.fill_between(
                 xp, [c[0] for c in ci], [c[1] for c in ci], color=line.get_color(), alpha=0.12
             )
@@ -134,7 +151,18 @@ def curves(root: Path, out: Path) -> dict[str, object]:
 
 def markdown(results: dict[str, object]) -> str:
     lines = []
+    base = results.get("baseline")
+    if base:
+        cells = ", ".join(
+            f"{v} {b['success'] / b['n']:.0%} ({b['n']})" for v, b in sorted(base.items())
+        )
+        lines.append(
+            f"**Baseline**, the continuous ideal loop on the same draws (dotted lines in the "
+            f"figures), success rate (runs): {cells}.\n"
+        )
     for axis, res in results.items():
+        if axis == "baseline":
+            continue
         key, label, _ = AXES[axis]
         variants = sorted(res)
         xs = res[variants[0]]["values"]
