@@ -82,7 +82,14 @@ def read_baseline(store: Path) -> dict[str, tuple[int, int]]:
         return {}
     conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
     rows = conn.execute("SELECT variant, SUM(success), COUNT(*) FROM runs GROUP BY variant")
-    return {v: (int(k), int(n)) for v, k, n in rows.fetchall()}
+    out = {v: (int(k), int(n)) for v, k, n in rows.fetchall()}
+    BASE_STATUS.clear()
+    for v, st, n in conn.execute("SELECT variant, status, COUNT(*) FROM runs GROUP BY 1, 2"):
+        BASE_STATUS.setdefault(v, {})[st] = int(n)
+    return out
+
+
+BASE_STATUS: dict[str, dict[str, int]] = {}
 
 
 def curves(root: Path, out: Path) -> dict[str, object]:
@@ -95,7 +102,10 @@ def curves(root: Path, out: Path) -> dict[str, object]:
     results: dict[str, object] = {}
     base = read_baseline(root / "deploy_baseline" / "campaign.sqlite")
     if base:
-        results["baseline"] = {v: {"success": k, "n": n} for v, (k, n) in base.items()}
+        results["baseline"] = {
+            v: {"success": k, "n": n, "status": BASE_STATUS.get(v, {})}
+            for v, (k, n) in base.items()
+        }
     for axis, (key, label, logx) in AXES.items():
         store = root / f"deploy_{axis}" / "campaign.sqlite"
         if not store.exists():
@@ -111,7 +121,7 @@ def curves(root: Path, out: Path) -> dict[str, object]:
             xs = sorted(cells)
             rates = [cells[x]["success"] / cells[x]["n"] for x in xs]
             ci = [wilson(cells[x]["success"], cells[x]["n"]) for x in xs]
-            xp = [x if not (logx is False and axis == "noise" and x == 0) else x for x in xs]
+            xp = xs
             line = ax.plot(xp, rates, marker="o", label=variant)[0]
             if variant in base:  # the continuous ideal loop on the same draws
                 k, n = base[variant]
@@ -154,7 +164,10 @@ def markdown(results: dict[str, object]) -> str:
     base = results.get("baseline")
     if base:
         cells = ", ".join(
-            f"{v} {b['success'] / b['n']:.0%} ({b['n']})" for v, b in sorted(base.items())
+            f"{v} {b['success'] / b['n']:.0%} ({b['n']}; "
+            + ", ".join(f"{k} {c}" for k, c in sorted(b.get("status", {}).items()))
+            + ")"
+            for v, b in sorted(base.items())
         )
         lines.append(
             f"**Baseline**, the continuous ideal loop on the same draws (dotted lines in the "
