@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from arftc.controllers import ARFTC, CONTROLLER_TYPES, RAC, ARFTCParameters, RACParameters
+from arftc.controllers.ablations import ABLATIONS
 from arftc.faults import FaultSchedule, LossOfEffectiveness, StuckActuator
 from arftc.reference import Sinusoid
 from arftc.testing import check_controller
@@ -29,6 +30,30 @@ FACTORIES = {
 PLANTS = {"rho2": rho2_span_plant, "rho2_m1": rho2_m1_span_plant, "rho3": rho3_span_plant}
 
 
+def ablated(*names: str):
+    """The ARFTC contract case with ``names`` removed (``theta_hat0`` nonzero, so a frozen
+    block is frozen at a value that enters the law)."""
+
+    def make(plant):
+        prm = ARFTCParameters(
+            c=1.0,
+            gamma_mu=2.0,
+            gamma_nu=2.0,
+            k0=2.0,
+            q=Q3 if plant.n == 3 else None,
+            psi_hat0=0.1,
+            theta_hat0={"W": 0.01, "kappa": 0.5, "mu": 0.1, "nu": 0.1},
+            ablate=names,
+        )
+        return ARFTC(plant.known, [GRID] * plant.n, prm, stuck_basis=("sin(t)",))
+
+    return make
+
+
+#: Every ablation alone, and all of them at once.
+VARIANTS = {name: ablated(name) for name in ABLATIONS} | {"all": ablated(*ABLATIONS)}
+
+
 def test_every_registered_controller_has_a_contract_case():
     assert set(CONTROLLER_TYPES) == set(FACTORIES)
 
@@ -43,6 +68,24 @@ def test_controller_contract(ctrl_name, plant_name):
     )
     check_controller(
         lambda: FACTORIES[ctrl_name](plant),
+        plant,
+        Sinusoid(0.5, 0.5),
+        faults,
+        x0=np.linspace(0.1, -0.1, plant.n),
+    )
+
+
+@pytest.mark.parametrize("plant_name", list(PLANTS))
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_ablation_contract(variant, plant_name):
+    """Every ablation variant meets the contract (AD partials exact along the flow, ...)."""
+    plant = PLANTS[plant_name]()
+    faults = FaultSchedule(
+        (LossOfEffectiveness(1, 0.5, 0.6), StuckActuator(0, 0.8, 0.5, (0.3,), ("sin(t)",))),
+        plant.q,
+    )
+    check_controller(
+        lambda: VARIANTS[variant](plant),
         plant,
         Sinusoid(0.5, 0.5),
         faults,

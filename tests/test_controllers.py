@@ -24,6 +24,7 @@ from arftc.blocks.dynamic_gain import DynamicGain
 from arftc.blocks.nussbaum import Nussbaum
 from arftc.blocks.sigma import SwitchingSigma
 from arftc.controllers import _common
+from arftc.controllers.ablations import KnownSign
 from arftc.controllers.arftc import ARFTC, ARFTCParameters
 from arftc.controllers.backstepping import known_rate
 from arftc.controllers.base import CONTROLLER_TYPES, register_controller
@@ -247,6 +248,8 @@ ARFTC_PARAMS = ARFTCParameters(
     theta_hat0={"kappa": [1, 2]},
     zero_initial_errors=False,
     robust=False,
+    ablate=("nussbaum", "rbf_learning"),
+    known_sign=KnownSign(-1, 0.5, -0.4),
 )
 ARFTC_CONFIG = {
     "c": [1.5, 2.5],
@@ -268,6 +271,8 @@ ARFTC_CONFIG = {
     "theta_hat0": {"kappa": [1.0, 2.0]},
     "zero_initial_errors": False,
     "robust": False,
+    "ablate": ["rbf_learning", "nussbaum"],  # in the registry's order
+    "known_sign": {"sign": -1, "gamma": 0.5, "rho_hat0": -0.4},
 }
 RAC_PARAMS = RACParameters(
     c=2.0,
@@ -324,6 +329,8 @@ def _arftc_from_config(cfg: dict[str, Any]) -> ARFTCParameters:
         dynamic_gain=DynamicGain(dg["law"], dg["kappa"], dg["gamma"], dg["l0"]),
         zero_initial_errors=cfg["zero_initial_errors"],
         robust=cfg["robust"],
+        ablate=cfg["ablate"],
+        known_sign=KnownSign(**cfg["known_sign"]),
     )
 
 

@@ -15,6 +15,7 @@ from ..blocks.nussbaum import Nussbaum
 from ..blocks.sigma import SwitchingSigma
 from ..core.parameters import RuntimeParameters
 from ._common import as_list, per_step, theta_config
+from .ablations import ABLATIONS, Ablation, KnownSign, check_ablate
 from .backstepping import partial
 from .base import register_controller
 from .kfilter_backstepping import BuildContext, KFilterBackstepping
@@ -59,11 +60,20 @@ class ARFTCParameters:
     zero_initial_errors : bool
         Start the ``v_m`` filter so that ``z_2(0) = ... = z_rho(0) = 0``.
     robust : bool
-        Keep the ``psihat tanh`` robust terms (False removes them).
+        Keep the ``psihat tanh`` robust terms (False removes them; ``psihat`` keeps its
+        leakage dynamics).
+    ablate : sequence of str
+        Mechanisms removed, names of :data:`~arftc.controllers.ablations.ABLATIONS`
+        (``rbf_learning``, ``robust_term``, ``switching_sigma``, ``dynamic_gain``,
+        ``nussbaum``, ``failure_compensation``); any combination, everything else kept.
+    known_sign : KnownSign
+        Sign, gain and start of the ``rhohat`` estimate that replaces ``N(k)`` when
+        ``"nussbaum"`` is ablated (unused otherwise).
 
     References
     ----------
-    Eqs. (28)-(29), (35), (43), (48), (52)-(53), (64); reading guide sects. 6, 7, 9.
+    Eqs. (28)-(29), (35), (43), (48), (52)-(53), (64); reading guide sects. 6, 7, 9;
+    ``docs/ablations.md`` for the ablations.
     """
 
     __pydantic_config__ = CONFIG
@@ -86,8 +96,11 @@ class ARFTCParameters:
     theta_hat0: ThetaInit | None = None
     zero_initial_errors: bool = True
     robust: bool = True
+    ablate: tuple[Ablation, ...] = ()
+    known_sign: KnownSign = field(default_factory=KnownSign)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "ablate", check_ablate(self.ablate))
         for key in (
             "gamma_W",
             "gamma_kappa",
@@ -111,6 +124,7 @@ class ARFTCParameters:
             ("sigma", SwitchingSigma),
             ("nussbaum", Nussbaum),
             ("dynamic_gain", DynamicGain),
+            ("known_sign", KnownSign),
         ):
             if not isinstance(getattr(self, key), typ):
                 raise ConfigError(f"controller.{key}", f"must be a {typ.__name__}")
@@ -137,6 +151,8 @@ class ARFTCParameters:
             "theta_hat0": th0,
             "zero_initial_errors": self.zero_initial_errors,
             "robust": self.robust,
+            "ablate": list(self.ablate),
+            "known_sign": self.known_sign.to_config(),
         }
 
 
@@ -157,6 +173,11 @@ class ARFTC(KFilterBackstepping):
       ``psihat (d alpha_{i-1}/dy) tanh(z_i (d alpha_{i-1}/dy)/delta_i)``;
     * ``u* = alpha_rho - v_{m,rho+1}``, ``thetahat' = Gamma tau_rho``, ``psihat' = r_psi tau_rho,psi``;
       each actuator gets ``v_k = u*/beta_k(y)``.
+
+    ``params.ablate`` removes named mechanisms (:mod:`arftc.controllers.ablations`): a
+    removed adaptation law keeps its state block with derivative zero, and the frozen
+    entries of ``Gamma`` are zero in the tuning-function cross terms too, so the design's
+    identity holds for every variant.
 
     Parameters
     ----------
@@ -182,24 +203,55 @@ class ARFTC(KFilterBackstepping):
         super().__post_init__()
         object.__setattr__(self, "_delta", per_step("delta", self.params.delta, self.model.rho))
 
+    def _off(self, mechanism: str) -> bool:
+        """Whether ``mechanism`` (a name of ``ABLATIONS``) is removed in this variant."""
+        assert mechanism in ABLATIONS, mechanism
+        return mechanism in self.params.ablate
+
     def _extra_blocks(self) -> tuple[tuple[str, tuple[int, int]], ...]:
-        return (("psi_hat", (1, 1)), ("k", (1, 1)), ("l", (1, 1)))
+        rho = (("rho_hat", (1, 1)),) if self._off("nussbaum") else ()
+        return (("psi_hat", (1, 1)), ("k", (1, 1)), ("l", (1, 1)), *rho)
+
+    def logged_blocks(self) -> tuple[str, ...]:
+        return self.logged + (("rho_hat",) if self._off("nussbaum") else ())
+
+    def _frozen_theta(self) -> tuple[str, ...]:
+        """Blocks of theta whose adaptation this variant removes."""
+        rbf = ("W",) if self._off("rbf_learning") else ()
+        fc = ("kappa", "mu", "nu") if self._off("failure_compensation") else ()
+        return rbf + fc
+
+    def _lift(self, ps: RuntimeParameters) -> tuple[Any, dict[str, Any]]:
+        flt, p = super()._lift(ps)
+        frozen = self._frozen_theta()
+        if frozen:
+            # zero rows of Gamma: thetahat' = 0 there, and the cross terms use the same Gamma
+            keep = np.ones(self.filters.n_theta)
+            for name, sl in self.theta_slices().items():
+                if name in frozen:
+                    keep[sl] = 0.0
+            G = p["Gamma"]
+            p["Gamma"] = ca.vertcat(*[G[i] if keep[i] else 0.0 for i in range(keep.size)])
+        return flt, p
 
     def _runtime(self, ps: RuntimeParameters) -> dict[str, Any]:
         prm = self.params
-        return {
+        out = {
             "delta": ps.vector("delta", self._delta),  # type: ignore[attr-defined]
             "r_psi": ps.scalar("r_psi", prm.r_psi),
             "sigma_psi": ps.scalar("sigma_psi", prm.sigma_psi),
             "sigma": ps.lift(prm.sigma, "sigma", ("sigma0", "M")),
             "dynamic_gain": ps.lift(prm.dynamic_gain, "dynamic_gain", ("kappa",)),
         }
+        if self._off("nussbaum"):
+            out["known_sign"] = ps.lift(prm.known_sign, "known_sign", ("sign", "gamma"))
+        return out
 
     def _step1(self, ctx: BuildContext) -> ca.SX:
         prm, T, p = self.params, self._term, ctx.p
         c, d, delta = p["c"], p["d"], p["delta"]
         psi, k, theta = ctx.s["psi_hat"], ctx.s["k"], ctx.theta
-        robust = 1.0 if prm.robust else 0.0
+        robust = 1.0 if prm.robust and not self._off("robust_term") else 0.0
         z1 = ctx.z[0]
         taubar1 = (
             T("taubar1.damping", (c[0] + d[0]) * z1)
@@ -208,19 +260,30 @@ class ARFTC(KFilterBackstepping):
             + T("taubar1.reference", -ctx.yr[1])
             + T("taubar1.robust", robust * psi * ca.tanh(z1 / delta[0]))
         )
-        N = prm.nussbaum(k)
-        sigma = p["sigma"].of_vector(theta)
+        if self._off("nussbaum"):
+            # known sign: alpha_1 = -rhohat taubar_1, rhohat' = gamma sgn(kappa_m) z_1 taubar_1
+            ks = p["known_sign"]
+            N = -ctx.s["rho_hat"]
+            ctx.extra["rho_hat_dot"] = T("rho_hat_dot", ks.gamma * ks.sign * z1 * taubar1)
+            k_dot = 0.0 * k
+        else:
+            N = prm.nussbaum(k)
+            k_dot = T("k_dot", z1 * taubar1)
+        off_sigma = self._off("switching_sigma")
+        sigma = ca.SX(0.0) if off_sigma else p["sigma"].of_vector(theta)
         ctx.tau = T("tau1.regressor", ctx.omegabar * z1) + T("tau1.leakage", -sigma * theta)
+        l = ctx.s["l"]
         ctx.extra.update(
             robust=robust,
-            k_dot=T("k_dot", z1 * taubar1),
-            l_dot=p["dynamic_gain"].derivative(ctx.s["l"], ctx.y),
+            k_dot=k_dot,
+            l_dot=0.0 * l if self._off("dynamic_gain") else p["dynamic_gain"].derivative(l, ctx.y),
             tau_psi=T("tau_psi1.robust", robust * z1 * ca.tanh(z1 / delta[0]))
             + T("tau_psi1.leakage", -p["sigma_psi"] * psi),
             dpsi=[],  # d alpha_{i-1} / d psihat, per earlier step
         )
+        # N: the step-1 gain in use (N(k), or -rhohat in the known-sign variant)
         ctx.signals.update(N=N, sigma=sigma, taubar1=taubar1)
-        return T("alpha1.nussbaum", N * taubar1)
+        return T("alpha1.known_sign" if self._off("nussbaum") else "alpha1.nussbaum", N * taubar1)
 
     def _step_terms(self, ctx: BuildContext, i: int, zi: ca.SX, dady: ca.SX) -> dict[str, Any]:
         T, ex = self._term, ctx.extra
@@ -239,17 +302,24 @@ class ARFTC(KFilterBackstepping):
 
     def _estimate_rates(self, ctx: BuildContext) -> dict[str, ca.SX]:
         ex = ctx.extra
-        return {
+        psi = ctx.s["psi_hat"]
+        rates = {
             "theta_hat": ctx.G * ctx.tau,
-            "psi_hat": ctx.p["r_psi"] * ex["tau_psi"],
+            "psi_hat": 0.0 * psi if self._off("robust_term") else ctx.p["r_psi"] * ex["tau_psi"],
             "k": ex["k_dot"],
             "l": ex["l_dot"],
         }
+        if self._off("nussbaum"):
+            rates["rho_hat"] = ex["rho_hat_dot"]
+        return rates
 
     def _initial_values(self) -> dict[str, Any]:
-        """The configured ``psihat(0)``, ``k(0)`` and ``l(0)``."""
-        return {
+        """The configured ``psihat(0)``, ``k(0)``, ``l(0)`` (and ``rhohat(0)``)."""
+        out = {
             "psi_hat": self.params.psi_hat0,
             "k": self.params.k0,
             "l": self.params.dynamic_gain.l0,
         }
+        if self._off("nussbaum"):
+            out["rho_hat"] = self.params.known_sign.rho_hat0
+        return out
