@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 from click.testing import CliRunner
@@ -106,3 +107,69 @@ def test_cli_compare_bad_file_exits_2(tmp_path):
     p.write_text('[compare]\nbase = "paper-case2-v1"\n')
     r = CliRunner().invoke(main, ["compare", str(p), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "controllers" in r.output
+
+
+# -- the held-out metrics table of compare (mean and CI per column, success rate) -----------
+
+
+def test_mean_ci_by_hand():
+    from arftc.tune.compare import mean_ci
+
+    c = mean_ci([1.0, 2.0, 3.0, float("nan"), float("inf")])  # non-finite values left out
+    assert c["n"] == 3 and c["mean"] == 2.0
+    half = 4.302652729749464 / 3**0.5  # t_{0.975, 2} * s / sqrt(n), s = 1
+    assert c["ci95"] == pytest.approx([2.0 - half, 2.0 + half], rel=1e-12)
+    assert mean_ci([])["n"] == 0 and math.isnan(mean_ci([4.0])["ci95"][0])
+
+
+def test_wilson_interval_by_hand():
+    from arftc.tune.compare import wilson
+
+    assert wilson(5, 10) == pytest.approx([0.236593, 0.763407], abs=1e-6)
+    assert wilson(10, 10) == pytest.approx([0.722467, 1.0], abs=1e-6)
+    assert wilson(0, 10) == pytest.approx([0.0, 0.277533], abs=1e-6)
+    assert all(math.isnan(v) for v in wilson(0, 0))
+
+
+def test_held_out_columns_use_the_feasible_draws_only():
+    from arftc.tune.compare import held_out_columns, metrics_table
+
+    ev = {
+        "draws": 3,
+        "feasible_runs": [True, False, True],
+        "rms_z1_after": [0.1, 50.0, 0.3],
+        "post_fault_peak": [1.0, 9.0, 3.0],
+        "recovery_time": [2.0, 1.0, math.inf],
+        "control_energy": [10.0, 1e9, 30.0],
+        "max_abs_u": [5.0, 1e5, 7.0],
+    }
+    c = held_out_columns(ev)
+    assert c["rms_z1_after"]["mean"] == pytest.approx(0.2) and c["rms_z1_after"]["n"] == 2
+    assert c["post_fault_peak"]["mean"] == 2.0 and c["max_abs_u"]["mean"] == 6.0
+    assert c["recovery_time"]["n"] == 1 and c["recovery_time"]["never"] == 1
+    assert c["success"]["k"] == 2 and c["success"]["rate"] == pytest.approx(2 / 3)
+    rows = {"A (tuned)": {"controller": "A", "constants": "tuned", "columns": c}}
+    text = "\n".join(metrics_table({"rows": rows}))
+    assert "| A | tuned | 0.2 [" in text and "(1 never)" in text and "| 2/3 [" in text
+
+
+def test_conclusions_compare_with_the_first_controller():
+    from arftc.tune.compare import conclusions
+
+    def row(name, values, ok):
+        from arftc.tune.compare import held_out_columns
+
+        ev = {"draws": len(values), "feasible_runs": ok}
+        for k in ("rms_z1_after", "post_fault_peak", "control_energy", "max_abs_u"):
+            ev[k] = values
+        ev["recovery_time"] = values
+        return {"controller": name, "columns": held_out_columns(ev)}
+
+    ref = row("ARFTC", [1.0, 1.1, 0.9, 1.0], [True] * 4)
+    worse = row("no-x", [10.0, 11.0, 9.0, 10.0], [True, True, True, False])
+    same = row("no-y", [0.5, 1.5, 1.0, 1.2], [True] * 4)
+    out = "\n".join(conclusions({"ARFTC": ref, "no-x": worse, "no-y": same}))
+    assert "Against `ARFTC`" in out
+    assert "`no-x`: post-fault RMS z1 10x (higher, the 95% CIs do not overlap)" in out
+    assert "success 3/4 against 4/4" in out
+    assert "`no-y`: post-fault RMS z1 1.05x (the 95% CIs overlap" in out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from .endurance import ENDURANCE
 from .gallery import GALLERY
 from .paper import paper_scenario
 from .scenario import Scenario
@@ -23,6 +24,7 @@ BUILTIN: dict[str, Callable[[], Scenario]] = {
     "paper-case3-rac-v1": lambda: paper_scenario(3, controller="RAC"),
     "paper-case2-rac-gain-matched-v1": lambda: paper_scenario(2, "gain-matched", controller="RAC"),
     **GALLERY,
+    **ENDURANCE,
 }
 
 

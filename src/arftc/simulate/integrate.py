@@ -458,10 +458,11 @@ def simulate(
     config: dict[str, Any] | None = None,
     keep_state: bool = False,
     b: np.ndarray | None = None,
+    state0: np.ndarray | None = None,
 ) -> Result:
     opts = options or SimulationOptions()
     with capped_output() as solver:
-        r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b)
+        r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b, state0=state0)
     X = r.signals["state"] if keep_state else r.signals.pop("state")
     if solver.suppressed:
         r.meta["solver_lines_suppressed"] = solver.suppressed
@@ -512,6 +513,7 @@ def _simulate(
     config: dict[str, Any] | None = None,
     keep_state: bool = False,
     b: np.ndarray | None = None,
+    state0: np.ndarray | None = None,
 ) -> Result:
     """Integrate the closed loop and log its signals on the output grid.
 
@@ -529,6 +531,10 @@ def _simulate(
         Also return the full integrated state as signal ``"state"``.
     b : array_like, optional
         Override the plant's true gains (same structure, no rebuild).
+    state0 : array_like, optional
+        The full closed-loop state at ``options.t0`` (continues an earlier run, e.g. the
+        windows of :func:`~arftc.simulate.endurance.run_streaming`); ``x0`` is then only
+        recorded.
 
     Returns
     -------
@@ -545,7 +551,7 @@ def _simulate(
     wall0 = time.perf_counter()
     _logged(loop, opts.signals)  # unknown names fail before the integration
     schedule = loop.schedule
-    X0 = loop.initial_state(x0, opts.t0)
+    X0 = loop.initial_state(x0, opts.t0) if state0 is None else np.array(state0, dtype=float)
     grid = opts.grid()
     bps = schedule.breakpoints(opts.t_final, opts.t0)
     grid = np.unique(np.concatenate([grid, bps]))

@@ -131,7 +131,59 @@ def run_compare(
     table = comparison_table(spec, results)
     write_json_atomic(out / "comparison.json", table)
     write_text_atomic(out / "comparison.md", compare_report(spec, table))
+    comparison_figure(table, out / "comparison.png")
     return results
+
+
+#: Per-draw held-out columns of the metrics table: (key in the evaluation, label).
+COLUMNS: tuple[tuple[str, str], ...] = (
+    ("rms_z1_after", "post-fault RMS z1"),
+    ("post_fault_peak", "post-fault peak |z1|"),
+    ("recovery_time", "recovery time (s)"),
+    ("control_energy", "control energy"),
+    ("max_abs_u", "max abs u"),
+)
+
+
+def mean_ci(values: Any) -> dict[str, Any]:
+    """Mean and Student-t 95% confidence interval of the finite ``values`` (``n`` of them)."""
+    import numpy as np
+    from scipy import stats
+
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
+    n = int(v.size)
+    if n == 0:
+        return {"mean": math.nan, "ci95": [math.nan, math.nan], "n": 0}
+    mean = float(v.mean())
+    half = float(stats.t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return {"mean": mean, "ci95": [mean - half, mean + half], "n": n}
+
+
+def wilson(successes: int, n: int) -> list[float]:
+    """The Wilson 95% interval of a success rate ``successes / n``."""
+    if n == 0:
+        return [math.nan, math.nan]
+    z = 1.959963984540054
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def held_out_columns(ev: dict[str, Any]) -> dict[str, Any]:
+    """The metrics table's cells of one held-out evaluation: each column's mean and 95% CI
+    over the feasible draws, and the success rate (feasible share) with its Wilson interval."""
+    ok = ev.get("feasible_runs") or [False] * int(ev.get("draws", 0))
+    cols: dict[str, Any] = {}
+    for key, _ in COLUMNS:
+        vals = ev.get(key) or []
+        cols[key] = mean_ci([v for v, f in zip(vals, ok, strict=False) if f])
+    rec = [v for v, f in zip(ev.get("recovery_time") or [], ok, strict=False) if f]
+    cols["recovery_time"]["never"] = sum(1 for v in rec if v == math.inf)
+    k = sum(bool(f) for f in ok)
+    cols["success"] = {"rate": k / len(ok) if ok else math.nan, "ci95": wilson(k, len(ok)),
+                       "k": k, "n": len(ok)}  # fmt: skip
+    return cols
 
 
 def comparison_table(spec: CompareSpec, results: dict[str, TuneResult]) -> dict[str, Any]:
@@ -148,6 +200,7 @@ def comparison_table(spec: CompareSpec, results: dict[str, TuneResult]) -> dict[
                 "worst": ev["worst"],
                 "feasible": ev["feasible"],
                 "max_abs_u": max(ev["max_abs_u"], default=math.nan),
+                "columns": held_out_columns(ev),
                 "best": res.best if which == "tuned" else {},
             }
     any_spec = next(iter(spec.specs.values()))
@@ -201,7 +254,9 @@ def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
             f"| {r['controller']} | {r['constants']} | {_f(r['mean'])} | [{_f(lo)}, {_f(hi)}] "
             f"| {_f(r['worst'])} | {_f(r['max_abs_u'])} | {r['feasible']:.0%} |"
         )
+    lines += metrics_table(table)
     tuned = {r["controller"]: r for r in table["rows"].values() if r["constants"] == "tuned"}
+    lines += conclusions(tuned)
     if len(tuned) >= 2:
         best = min(tuned.values(), key=lambda r: r["mean"])
         others = [r for r in tuned.values() if r is not best]
@@ -217,3 +272,109 @@ def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
             ),
         ]
     return "\n".join(lines) + "\n"
+
+
+def _cell(c: dict[str, Any]) -> str:
+    lo, hi = c["ci95"]
+    return f"{_f(c['mean'])} [{_f(lo)}, {_f(hi)}]"
+
+
+def metrics_table(table: dict[str, Any]) -> list[str]:
+    """The held-out metrics of every row: mean [95% CI] over its feasible draws, success rate."""
+    rows = [r for r in table["rows"].values() if "columns" in r]
+    if not rows:
+        return []
+    head = " | ".join(label for _, label in COLUMNS)
+    out = [
+        "",
+        "## Held-out metrics",
+        "",
+        "Mean [Student-t 95% CI] over the feasible held-out draws (of the worse sign when "
+        "sign-neutral); success = feasible share with its Wilson 95% interval; recovery time "
+        "counts the draws that recovered (the others never fell back below the threshold).",
+        "",
+        f"| controller | constants | {head} | success |",
+        "|---|---|" + "---|" * len(COLUMNS) + "---|",
+    ]
+    for r in rows:
+        c = r["columns"]
+        cells = []
+        for key, _ in COLUMNS:
+            cell = _cell(c[key])
+            if key == "recovery_time" and c[key].get("never"):
+                cell += f" ({c[key]['never']} never)"
+            cells.append(cell)
+        s = c["success"]
+        succ = f"{s['k']}/{s['n']} [{_f(s['ci95'][0])}, {_f(s['ci95'][1])}]"
+        out.append(f"| {r['controller']} | {r['constants']} | {' | '.join(cells)} | {succ} |")
+    return out
+
+
+def _versus(a: dict[str, Any], ref: dict[str, Any]) -> str:
+    """``a`` against ``ref`` for one column: the ratio of means and whether the CIs separate."""
+    if not (a["n"] and ref["n"]) or not math.isfinite(ref["mean"]) or ref["mean"] == 0:
+        return "not comparable (no feasible draws)"
+    ratio = a["mean"] / ref["mean"]
+    (alo, ahi), (rlo, rhi) = a["ci95"], ref["ci95"]
+    if math.isfinite(alo) and math.isfinite(rhi) and alo > rhi:
+        verdict = "higher, the 95% CIs do not overlap"
+    elif math.isfinite(ahi) and math.isfinite(rlo) and ahi < rlo:
+        verdict = "lower, the 95% CIs do not overlap"
+    else:
+        verdict = "the 95% CIs overlap: not resolved by these draws"
+    return f"{ratio:.3g}x ({verdict})"
+
+
+def conclusions(tuned: dict[str, dict[str, Any]]) -> list[str]:
+    """Each tuned controller against the first one listed (the reference), from the numbers."""
+    rows = [r for r in tuned.values() if "columns" in r]
+    if len(rows) < 2:
+        return []
+    ref, others = rows[0], rows[1:]
+    rc = ref["columns"]
+    out = ["", f"## Against `{ref['controller']}` (the first controller listed, tuned)", ""]
+    for r in others:
+        c = r["columns"]
+        s, rs = c["success"], rc["success"]
+        out.append(
+            f"- `{r['controller']}`: post-fault RMS z1 {_versus(c['rms_z1_after'], rc['rms_z1_after'])}; "
+            f"peak {_versus(c['post_fault_peak'], rc['post_fault_peak'])}; control energy "
+            f"{_versus(c['control_energy'], rc['control_energy'])}; success {s['k']}/{s['n']} "
+            f"against {rs['k']}/{rs['n']}."
+        )
+    return out
+
+
+def comparison_figure(table: dict[str, Any], path: Path) -> None:
+    """Bars of the tuned rows' held-out metrics with their 95% CIs (needs matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from ..core.files import atomic_path
+
+    rows = [r for r in table["rows"].values() if r["constants"] == "tuned" and "columns" in r]
+    if not rows:
+        return
+    names = [r["controller"] for r in rows]
+    keys = [*COLUMNS, ("success", "success rate")]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    x = np.arange(len(rows))
+    for ax, (key, label) in zip(axes.ravel(), keys, strict=True):
+        cells = [r["columns"][key] for r in rows]
+        mid = np.array([c["rate" if key == "success" else "mean"] for c in cells], dtype=float)
+        lo = np.array([c["ci95"][0] for c in cells], dtype=float)
+        hi = np.array([c["ci95"][1] for c in cells], dtype=float)
+        err = np.vstack([np.nan_to_num(mid - lo), np.nan_to_num(hi - mid)])
+        ax.bar(x, np.nan_to_num(mid), yerr=err, capsize=3, color="tab:blue", alpha=0.8)
+        ax.set_xticks(x, names, rotation=35, ha="right", fontsize=8)
+        ax.set_title(label, fontsize=10)
+        if key != "success" and np.all(mid[np.isfinite(mid)] > 0) and np.any(np.isfinite(mid)):
+            ax.set_yscale("log")
+    fig.suptitle(f"{table['name']}: held-out metrics of the tuned constants (95% CI)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)

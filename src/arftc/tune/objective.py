@@ -39,6 +39,9 @@ class RunScore:
         The raw numbers (``nan`` when the run could not be measured).
     feasible : bool
         ``ok`` and within every constraint.
+    rms_z1_after, post_fault_peak, recovery_time : float
+        Those fault metrics of the run (``nan`` when it could not be measured), for the
+        held-out tables of ``arftc compare``.
     """
 
     run_id: int
@@ -51,6 +54,9 @@ class RunScore:
     feasible: bool
     wall_time: float
     message: str = ""
+    rms_z1_after: float = math.nan
+    post_fault_peak: float = math.nan
+    recovery_time: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -124,8 +130,11 @@ def evaluate_run(
         score = penalty * (1.0 + min(1.0, max(0.0, missing) + over))
     msg = "" if feasible else (result.failure.message if result.failure else "over the |u| budget")
     return RunScore(
-        run_id, sign, result.status.value, score, metric, energy, umax, feasible, wt, msg[:500]
-    )
+        run_id, sign, result.status.value, score, metric, energy, umax, feasible, wt, msg[:500],
+        rms_z1_after=float(fm.rms_z1_after),
+        post_fault_peak=float(fm.post_fault_peak),
+        recovery_time=float(fm.recovery_time),
+    )  # fmt: skip
 
 
 def aggregate(scores: list[float], how: str) -> float:

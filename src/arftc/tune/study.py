@@ -382,7 +382,8 @@ def evaluate_constants(
 
     ``{}`` evaluates the base scenario's own constants. Returns the mean and worst of
     the draw scores, a Student-t 95% confidence interval of the mean, the feasible share,
-    and per draw the raw metric and max |u| (the worse sign's run when ``sign_neutral``).
+    and per draw the raw metric, max |u|, post-fault RMS z1, peak, recovery time, control
+    energy and feasibility (the worse sign's run when ``sign_neutral``).
     """
     from scipy import stats
 
@@ -410,6 +411,11 @@ def evaluate_constants(
         "feasible": float(np.mean([all(r.feasible for r in rs) for _, rs in results])),
         "metric": [r.metric for r in worst_runs],
         "max_abs_u": [r.max_abs_u for r in worst_runs],
+        "rms_z1_after": [r.rms_z1_after for r in worst_runs],
+        "post_fault_peak": [r.post_fault_peak for r in worst_runs],
+        "recovery_time": [r.recovery_time for r in worst_runs],
+        "control_energy": [r.control_energy for r in worst_runs],
+        "feasible_runs": [all(r.feasible for r in rs) for _, rs in results],
         "signs": [r.sign for r in worst_runs],
         "statuses": [r.status for r in worst_runs],
     }
