@@ -42,8 +42,9 @@ def test_docs_python_blocks_compile(doc):
 
 PY_EXAMPLES = sorted(EXAMPLES.glob("*.py"))
 TOML_EXAMPLES = [
-    # a comparison runs ARFTC with b and -b (a stiff start-up): one trial takes minutes
-    pytest.param(p, marks=pytest.mark.slow) if p.name.startswith("compare") else p
+    # a comparison runs ARFTC with b and -b (a stiff start-up): one trial takes minutes; the
+    # ablation study has eight controllers (eight compiled structures)
+    pytest.param(p, marks=pytest.mark.slow) if p.name.startswith(("compare", "ablation")) else p
     for p in sorted(EXAMPLES.glob("*.toml"))
 ]
 

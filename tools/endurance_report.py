@@ -1,6 +1,7 @@
 """Endurance runs of ARFTC (scenario ``endurance-cycles-v1``) and their report, docs/endurance.md.
 
     python tools/endurance_report.py run VARIANT --out DIR [--t-final 3600] [--window 60]
+    python tools/endurance_report.py memory plain|stream T --out DIR
     python tools/endurance_report.py report DIR --doc docs/endurance.md
 
 ``run`` streams one variant (``full``, ``no-switching-sigma``: ``ablate = ["switching_sigma"]``,
@@ -8,6 +9,9 @@
 :func:`arftc.simulate.endurance.run_streaming` on a 0.01 s grid, and saves
 ``DIR/VARIANT.npz`` and ``.json`` (peak RSS, wall and CPU time included); ``report`` computes
 the drift, per-cycle peaks and bursts from those files and writes the Markdown and a figure.
+``memory`` measures the peak RSS of one run of ``T`` seconds in this process: ``plain``
+(``Scenario.run``, every state kept on the scenario's 0.1 s grid) or ``stream`` (60 s windows,
+0.01 s grid), into ``DIR/memory-MODE-T.json``.
 Every number of the report comes from the saved records.
 """
 
@@ -62,6 +66,23 @@ def run(variant: str, out: Path, t_final: float, window: float) -> dict:
     }
     (out / f"{variant}.json").write_text(json.dumps(meta, indent=1))
     return meta
+
+
+def memory(mode: str, t_final: float, out: Path) -> dict:
+    sc = endurance_scenario(t_final)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    if mode == "plain":
+        r = sc.run()
+        status, peak = r.status.value, float(np.abs(r.z1[r.t > 50]).max())
+    else:
+        rec = run_streaming(sc.loop, sc.x0, replace(sc.options, dt=0.01), window=60.0)
+        status, peak = rec.status.value, rec.max_abs_z1(60.0, t_final)
+    m = {"mode": mode, "T": t_final, "status": status, "max_z1_after50": peak,
+         "wall": time.perf_counter() - wall0, "cpu": time.process_time() - cpu0,
+         "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"memory-{mode}-{t_final:g}.json").write_text(json.dumps(m))
+    return m
 
 
 def analyse(meta: dict, log: dict) -> dict:
@@ -136,6 +157,17 @@ def report(d: Path, doc: Path) -> None:
     for v, (m, _, _) in runs.items():
         lines.append(f"| {v} | {m['t_final']:g} | {m['status']} | {m['n_steps']} | "
                      f"{m['wall_time']:.0f} | {m['cpu_time']:.0f} | {m['peak_rss_mib']:.0f} |")  # fmt: skip
+    mem = sorted((json.loads(f.read_text()) for f in d.glob("memory-*.json")),
+                 key=lambda m: (m["mode"], m["T"]))  # fmt: skip
+    if mem:
+        lines += ["", "Peak RSS of one run in a fresh process (`memory`): `plain` keeps every state "
+                  "on the 0.1 s output grid (`Scenario.run`), `stream` keeps one 60 s window of "
+                  "the 0.01 s grid.", "",
+                  "| mode | horizon (s) | status | peak RSS (MiB) | wall (s) | CPU (s) | max abs z1 after 50 s |",
+                  "|---|---|---|---|---|---|---|"]  # fmt: skip
+        for m in mem:
+            lines.append(f"| {m['mode']} | {m['T']:g} | {m['status']} | {m['maxrss_mb']:.0f} | "
+                         f"{m['wall']:.0f} | {m['cpu']:.0f} | {_g(m['max_z1_after50'])} |")  # fmt: skip
     lines += ["", "Wall times on a shared 2-core machine under load (CPU time is this process's).",
               "", "## Drift of the estimates after the first cycle", "",
               "End-of-cycle values: after cycle 1, after the last cycle, their change, the "
@@ -208,11 +240,17 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--out", type=Path, required=True)
     r.add_argument("--t-final", type=float, default=3600.0)
     r.add_argument("--window", type=float, default=60.0)
+    mm = sub.add_parser("memory")
+    mm.add_argument("mode", choices=["plain", "stream"])
+    mm.add_argument("t_final", type=float)
+    mm.add_argument("--out", type=Path, required=True)
     p = sub.add_parser("report")
     p.add_argument("dir", type=Path)
     p.add_argument("--doc", type=Path, default=Path("docs/endurance.md"))
     a = ap.parse_args(argv)
-    if a.cmd == "run":
+    if a.cmd == "memory":
+        print(json.dumps(memory(a.mode, a.t_final, a.out)))
+    elif a.cmd == "run":
         m = run(a.variant, a.out, a.t_final, a.window)
         print(json.dumps({k: v for k, v in m.items() if k != "windows"}))
     else:
