@@ -367,7 +367,8 @@ def comparison_figure(table: dict[str, Any], path: Path) -> None:
         mid = np.array([c["rate" if key == "success" else "mean"] for c in cells], dtype=float)
         lo = np.array([c["ci95"][0] for c in cells], dtype=float)
         hi = np.array([c["ci95"][1] for c in cells], dtype=float)
-        err = np.vstack([np.nan_to_num(mid - lo), np.nan_to_num(hi - mid)])
+        # clipped: a Wilson bound at a rate of 1 can round to just below it
+        err = np.clip(np.vstack([np.nan_to_num(mid - lo), np.nan_to_num(hi - mid)]), 0.0, None)
         ax.bar(x, np.nan_to_num(mid), yerr=err, capsize=3, color="tab:blue", alpha=0.8)
         ax.set_xticks(x, names, rotation=35, ha="right", fontsize=8)
         ax.set_title(label, fontsize=10)
