@@ -89,7 +89,7 @@ def analyse(meta: dict, log: dict) -> dict:
     """Per-cycle peaks, the first post-fault peak, bursts and the drift of the estimates."""
     ws = meta["windows"]
     t_end = ws[-1]["t1"]
-    n_cycles = int(np.floor(t_end / PERIOD + 1e-9))
+    n_cycles = int(np.ceil(t_end / PERIOD - 1e-9))  # a run that failed: its partial cycle too
 
     def peak(a: float, b: float) -> float:
         return max((w["max_abs_z1"] for w in ws if w["t1"] > a + 1e-9 and w["t0"] < b - 1e-9),
@@ -190,7 +190,9 @@ def report(d: Path, doc: Path) -> None:
         b = a["bursts"]
         verdict = (f"{len(b)} burst(s), in cycles {', '.join(str(j + 1) for j, _ in b)}"
                    if b else "no burst")  # fmt: skip
-        lines.append(f"- `{v}`: first post-fault peak {_g(a['first_peak'])}; per cycle: {cyc}; "
+        end = runs[v][0]["windows"][-1]["t1"]
+        lines.append(f"- `{v}` (ran to t = {end:g} s, {runs[v][0]['status']}): first post-fault "
+                     f"peak {_g(a['first_peak'])}; per cycle: {cyc}; "
                      f"{verdict}; largest after the first cycle: "
                      f"{_g(max(a['cycles'][1:], default=float('nan')))}.")  # fmt: skip
     if "full" in runs and len(runs) > 1:
