@@ -308,3 +308,96 @@ def test_comparison_errors(run: Result) -> None:
         plot_comparison({"ARFTC": run, "other": other}, "z1")
     with pytest.raises(ValueError, match="at least one run"):
         plot_comparison({}, "z1")
+
+
+# ---------------------------------------------------------------------------
+# the control axis after a start-up spike (zoomed panel, inset)
+# ---------------------------------------------------------------------------
+
+
+def _spiky(t: np.ndarray) -> np.ndarray:
+    """A start-up spike of 2e4 decaying in 0.05 s over a settled sinusoid of amplitude 1."""
+    return np.column_stack([2e4 * np.exp(-t / 0.05) + np.sin(t), 0.5 * np.cos(t)])
+
+
+def test_settled_window_brackets_the_settled_signal_not_the_spike():
+    from arftc.plots import settled_window
+
+    t = np.linspace(0.0, 20.0, 2001)
+    u = _spiky(t)
+    w = settled_window(t, u)
+    assert w is not None and w.peak > 1.9e4
+    after = u[t >= w.t_settle]
+    assert w.ylim[0] <= after.min() and w.ylim[1] >= after.max()
+    # the settled range: within 3x the late level (1) of it, never the spike (2e4)
+    assert -1.5 < w.ylim[0] and w.ylim[1] < 3.5
+    assert 0.0 < w.t_settle < 1.0  # the spike is over well before 1 s (3 x level at t = 0.5)
+    assert "zoom" in w.label and "2e+04" in w.label
+
+
+def test_settled_window_is_none_without_a_spike():
+    from arftc.plots import settled_window
+
+    t = np.linspace(0.0, 20.0, 2001)
+    assert settled_window(t, np.column_stack([np.sin(t), 3 * np.cos(t)])) is None
+    assert settled_window(t, 5.0 * np.exp(-t) + np.sin(t)) is None  # peak 5x level: readable
+    assert settled_window(t[:3], np.ones(3)) is None
+
+
+@pytest.fixture(scope="module")
+def printed_run() -> Result:
+    """Case 3 with the paper's printed constants, 0-8 s: a start-up peak of |u| about 2e4."""
+    from arftc.scenarios.builtin import get_builtin
+
+    r = get_builtin("paper-case3-printed-v1").run(options=SimulationOptions(t_final=8.0, dt=0.01))
+    assert r.ok
+    return r
+
+
+def test_plot_run_adds_a_zoomed_control_panel_after_a_spike(printed_run, tmp_path):
+    from arftc.plots import ZOOM_GID
+
+    fig = plot_run(printed_run, tmp_path / "spike.png")
+    zoomed = [ax for ax in fig.axes if ax.get_gid() == ZOOM_GID]
+    assert len(fig.axes) == 4 and len(zoomed) == 1
+    ax = zoomed[0]
+    t, u = printed_run.t, np.asarray(printed_run["u"])
+    text = " ".join(x.get_text() for x in ax.texts)
+    t_s = float(text.split("geq ")[1].split("$")[0])
+    settled = u[t >= t_s]
+    lo, hi = ax.get_ylim()
+    assert lo <= settled.min() and hi >= settled.max()
+    assert hi - lo < 0.02 * np.abs(u).max()  # readable: far below the spike
+    full = fig.axes[fig.axes.index(ax) - 1]
+    assert full.get_ylim()[1] >= np.abs(u).max() * 0.9 or full.get_ylim()[0] <= -np.abs(u).max()
+    assert "full range" in full.get_ylabel() and "zoom" in ax.get_ylabel()
+    assert (tmp_path / "spike.png").stat().st_size > 10_000
+
+
+def test_plot_run_has_no_zoom_panel_without_a_spike(run):
+    from arftc.plots import ZOOM_GID
+
+    fig = plot_run(run)  # the hand-tuned Case 2: peak about 12x the settled level
+    assert len(fig.axes) == 3 and not [ax for ax in fig.axes if ax.get_gid() == ZOOM_GID]
+
+
+def test_report_figure2_has_a_zoom_inset_after_a_spike(printed_run, tmp_path, monkeypatch):
+    from arftc.plots import ZOOM_GID
+    from arftc.report import figures
+
+    seen = {}
+    orig = figures.save_figure
+
+    def keep(fig, path):
+        seen["fig"] = fig
+        return orig(fig, path)
+
+    monkeypatch.setattr(figures, "save_figure", keep)
+    figures.figure2(printed_run, tmp_path / "fig2")
+    insets = [a for ax in seen["fig"].axes for a in ax.child_axes if a.get_gid() == ZOOM_GID]
+    assert len(insets) == 1
+    lo, hi = insets[0].get_ylim()
+    t_s = insets[0].get_xlim()[0]
+    settled = np.asarray(printed_run["u"])[printed_run.t >= t_s]
+    assert lo <= settled.min() and hi >= settled.max() and hi - lo < 200.0
+    assert "zoom" in insets[0].get_title()

@@ -11,6 +11,14 @@ global ``rcParams`` are left as they were.
 Fault onsets (``result.meta["breakpoints"]``) are drawn on every panel as thin
 dashed vertical lines (``gid="fault-onset"``), labelled "failure" on the top panel.
 
+A start-up spike of the control signal is typically 1e3-1e5 times its settled level in
+this scheme, which flattens the settled signal into a line on a linear axis. When
+:func:`settled_window` finds such a spike (peak over :data:`SPIKE_RATIO` times the
+settled level), :func:`plot_run` adds a second, zoomed panel below the control panel,
+showing ``t >= t_s`` on y-limits taken from the settled signal alone, and says so in the
+panel's label ("zoom, t >= t_s"; the peak is quoted); :func:`zoom_inset` does the same as an
+inset for fixed-layout figures (:mod:`arftc.report.figures`).
+
 Examples
 --------
 >>> from arftc.scenarios.paper import paper_scenario
@@ -41,12 +49,17 @@ __all__ = [
     "FAULT_GID",
     "JOURNAL_RC",
     "SINGLE_COLUMN",
+    "SPIKE_RATIO",
+    "ZOOM_GID",
+    "SettledWindow",
     "available_signals",
     "journal_style",
     "new_figure",
     "plot_comparison",
     "plot_run",
     "save_figure",
+    "settled_window",
+    "zoom_inset",
 ]
 
 #: Figure width (in) of a two-column (full page width) journal figure.
@@ -57,6 +70,13 @@ SINGLE_COLUMN = 3.5
 DPI = 200
 #: ``gid`` of the dashed vertical lines marking fault onsets.
 FAULT_GID = "fault-onset"
+
+#: ``gid`` of a zoomed axes (panel or inset) showing a control signal after its start-up.
+ZOOM_GID = "settled-zoom"
+#: A control signal whose peak exceeds its settled level by more than this gets a zoomed view.
+SPIKE_RATIO = 20.0
+#: Signals that are control inputs (they get a zoomed view of their settled part).
+_CONTROL_SIGNALS = ("u", "v", "u_star")
 
 #: Colour-blind-safe line colours (Okabe-Ito), dark enough for print.
 _COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
@@ -306,6 +326,167 @@ def new_figure(width: float, height: float) -> Figure:
 
 
 # ---------------------------------------------------------------------------
+# the settled part of a control signal with a start-up spike
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SettledWindow:
+    """Where a signal has settled after its start-up spike, and the y-limits that show it.
+
+    Attributes
+    ----------
+    t_settle : float
+        Start of the zoomed window (s).
+    ylim : (float, float)
+        y-limits bracketing the signal over ``t >= t_settle`` (with a small margin).
+    peak : float
+        Largest magnitude of the signal over the whole run.
+    level : float
+        Largest magnitude over ``t >= t_settle``.
+    """
+
+    t_settle: float
+    ylim: tuple[float, float]
+    peak: float
+    level: float
+
+    @property
+    def label(self) -> str:
+        """Short text naming the zoom, for a panel label or an inset title."""
+        return f"zoom, $t \\geq {self.t_settle:.3g}$ s (start-up peak {self.peak:.2g} off scale)"
+
+    @property
+    def short_label(self) -> str:
+        """The label shortened for an inset title."""
+        return f"zoom $t \\geq {self.t_settle:.3g}$ s (peak {self.peak:.2g})"
+
+
+def settled_window(
+    t: np.ndarray, data: np.ndarray, *, ratio: float = SPIKE_RATIO
+) -> SettledWindow | None:
+    """The settled part of a signal with a start-up spike, or None if it has none.
+
+    The settled level ``L`` is the largest magnitude over the second half of the run. The
+    signal has a spike when its peak exceeds ``ratio * L``; the window then starts just
+    after the last sample of the first half whose magnitude exceeds ``3 L`` (so a fault
+    transient of the first half larger than that is left out too; the full panel shows it).
+
+    Parameters
+    ----------
+    t : (N,) array
+        Sample times.
+    data : (N,) or (N, k) array
+        The signal (all components are taken together).
+    ratio : float
+        Peak-to-settled-level ratio above which a spike is reported.
+
+    Returns
+    -------
+    SettledWindow or None
+        None when there is no spike, or too few finite samples to tell.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 10.0, 1001)
+    >>> u = 1e4 * np.exp(-t / 0.05) + np.sin(t)
+    >>> w = settled_window(t, u)
+    >>> w.ylim[0] < -0.9 and w.ylim[1] < 2.0 and w.peak > 9e3
+    True
+    """
+    t = np.asarray(t, dtype=float)
+    arr = np.asarray(data, dtype=float)
+    arr = arr.reshape(arr.shape[0], -1)[: len(t)]
+    t = t[: len(arr)]
+    ok = np.all(np.isfinite(arr), axis=1)
+    t, arr = t[ok], arr[ok]
+    if len(t) < 8 or t[-1] <= t[0]:
+        return None
+    mag = np.max(np.abs(arr), axis=1)
+    half = t[0] + 0.5 * (t[-1] - t[0])
+    late = mag[t >= half]
+    level = float(late.max()) if late.size else 0.0
+    peak = float(mag.max())
+    if peak <= ratio * level or peak == 0.0:
+        return None
+    big = np.flatnonzero((mag > 3.0 * level) & (t < half))
+    i0 = min(int(big[-1]) + 1, len(t) - 1) if big.size else 0
+    settled = arr[i0:]
+    lo, hi = float(settled.min()), float(settled.max())
+    pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1e-12) * 0.1 + 1e-12
+    return SettledWindow(
+        t_settle=float(t[i0]),
+        ylim=(lo - pad, hi + pad),
+        peak=peak,
+        level=float(np.max(np.abs(settled))),
+    )
+
+
+def _is_control(name: str) -> bool:
+    base, _, idx = name.rpartition("_")
+    return name in _CONTROL_SIGNALS or (idx.isdigit() and base in _CONTROL_SIGNALS)
+
+
+def zoom_inset(
+    ax: Axes,
+    t: np.ndarray,
+    data: np.ndarray,
+    *,
+    onsets: Iterable[float] = (),
+    styles: Sequence[Mapping[str, Any]] | None = None,
+) -> Axes | None:
+    """An inset on ``ax`` zooming on the settled part of ``data`` after a start-up spike.
+
+    The inset (``gid`` :data:`ZOOM_GID`) shows ``t >= t_settle`` of :func:`settled_window`
+    on the settled y-limits and is titled with the window; it is put in the half of ``ax``
+    away from the settled level, so it hides the spike's empty side rather than the signal.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The full-range axes (already drawn).
+    t, data : arrays
+        The signal as drawn on ``ax``, ``(N,)`` and ``(N,)`` or ``(N, k)``.
+    onsets : iterable of float
+        Fault onsets to mark in the inset.
+    styles : sequence of mapping, optional
+        Line keyword arguments per component (colour, line style); by default those of
+        the first lines drawn on ``ax``.
+
+    Returns
+    -------
+    matplotlib.axes.Axes or None
+        The inset, or None when the signal has no spike (nothing is drawn).
+    """
+    t = np.asarray(t, dtype=float)
+    arr = np.asarray(data, dtype=float)
+    arr = arr.reshape(arr.shape[0], -1)
+    win = settled_window(t, arr)
+    if win is None:
+        return None
+    y0, y1 = ax.get_ylim()
+    centre = (0.5 * (win.ylim[0] + win.ylim[1]) - y0) / (y1 - y0) if y1 > y0 else 0.5
+    bottom = 0.47 if centre < 0.5 else 0.1
+    ins = ax.inset_axes((0.42, bottom, 0.55, 0.4))
+    ins.set_gid(ZOOM_GID)
+    sel = t[: len(arr)] >= win.t_settle
+    tt = t[: len(arr)][sel]
+    if styles is None:
+        drawn = [ln for ln in ax.get_lines() if ln.get_gid() != FAULT_GID]
+        styles = [{"color": ln.get_color(), "ls": ln.get_linestyle()} for ln in drawn] or None
+    for j in range(arr.shape[1]):
+        kw = dict(styles[j % len(styles)]) if styles else {}
+        ins.plot(tt, arr[sel, j], lw=0.7, **kw)
+    ins.set_xlim(float(tt[0]), float(tt[-1]))
+    ins.set_ylim(*win.ylim)
+    ins.set_title(win.short_label, fontsize=5.5, pad=2)
+    ins.tick_params(labelsize=5.5)
+    ins.grid(True)
+    _mark_faults(ins, [o for o in onsets if o >= win.t_settle], label=False)
+    return ins
+
+
+# ---------------------------------------------------------------------------
 # figures
 # ---------------------------------------------------------------------------
 
@@ -363,12 +544,24 @@ def plot_run(
         ref = _resolve(result, "y_r", units)
     t = np.asarray(result.t, dtype=float)
     onsets = _breakpoints(result)
+    # a control signal with a start-up spike gets a zoomed panel of its settled part below it
+    zooms = {
+        i: win
+        for i, sig in enumerate(resolved)
+        if _is_control(sig.name)
+        and (win := settled_window(t[: len(sig.data)], sig.data)) is not None
+    }
+    n_panels = len(names) + len(zooms)
     w = _width(width)
-    h = height if height is not None else 1.45 * len(names) + 0.45
+    h = height if height is not None else 1.45 * n_panels + 0.45
 
     with journal_style():
         fig = new_figure(w, h)
-        axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
+        all_axes = list(fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0])
+        axes, k = [], 0
+        for i in range(len(resolved)):
+            axes.append(all_axes[k])
+            k += 2 if i in zooms else 1
         for i, (ax, sig) in enumerate(zip(axes, resolved, strict=True)):
             n = len(sig.data)
             step = sig.name == "fault_mode" or sig.name.startswith("fault_mode_")
@@ -391,14 +584,33 @@ def plot_run(
             _legend(ax, n_lines)
             if not result.ok and result.failure is not None:
                 ax.axvline(result.failure.time, color="#D55E00", lw=0.7, ls=":", gid="run-failure")
-        axes[-1].set_xlabel("$t$ (s)")
+            if i in zooms:
+                _zoom_panel(all_axes[all_axes.index(ax) + 1], t, sig, zooms[i], onsets)
+                ax.set_ylabel(f"{ylabel}\n(full range)")
+        all_axes[-1].set_xlabel("$t$ (s)")
         if len(t):
-            axes[-1].set_xlim(float(t[0]), float(t[-1]))
+            all_axes[-1].set_xlim(float(t[0]), float(t[-1]))
         if title:
             axes[0].set_title(title)
         if path is not None:
             save_figure(fig, path)
     return fig
+
+
+def _zoom_panel(ax: Axes, t: np.ndarray, sig: _Signal, win: SettledWindow, onsets) -> None:
+    """The zoomed panel of a control signal: all of it drawn, y-limits of its settled part."""
+    n = len(sig.data)
+    for j, lab in enumerate(sig.labels):
+        ax.plot(t[:n], sig.data[:, j], label=lab)
+    ax.set_ylim(*win.ylim)
+    ax.axvspan(float(t[0]), win.t_settle, color="0.93", lw=0, zorder=0.5)
+    ax.set_ylabel(f"{sig.ylabel}\n(zoom)")
+    ax.set_gid(ZOOM_GID)
+    ax.text(
+        0.995, 0.96, win.label, transform=ax.transAxes, ha="right", va="top", fontsize=6.5,
+        color="0.25", bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1.0},
+    )  # fmt: skip
+    _mark_faults(ax, onsets, label=False)
 
 
 def plot_comparison(

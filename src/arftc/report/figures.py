@@ -1,4 +1,9 @@
-"""Figures 1-4 of the paper, redrawn from our runs in a journal style."""
+"""Figures 1-4 of the paper, redrawn from our runs in a journal style.
+
+A control panel whose start-up spike dwarfs the settled signal (the printed constants give
+peaks 1e3-1e4 times the settled level) gets an inset zooming on ``t >= t_s``, titled with
+the window and the peak (:func:`arftc.plots.zoom_inset`); the full-range axes stay as drawn.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +16,7 @@ from ..plots import (
     journal_style,
     new_figure,
     save_figure,
+    zoom_inset,
 )
 from ..simulate.result import Result
 
@@ -46,7 +52,8 @@ def figure2(r: Result, path: Path) -> list[Path]:
         for k in range(r["u"].shape[1]):
             ax1.plot(r.t, r["u"][:, k], label=f"$u_{k + 1}$", ls="-" if k == 0 else (0, (4, 1.5)))
         ax1.set_ylabel("$u_k$")
-        ax1.legend(loc="best")
+        ax1.legend(loc="upper left")
+        zoom_inset(ax1, r.t, r["u"], onsets=_onsets(r))
         ax2.plot(r.t, r.z1, color=COLORS["ARFTC"])
         ax2.set_ylabel("$z_1 = y - y_r$")
         for ax, tag in ((ax1, "(a)"), (ax2, "(b)")):
@@ -84,6 +91,8 @@ def figure_comparison(
             ax.legend(loc="upper left", ncols=2)
             if u_ylim is not None:
                 ax.set_ylim(*u_ylim)
+            else:  # a start-up spike: zoom on the settled signal in an inset
+                zoom_inset(ax, r.t, r["u"], onsets=_onsets(r))
         ax_k = axes[1, 1]
         for name, r in runs.items():
             key = "k" if "k" in r.signals else "rho_hat"
