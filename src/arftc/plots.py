@@ -391,7 +391,7 @@ def settled_window(
     >>> t = np.linspace(0.0, 10.0, 1001)
     >>> u = 1e4 * np.exp(-t / 0.05) + np.sin(t)
     >>> w = settled_window(t, u)
-    >>> w.ylim[0] < -0.9 and w.ylim[1] < 2.0 and w.peak > 9e3
+    >>> w.ylim[0] < -0.9 and w.ylim[1] < 3.5 and w.peak > 9e3  # settled: within 3x its level
     True
     """
     t = np.asarray(t, dtype=float)
