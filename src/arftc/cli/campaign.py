@@ -87,8 +87,11 @@ def campaign(
         f"(parent), {rep.maxrss_children_mib:.0f} MiB (largest worker)"
     )
     click.echo(summ.table())
+    from ..report.html import write_html_report
+
+    html = write_html_report(outdir / "summary.md")
     click.echo(
-        f"wrote {outdir / 'campaign.sqlite'}, {outdir / 'summary.md'} and {len(summ.plots)} plot files"
+        f"wrote {outdir / 'campaign.sqlite'}, {outdir / 'summary.md'}, {html} and {len(summ.plots)} plot files"
     )
 
 
@@ -106,7 +109,10 @@ def summarize(directory: str, no_plots: bool) -> None:
         _fail(str(exc))
         return
     click.echo(summ.markdown)
-    click.echo(f"wrote {Path(directory) / 'summary.md'} and {len(summ.plots)} plot files")
+    from ..report.html import write_html_report
+
+    html = write_html_report(Path(directory) / "summary.md")
+    click.echo(f"wrote {Path(directory) / 'summary.md'}, {html} and {len(summ.plots)} plot files")
 
 
 @main.command()

@@ -92,7 +92,10 @@ def tune(
             f"[95% CI {lo:.4g}, {hi:.4g}], worst {res.test['worst']:.4g}; base constants: "
             f"mean {res.baseline['mean']:.4g}"
         )
-    click.echo(f"wrote {out}/best.toml, summary.md, trials.csv")
+    from ..report.html import write_html_report
+
+    write_html_report(Path(out) / "summary.md", figures=["history.png", "importance.png"])
+    click.echo(f"wrote {out}/best.toml, summary.md, report.html, trials.csv")
 
 
 @main.command()

@@ -34,6 +34,7 @@ from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
 from .figures import figure1, figure2, figure_comparison, figure_diagnostics
+from .html import write_html_report
 from .tuned import HOW_TO, TunedConstants, load_tuned
 
 __all__ = [
@@ -298,6 +299,7 @@ def reproduce(
     report = out / "report.md"
     write_text_atomic(report, _report(rep, ov))
     rep.files.append(report)
+    rep.files.append(write_html_report(report))  # the same report as one page (report.html)
     return rep
 
 
