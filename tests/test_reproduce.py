@@ -193,7 +193,7 @@ def _check_claim(out, output, protocol: str, cid: str, t_final: float, expected:
     row = next(ln for ln in text.splitlines() if ln.startswith(f"| {cid} |"))
     assert row.split(" | ")[1 + cols.index(f"`{protocol}`")].strip(" |") == c["verdict"]
     assert f"**{c['statement']}** Criterion: {c['criterion']}." in text
-    line = f"   - `{protocol}`: **{c['verdict'].capitalize()}.** {c['numbers']}."
+    line = f"    - `{protocol}`: **{c['verdict'].capitalize()}.** {c['numbers']}."
     assert any(ln.startswith(line) for ln in text.splitlines()), line
     for v in cells.values():
         assert f"{v:.4f}" in c["numbers"]
@@ -343,7 +343,14 @@ def test_a_wrong_cell_flips_the_verdict():
 
 
 def _check_files(out, protocols) -> None:
-    for p in ("report.md", "metrics.csv", "metrics.md", "claims.json", "diagnostics.json"):
+    for p in (
+        "report.md",
+        "report.html",
+        "metrics.csv",
+        "metrics.md",
+        "claims.json",
+        "diagnostics.json",
+    ):
         assert (out / p).stat().st_size > 0
     for protocol in protocols:
         sfx = "" if protocol == "default" else f"_{protocol}"
@@ -487,7 +494,7 @@ def test_report_text_follows_the_numbers(short_pair):
         assert ("of similar size" in s) == (ratio < 1.5)
         # claim 1 with this run's numbers; claims 2 and 3 need the failure (t = 30 s)
         v = float(row[("default", 1, "ARFTC")]["max_z1_settled"])
-        assert f"ARFTC max|z1| = {v:.4f}" in _line(text, "   - `default`: **Holds.**")
+        assert f"ARFTC max|z1| = {v:.4f}" in _line(text, "    - `default`: **Holds.**")
         doc = json.loads((out / "claims.json").read_text())
         assert doc["verdicts"]["case2-stuck"]["default"] == "not evaluated"
         assert doc["verdicts"]["case1-tracking"]["tuned"] == "skipped"

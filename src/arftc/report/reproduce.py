@@ -1127,7 +1127,7 @@ def _claim_details(rep: Reproduction) -> str:
         recs = [r for r in rep.claims if r["id"] == c.id]
         out.append(f"{i + 1}. **{c.statement}** Criterion: {recs[0]['criterion']}.")
         for r in recs:
-            line = f"   - `{r['protocol']}`: **{r['verdict'].capitalize()}.** {r['numbers']}."
+            line = f"    - `{r['protocol']}`: **{r['verdict'].capitalize()}.** {r['numbers']}."
             if r["protocol"] == "tuned" and r.get("held_out"):
                 line += " Held-out (the comparison's draws; a run's score is its metric, or a "
                 line += "graded penalty when it fails or breaks a budget): " + "; ".join(
@@ -1141,7 +1141,7 @@ def _claim_details(rep: Reproduction) -> str:
                 line += "."
             out.append(line)
         for p in rep.skipped:
-            out.append(f"   - `{p}`: skipped (see Protocols).")
+            out.append(f"    - `{p}`: skipped (see Protocols).")
     return "\n".join(out)
 
 
@@ -1173,16 +1173,16 @@ def _plant_text(rep: Reproduction) -> str:
     docs = {case: scenario_to_dict(rep.scenarios[(p0, case, "ARFTC")]) for case in CASES}
     pl = docs[1]["plant"]
     lines = [
-        f"Plant (eq. 63, the reading of the guide): f = {pl.get('f')}, b = {pl.get('b')}, "
-        f"beta = {pl.get('beta')}, F = {pl.get('F')}, phi0 = {pl.get('phi0')} (f, b unknown to "
-        "the controllers; F, beta known); reference "
-        f"{json.dumps(docs[1].get('reference'))}, x(0) = {docs[1].get('x0')}."
+        f"Plant (eq. 63, the reading of the guide): f = `{pl.get('f')}`, b = `{pl.get('b')}`, "
+        f"beta = `{pl.get('beta')}`, F = `{pl.get('F')}`, phi0 = `{pl.get('phi0')}` (f, b "
+        "unknown to the controllers; F, beta known); reference "
+        f"`{json.dumps(docs[1].get('reference'))}`, x(0) = `{docs[1].get('x0')}`."
     ]
     for case in CASES:
         d = docs[case]
-        lines.append(
-            f"Case {case}: faults {json.dumps(d.get('faults', []))}; disturbance "
-            f"{d['plant'].get('disturbance')}."
+        lines.append(  # code spans: expressions such as 3*y^2 are not Markdown emphasis
+            f"Case {case}: faults `{json.dumps(d.get('faults', []))}`; disturbance "
+            f"`{d['plant'].get('disturbance')}`."
         )
     return " ".join(lines)
 
@@ -1193,7 +1193,7 @@ def _report(rep: Reproduction, ov: dict[str, Any]) -> str:
         ""
         if t_final >= 60.0
         else f"\nThe horizon here is {t_final:g} s, shorter than the paper's 60 s, so every "
-        f"window ends at {t_final:g} s and the verdicts are about these shorter windows."
+        f"window ends at {t_final:g} s and the verdicts are about these shorter windows.\n"
     )
     o = rep.scenarios[next(iter(rep.scenarios))].options
     protos = "\n".join(f"- `{p}`: {PROTOCOL_LABELS[p]}." for p in (*rep.protocols, *rep.skipped))
