@@ -155,6 +155,12 @@ def _browser():
 
 
 @pytest.fixture(scope="module")
+def sync_playwright():
+    """Playwright's entry point; resolved before ``reports`` so a skip costs no simulation."""
+    return _browser()
+
+
+@pytest.fixture(scope="module")
 def reports(tmp_path_factory) -> dict[str, Path]:
     """The three report.html files, made by the commands a user types (small sizes)."""
     tmp = tmp_path_factory.mktemp("reports")
@@ -184,10 +190,9 @@ def reports(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.mark.slow
-def test_the_three_reports_render_in_headless_chromium(reports, tmp_path):
+def test_the_three_reports_render_in_headless_chromium(sync_playwright, reports, tmp_path):
     """Each report renders with no console error or failed load, its images decode, a table
     sorts by a click; a screenshot of each is written (ARFTC_SCREENSHOTS=DIR keeps copies)."""
-    sync_playwright = _browser()
     keep = os.environ.get("ARFTC_SCREENSHOTS")
     with sync_playwright() as pw:
         browser = pw.chromium.launch_persistent_context(
