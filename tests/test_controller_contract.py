@@ -5,7 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from arftc.controllers import ARFTC, CONTROLLER_TYPES, RAC, ARFTCParameters, RACParameters
+from arftc.controllers import (
+    ARFTC,
+    CONTROLLER_TYPES,
+    PID,
+    RAC,
+    SMC,
+    ARFTCParameters,
+    FixedGainBackstepping,
+    FixedGainParameters,
+    PIDParameters,
+    RACParameters,
+    SMCParameters,
+)
 from arftc.faults import FaultSchedule, LossOfEffectiveness, StuckActuator
 from arftc.reference import Sinusoid
 from arftc.testing import check_controller
@@ -25,6 +37,14 @@ FACTORIES = {
         RACParameters(c=1.0, gamma_mu=2.0, gamma_nu=2.0, q=Q3 if plant.n == 3 else None),
         stuck_basis=("sin(t)",),
     ),
+    "FGB": lambda plant: FixedGainBackstepping(
+        plant.known,
+        [GRID] * plant.n,
+        FixedGainParameters(c=1.0, q=Q3 if plant.n == 3 else None, theta_hat0={"kappa": 1.0}),
+        stuck_basis=("sin(t)",),
+    ),
+    "PID": lambda plant: PID(plant.known, PIDParameters(kp=2.0, ki=1.0, kd=1.0, u_max=5.0)),
+    "SMC": lambda plant: SMC(plant.known, SMCParameters(k=2.0, k_s=1.0, t_filter=0.1)),
 }
 PLANTS = {"rho2": rho2_span_plant, "rho2_m1": rho2_m1_span_plant, "rho3": rho3_span_plant}
 

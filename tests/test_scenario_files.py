@@ -313,7 +313,7 @@ CASES: list[tuple[str, Any, str]] = [
     ("boolean in a function", _set("plant.phi0[1]", False), "plant.phi0[1]"),
     ("integer id", _set("id", 7), "id"),
     ("unknown reference type", _set("reference.type", "square"), "reference.type"),
-    ("unknown controller type", _set("controller.type", "PID"), "controller.type"),
+    ("unknown controller type", _set("controller.type", "LQR"), "controller.type"),
     ("unknown fault type", _set("faults[0].type", "broken"), "faults[0].type"),
     ("unknown integrator", _set("simulation.method", "euler"), "simulation.method"),
     ("unknown multistep", _set("simulation.multistep", "gear"), "simulation.multistep"),

@@ -152,8 +152,14 @@ def _params(cls: type) -> type:
     return cls.__dataclass_fields__["params"].default_factory
 
 
+def _on_kfilters(cls: type) -> bool:
+    """Does the controller take RBF networks and stuck signals (the K-filter ones do)?"""
+    return "rbf" in cls.__dataclass_fields__
+
+
 _CTRL_DOCS = [
-    Annotated[_tagged(k, _params(c), **_CTRL_EXTRA), Tag(k)] for k, c in CONTROLLER_TYPES.items()
+    Annotated[_tagged(k, _params(c), **(_CTRL_EXTRA if _on_kfilters(c) else {})), Tag(k)]
+    for k, c in CONTROLLER_TYPES.items()
 ]
 ControllerDoc = Annotated[Union[tuple(_CTRL_DOCS)], _by_type("ARFTC")]  # noqa: UP007
 
@@ -258,7 +264,11 @@ def _rbf(e: Any) -> RBFNetwork | None:
 
 
 def _controller(c: Any, plant: Plant, faults: list[Any], b: _Builder) -> Any:
-    cls, basis = CONTROLLER_TYPES[c.type], c.stuck_basis
+    cls = CONTROLLER_TYPES[c.type]
+    if not _on_kfilters(cls):  # output-only controllers (PID, SMC): the model and the params
+        params = b("controller", lambda: _build(c, _params(cls)))
+        return None if params is None else b("controller", lambda: cls(plant.known, params))
+    basis = c.stuck_basis
     if basis is None:  # the faults' signals, each once
         basis = list(dict.fromkeys(s for f in faults for s in getattr(f, "signals", ())))
     entries = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n
@@ -378,7 +388,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     if not code:  # actuators are numbered 1..q, theta_hat0 and the networks as files give them
         cfg = sc.config()
         cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
-        cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": list(map(_rbf_data, ctrl.rbf))}
+        if _on_kfilters(type(ctrl)):
+            cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": [*map(_rbf_data, ctrl.rbf)]}
         code = [p for p, v, _ in nodes(cfg) if isinstance(v, str) and v.startswith(PYTHON_CALLABLE)]
     if code:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"

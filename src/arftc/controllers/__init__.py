@@ -1,9 +1,13 @@
-"""Controllers: the ARFTC scheme and the RAC baseline, on one K-filter backstepping skeleton."""
+"""Controllers: ARFTC and the RAC and fixed-gain baselines on one K-filter backstepping
+skeleton; the PID and sliding-mode baselines on the output alone."""
 
 from .arftc import ARFTC, ARFTCParameters
 from .base import CONTROLLER_TYPES, Controller, ControllerExpressions, register_controller
+from .fixed_gain import FixedGainBackstepping, FixedGainParameters
 from .kfilter_backstepping import KFilterBackstepping
+from .pid import PID, PIDParameters
 from .rac import RAC, RACParameters
+from .smc import SMC, SMCParameters
 
 __all__ = [
     "ARFTC",
@@ -11,8 +15,14 @@ __all__ = [
     "CONTROLLER_TYPES",
     "Controller",
     "ControllerExpressions",
+    "FixedGainBackstepping",
+    "FixedGainParameters",
     "KFilterBackstepping",
+    "PID",
+    "PIDParameters",
     "RAC",
     "RACParameters",
+    "SMC",
+    "SMCParameters",
     "register_controller",
 ]

@@ -85,6 +85,7 @@ class KFilterBackstepping(Controller):
 
     name: ClassVar[str]
     logged: ClassVar[tuple[str, ...]] = ("theta_hat", "l", "xi")
+    adaptive: ClassVar[bool] = True  # False: thetahat constant, Gamma structurally zero
 
     model: KnownModel
     rbf: tuple[RBFNetwork | None, ...]
@@ -98,7 +99,8 @@ class KFilterBackstepping(Controller):
         object.__setattr__(self, "filters", flt)
         object.__setattr__(self, "_c", per_step("c", self.params.c, rho))
         object.__setattr__(self, "_d", per_step("d", self.params.d, rho))
-        object.__setattr__(self, "_Gamma", gamma_diagonal(flt, self.params))
+        gamma = gamma_diagonal(flt, self.params) if self.adaptive else np.zeros(0)
+        object.__setattr__(self, "_Gamma", gamma)
         object.__setattr__(
             self, "_theta0", theta_vector(flt, self.params.theta_hat0, "controller.theta_hat0")
         )
@@ -180,7 +182,9 @@ class KFilterBackstepping(Controller):
         p = {
             "c": ps.vector("c", self._c),  # type: ignore[attr-defined]
             "d": ps.vector("d", self._d),  # type: ignore[attr-defined]
-            "Gamma": ps.vector("Gamma", self._Gamma),  # type: ignore[attr-defined]
+            "Gamma": ps.vector("Gamma", self._Gamma)  # type: ignore[attr-defined]
+            if self.adaptive
+            else ca.SX.zeros(flt.n_theta),
         }
         p.update(self._runtime(ps))
         return flt, p
