@@ -90,3 +90,51 @@ def test_contract_catches_a_wrong_rate():
             Sinusoid(0.5, 0.5),
             x0=[0.1, 0.0, -0.1],
         )
+
+
+@pytest.mark.slow  # five symbolic builds and a campaign: ~20 s of CPU, minutes on a loaded machine
+def test_every_controller_type_runs_from_files_set_and_campaign_variants(tmp_path):
+    """Each type by name: `--set controller.type=...` on a built-in, a file round trip
+    (`arftc show` output read back), and as a campaign variant (one draw, 2 s)."""
+    from click.testing import CliRunner
+
+    from arftc.cli import main
+    from arftc.config.files import load_scenario, scenario_toml
+    from arftc.config.scenario import scenario_from_dict, scenario_to_dict
+
+    for name in sorted(CONTROLLER_TYPES):
+        sc = load_scenario("paper-case2-v1", {"controller.type": name})
+        assert sc.controller.to_config()["type"] == name
+        d = scenario_to_dict(sc)
+        again = scenario_from_dict(d)
+        assert scenario_to_dict(again) == d
+        assert again.controller.to_config() == sc.controller.to_config()
+        (tmp_path / f"{name}.toml").write_text(scenario_toml(sc))
+    variants = "\n".join(f'[variants.{n}]\n"controller.type" = "{n}"\n' for n in CONTROLLER_TYPES)
+    spec = tmp_path / "camp.toml"
+    spec.write_text(
+        '[campaign]\nname = "types"\nbase = "paper-case2-v1"\nseed = 1\nruns = 1\njit = false\n'
+        '[set]\n"simulation.t_final" = 2.0\n' + variants
+    )
+    res = CliRunner().invoke(
+        main, ["campaign", str(spec), "--out", str(tmp_path / "c"), "--no-progress"]
+    )
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["summarize", str(tmp_path / "c")])
+    assert res.exit_code == 0, res.output
+    for n in CONTROLLER_TYPES:
+        assert n in res.output
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            str(tmp_path / "PID.toml"),
+            "--out",
+            str(tmp_path / "r"),
+            "--t-final",
+            "2",
+            "--set",
+            "controller.kp=50",
+        ],  # fmt: skip
+    )
+    assert res.exit_code == 0, res.output

@@ -101,3 +101,28 @@ def test_a_forty_trial_study_compiles_once_per_structure():
     assert after["jit_compiled"] - before["jit_compiled"] == 2  # right-hand side + signals
     assert after["integrators_built"] - before["integrators_built"] == 1  # one chunk shape
     assert len(finals) == 40  # and every trial's constants did reach the compiled code
+
+
+@pytest.mark.parametrize(
+    ("ctype", "space"),
+    [
+        ("FGB", {"c[0]": (0.5, 20.0), "c[1]": (1.0, 30.0), "rho_hat": (0.2, 5.0), "l": (1.0, 6.0)}),
+        ("PID", {"kp": (1.0, 300.0), "ki": (0.1, 100.0), "kd": (0.5, 50.0), "u_max": (50.0, 5e3)}),
+        ("SMC", {"k": (1.0, 300.0), "k_s": (0.1, 50.0), "lam": (0.3, 10.0), "phi": (0.01, 1.0)}),
+    ],
+)
+def test_a_baseline_study_compiles_once_per_structure(ctype, space):
+    """Eight distinct constant sets of a baseline, given as `--set` overrides: one compile."""
+    from arftc.config.files import load_scenario
+
+    rng = np.random.default_rng(11)
+    before = cache_info()
+    finals = set()
+    for _ in range(8):
+        sets = {f"controller.{k}": float(rng.uniform(*lo_hi)) for k, lo_hi in space.items()}
+        sc = load_scenario("paper-case2-v1", {"controller.type": ctype, **sets})
+        res = sc.run(options=replace(sc.options, t_final=0.2, dt=0.05, jit=True))
+        finals.add(round(float(res["y"][-1]), 12))
+    after = cache_info()
+    assert after["jit_compiled"] - before["jit_compiled"] == 2  # right-hand side + signals
+    assert len(finals) == 8  # every set of constants reached the compiled code
