@@ -133,3 +133,44 @@ def test_no_adaptation_gain_and_constants_are_runtime_parameters():
 def test_bad_constants_are_refused_by_key_path(key, value):
     with pytest.raises(ConfigError, match=f"controller.{key}"):
         FixedGainParameters(**{key: value})
+
+
+TERMS = (
+    "abar1.damping",
+    "abar1.omega0",
+    "abar1.regressor",
+    "alpha1.rho_hat",
+    "z2.reference",
+    "z3.reference",
+    "u_star.reference",
+)
+
+
+@pytest.mark.parametrize("term", TERMS)
+def test_every_named_term_enters_the_law(term):
+    """Removing any one of FGB's own named terms changes the command (rho = 3)."""
+
+    class Without(FixedGainBackstepping):
+        def _term(self, name, value):
+            return 0 * value if name == term else value
+
+    plant = span_plant(3, 3, 2, [[1.0, 0.5]], W3, F3, "p3")
+    prm = FixedGainParameters(c=1.2, d=0.4, rho_hat=0.6, l=1.7, q=Q3, theta_hat0={"W": 0.1})
+    rbf = [GRID] * 3
+    yr = np.array([0.4, -0.3, 0.2, 0.1])
+    ctrl = FixedGainBackstepping(plant.known, rbf, prm)
+    x = ctrl.init(0.0, 0.2, yr) + 0.3 * np.random.default_rng(5).standard_normal(ctrl.layout().size)
+    full = ctrl.derivative(0.7, 0.25, x, yr)[1]
+    cut = Without(plant.known, rbf, prm).derivative(0.7, 0.25, x, yr)[1]
+    assert np.max(np.abs(full - cut)) > 1e-6
+
+
+def test_to_config_lists_every_field():
+    prm = FixedGainParameters(c=(1.0, 2.0), d=0.3, sign=-1, rho_hat=0.4, l=2.5, q=(2.0, 1.0),
+                              theta_hat0={"kappa": 1.1}, zero_initial_errors=False)  # fmt: skip
+    plant = span_plant(2, 2, 2, [[1.0, 0.5]], W2, None, "p")
+    cfg = FixedGainBackstepping(plant.known, [GRID, GRID], prm).to_config()
+    assert cfg["type"] == "FGB"
+    expect = {"c": [1.0, 2.0], "d": 0.3, "sign": -1, "rho_hat": 0.4, "l": 2.5, "q": [2.0, 1.0],
+              "theta_hat0": {"kappa": 1.1}, "zero_initial_errors": False}  # fmt: skip
+    assert {k: cfg[k] for k in expect} == expect

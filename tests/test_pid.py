@@ -109,3 +109,31 @@ def test_constants_are_runtime_parameters():
 def test_bad_constants_are_refused_by_key_path(key, value):
     with pytest.raises(ConfigError, match=f"controller.{key}"):
         PIDParameters(**{key: value})
+
+
+TERMS = ("u.p", "u.i", "u.d", "u.sign", "integral.e", "integral.windup")
+
+
+@pytest.mark.parametrize("term", TERMS)
+def test_every_named_term_enters_the_law(term):
+    """Removing any one named term (Controller._term) changes (s', v) at a saturated sample."""
+
+    class Without(PID):
+        def _term(self, name, value):
+            return 0 * value if name == term else value
+
+    plant = linear_plant()
+    prm = PIDParameters(kp=3.0, ki=0.7, kd=2.0, t_filter=0.2, u_max=2.0, t_track=0.3)
+    args = (0.0, 0.5, np.array([0.4, 0.1]), np.array([1.0, 0.0, 0.0]))
+    full = np.concatenate(PID(plant.known, prm).derivative(*args))
+    cut = np.concatenate(Without(plant.known, prm).derivative(*args))
+    assert np.max(np.abs(full - cut)) > 1e-3
+
+
+def test_to_config_lists_every_field():
+    from dataclasses import asdict
+
+    prm = PIDParameters(kp=3.0, ki=0.7, kd=2.0, t_filter=0.2, u_max=2.0, t_track=0.3, sign=-1)
+    cfg = PID(linear_plant().known, prm).to_config()
+    assert cfg == {"type": "PID", **asdict(prm)}
+    assert PIDParameters(**{k: v for k, v in cfg.items() if k != "type"}) == prm

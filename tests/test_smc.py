@@ -109,3 +109,31 @@ def test_constants_are_runtime_parameters():
 def test_bad_constants_are_refused_by_key_path(key, value):
     with pytest.raises(ConfigError, match=f"controller.{key}"):
         SMCParameters(**{key: value})
+
+
+TERMS = ("s.e0", "s.e1", "s.e2", "u.sign", "u.linear", "u.switching")
+
+
+@pytest.mark.parametrize("term", TERMS)
+def test_every_named_term_enters_the_law(term):
+    """Removing any one named term (Controller._term) changes the command (rho = 3)."""
+
+    class Without(SMC):
+        def _term(self, name, value):
+            return 0 * value if name == term else value
+
+    plant = Plant(n=3, rho=3, q=1, b=[[1.0]], f=[0, 0, 0])
+    prm = SMCParameters(lam=1.5, k=4.0, k_s=0.7, phi=3.0, t_filter=0.2)
+    args = (0.0, 0.4, np.array([0.2, -0.1]), np.array([0.1, 0.0, 0.0, 0.0]))
+    full = SMC(plant.known, prm).derivative(*args)[1]
+    cut = Without(plant.known, prm).derivative(*args)[1]
+    assert np.max(np.abs(full - cut)) > 1e-3
+
+
+def test_to_config_lists_every_field():
+    from dataclasses import asdict
+
+    prm = SMCParameters(lam=1.5, k=4.0, k_s=0.7, phi=0.3, t_filter=0.2, layer="tanh", sign=-1)
+    cfg = SMC(double_integrator().known, prm).to_config()
+    assert cfg == {"type": "SMC", **asdict(prm)}
+    assert SMCParameters(**{k: v for k, v in cfg.items() if k != "type"}) == prm
