@@ -137,3 +137,18 @@ def test_to_config_lists_every_field():
     cfg = SMC(double_integrator().known, prm).to_config()
     assert cfg == {"type": "SMC", **asdict(prm)}
     assert SMCParameters(**{k: v for k, v in cfg.items() if k != "type"}) == prm
+
+
+def test_named_coefficients_of_beta_are_runtime_parameters():
+    """beta's coefficient g ([parameters]) is `controller.known.g`: same structure, new value."""
+    plants = [
+        Plant(n=2, rho=2, q=1, b=[[1.0]], f=[0, 0], beta=["1 + g*y^2"], parameters={"g": g})
+        for g in (1.0, 3.0)
+    ]
+    prm = SMCParameters(lam=1.0, k=0.0, k_s=1.0)
+    ctrls = [SMC(p.known, prm) for p in plants]
+    assert "controller.known.g" in ctrls[0].expressions().param_names
+    keys = {ClosedLoop(p, c, STEP).structure_key for p, c in zip(plants, ctrls, strict=True)}
+    assert len(keys) == 1
+    v = [c.derivative(0.0, 0.5, np.array([0.5]), np.array([0.0, 0.0, 0.0]))[1] for c in ctrls]
+    np.testing.assert_allclose(np.concatenate(v), [-0.5 / 1.25, -0.5 / 1.75], rtol=1e-14)

@@ -163,7 +163,7 @@ class PID(Controller):
             "integral": T("integral.e", ki * e) + T("integral.windup", (v_sat - v) / tt),
             "d_filter": deriv,
         }
-        beta = self.model.beta(y)
+        beta = self.model.lifted(ps).beta(y)  # its named coefficients: runtime too
         return ControllerExpressions(
             t=t,
             y=y,

@@ -155,7 +155,7 @@ class SMC(Controller):
         ratio = sigma / phi
         sw = ca.tanh(ratio) if prm.layer == "tanh" else ca.fmin(ca.fmax(ratio, -1.0), 1.0)
         u_star = -T_("u.sign", sign) * (T_("u.linear", ks * sigma) + T_("u.switching", k * sw))
-        beta = self.model.beta(y)
+        beta = self.model.lifted(ps).beta(y)  # its named coefficients: runtime too
         return ControllerExpressions(
             t=t,
             y=y,
