@@ -56,12 +56,18 @@ nav:
   - Gallery: gallery.md
   - HTML reports: reports.md
   - Guides:
+      - Does my design satisfy the theorem?: check.md
       - Scenario files: scenarios.md
       - Campaigns: campaigns.md
       - Tuning: tuning.md
       - Comparison protocol: comparison.md
       - Step-wise controller: stepwise.md
+      - Deployment (sampling, limits, noise, delay): deployment.md
       - Performance: performance.md
+  - Studies:
+      - Ablations: ablations.md
+      - Baselines: baselines.md
+      - Endurance: endurance.md
   - The paper:
       - Paper map: paper-map.md
       - Readings: readings.md

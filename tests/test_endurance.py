@@ -92,6 +92,26 @@ def _drift(rec, name):
 
 
 @pytest.mark.slow
+def test_first_four_cycles_estimates_stay_bounded():
+    """CI's share of the hour: its first 1200 s (four stuck/repair/LOE/repair cycles, about
+    11 s; the hour itself, about 6 min of CPU, most of it after the cycle-5 burst, is marked
+    ``endurance``). Cycles 2-4 peak below the first post-fault peak (0.343, 0.071, 0.087
+    against 0.459 in docs/endurance.md) and the estimates stay inside the hour's bounds."""
+    sc = endurance_scenario(1200.0)
+    rec = run_streaming(sc.loop, sc.x0, replace(sc.options, dt=0.01), window=60.0)
+    assert rec.status.value == "ok"
+    first = rec.max_abs_z1(EVENTS[0], EVENTS[1])
+    assert max(rec.max_abs_z1(300.0 * j, 300.0 * (j + 1)) for j in (1, 2, 3)) < first
+    after = rec.t >= 300.0
+    assert rec.log["norm_theta_hat"][after].max() < 10.0
+    assert 0.0 <= rec.log["psi_hat"][after].min() and rec.log["psi_hat"][after].max() < 3.0
+    assert 3.0 < rec.log["k"][after].min() and rec.log["k"][after].max() < 15.0
+    assert 1.0 <= rec.log["l"][after].min() and rec.log["l"][after].max() < 20.0
+    th = _drift(rec, "norm_theta_hat")
+    assert abs(th[-1] - th[0]) < 2.0, th
+
+
+@pytest.mark.endurance  # ~6 min of CPU: `pytest -m endurance` (not in CI's 15-minute budget)
 def test_one_hour_estimates_stay_bounded():
     """One hour of stuck/repair/LOE/repair cycles (docs/endurance.md, measured there with the same
     code: ||thetahat|| <= 4.42, psihat <= 1.72, k in [3.43, 10.3], l in [1.19, 11.6] after the
@@ -113,7 +133,7 @@ def test_one_hour_estimates_stay_bounded():
     assert abs(th[-1] - th[0]) < 2.0, th  # measured 0.49 between the ends of cycles 1 and 12
 
 
-@pytest.mark.slow
+@pytest.mark.endurance  # ~2.5 min of CPU until the solver gives up at t = 1318 s
 def test_without_any_leakage_thetahat_drifts_and_the_run_bursts():
     """No leakage on any estimate (``ablate = ["switching_sigma"]`` and ``sigma_psi = 0``):
     measured in docs/endurance.md, psihat creeps up every cycle (0.68 -> 1.13 over cycles 1-4),

@@ -91,14 +91,15 @@ SIGN_BOUNDS = {
 
 
 def _sign_scenario(variant: str, case: int):
-    if variant == "negated-b":
-        return paper_scenario(case, negate_b=True)
+    if variant == "negated-b":  # 5.5M steps: compiled (about 3x faster, same tolerances)
+        sc = paper_scenario(case, negate_b=True)
+        return replace(sc, options=replace(sc.options, jit=True))
     return paper_scenario(case, params=replace(paper_arftc_parameters(), k0=0.0))
 
 
 @pytest.mark.parametrize(
     ("variant", "case"),
-    # negated b: ~80-120 s a run (a stiff start-up), so slow; k(0) = 0: ~2 s
+    # negated b: ~30 s a run compiled (a stiff start-up), so slow; k(0) = 0: ~2 s
     [pytest.param("negated-b", c, marks=pytest.mark.slow) for c in (1, 2, 3)]
     + [("k0=0", c) for c in (1, 2, 3)],
 )
