@@ -275,7 +275,7 @@ def plot_curves(curves: Sequence[SuccessCurve], colors: Mapping[str, str]) -> An
             ax.errorbar(
                 x,
                 rate,
-                yerr=[rate - lo, hi - rate],
+                yerr=np.clip([rate - lo, hi - rate], 0.0, None),  # rounding at 0 and 1
                 color=colors.get(v),
                 marker="o",
                 ms=3,
