@@ -7,6 +7,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..core.files import json_ready
+
 __all__ = ["Finding", "exit_code", "format_findings", "findings_json"]
 
 Verdict = Literal["PASS", "FAIL", "UNKNOWN"]
@@ -53,26 +55,9 @@ class Finding:
             "verdict": self.verdict,
             "summary": self.summary,
             "details": list(self.details),
-            "numbers": _jsonable(self.numbers),
+            "numbers": json_ready(self.numbers),
             "fix": list(self.fix),
         }
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if np.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    return obj
 
 
 def exit_code(findings: list[Finding]) -> int:

@@ -22,7 +22,8 @@ from .._validation import ConfigError
 from ..core.layout import StateLayout
 from ..core.parameters import RuntimeParameters
 from ..plant import KnownModel
-from .base import Controller, ControllerExpressions, register_controller
+from .base import ControllerExpressions, register_controller
+from .output_feedback import OutputFeedback
 
 __all__ = ["PID", "PIDParameters"]
 
@@ -91,7 +92,7 @@ class PIDParameters:
 @final
 @register_controller
 @dataclass(frozen=True, eq=False)
-class PID(Controller):
+class PID(OutputFeedback):
     """PID with a filtered derivative, an output limit and back-calculation anti-windup.
 
     With ``e = y_r - y`` and the state blocks ``integral`` (``I``, the integral term) and
@@ -119,22 +120,10 @@ class PID(Controller):
 
     name: ClassVar[str] = "PID"
 
+    params_type: ClassVar[type] = PIDParameters
+
     model: KnownModel
     params: PIDParameters = field(default_factory=PIDParameters)
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.model, KnownModel):
-            raise ConfigError("controller.model", "must be a KnownModel (use plant.known)")
-        if not isinstance(self.params, PIDParameters):
-            raise ConfigError("controller", "params must be PIDParameters")
-
-    @property
-    def rho(self) -> int:
-        return self.model.rho
-
-    @property
-    def q(self) -> int:
-        return self.model.q
 
     def layout(self) -> StateLayout:
         return StateLayout((("integral", (1, 1)), ("d_filter", (1, 1))))

@@ -24,7 +24,8 @@ from .._validation import ConfigError
 from ..core.layout import StateLayout
 from ..core.parameters import RuntimeParameters
 from ..plant import KnownModel
-from .base import Controller, ControllerExpressions, register_controller
+from .base import ControllerExpressions, register_controller
+from .output_feedback import OutputFeedback
 
 __all__ = ["SMC", "SMCParameters"]
 
@@ -87,7 +88,7 @@ class SMCParameters:
 @final
 @register_controller
 @dataclass(frozen=True, eq=False)
-class SMC(Controller):
+class SMC(OutputFeedback):
     """Boundary-layer sliding-mode control on filtered output derivatives, any ``rho``.
 
     With ``r = rho - 1``, ``e = y - y_r`` and the filter state ``w`` (``r`` entries)::
@@ -113,22 +114,10 @@ class SMC(Controller):
 
     name: ClassVar[str] = "SMC"
 
+    params_type: ClassVar[type] = SMCParameters
+
     model: KnownModel
     params: SMCParameters = field(default_factory=SMCParameters)
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.model, KnownModel):
-            raise ConfigError("controller.model", "must be a KnownModel (use plant.known)")
-        if not isinstance(self.params, SMCParameters):
-            raise ConfigError("controller", "params must be SMCParameters")
-
-    @property
-    def rho(self) -> int:
-        return self.model.rho
-
-    @property
-    def q(self) -> int:
-        return self.model.q
 
     def layout(self) -> StateLayout:
         return StateLayout((("d_filter", (self.rho - 1, 1)),))

@@ -9,6 +9,7 @@ later ``tune``) goes through :func:`atomic_path` or :func:`write_text_atomic`.
 
 from __future__ import annotations
 
+import enum
 import json
 import os
 from collections.abc import Iterator
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "json_ready",
     "atomic_path",
     "check_writable",
     "partial_files",
@@ -136,6 +138,26 @@ def strict_json(v: Any) -> Any:
         return float(v) if np.isfinite(v) else None
     if isinstance(v, np.integer):
         return int(v)
+    return v
+
+
+def json_ready(v: Any) -> Any:
+    """``v`` for ``json.dumps``: NumPy arrays and scalars as Python values, enums as their
+    values, mapping keys as strings, and non-finite floats as the strings ``"inf"``,
+    ``"-inf"``, ``"nan"`` (result metadata and reports keep them readable; compare
+    :func:`strict_json`)."""
+    if isinstance(v, dict):
+        return {str(k): json_ready(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_ready(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return json_ready(v.tolist())
+    if isinstance(v, (float, np.floating)):
+        return float(v) if np.isfinite(v) else str(float(v))
+    if isinstance(v, (np.integer, np.bool_)):
+        return v.item()
+    if isinstance(v, enum.Enum):
+        return v.value
     return v
 
 

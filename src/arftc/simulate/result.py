@@ -5,14 +5,13 @@ from __future__ import annotations
 import csv
 import enum
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..core.files import atomic_path
+from ..core.files import atomic_path, json_ready
 
 __all__ = ["Failure", "Result", "Status"]
 
@@ -50,23 +49,6 @@ class Failure:
 
     def to_dict(self) -> dict[str, Any]:
         return {"time": self.time, "signal": self.signal, "message": self.message}
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, enum.Enum):
-        return obj.value
-    return obj
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,7 +120,7 @@ class Result:
 
     # -- metadata -----------------------------------------------------------------------
     def metadata(self) -> dict[str, Any]:
-        return _jsonable(
+        return json_ready(
             {
                 "status": self.status.value,
                 "failure": self.failure.to_dict() if self.failure else None,
