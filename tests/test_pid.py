@@ -151,3 +151,23 @@ def test_named_coefficients_of_beta_are_runtime_parameters():
     assert len(keys) == 1
     v = [c.derivative(0.0, 0.5, np.array([0.0, 0.5]), np.array([1.0, 0.0, 0.0]))[1] for c in ctrls]
     np.testing.assert_allclose(np.concatenate(v), [0.5 / 1.25, 0.5 / 1.75], rtol=1e-14)
+
+
+def test_output_feedback_refuses_a_wrong_model_or_parameter_type():
+    """The shared output-feedback base (controllers/output_feedback.py): PID and SMC take the
+    plant's known model and their own parameter type, nothing else."""
+    from arftc.controllers import SMC, SMCParameters
+
+    known = linear_plant().known
+    for cls, own, other in (
+        (PID, PIDParameters(), SMCParameters()),
+        (SMC, SMCParameters(), PIDParameters()),
+    ):
+        ctrl = cls(known, own)
+        assert (ctrl.rho, ctrl.q) == (known.rho, known.q)
+        with pytest.raises(ConfigError, match=r"^controller\.model: must be a KnownModel"):
+            cls(linear_plant(), own)
+        with pytest.raises(
+            ConfigError, match=rf"^controller: params must be {type(own).__name__}$"
+        ):
+            cls(known, other)
