@@ -128,7 +128,8 @@ def test_a_baseline_study_compiles_once_per_structure(ctype, space):
     assert len(finals) == 8  # every set of constants reached the compiled code
 
 
-def test_a_campaign_drawing_plant_coefficients_compiles_once(tmp_path):
+@pytest.mark.parametrize("method", ["cvodes", "dopri5"])
+def test_a_campaign_drawing_plant_coefficients_compiles_once(tmp_path, method):
     """Six draws of the named coefficients of the plant ([parameters]), of its unknown f and
     of its known F(y) (which the controller shares): one compile."""
     from pathlib import Path
@@ -146,6 +147,7 @@ base = "{base}"
 seed = 11
 runs = 6
 jit = true
+method = "{method}"
 
 [set]
 "simulation.t_final" = 0.2
@@ -187,7 +189,8 @@ high = 2.0
     after = cache_info()
     assert len(drawn) == 1  # one structure for every draw
     assert after["jit_compiled"] - before["jit_compiled"] == 2  # right-hand side + signals
-    assert after["integrators_built"] - before["integrators_built"] == 1
+    built = after["integrators_built"] - before["integrators_built"]
+    assert built == (1 if method == "cvodes" else 0)  # dopri5: its own compiled integrator
     assert len(finals) == spec.runs  # and every draw's coefficients reached the compiled code
 
 

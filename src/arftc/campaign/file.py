@@ -47,6 +47,9 @@ class Campaign(BaseModel):
     chunk_size: Annotated[int, Field(ge=0)] = 0
     time_limit: NonNegative = 0.0
     jit: bool = True
+    method: Literal["dopri5", "cvodes", "rk"] = Field(
+        "dopri5", description="simulation.method of every run; dopri5 runs are batched"
+    )
     trajectories: bool = True
     trajectory_dt: Positive = 0.1
 

@@ -70,7 +70,9 @@ from .._validation import ConfigError
 from ..config import ScenarioError
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario
+from ..simulate.batch import Job, simulate_batch
 from ..simulate.cache import CACHE
+from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
 from .spec import CampaignError, CampaignSpec, spec_from_payload, spec_payload
 from .store import METRIC_COLUMNS, Store
@@ -169,24 +171,91 @@ def execute_run(
     """Build and simulate one run; never raises for the run's own problems.
 
     Returns the store record, the :class:`Result` (``None`` when the scenario could not be
-    built or the run raised) and the scenario.
+    built or the run raised) and the scenario. A run with ``simulation.method = "dopri5"``
+    goes through :func:`~arftc.simulate.batch.simulate_batch` (a batch of one), so it gives
+    the same bits as in the campaign's batches.
     """
-    wall0 = time.perf_counter()
+    return execute_runs(spec, [(run_id, variant, params)], attempt=attempt, time_limit=time_limit)[
+        0
+    ]
+
+
+def _prepared(
+    spec: CampaignSpec, run_id: int, variant: str, params: Mapping[str, Any] | None,
+    attempt: int, time_limit: bool,
+) -> tuple[dict[str, Any], Scenario | None, SimulationOptions | None]:  # fmt: skip
     p = spec.params(run_id) if params is None else dict(params)
     rec = base_record(spec, run_id, variant, p)
     rec["attempts"] = attempt + 1
-    sc = None
     try:
         sc = spec.scenario(run_id, variant, p)
         opts = sc.options
         if not time_limit and opts.time_limit:
             opts = replace(opts, time_limit=0.0)
-        result = sc.run(seed=rec["seed"], options=opts)
+        _ = sc.loop
     except Exception as exc:  # a bad draw, a library error: recorded, never fatal
-        text = " ".join(f"{type(exc).__name__}: {exc}".split())
-        rec.update(status=ERROR, failure_message=text[:2000])
-        rec["wall_time"] = time.perf_counter() - wall0
-        return rec, None, sc
+        return _error(rec, exc), None, None
+    return rec, sc, opts
+
+
+def _error(rec: dict[str, Any], exc: Exception) -> dict[str, Any]:
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    rec.update(status=ERROR, failure_message=text[:2000])
+    return rec
+
+
+def execute_runs(
+    spec: CampaignSpec,
+    items: Sequence[tuple[int, str, Mapping[str, Any] | None]],
+    *,
+    attempt: int = 0,
+    time_limit: bool = True,
+) -> list[tuple[dict[str, Any], Result | None, Scenario | None]]:
+    """Build and simulate runs ``(run_id, variant, params or None)``: those with method
+    ``dopri5`` (and no sampled implementation) batched by structure, the rest one by one.
+    Never raises for the runs' own problems; returns what :func:`execute_run` does, per run."""
+    wall0 = time.perf_counter()
+    prepared = [_prepared(spec, r, v, p, attempt, time_limit) for r, v, p in items]
+    results: list[Result | Exception | None] = [None] * len(items)
+    batch: list[int] = []
+    for i, (rec, sc, opts) in enumerate(prepared):
+        if sc is None or opts is None:
+            continue
+        if opts.method == "dopri5" and not sc.implementation.active:
+            batch.append(i)
+            continue
+        try:
+            results[i] = sc.run(seed=rec["seed"], options=opts)
+        except Exception as exc:
+            results[i] = exc
+    if batch:
+        jobs = []
+        for i in batch:
+            rec, sc, opts = prepared[i]
+            cfg = sc.config()
+            cfg["simulation"] = opts.to_config()
+            jobs.append(Job(sc.loop, np.asarray(sc.x0), opts, seed=rec["seed"], config=cfg))
+        try:
+            for i, r in zip(batch, simulate_batch(jobs), strict=True):
+                results[i] = r
+        except Exception as exc:  # a library error: every run of the batch records it
+            for i in batch:
+                results[i] = exc
+    out = []
+    for (rec, sc, _), res in zip(prepared, results, strict=True):
+        if isinstance(res, Exception):
+            _error(rec, res)
+            res = None
+        if sc is None or res is None:
+            rec["wall_time"] = (time.perf_counter() - wall0) / len(items)
+            out.append((rec, None, sc))
+        else:
+            out.append((_record(spec, rec, sc, res), res, sc))
+    return out
+
+
+def _record(spec: CampaignSpec, rec: dict[str, Any], sc: Scenario, result: Result) -> dict:
+    """Fill ``rec`` from a run's result: status, failure, metrics, success, trajectory."""
     onset = _first_onset(sc)
     rec["status"] = result.status.value
     if result.failure is not None:
@@ -227,8 +296,8 @@ def execute_run(
         rec["success_max_z1"] = peak
         rec["success"] = bool(result.ok and math.isfinite(peak) and peak <= spec.success["bound"])
     rec["trajectory"] = _trajectory(spec, result)
-    rec["wall_time"] = time.perf_counter() - wall0
-    return rec, result, sc
+    rec["wall_time"] = float(result.meta.get("wall_time", math.nan))
+    return rec
 
 
 # ---------------------------------------------------------------------------------------------
@@ -247,12 +316,13 @@ def _spec_of(payload: Mapping[str, Any]) -> CampaignSpec:
     return spec
 
 
-def _mark(run_id: int, variant: str, attempt: int) -> None:
+def _mark(items: Sequence[tuple[int, str]], attempt: int) -> None:
+    """Name the runs in progress (a batch's runs together) for the parent, should we die."""
     if _MARKER is None:
         return
     tmp = f"{_MARKER}.tmp"
     with open(tmp, "w") as fh:
-        json.dump({"run_id": run_id, "variant": variant, "attempt": attempt}, fh)
+        json.dump({"items": [list(it) for it in items], "attempt": attempt}, fh)
     os.replace(tmp, _MARKER)
 
 
@@ -318,14 +388,14 @@ def run_chunk(
     params: dict[int, dict[str, Any]] = {}
     try:
         for run_id, variant in items:
-            _mark(run_id, variant, attempt)
             if run_id in dbg["kill_worker_on_run"] and (
                 dbg["kill_worker_attempts"] == "always" or attempt == 0
             ):
+                _mark([(run_id, variant)], attempt)
                 os.kill(os.getpid(), signal.SIGKILL)  # test hook: die like a segfault would
-            p = params.setdefault(run_id, spec.params(run_id))
-            rec, _, _ = execute_run(spec, run_id, variant, attempt=attempt, params=p)
-            out.append(rec)
+        _mark(items, attempt)
+        todo = [(r, v, params.setdefault(r, spec.params(r))) for r, v in items]
+        out = [rec for rec, _, _ in execute_runs(spec, todo, attempt=attempt)]
     finally:
         _unmark()
         _trim_caches()
@@ -407,7 +477,8 @@ def _read_markers(marker_dir: Path) -> dict[tuple[int, str], int]:
     for f in marker_dir.glob("*.json"):
         try:
             d = json.loads(f.read_text())
-            out[(int(d["run_id"]), str(d["variant"]))] = int(d["attempt"])
+            for run_id, variant in d["items"]:
+                out[(int(run_id), str(variant))] = int(d["attempt"])
         except (OSError, ValueError, KeyError):
             pass
         f.unlink(missing_ok=True)

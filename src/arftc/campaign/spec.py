@@ -12,7 +12,7 @@ CLI exits with code 2). After the structure, each variant's scenario is built fo
 first draw of every grid cell, so a bad key path or value is refused before anything runs.
 
 Each run's scenario document is built in layers, each applied with
-:func:`~arftc.config.apply_overrides`: the base; the campaign's ``jit`` and
+:func:`~arftc.config.apply_overrides`: the base; the campaign's ``jit``, ``method`` and
 ``time_limit``; ``[set]``; the run's draws; the variant's overrides (so a variant's value
 wins over a drawn one).
 """
@@ -132,6 +132,7 @@ class CampaignSpec:
                 "id": f"{self.name}-run{run_id}-{safe}"[:128],
                 "description": f"campaign {self.name}, run {run_id}, variant {variant}",
                 "simulation.jit": self.jit,
+                "simulation.method": self.method,
                 "simulation.time_limit": self.time_limit,
             },
             "set": self.fixed,

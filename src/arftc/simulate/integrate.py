@@ -55,8 +55,12 @@ class SimulationOptions:
         Output-grid spacing (s); fault onsets are added to the grid.
     t0 : float
         Start time.
-    method : {"cvodes", "rk"}
-        CVODES (variable step and order; default) or CasADi's fixed-step RK4.
+    method : {"cvodes", "rk", "dopri5"}
+        CVODES (variable step and order; default), CasADi's fixed-step RK4, or the
+        compiled Dormand-Prince 5(4) lane integrator (:mod:`~arftc.simulate.dopri5`:
+        adaptive steps, ``rtol`` and ``atol`` as for CVODES, always compiled; runs of one
+        structure can be integrated together by
+        :func:`~arftc.simulate.batch.simulate_batch`, which campaigns and tuning do).
     multistep : {"adams", "bdf"}
         CVODES scheme: Adams with functional iteration (default: measured 12x
         faster on the paper's 172-state loop, which is oscillatory rather than
@@ -105,7 +109,7 @@ class SimulationOptions:
     t_final: Positive = 60.0
     dt: Positive = 0.01
     t0: Finite = 0.0
-    method: Literal["cvodes", "rk"] = "cvodes"
+    method: Literal["cvodes", "rk", "dopri5"] = "cvodes"
     multistep: Literal["adams", "bdf"] = "adams"
     rtol: Positive = 1e-6
     atol: Positive = 1e-8
@@ -117,7 +121,7 @@ class SimulationOptions:
     time_limit: NonNegative = 0.0
     max_steps: Annotated[int, Field(ge=0)] = 0
     signals: tuple[str, ...] = ()
-    METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk")
+    METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk", "dopri5")
 
     def __post_init__(self) -> None:
         if self.multistep not in ("adams", "bdf"):
@@ -548,6 +552,11 @@ def _simulate(
         capped (:func:`~arftc.simulate.diagnose.capped_output`).
     """
     opts = options or SimulationOptions()
+    if opts.method == "dopri5":  # the compiled lane integrator, one lane used
+        from .batch import Job, _run_group
+
+        job = Job(loop, x0, opts, seed, config, keep_state, b, state0)
+        return _run_group([job], lanes=1)[0]
     wall0 = time.perf_counter()
     _logged(loop, opts.signals)  # unknown names fail before the integration
     schedule = loop.schedule
@@ -645,13 +654,36 @@ def _simulate(
             break
     T = np.asarray(times)
     XX = np.asarray(states)
-    signals = _signals(loop, T, XX, b, keep_state, opts.jit, opts.signals)
-    meta: dict[str, Any] = {
+    meta = {"n_steps": n_steps, "breakpoints": list(bps)}
+    return assemble(
+        loop, x0, opts, T, XX, status, failure, meta, wall0, seed, config, keep_state, b
+    )
+
+
+def assemble(
+    loop: ClosedLoop,
+    x0: Any,
+    opts: SimulationOptions,
+    T: np.ndarray,
+    XX: np.ndarray,
+    status: Status,
+    failure: Failure | None,
+    meta: dict[str, Any],
+    wall0: float,
+    seed: int | None = None,
+    config: dict[str, Any] | None = None,
+    keep_state: bool = False,
+    b: np.ndarray | None = None,
+) -> Result:
+    """The :class:`Result` of integrated states ``XX`` on the times ``T``: the requested
+    signals evaluated on them, and the metadata (``meta`` first)."""
+    jit = opts.jit or opts.method == "dopri5"  # the lane integrator is compiled anyway
+    signals = _signals(loop, T, XX, b, keep_state, jit, opts.signals)
+    meta = {
         "wall_time": time.perf_counter() - wall0,
-        "n_states": int(X0.size),
-        "n_steps": n_steps,
-        "breakpoints": list(bps),
-        "outside_class": list(schedule.outside_class),  # empty: the theorem covers the faults
+        "n_states": int(XX.shape[1]) if XX.ndim == 2 else loop.layout.size,
+        **meta,
+        "outside_class": list(loop.schedule.outside_class),  # empty: the theorem covers them
         "state_blocks": {k: [s.start, s.stop] for k, s in loop.layout.slices().items()},
     }
     th = getattr(loop.controller, "theta_slices", None)

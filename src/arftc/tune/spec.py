@@ -2,7 +2,7 @@
 
 A tuning file is TOML (``docs/tuning.md``, ``examples/tune_case2.toml``)::
 
-    [tune]          name, base, trials, seed, sampler, jit, time_limit, sign_neutral
+    [tune]          name, base, trials, seed, sampler, jit, method, time_limit, sign_neutral
     [set]           fixed overrides of the base: "dotted.key" = value
     [space."key"]   low, high, log (floats) | values = [...] (a choice): one design constant
     [train]         seed, runs            the training set (the campaign draw syntax)
@@ -55,6 +55,9 @@ class Tune(BaseModel):
     seed: Annotated[int, Field(ge=0)] = 0
     sampler: Literal["tpe", "cmaes", "random"] = "tpe"
     jit: bool = True
+    method: Literal["dopri5", "cvodes", "rk"] = Field(
+        "dopri5", description="simulation.method of every run; dopri5 runs are batched"
+    )
     time_limit: NonNegative = 120.0
     sign_neutral: bool = Field(
         False,
@@ -233,6 +236,7 @@ def tune_spec_from_dict(
                 "runs": ds["runs"],
                 "time_limit": t.time_limit,
                 "jit": t.jit,
+                "method": t.method,
                 "trajectories": False,
             },
             "set": dict(norm["set"]),

@@ -427,10 +427,12 @@ def evaluate_constants(
 
 
 def best_scenario_doc(spec: TuneSpec, best: dict[str, Any]) -> dict[str, Any]:
-    """The base scenario with ``[set]`` and the best constants applied (no draws)."""
+    """The base scenario with the trials' integrator, ``[set]`` and the best constants
+    applied (no draws): it reruns a trial's training run exactly."""
     from ..config import apply_overrides
 
-    doc = apply_overrides(spec.train.base_doc, dict(spec.doc["set"]))
+    doc = apply_overrides(spec.train.base_doc, {"simulation.method": spec.train.method})
+    doc = apply_overrides(doc, dict(spec.doc["set"]))
     return apply_overrides(doc, best)
 
 
