@@ -169,7 +169,25 @@ def _run_group(jobs: list[Job], lanes: int = LANES) -> list[Result]:
         limit = jobs[i].options.time_limit
         return bool(limit) and seconds > limit * lanes
 
-    outs, nfev = integrate_lanes(
+    results: list[Result | None] = [None] * len(jobs)
+
+    def on_done(i: int, out: LaneOutcome) -> None:  # the states become signals, then go
+        job, (lane, bps) = jobs[i], built[i]
+        status, failure = _status(job, lane, out)
+        meta = {
+            "n_steps": out.n_steps,
+            "breakpoints": bps,
+            "n_rejected": out.n_rejected,
+            "batch": {"runs": len(jobs), "lanes": lanes},
+            **job.meta,
+        }
+        t0 = time.perf_counter() - (time.perf_counter() - wall0) / len(jobs)
+        results[i] = assemble(
+            job.loop, job.x0, job.options, out.T, out.X, status, failure, meta, t0,
+            job.seed, job.config, job.keep_state, job.b,
+        )  # fmt: skip
+
+    _, nfev = integrate_lanes(
         lib,
         [lane for lane, _ in built],
         rtol=opts.rtol,
@@ -179,27 +197,10 @@ def _run_group(jobs: list[Job], lanes: int = LANES) -> list[Result]:
         max_steps=opts.max_steps,
         chunk=opts.chunk,
         stop=stop,
+        on_done=on_done,
     )
     wall = time.perf_counter() - wall0
-    results = []
-    for job, (lane, bps), out in zip(jobs, built, outs, strict=True):
-        status, failure = _status(job, lane, out)
-        meta = {
-            "n_steps": out.n_steps,
-            "breakpoints": bps,
-            "n_rejected": out.n_rejected,
-            "batch": {
-                "runs": len(jobs),
-                "lanes": lanes,
-                "wall_time": wall,
-                "rhs_evaluations": nfev,
-            },
-            **job.meta,
-        }
-        t0 = time.perf_counter() - wall / len(jobs)  # the run's share of the batch's time
-        r = assemble(
-            job.loop, job.x0, job.options, out.T, out.X, status, failure, meta, t0,
-            job.seed, job.config, job.keep_state, job.b,
-        )  # fmt: skip
-        results.append(r)
-    return results
+    done = [r for r in results if r is not None]
+    for r in done:
+        r.meta["batch"] |= {"wall_time": wall, "rhs_evaluations": nfev}
+    return done

@@ -94,18 +94,18 @@ static const double
   e7 = -1.0/40;
 
 /* Integrate every running lane j from t[j] through its output times tgrid[k][j],
-   k = kpos[j] .. min(kend[j], kcount[j]) - 1, writing the state at output k to
-   xout[(k - kbeg[j])][.][j]. Returns when every running lane has reached its kend, or as
+   k = kpos[j] .. min(kend[j], kcount[j]) - 1, writing the state at output k to row k + 1
+   of lane j's own array xout[j] (row-major, NX per row; row 0 is the start). Returns when every running lane has reached its kend, or as
    soon as one lane finishes its grid or fails (so that the caller can give the lane a new
    run). Everything a lane needs to go on is in the arguments (k1 and need included), so
    where a call returns never changes a lane's arithmetic. opts: rtol, atol, max_state,
    max steps per output interval, max steps in all (0: none). Returns the right-hand side
    evaluations made, or -1 if out of memory. */
 long arftc_dopri5(
-    int K, const int *kbeg, const int *kend, const double *tgrid, const int *kcount,
+    int K, const int *kend, const double *tgrid, const int *kcount,
     const int *seg, const double *pseg, double *x, double *t, double *h, double *facold,
     int *rejected, int *kpos, int *status, long *nsteps, long *nrej, long *isteps,
-    double *k1, int *need, double *xout, const double *opts) {
+    double *k1, int *need, double **xout, const double *opts) {
   const double rtol = opts[0], atol = opts[1], max_state = opts[2];
   const long max_interval = (long)opts[3], max_total = (long)opts[4];
   const double beta = 0.04, expo1 = 0.2 - 0.04 * 0.75, safe = 0.9, facc1 = 5.0, facc2 = 0.1;
@@ -254,7 +254,7 @@ long arftc_dopri5(
       if (!acc[j]) continue;
       if (clip[j]) {  /* on an output time: record it, and enter the next interval */
         int k = kpos[j], s0 = seg[k*LANES + j];
-        for (i = 0; i < NX; i++) xout[((long)(k - kbeg[j])*NX + i)*LANES + j] = x[i*LANES + j];
+        for (i = 0; i < NX; i++) xout[j][(long)(k + 1)*NX + i] = x[i*LANES + j];
         kpos[j] = ++k;
         isteps[j] = 0;
         if (k < K && seg[k*LANES + j] != s0) {
@@ -322,29 +322,9 @@ def _bind(path: str) -> Any:
     fn = lib.arftc_dopri5
     dp, ip, lp = (ctypes.POINTER(c) for c in (ctypes.c_double, ctypes.c_int, ctypes.c_long))
     ci = ctypes.c_int
-    fn.argtypes = [
-        ci,
-        ip,
-        ip,
-        dp,
-        ip,
-        ip,
-        dp,
-        dp,
-        dp,
-        dp,
-        dp,
-        ip,
-        ip,
-        ip,
-        lp,
-        lp,
-        lp,
-        dp,
-        ip,
-        dp,
-        dp,
-    ]
+    pp = ctypes.POINTER(dp)
+    kinds = "i ip dp ip ip dp dp dp dp dp ip ip ip lp lp lp dp ip pp dp".split()
+    fn.argtypes = [{"i": ci, "ip": ip, "dp": dp, "lp": lp, "pp": pp}[k] for k in kinds]
     fn.restype = ctypes.c_long
     fn._lib = lib  # keep the library loaded as long as the function lives
     lib.arftc_rhs.argtypes = [dp, dp, dp, dp]
@@ -451,9 +431,14 @@ def integrate_lanes(
     max_steps: int = 0,
     chunk: int = 200,
     stop: Any = None,
+    on_done: Any = None,
 ) -> tuple[list[LaneOutcome], int]:
     """Integrate any number of runs on the ``lib.lanes`` lanes; return their outcomes (in
     order) and the number of lane-vectorised right-hand side evaluations.
+
+    With ``on_done(i, outcome)``, each run's outcome is handed over as soon as the run
+    ends (so its states can be turned into signals and dropped: the memory of a large
+    batch stays that of its lanes) and the returned list is empty.
 
     Runs are taken in order; whenever a lane's run finishes or fails, the next run takes
     the lane, so lanes do not idle behind a slow run (stiff runs take thousands of times
@@ -472,15 +457,14 @@ def integrate_lanes(
     pseg = np.zeros((nseg, npar, L))
     x, k1 = np.zeros((nx, L)), np.zeros((nx, L))
     t, h, facold = np.zeros(L), np.zeros(L), np.full(L, 1e-4)
-    kcount, kbeg, kend, kpos, status, rejected, need = (
-        np.zeros(L, dtype=np.intc) for _ in range(7)
-    )
+    kcount, kend, kpos, status, rejected, need = (np.zeros(L, dtype=np.intc) for _ in range(6))
     nsteps, nrej, isteps = (np.zeros(L, dtype=np.int_) for _ in range(3))
     opts = np.array([rtol, atol, max_state, max_interval_steps, max_steps], dtype=float)
-    buf = np.empty((min(K, chunk), nx, L))
+    dp = ctypes.POINTER(ctypes.c_double)
+    xout = (dp * L)()  # each lane's own output array, written by the C code
+    arrays: list[Any] = [None] * L
     slot: list[int | None] = [None] * L  # the run in each lane
     started = [0.0] * len(lanes)
-    outs: list[list[np.ndarray]] = [[lane.x0[None, :]] for lane in lanes]
     done: list[LaneOutcome | None] = [None] * len(lanes)
     queue = list(range(len(lanes)))[::-1]
     nfev = 0
@@ -495,7 +479,10 @@ def integrate_lanes(
         ps = np.asarray(lane.params, dtype=float).reshape(-1, npar)
         pseg[: ps.shape[0], :, j] = ps
         x[:, j], t[j], h[j], facold[j] = lane.x0, lane.grid[0], 0.0, 1e-4
-        kcount[j], kbeg[j], kend[j], kpos[j] = k, 0, min(k, chunk), 0
+        kcount[j], kend[j], kpos[j] = k, min(k, chunk), 0
+        X = np.empty((k + 1, nx))
+        X[0] = lane.x0
+        arrays[j], xout[j] = X, X.ctypes.data_as(dp)
         status[j] = rejected[j] = 0
         need[j] = 1
         nsteps[j] = nrej[j] = isteps[j] = 0
@@ -505,12 +492,16 @@ def integrate_lanes(
     def finish(j: int) -> None:
         i = slot[j]
         assert i is not None
-        X = np.concatenate(outs[i])
-        done[i] = LaneOutcome(
+        X = arrays[j][: kpos[j] + 1]
+        out = LaneOutcome(
             lanes[i].grid[: X.shape[0]], X, int(status[j]), x[:, j].copy(),
             int(nsteps[j]), int(nrej[j]), float(h[j]),
         )  # fmt: skip
-        outs[i] = []
+        if on_done is None:
+            done[i] = out
+        else:
+            on_done(i, out)
+        arrays[j] = None
         slot[j] = None
         kcount[j] = 0  # idle until loaded again
 
@@ -523,10 +514,10 @@ def integrate_lanes(
                 load(j, queue.pop())
         if all(s is None for s in slot):
             break
-        args = (kbeg, kend, tgrid, kcount, seg, pseg, x, t, h, facold, rejected, kpos, status)
+        args = (kend, tgrid, kcount, seg, pseg, x, t, h, facold, rejected, kpos, status)
         got = lib.fn(
             K, *map(ptr, args), ptr(nsteps), ptr(nrej), ptr(isteps), ptr(k1), ptr(need),
-            ptr(buf), ptr(opts),
+            xout, ptr(opts),
         )  # fmt: skip
         if got < 0:
             raise MemoryError("dopri5: out of memory for the lane buffers")
@@ -536,9 +527,6 @@ def integrate_lanes(
             i = slot[j]
             if i is None:
                 continue
-            if kpos[j] > kbeg[j]:
-                outs[i].append(buf[: kpos[j] - kbeg[j], :, j].copy())  # buf is reused
-            kbeg[j] = kpos[j]
             kend[j] = min(kcount[j], kpos[j] + chunk)
             timed_out = stop is not None and stop(i, now - started[i])
             if status[j] != RUNNING or kpos[j] >= kcount[j] or timed_out:

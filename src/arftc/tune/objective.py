@@ -12,8 +12,9 @@ import numpy as np
 from ..campaign.spec import CampaignSpec
 from ..config import apply_overrides, scenario_from_dict
 from ..metrics import fault_metrics
+from ..simulate.batch import Job, simulate_batch
 
-__all__ = ["RunScore", "aggregate", "evaluate_run", "trial_spec"]
+__all__ = ["RunScore", "aggregate", "evaluate_run", "evaluate_runs", "trial_spec"]
 
 
 @dataclass(frozen=True)
@@ -78,24 +79,91 @@ def evaluate_run(
 ) -> RunScore:
     """Simulate draw ``run_id`` with the constants ``overrides`` and score it (never raises
     for the run's own problems: a failed build or simulation scores the penalty)."""
+    return evaluate_runs(
+        spec, [(run_id, sign)], overrides, objective=objective, constraints=constraints
+    )[0]
+
+
+def evaluate_runs(
+    spec: CampaignSpec,
+    items: list[tuple[int, int]],
+    overrides: dict[str, Any],
+    *,
+    objective: dict[str, Any],
+    constraints: dict[str, Any],
+) -> list[RunScore]:
+    """:func:`evaluate_run` of each ``(run_id, sign)``; the runs with ``simulation.method =
+    "dopri5"`` are integrated together (:func:`~arftc.simulate.batch.simulate_batch`), which
+    gives each the same result as alone."""
     wall0 = time.perf_counter()
+    built: list[Any] = []
+    for run_id, sign in items:
+        try:
+            doc = trial_spec(spec, overrides).scenario_doc(run_id, "trial")
+            if sign < 0:
+                b = np.asarray(doc["plant"]["b"], dtype=float)
+                doc = apply_overrides(doc, {"plant.b": (-b).tolist()})
+            sc = scenario_from_dict(doc, source=f"{spec.source} (run {run_id})")
+            _ = sc.loop
+            built.append(sc)
+        except Exception as exc:  # a bad value of a constant, a library error: scored
+            built.append(exc)
+    results: list[Any] = [None] * len(items)
+    batch = [i for i, sc in enumerate(built) if _batched(sc)]
+    if batch:
+        jobs = [_job(built[i], spec.seed_of(items[i][0])) for i in batch]
+        try:
+            for i, r in zip(batch, simulate_batch(jobs), strict=True):
+                results[i] = r
+        except Exception as exc:
+            for i in batch:
+                results[i] = exc
+    for i, sc in enumerate(built):
+        if results[i] is None and not isinstance(sc, Exception):
+            try:
+                results[i] = sc.run(seed=spec.seed_of(items[i][0]))
+            except Exception as exc:
+                results[i] = exc
+    share = (time.perf_counter() - wall0) / max(1, len(items))
+    return [
+        _score(sc, res, run_id, sign, share, objective, constraints, spec)
+        for (run_id, sign), sc, res in zip(items, built, results, strict=True)
+    ]
+
+
+def _batched(sc: Any) -> bool:
+    return (
+        not isinstance(sc, Exception)
+        and sc.options.method == "dopri5"
+        and not sc.implementation.active
+    )
+
+
+def _job(sc: Any, seed: int) -> Job:
+    cfg = sc.config()
+    return Job(sc.loop, np.asarray(sc.x0), sc.options, seed=seed, config=cfg)
+
+
+def _score(
+    sc: Any,
+    result: Any,
+    run_id: int,
+    sign: int,
+    wall: float,
+    objective: dict[str, Any],
+    constraints: dict[str, Any],
+    spec: CampaignSpec,
+) -> RunScore:
     penalty = float(constraints["penalty"])
     nan = math.nan
 
     def fail(status: str, message: str) -> RunScore:
-        wt = time.perf_counter() - wall0
         score = 2.0 * penalty  # the worst grade: nothing could be measured
-        return RunScore(run_id, sign, status, score, nan, nan, nan, False, wt, message[:500])
+        return RunScore(run_id, sign, status, score, nan, nan, nan, False, wall, message[:500])
 
-    try:
-        doc = trial_spec(spec, overrides).scenario_doc(run_id, "trial")
-        if sign < 0:
-            b = np.asarray(doc["plant"]["b"], dtype=float)
-            doc = apply_overrides(doc, {"plant.b": (-b).tolist()})
-        sc = scenario_from_dict(doc, source=f"{spec.source} (run {run_id})")
-        result = sc.run(seed=spec.seed_of(run_id))
-    except Exception as exc:  # a bad value of a constant, a library error: scored, recorded
-        return fail("error", " ".join(f"{type(exc).__name__}: {exc}".split()))
+    err = sc if isinstance(sc, Exception) else result if isinstance(result, Exception) else None
+    if err is not None:
+        return fail("error", " ".join(f"{type(err).__name__}: {err}".split()))
     m = spec.metrics
     fm = None
     if result.t.size >= 2:
@@ -113,7 +181,6 @@ def evaluate_run(
             fm = None
     if fm is None:
         return fail(result.status.value, result.failure.message if result.failure else "too short")
-    wt = time.perf_counter() - wall0
     metric = float(getattr(fm, objective["metric"]))
     energy = float(fm.control_energy)
     umax = float(max(fm.max_abs_u)) if fm.max_abs_u else 0.0
@@ -130,7 +197,7 @@ def evaluate_run(
         score = penalty * (1.0 + min(1.0, max(0.0, missing) + over))
     msg = "" if feasible else (result.failure.message if result.failure else "over the |u| budget")
     return RunScore(
-        run_id, sign, result.status.value, score, metric, energy, umax, feasible, wt, msg[:500],
+        run_id, sign, result.status.value, score, metric, energy, umax, feasible, wall, msg[:500],
         rms_z1_after=float(fm.rms_z1_after),
         post_fault_peak=float(fm.post_fault_peak),
         recovery_time=float(fm.recovery_time),

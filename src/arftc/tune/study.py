@@ -34,7 +34,8 @@ import numpy as np
 from .._version import __version__
 from ..config import ScenarioError, scenario_from_dict, scenario_toml
 from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
-from .objective import RunScore, aggregate, evaluate_run
+from ..simulate.dopri5 import LANES
+from .objective import RunScore, aggregate, evaluate_runs
 from .spec import TuneSpec
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "TuneResult",
     "best_scenario_doc",
     "draw_scores",
+    "draws_scores",
     "evaluate_constants",
     "finish",
     "run_tune",
@@ -159,20 +161,24 @@ def draw_scores(
     spec: TuneSpec, which: str, overrides: dict[str, Any], run_id: int
 ) -> tuple[float, list[RunScore]]:
     """One draw's score (the worse sign when ``sign_neutral``) and its runs."""
+    return draws_scores(spec, which, overrides, [run_id])[0]
+
+
+def draws_scores(
+    spec: TuneSpec, which: str, overrides: dict[str, Any], run_ids: list[int]
+) -> list[tuple[float, list[RunScore]]]:
+    """:func:`draw_scores` of several draws, their runs simulated together (batched)."""
     cs = spec.train if which == "train" else spec.test
     signs = (1, -1) if spec.sign_neutral else (1,)
-    runs = [
-        evaluate_run(
-            cs,
-            run_id,
-            overrides,
-            objective=spec.objective,
-            constraints=spec.constraints,
-            sign=s,
-        )
-        for s in signs
-    ]
-    return max(r.score for r in runs), runs
+    items = [(i, s) for i in run_ids for s in signs]
+    scores = evaluate_runs(
+        cs, items, overrides, objective=spec.objective, constraints=spec.constraints
+    )
+    out = []
+    for k in range(len(run_ids)):
+        runs = scores[k * len(signs) : (k + 1) * len(signs)]
+        out.append((max(r.score for r in runs), runs))
+    return out
 
 
 def _run_trial(spec: TuneSpec, study: Any, out: Path) -> bool:
@@ -187,16 +193,20 @@ def _run_trial(spec: TuneSpec, study: Any, out: Path) -> bool:
     how = spec.objective["aggregate"]
     scores: list[float] = []
     runs: list[dict[str, Any]] = []
-    for i in range(spec.train.runs):
-        s, rs = draw_scores(spec, "train", overrides, i)
-        scores.append(s)
-        runs += [r.to_dict() for r in rs]
-        trial.set_user_attr("runs", runs)
-        trial.report(aggregate(scores, how), i)
-        if i + 1 < spec.train.runs and trial.should_prune():
-            trial.set_user_attr("feasible", all(r["feasible"] for r in runs))
-            study.tell(trial, state=optuna.trial.TrialState.PRUNED)
-            return True
+    per = max(1, LANES // (2 if spec.sign_neutral else 1))  # draws per batch: the lanes
+    ids = list(range(spec.train.runs))
+    for start in range(0, len(ids), per):
+        group = ids[start : start + per]
+        done = draws_scores(spec, "train", overrides, group)  # pruning: after each draw
+        for i, (s, rs) in zip(group, done, strict=True):
+            scores.append(s)
+            runs += [r.to_dict() for r in rs]
+            trial.set_user_attr("runs", runs)
+            trial.report(aggregate(scores, how), i)
+            if i + 1 < spec.train.runs and trial.should_prune():
+                trial.set_user_attr("feasible", all(r["feasible"] for r in runs))
+                study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+                return True
     trial.set_user_attr("feasible", all(r["feasible"] for r in runs))
     study.tell(trial, aggregate(scores, how))
     return True
