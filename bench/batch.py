@@ -1,176 +1,195 @@
-"""Prototype: N runs of one structure in one CVODES call over ``rhs.map(N)``.
+"""Batched runs: throughput for 1 and 2 workers and batch sizes 1, 8 and 64, and agreement.
 
-The members are Case 2 runs (60 s) that differ only in the stuck value (a runtime
-parameter), so they share the structure, the compiled right-hand side and the segment
-boundaries (onset at 30 s). The stacked state ``vec(X_1 .. X_N)`` is integrated by one
-CVODES Adams integrator with the default tolerances; its error test is a weighted RMS
-over all members, so the step sequence is shared. Signals and metrics come from each
-member's states through the one-run signal path. :func:`compare` measures simulations per
-second against the one-run path (JIT, one integrator call per segment) and the agreement
-of statuses and metrics.
+The members are Case 2 runs (60 s) of the campaign family of ``examples/campaign_case2.toml``
+(stuck value, onset, amplitude and b2 drawn), ARFTC and RAC on each draw, each built from
+its scenario document as a campaign builds it (validation and loop building included in
+the times). A *batch* of size B is one :func:`~arftc.simulate.batch.simulate_batch` call
+over B runs (``simulation.method = "dopri5"``; its lanes are refilled as runs finish);
+batch size 1 is one call per run. Workers: 1 is this process; 2 is a
+``ProcessPoolExecutor`` of 2 (worker start-up included), each worker taking whole batches.
+
+Agreement: for the first draws, each batched run against the one-run path with the
+library's default settings (CVODES Adams, rtol 1e-6, atol 1e-8, JIT) and against a tight
+reference (CVODES, rtol 1e-11, atol 1e-13): same statuses, and each metric's largest
+relative difference ``|a - b| / max(1, |b|)``.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import dataclasses
-import importlib
 import time
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from arftc.faults import FaultSchedule, StuckActuator
+from arftc.campaign.spec import spec_from_dict
 from arftc.metrics import fault_metrics
-from arftc.scenarios.paper import STUCK_SIGNAL, paper_scenario
-from arftc.simulate.closed_loop import ClosedLoop
-from arftc.simulate.integrate import SimulationOptions, compiled_rhs
+from arftc.simulate.batch import Job, simulate_batch
 
-integ = importlib.import_module("arftc.simulate.integrate")
-
-ONSET = 30.0
 METRICS = (
     "rms_z1_after",
     "max_z1_after",
     "rms_z1_settled",
-    "max_z1_settled",
     "post_fault_peak",
     "iae",
     "itae",
     "control_energy",
 )
 
+CAMPAIGN = {
+    "campaign": {"name": "bench", "base": "paper-case2-v1", "seed": 20240611, "runs": 10000},
+    "set": {"simulation.t_final": 60.0},
+    "draws": {
+        "faults[0].onset": {"dist": "uniform", "low": 20.0, "high": 40.0},
+        "faults[0].value": {"dist": "uniform", "low": 3.0, "high": 9.0},
+        "faults[0].amplitudes[0]": {
+            "dist": "truncnormal", "mean": 2.0, "std": 1.0, "low": 0.0, "high": 4.0,
+        },
+        "plant.b[0][1]": {"dist": "uniform", "low": 0.15, "high": 0.6},
+    },
+    "variants": {"ARFTC": {}, "RAC": {"controller.type": "RAC"}},
+}  # fmt: skip
 
-def _diff(a: float, b: float) -> float:
-    return 0.0 if (np.isnan(a) and np.isnan(b)) else abs(a - b)
-
-
-def _scenario(value: float, opts: SimulationOptions) -> Any:
-    fault = StuckActuator(
-        actuator=0, onset=ONSET, value=value, amplitudes=(2.0,), signals=(STUCK_SIGNAL,)
-    )
-    base = paper_scenario(2, options=opts)
-    return dataclasses.replace(base, faults=FaultSchedule((fault,), 2))
-
-
-def _metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray) -> dict[str, float]:
-    m = dataclasses.asdict(fault_metrics(t, z1, u, onset=ONSET))
-    return {k: float(m[k]) for k in METRICS if k in m}
-
-
-_INTEGRATORS: dict[tuple[int, tuple[float, ...]], ca.Function] = {}
+_SPEC: Any = None
 
 
-def _batched_integrator(loop: ClosedLoop, n: int, norm: tuple[float, ...], opts) -> ca.Function:
-    key = (n, norm)
-    if key not in _INTEGRATORS:
-        rhs = compiled_rhs(loop)
-        nx, npar = rhs.size1_in(1), rhs.size1_in(2)
-        fmap = rhs.map(n)
-        X = ca.MX.sym("X", nx * n)
-        tau = ca.MX.sym("tau")
-        pa = ca.MX.sym("pa", 2 + npar * n)
-        t0, h = pa[0], pa[1]
-        P = ca.reshape(pa[2:], npar, n)
-        ode = h * ca.vec(fmap(ca.repmat(t0 + h * tau, 1, n), ca.reshape(X, nx, n), P))
-        io = {
-            "abstol": opts.atol,
-            "reltol": opts.rtol,
-            "max_num_steps": 10**6,
-            "linear_multistep_method": "adams",
-            "nonlinear_solver_iteration": "functional",
-        }
-        dae = {"x": X, "p": pa, "t": tau, "ode": ode}
-        _INTEGRATORS[key] = ca.integrator("batch", "cvodes", dae, 0.0, list(norm), io)
-    return _INTEGRATORS[key]
+def _spec() -> Any:
+    global _SPEC
+    if _SPEC is None:
+        _SPEC = spec_from_dict(CAMPAIGN, source="bench", probe=False)
+    return _SPEC
 
 
-def run_batch(values: list[float], opts: SimulationOptions) -> tuple[list[dict], dict]:
-    """Integrate the members together; return each member's metrics and the solver stats."""
-    scens = [_scenario(v, opts) for v in values]
-    loops = [s.loop for s in scens]
-    loop0 = loops[0]
-    n = len(values)
-    grid = opts.grid()
-    edges = [opts.t0, ONSET, opts.t_final]
-    grid = np.unique(np.concatenate([grid, [ONSET]]))
-    X = np.concatenate([lp.initial_state(s.x0) for lp, s in zip(loops, scens, strict=True)])
-    nx = X.size // n
-    states = [X.reshape(n, nx)[:, None, :]]  # (n, k, nx)
-    stats = {"nsteps": 0, "nfevals": 0}
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        pts = grid[(grid > a) & (grid <= b)]
-        h = float(pts[-1] - a)
-        norm = tuple(np.round((pts - a) / h, 12))
-        P = np.concatenate([lp.parameters(0.5 * (a + b)) for lp in loops])
-        F = _batched_integrator(loop0, n, norm, opts)
-        st: dict[str, Any] = {}
-        (Xs,) = integ.evaluate(F, {"x0": X, "p": np.concatenate([[a, h], P])}, ["xf"], stats=st)
-        stats["nsteps"] += int(st["nsteps"])
-        stats["nfevals"] += int(st["nfevals"])
-        # Xs: (nx * n, k) -> (n, k, nx)
-        states.append(Xs.T.reshape(len(pts), n, nx).transpose(1, 0, 2))
-        X = Xs[:, -1]
-    XX = np.concatenate(states, axis=1)
+def _items(n: int) -> list[tuple[int, str]]:
+    """``n`` runs: draws 0, 1, ... with both variants."""
+    return [(i // 2, ("ARFTC", "RAC")[i % 2]) for i in range(n)]
+
+
+def _metrics(sc: Any, r: Any) -> dict[str, float]:
+    row: dict[str, float] = {"ok": float(r.ok), "steps": float(r.meta.get("n_steps", 0))}
+    if r.t.size >= 2:
+        m = dataclasses.asdict(fault_metrics(r.t, r.z1, r["u"], sc.faults.first_onset))
+        row |= {k: float(m[k]) for k in METRICS}
+    row["status"] = r.status.value  # type: ignore[assignment]
+    return row
+
+
+def run_batch(items: list[tuple[int, str]], **options: Any) -> list[dict[str, float]]:
+    """Build the runs' scenarios and simulate them in one batch; their metrics."""
+    spec = _spec()
+    scs = []
+    for run_id, variant in items:
+        sc = spec.scenario(run_id, variant)
+        scs.append(dataclasses.replace(sc, options=dataclasses.replace(sc.options, **options)))
+    jobs = [Job(sc.loop, np.asarray(sc.x0), sc.options) for sc in scs]
+    return [_metrics(sc, r) for sc, r in zip(scs, simulate_batch(jobs), strict=True)]
+
+
+def run_single(items: list[tuple[int, str]], **options: Any) -> list[dict[str, float]]:
+    """The one-run path (``Scenario.run``), run by run."""
+    spec = _spec()
     out = []
-    sel = ("z", "u")
-    for lp, Xi in zip(loops, XX, strict=True):
-        ok = bool(np.all(np.isfinite(Xi)) and np.all(np.abs(Xi) <= opts.max_state))
-        sig = integ._signals(lp, grid, Xi, None, False, opts.jit, sel)
-        out.append({"ok": ok, **_metrics(grid, sig["z"][:, 0], sig["u"])})
-    return out, stats
-
-
-def run_single(values: list[float], opts: SimulationOptions) -> list[dict]:
-    """The one-run path, member by member."""
-    out = []
-    for v in values:
-        r = _scenario(v, opts).run(options=opts)
-        out.append({"ok": r.ok, **_metrics(r.t, r.z1, r["u"])})
+    for run_id, variant in items:
+        sc = spec.scenario(run_id, variant)
+        sc = dataclasses.replace(sc, options=dataclasses.replace(sc.options, **options))
+        out.append(_metrics(sc, sc.run()))
     return out
 
 
-def compare(sizes: tuple[int, ...] = (1, 8, 64), log=print) -> dict[str, Any]:
-    """Simulations per second (CPU) of the batched path for each N against the one-run
-    path, and the largest metric difference."""
-    opts = SimulationOptions(t_final=60.0, dt=0.01, jit=True, chunk=6001, signals=("z", "u"))
-    res: dict[str, Any] = {"options": "adams jit chunk=6001, metrics from z and u", "rows": {}}
-    n_single = max(8, min(sizes[-1], 16))
-    values = list(np.linspace(4.0, 8.0, max(sizes)))
-    run_single(values[:1], opts)  # warm: compile
-    t0 = time.process_time()
-    single = run_single(values[:n_single], opts)
-    w = time.process_time() - t0
-    res["single"] = {"runs": n_single, "cpu": w, "sims_per_cpu_s": n_single / w}
-    log(f"  one-run path: {n_single} runs, {n_single / w:.2f} sims per CPU s")
-    for n in sizes:
-        vals = values[:n]
-        run_batch(vals[: min(n, 2)], opts)  # warm the compiled function
-        t0 = time.process_time()
-        batch, st = run_batch(vals, opts)
-        w = time.process_time() - t0
-        m = min(n, n_single)  # compared with the one-run path on the first m members
-        pairs = list(zip(batch[:m], single[:m], strict=True))
-        diff = max(_diff(b[k], r[k]) for b, r in pairs for k in METRICS if k in b)
-        worst = {
-            k: max(_diff(b[k], r[k]) / max(1.0, abs(r[k])) for b, r in pairs)
+def _chunks(items: list[Any], size: int) -> list[list[Any]]:
+    return [items[k : k + size] for k in range(0, len(items), size)]
+
+
+def throughput(n: int, workers: int, batch: int, budget: float | None) -> dict[str, Any]:
+    """Simulations per second over ``n`` runs in batches of ``batch`` on ``workers``."""
+    items = _items(n)
+    chunks = _chunks(items, batch)
+    t0 = time.perf_counter()
+    done: list[dict[str, float]] = []
+    if workers == 1:
+        for c in chunks:
+            done += run_batch(c, method="dopri5")
+            if budget is not None and time.perf_counter() - t0 > budget:
+                break
+    else:
+        with cf.ProcessPoolExecutor(max_workers=workers) as ex:
+            futs = [ex.submit(run_batch, c, method="dopri5") for c in chunks]
+            try:
+                for f in cf.as_completed(futs, timeout=budget):
+                    done += f.result()
+            except cf.TimeoutError:
+                for f in futs:
+                    f.cancel()
+                done += [r for f in futs if f.done() and not f.cancelled() for r in f.result()]
+    wall = time.perf_counter() - t0
+    return {
+        "workers": workers,
+        "batch": batch,
+        "runs": len(done),
+        "wall": wall,
+        "sims_per_s": len(done) / wall,
+        "statuses": {s: sum(r["status"] == s for r in done) for s in {r["status"] for r in done}},
+    }
+
+
+def agreement(n: int) -> dict[str, Any]:
+    """Batched runs against the one-run path (CVODES defaults) and a tight reference."""
+    items = _items(n)
+    batched = run_batch(items, method="dopri5")
+    default = run_single(items, method="cvodes", jit=True)
+    tight = run_single(items, method="cvodes", jit=True, rtol=1e-11, atol=1e-13)
+
+    def worst(a: list[dict], b: list[dict]) -> dict[str, float]:
+        both = [(x, y) for x, y in zip(a, b, strict=True) if x["ok"] and y["ok"]]
+        return {
+            k: max(abs(x[k] - y[k]) / max(1.0, abs(y[k])) for x, y in both) if both else np.nan
             for k in METRICS
-            if k in batch[0]
         }
-        same = all(b["ok"] == r["ok"] for b, r in pairs)
-        res["rows"][n] = {
-            "cpu": w,
-            "sims_per_cpu_s": n / w,
-            "speedup_vs_single": (n / w) / res["single"]["sims_per_cpu_s"],
-            "nsteps": st["nsteps"],
-            "nfevals_per_member": st["nfevals"],
-            "max_metric_diff": diff,
-            "max_rel_diff_by_metric": worst,
-            "same_status": same,
-        }
-        log(
-            f"  batch N = {n:3d}: {n / w:6.2f} sims per CPU s "
-            f"(x{res['rows'][n]['speedup_vs_single']:.2f} the one-run path), "
-            f"{st['nsteps']} shared steps, max metric diff {diff:.1e}, same statuses {same}"
-        )
+
+    return {
+        "runs": n,
+        "same_status_vs_default": all(
+            x["status"] == y["status"] for x, y in zip(batched, default, strict=True)
+        ),
+        "same_status_vs_tight": all(
+            x["status"] == y["status"] for x, y in zip(batched, tight, strict=True)
+        ),
+        "batched_vs_default": worst(batched, default),
+        "batched_vs_tight": worst(batched, tight),
+        "default_vs_tight": worst(default, tight),
+        "steps_batched_mean": float(np.mean([r["steps"] for r in batched])),
+        "steps_default_mean": float(np.mean([r["steps"] for r in default])),
+    }
+
+
+def compare(
+    sizes: tuple[int, ...] = (1, 8, 64),
+    *,
+    n: int = 128,
+    agree: int = 8,
+    budget: float | None = None,
+    log: Any = print,
+) -> dict[str, Any]:
+    """The throughput matrix (workers 1 and 2 x ``sizes``) and the agreement check."""
+    run_batch(_items(2), method="dopri5")  # warm: compile the lane builds and signals
+    run_batch(_items(1), method="dopri5")
+    res: dict[str, Any] = {"n": n, "case": 2, "t_final": 60.0, "rows": []}
+    for workers in (1, 2):
+        for b in sizes:
+            row = throughput(n, workers, b, budget)
+            res["rows"].append(row)
+            log(
+                f"  workers {workers}, batch {b:3d}: {row['runs']} runs in {row['wall']:.1f} s "
+                f"= {row['sims_per_s']:.2f} sims/s {row['statuses']}"
+            )
+    res["agreement"] = agreement(agree)
+    a = res["agreement"]
+    log(
+        f"  agreement over {agree} runs: same statuses {a['same_status_vs_default']}; "
+        f"largest relative metric difference batched vs default "
+        f"{max(a['batched_vs_default'].values()):.1e}, batched vs tight "
+        f"{max(a['batched_vs_tight'].values()):.1e}, default vs tight "
+        f"{max(a['default_vs_tight'].values()):.1e}"
+    )
     return res

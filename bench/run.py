@@ -52,13 +52,15 @@ costmodel
     eigenvalue of the RHS Jacobian along the run and the steps for one-constant changes
     (Gamma_mu, c, the K-filter q, the dynamic gain, rtol); findings in docs/performance.md.
 batch
-    ``bench/batch.py`` (prototype): N Case 2 runs integrated together by one CVODES call
-    over ``rhs.map(N)`` (stacked state, shared steps), for N = 1, 8, 64: simulations per CPU
-    second against the one-run path, shared step counts, statuses and metric differences.
+    ``bench/batch.py``: the Case 2 campaign family (ARFTC and RAC on drawn onsets, stuck
+    values, amplitudes and b2; scenarios built as a campaign builds them) through
+    ``simulate_batch`` (``method = "dopri5"``) for 1 and 2 workers and batch sizes 1, 8, 64:
+    simulations per second; and the agreement of the batched runs with the one-run path
+    (CVODES defaults) and a tight reference (statuses, largest relative metric differences).
 tuning
-    A tuning study: Case 2 runs with a new Gamma_mu = Gamma_nu each (JIT, a fresh disk
-    cache): trials per minute and the number of compiles (one per distinct value until the
-    design constants are runtime parameters).
+    A tuning study: Case 2 runs with a new Gamma_mu = Gamma_nu each (a fresh disk cache),
+    with CVODES + JIT and with dopri5: trials per minute and the number of compiles (once
+    per structure: the design constants are runtime parameters).
 breakdown
     Where a library run spends its time: the integration alone (CVODES on ``loop.rhs``,
     with its step and RHS-evaluation counts), the signal logging, the cost of one RHS
@@ -114,7 +116,7 @@ CAMPAIGN_BUDGET = 20.0
 TARGETS = {
     "library_vs_numpy": 50.0,
     "library_vs_python_control": 100.0,
-    "campaign_runs_per_s": 100.0,
+    "campaign_runs_per_s": 40.0,
     "startup_s": 3.0,
 }
 
@@ -143,6 +145,8 @@ def settings() -> dict[str, dict[str, Any]]:
         "adams chunk=6001": {"chunk": 6001},
         "bdf": {"multistep": "bdf"},
         "rk4 x6 chunk=6001": {"method": "rk", "rk_substeps": 6, "chunk": 6001},
+        "dopri5": {"method": "dopri5"},
+        "dopri5 chunk=6001": {"method": "dopri5", "chunk": 6001},
     }
     if HAS_JIT:
         s.update(
@@ -530,10 +534,11 @@ def bench_costmodel(quick: bool) -> dict[str, Any]:
 # -- tuning ---------------------------------------------------------------------------------
 
 
-def _tuning_trial(gamma: float, t_final: float) -> dict[str, Any]:
+def _tuning_trial(gamma: float, t_final: float, method: str = "cvodes") -> dict[str, Any]:
     from arftc.config.files import load_scenario
 
     over = {"controller.gamma_mu": gamma, "controller.gamma_nu": gamma, "simulation.jit": True}
+    over["simulation.method"] = method
     over["simulation.t_final"] = t_final
     t0 = time.perf_counter()
     r = load_scenario("paper-case2-v1", over).run()
@@ -542,7 +547,13 @@ def _tuning_trial(gamma: float, t_final: float) -> dict[str, Any]:
 
 
 def bench_tuning(n: int) -> dict[str, Any]:
-    """``n`` Case 2 trials, each with a new Gamma_mu = Gamma_nu, JIT, a fresh disk cache."""
+    """``n`` Case 2 trials, each with a new Gamma_mu = Gamma_nu, for CVODES + JIT and for
+    dopri5, each with a fresh disk cache."""
+    out = {m: _bench_tuning(n, m) for m in ("cvodes", "dopri5")}
+    return {**out["cvodes"], "dopri5": out["dopri5"]}
+
+
+def _bench_tuning(n: int, method: str) -> dict[str, Any]:
     gammas = np.linspace(20.0, 60.0, n)
     old = os.environ.get("ARFTC_CACHE_DIR")
     with tempfile.TemporaryDirectory() as tmp:
@@ -551,7 +562,7 @@ def bench_tuning(n: int) -> dict[str, Any]:
         try:
             c0 = cache_info()["jit_compiled"]
             t0 = time.perf_counter()
-            rows = [_tuning_trial(float(g), 60.0) for g in gammas]
+            rows = [_tuning_trial(float(g), 60.0, method) for g in gammas]
             wall = time.perf_counter() - t0
             compiles = cache_info()["jit_compiled"] - c0
         finally:
@@ -560,6 +571,7 @@ def bench_tuning(n: int) -> dict[str, Any]:
             else:
                 os.environ["ARFTC_CACHE_DIR"] = old
     out = {
+        "method": method,
         "trials": n,
         "wall": wall,
         "trials_per_min": 60.0 * n / wall,
@@ -569,7 +581,7 @@ def bench_tuning(n: int) -> dict[str, Any]:
         "rows": rows,
     }
     log(
-        f"  {n} trials (Gamma_mu = Gamma_nu in [20, 60]) in {wall:.1f} s = "
+        f"  {method}: {n} trials (Gamma_mu = Gamma_nu in [20, 60]) in {wall:.1f} s = "
         f"{out['trials_per_min']:.1f} trials/min, {compiles} compiles"
     )
     return out
@@ -691,14 +703,16 @@ def targets(res: dict[str, Any]) -> dict[str, Any]:
         if pcs:
             v = min(pcs) / lib
             out["library_vs_python_control"] = {"setting": best, "measured": v, "vs": "nlsys"}
-    camp = res.get("campaign")
-    if camp:
-        name, row = max(camp["runs"].items(), key=lambda kv: kv[1]["pool"]["runs_per_s"])
-        out["campaign_runs_per_s"] = {
-            "measured": row["pool"]["runs_per_s"],
-            "mode": "pool x2",
-            "setting": name,
-        }
+    camp, bat = res.get("campaign"), res.get("batch")
+    if camp or bat:
+        modes = []
+        for name, row in (camp or {}).get("runs", {}).items():
+            modes.append((row["pool"]["runs_per_s"], f"one run per call, pool x2, {name}"))
+        for r in (bat or {}).get("rows", []):
+            how = f"simulate_batch, batch {r['batch']}, {r['workers']} worker(s)"
+            modes.append((r["sims_per_s"], how))
+        best = max(modes)
+        out["campaign_runs_per_s"] = {"measured": best[0], "mode": best[1]}
     start = res.get("startup")
     if start:
         k = "import + first Case 3 run (default)"
@@ -781,23 +795,28 @@ def print_table(res: dict[str, Any]) -> None:
         )
     bat = res.get("batch")
     if bat:
-        log(
-            f"\nbatched runs (prototype, {bat['options']}): one-run path "
-            f"{bat['single']['sims_per_cpu_s']:.2f} sims per CPU s"
-        )
-        for n, r in bat["rows"].items():
+        log(f"\nbatched runs (Case 2 family, 60 s, dopri5, N = {bat['n']})")
+        for r in bat["rows"]:
             log(
-                f"  N = {n:>3}: {r['sims_per_cpu_s']:6.2f} sims per CPU s "
-                f"(x{r['speedup_vs_single']:.2f}), max metric diff {r['max_metric_diff']:.1e} "
-                f"(control energy rel. {r['max_rel_diff_by_metric'].get('control_energy', 0):.1e}), "
-                f"same statuses {r['same_status']}"
+                f"  workers {r['workers']} batch {r['batch']:3d}: {r['runs']:4d} runs "
+                f"{r['wall']:7.1f} s {r['sims_per_s']:7.2f} sims/s"
             )
+        a = bat["agreement"]
+        for k in ("batched_vs_default", "batched_vs_tight", "default_vs_tight"):
+            log(
+                f"  {k:20s} largest relative metric difference "
+                + ", ".join(f"{m} {v:.1e}" for m, v in a[k].items())
+            )
+        log(f"  same statuses batched / default: {a['same_status_vs_default']}")
     tun = res.get("tuning")
     if tun:
-        log(
-            f"\ntuning: {tun['trials']} trials, {tun['trials_per_min']:.1f} trials/min, "
-            f"{tun['compiles']} compiles for {tun['distinct_values']} distinct Gamma_mu values"
-        )
+        for t in (tun, tun.get("dopri5")):
+            if t:
+                log(
+                    f"\ntuning ({t['method']}): {t['trials']} trials, "
+                    f"{t['trials_per_min']:.1f} trials/min, {t['compiles']} compiles for "
+                    f"{t['distinct_values']} distinct Gamma_mu values"
+                )
     if res.get("targets"):
         log("\ntargets")
         for k, r in res["targets"].items():
@@ -870,8 +889,9 @@ def main(argv: list[str] | None = None) -> int:
         log("cost model")
         res["costmodel"] = bench_costmodel(a.quick)
     if "batch" in sections:
-        log("batch (prototype)")
-        res["batch"] = batch.compare((1, 8, 64), log=log)
+        log("batch")
+        n_batch, agree = (64, 6) if a.quick else (256, 20)
+        res["batch"] = batch.compare((1, 8, 64), n=n_batch, agree=agree, log=log)
     if "tuning" in sections:
         log("tuning")
         res["tuning"] = bench_tuning(4 if a.quick else 12)

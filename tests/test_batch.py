@@ -50,6 +50,7 @@ def test_a_run_gives_the_same_bits_in_any_batch(family):
     np.testing.assert_array_equal(full[3].z1, other[2].z1)
     assert full[3].meta["n_steps"] == alone[0].meta["n_steps"]
     assert [r.meta["batch"]["runs"] for r in (full[0], alone[0])] == [5, 1]
+    assert [r.meta["batch"]["lanes"] for r in (full[0], alone[0])] == [LANES, 1]
 
 
 def test_batched_runs_agree_with_cvodes_within_the_accuracy_class(family):
@@ -69,7 +70,7 @@ def test_one_lane_and_many_lane_builds_give_the_same_bits(family):
     """A run alone (simulate: the one-lane build) and in a batch (the many-lane build)."""
     sc = family[1]
     single = sc.run(options=_opts(sc))
-    (batched,) = simulate_batch(_jobs([sc]))
+    batched = simulate_batch(_jobs([sc, family[0]]))[0]
     assert single.meta["batch"]["lanes"] == 1 and batched.meta["batch"]["lanes"] == LANES > 1
     np.testing.assert_array_equal(single.z1, batched.z1)
     np.testing.assert_array_equal(single["u"], batched["u"])

@@ -180,9 +180,14 @@ def execute_run(
     ]
 
 
+#: What a store record is computed from: a worker logs only these (of those a loop has),
+#: unless the scenario asks for signals itself (``simulation.signals``).
+RECORD_SIGNALS = ("z", "u", "theta_hat", "l", "k")
+
+
 def _prepared(
     spec: CampaignSpec, run_id: int, variant: str, params: Mapping[str, Any] | None,
-    attempt: int, time_limit: bool,
+    attempt: int, time_limit: bool, lean: bool = False,
 ) -> tuple[dict[str, Any], Scenario | None, SimulationOptions | None]:  # fmt: skip
     p = spec.params(run_id) if params is None else dict(params)
     rec = base_record(spec, run_id, variant, p)
@@ -192,7 +197,10 @@ def _prepared(
         opts = sc.options
         if not time_limit and opts.time_limit:
             opts = replace(opts, time_limit=0.0)
-        _ = sc.loop
+        loop = sc.loop
+        if lean and not opts.signals:  # the record needs no other signal
+            have = {*loop.outputs[1], *loop.controller.logged_blocks(), "x"}
+            opts = replace(opts, signals=tuple(s for s in RECORD_SIGNALS if s in have))
     except Exception as exc:  # a bad draw, a library error: recorded, never fatal
         return _error(rec, exc), None, None
     return rec, sc, opts
@@ -210,12 +218,14 @@ def execute_runs(
     *,
     attempt: int = 0,
     time_limit: bool = True,
+    lean: bool = False,
 ) -> list[tuple[dict[str, Any], Result | None, Scenario | None]]:
     """Build and simulate runs ``(run_id, variant, params or None)``: those with method
     ``dopri5`` (and no sampled implementation) batched by structure, the rest one by one.
-    Never raises for the runs' own problems; returns what :func:`execute_run` does, per run."""
+    Never raises for the runs' own problems; returns what :func:`execute_run` does, per run.
+    ``lean``: log only :data:`RECORD_SIGNALS` (workers: the record is all they keep)."""
     wall0 = time.perf_counter()
-    prepared = [_prepared(spec, r, v, p, attempt, time_limit) for r, v, p in items]
+    prepared = [_prepared(spec, r, v, p, attempt, time_limit, lean) for r, v, p in items]
     results: list[Result | Exception | None] = [None] * len(items)
     batch: list[int] = []
     for i, (rec, sc, opts) in enumerate(prepared):
@@ -395,7 +405,7 @@ def run_chunk(
                 os.kill(os.getpid(), signal.SIGKILL)  # test hook: die like a segfault would
         _mark(items, attempt)
         todo = [(r, v, params.setdefault(r, spec.params(r))) for r, v in items]
-        out = [rec for rec, _, _ in execute_runs(spec, todo, attempt=attempt)]
+        out = [rec for rec, _, _ in execute_runs(spec, todo, attempt=attempt, lean=True)]
     finally:
         _unmark()
         _trim_caches()

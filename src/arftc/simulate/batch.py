@@ -150,7 +150,8 @@ def simulate_batch(jobs: Sequence[Job]) -> list[Result]:
         else:
             groups.setdefault(key, []).append(i)
     for idx in groups.values():  # one structure: its runs share the lanes
-        for i, r in zip(idx, _run_group([jobs[i] for i in idx]), strict=True):
+        lanes = 1 if len(idx) == 1 else LANES  # the builds give the same bits
+        for i, r in zip(idx, _run_group([jobs[i] for i in idx], lanes), strict=True):
             results[i] = r
     return [r for r in results if r is not None]
 
