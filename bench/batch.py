@@ -163,6 +163,40 @@ def agreement(n: int) -> dict[str, Any]:
     }
 
 
+def breakdown(n: int = 16) -> dict[str, Any]:
+    """Where a batch of ``n`` runs spends its time (cProfile, one worker): building the
+    scenarios and loops, the compiled integration (``integrate_lanes``' own time: the C
+    calls), the signals on the output grid, the rest; per run and as shares."""
+    import cProfile
+    import pstats
+
+    items = _items(n)
+    run_batch(items[:2], method="dopri5")  # warm
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    run_batch(items, method="dopri5")
+    prof.disable()
+    wall = time.perf_counter() - t0
+    st = pstats.Stats(prof).stats  # type: ignore[attr-defined]
+
+    def cum(name: str, own: bool = False) -> float:
+        return sum(v[2 if own else 3] for k, v in st.items() if k[2] == name)
+
+    terms = {
+        "build (scenario, loop)": cum("scenario"),
+        "integration (compiled)": cum("integrate_lanes", own=True),
+        "signals": cum("_signals"),
+    }
+    terms["rest (Python, metrics)"] = max(0.0, wall - sum(terms.values()))
+    return {
+        "runs": n,
+        "wall": wall,
+        "per_run_s": {k: v / n for k, v in terms.items()},
+        "shares": {k: v / wall for k, v in terms.items()},
+    }
+
+
 def compare(
     sizes: tuple[int, ...] = (1, 8, 64),
     *,
@@ -183,6 +217,12 @@ def compare(
                 f"  workers {workers}, batch {b:3d}: {row['runs']} runs in {row['wall']:.1f} s "
                 f"= {row['sims_per_s']:.2f} sims/s {row['statuses']}"
             )
+    res["breakdown"] = breakdown()
+    b = res["breakdown"]
+    log(
+        f"  breakdown of a batch of {b['runs']}: {b['wall'] / b['runs']:.3f} s per run = "
+        + ", ".join(f"{k} {1e3 * v:.0f} ms" for k, v in b["per_run_s"].items())
+    )
     res["agreement"] = agreement(agree)
     a = res["agreement"]
     log(

@@ -95,6 +95,12 @@ def test_a_lane_gives_the_same_bits_in_any_company(oscillator):
     mixed, _ = integrate_lanes(lib, [*others[:3], target, *others[3:]], chunk=7, **kw)
     np.testing.assert_array_equal(alone[0].X, mixed[3].X)
     assert alone[0].n_steps == mixed[3].n_steps
+    # the last run of a batch moves to the one-lane build: the same bits again
+    slow = _lane(60.0, 9.0, breaks=(7.0,))  # many more steps than the others
+    moved, _ = integrate_lanes(lib, [*others[:3], slow], single=oscillator[1], **kw)
+    kept, _ = integrate_lanes(lib, [*others[:3], slow], **kw)
+    for a, b in zip(moved, kept, strict=True):
+        np.testing.assert_array_equal(a.X, b.X)
 
 
 @pytest.fixture(scope="module")

@@ -198,3 +198,32 @@ def rec_params(rec: dict) -> dict:
     import json
 
     return json.loads(rec["params"])
+
+
+def test_a_forty_trial_batched_study_compiles_once_per_structure():
+    """Forty trials of two draws each, batched (``method = "dopri5"``): the lane build of
+    the structure and the signal function, compiled once each."""
+    from arftc import Sinusoid
+    from arftc.controllers.arftc import ARFTC
+    from arftc.simulate.batch import Job, simulate_batch
+    from arftc.simulate.closed_loop import ClosedLoop
+
+    sc = get_builtin("paper-case2-v1")
+    ctrl = sc.controller
+    opts = replace(sc.options, t_final=0.2, dt=0.05, method="dopri5")
+    rng = np.random.default_rng(8)
+    before = cache_info()
+    finals = set()
+    for _ in range(40):
+        prm = replace(ctrl.params, c=tuple(rng.uniform(0.5, 15.0, 2)), k0=rng.uniform(-3, 3))
+        law = ARFTC(ctrl.model, ctrl.rbf, prm, ctrl.stuck_basis)
+        jobs = [
+            Job(ClosedLoop(sc.plant, law, Sinusoid(float(a), 0.5), sc.faults), sc.x0, opts)
+            for a in rng.uniform(0.5, 1.5, 2)
+        ]
+        for res in simulate_batch(jobs):
+            assert res.status.value == "ok"
+            finals.add(round(float(res["y"][-1]), 12))
+    after = cache_info()
+    assert after["jit_compiled"] - before["jit_compiled"] == 2  # lane build + signals
+    assert len(finals) == 80

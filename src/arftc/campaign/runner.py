@@ -5,7 +5,10 @@ Work units
 A *task* is a chunk of a few run IDs with all their variants (so the variants of a run are
 built from the same drawn parameters in one place); the parent writes each finished
 task's rows in one transaction. ``campaign.chunk_size`` sets the runs per task (default:
-up to 8, fewer for small campaigns so that every worker gets several tasks).
+up to 8, or 16 with ``campaign.method = "dopri5"``, fewer for small campaigns so that every
+worker gets several tasks). With ``dopri5`` (the default) a task's runs are integrated
+together, by structure (:func:`~arftc.simulate.batch.simulate_batch`); each run's result is
+the one it gives alone, bit for bit.
 
 Local pool
 ----------
@@ -437,9 +440,12 @@ def make_tasks(pairs: Sequence[tuple[int, str]], chunk_runs: int, attempt: int =
 
 
 def _chunk_runs(spec: CampaignSpec, n_runs: int, workers: int) -> int:
+    """Runs per task: ``campaign.chunk_size``, else up to 8 (16 when the runs are batched,
+    so that a task's lanes stay busy), fewer for small campaigns."""
     if spec.chunk_size > 0:
         return spec.chunk_size
-    return max(1, min(8, math.ceil(n_runs / (4 * max(1, workers)))))
+    most = 16 if spec.method == "dopri5" else 8
+    return max(1, min(most, math.ceil(n_runs / (4 * max(1, workers)))))
 
 
 @dataclass

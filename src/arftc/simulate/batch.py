@@ -163,7 +163,9 @@ def _run_group(jobs: list[Job], lanes: int = LANES) -> list[Result]:
     for job in jobs:
         _logged(job.loop, job.options.signals)  # unknown signal names fail before the work
     built = [_lane(job) for job in jobs]
-    lib = lane_library(lean_rhs(jobs[0].loop), jobs[0].loop.structure_key, lanes)
+    rhs, key = lean_rhs(jobs[0].loop), jobs[0].loop.structure_key
+    lib = lane_library(rhs, key, lanes)
+    single = lane_library(rhs, key, 1) if lanes > 1 else None  # for the last run, alone
 
     def stop(i: int, seconds: float) -> bool:
         # lanes share the core: a run's budget is its time_limit times the lanes
@@ -199,6 +201,7 @@ def _run_group(jobs: list[Job], lanes: int = LANES) -> list[Result]:
         chunk=opts.chunk,
         stop=stop,
         on_done=on_done,
+        single=single,
     )
     wall = time.perf_counter() - wall0
     done = [r for r in results if r is not None]

@@ -420,6 +420,54 @@ class LaneOutcome:
     h: float  # the step size proposed at the end
 
 
+class _Lanes:
+    """The per-lane state of a lane build's calls (lane last in every array): the C code
+    keeps nothing between calls, so a lane can move to another build between them."""
+
+    PER_LANE = ("t", "h", "facold", "kcount", "kend", "kpos", "status", "rejected", "need",
+                "nsteps", "nrej", "isteps")  # fmt: skip
+
+    def __init__(self, L: int, K: int, nseg: int, nx: int, npar: int) -> None:
+        self.L = L
+        self.tgrid, self.seg = np.zeros((K, L)), np.zeros((K, L), dtype=np.intc)
+        self.pseg = np.zeros((nseg, npar, L))
+        self.x, self.k1 = np.zeros((nx, L)), np.zeros((nx, L))
+        for name in ("t", "h", "facold"):
+            setattr(self, name, np.zeros(L))
+        for name in ("kcount", "kend", "kpos", "status", "rejected", "need"):
+            setattr(self, name, np.zeros(L, dtype=np.intc))
+        for name in ("nsteps", "nrej", "isteps"):
+            setattr(self, name, np.zeros(L, dtype=np.int_))
+        self.dp = ctypes.POINTER(ctypes.c_double)
+        self.xout = (self.dp * L)()  # each lane's own output array, written by the C code
+        self.arrays: list[Any] = [None] * L
+        self.slot: list[int | None] = [None] * L  # the run in each lane
+
+    def take(self, other: _Lanes, j_from: int, j: int) -> None:
+        """Lane ``j`` continues ``other``'s lane ``j_from`` (its run, state and outputs)."""
+        for name in ("tgrid", "seg", "pseg", "x", "k1", *self.PER_LANE):
+            getattr(self, name)[..., j] = getattr(other, name)[..., j_from]
+        self.arrays[j], self.slot[j] = other.arrays[j_from], other.slot[j_from]
+        self.xout[j] = self.arrays[j].ctypes.data_as(self.dp)
+        other.slot[j_from], other.arrays[j_from] = None, None
+        other.kcount[j_from] = 0
+
+    def call(self, lib: LaneLibrary, opts: np.ndarray) -> int:
+        def ptr(a: np.ndarray) -> Any:
+            return a.ctypes.data_as(ctypes.POINTER(np.ctypeslib.as_ctypes_type(a.dtype)))
+
+        got = lib.fn(
+            self.tgrid.shape[0], ptr(self.kend), ptr(self.tgrid), ptr(self.kcount),
+            ptr(self.seg), ptr(self.pseg), ptr(self.x), ptr(self.t), ptr(self.h),
+            ptr(self.facold), ptr(self.rejected), ptr(self.kpos), ptr(self.status),
+            ptr(self.nsteps), ptr(self.nrej), ptr(self.isteps), ptr(self.k1), ptr(self.need),
+            self.xout, ptr(opts),
+        )  # fmt: skip
+        if got < 0:
+            raise MemoryError("dopri5: out of memory for the lane buffers")
+        return int(got)
+
+
 def integrate_lanes(
     lib: LaneLibrary,
     lanes: list[Lane],
@@ -432,38 +480,30 @@ def integrate_lanes(
     chunk: int = 200,
     stop: Any = None,
     on_done: Any = None,
+    single: LaneLibrary | None = None,
 ) -> tuple[list[LaneOutcome], int]:
     """Integrate any number of runs on the ``lib.lanes`` lanes; return their outcomes (in
     order) and the number of lane-vectorised right-hand side evaluations.
 
+    Runs are taken in order; whenever a lane's run finishes or fails, the next run takes
+    the lane, so lanes do not idle behind a slow run (stiff runs take thousands of times
+    more steps than others). When one run is left, it moves to ``single`` (the one-lane
+    build of the same right-hand side, if given), which gives the same bits at half the
+    cost. Each lane integrates ``chunk`` output intervals per call; ``stop(i, seconds)``
+    is asked for each running run ``i`` between calls (its wall time so far) and, when
+    true, ends that run there (code RUNNING with fewer points than its grid).
+
     With ``on_done(i, outcome)``, each run's outcome is handed over as soon as the run
     ends (so its states can be turned into signals and dropped: the memory of a large
     batch stays that of its lanes) and the returned list is empty.
-
-    Runs are taken in order; whenever a lane's run finishes or fails, the next run takes
-    the lane, so lanes do not idle behind a slow run (stiff runs take thousands of times
-    more steps than others). Each lane integrates ``chunk`` output intervals per call;
-    ``stop(i, seconds)`` is asked for each running run ``i`` between calls (its wall time
-    so far) and, when true, ends that run there (code RUNNING with fewer points than its
-    grid).
     """
-    L, nx, npar = lib.lanes, lib.nx, lib.np
     if not lanes:
         return [], 0
+    nx, npar = lib.nx, lib.np
     K = max(1, max(lane.grid.size - 1 for lane in lanes))
     nseg = max(lane.params.shape[0] for lane in lanes)
-    tgrid = np.zeros((K, L))
-    seg = np.zeros((K, L), dtype=np.intc)
-    pseg = np.zeros((nseg, npar, L))
-    x, k1 = np.zeros((nx, L)), np.zeros((nx, L))
-    t, h, facold = np.zeros(L), np.zeros(L), np.full(L, 1e-4)
-    kcount, kend, kpos, status, rejected, need = (np.zeros(L, dtype=np.intc) for _ in range(6))
-    nsteps, nrej, isteps = (np.zeros(L, dtype=np.int_) for _ in range(3))
+    st = _Lanes(lib.lanes, K, nseg, nx, npar)
     opts = np.array([rtol, atol, max_state, max_interval_steps, max_steps], dtype=float)
-    dp = ctypes.POINTER(ctypes.c_double)
-    xout = (dp * L)()  # each lane's own output array, written by the C code
-    arrays: list[Any] = [None] * L
-    slot: list[int | None] = [None] * L  # the run in each lane
     started = [0.0] * len(lanes)
     done: list[LaneOutcome | None] = [None] * len(lanes)
     queue = list(range(len(lanes)))[::-1]
@@ -471,66 +511,64 @@ def integrate_lanes(
 
     def load(j: int, i: int) -> None:
         lane, k = lanes[i], lanes[i].grid.size - 1
-        tgrid[:, j] = lane.grid[-1]
-        tgrid[:k, j] = lane.grid[1:]
-        seg[:, j] = lane.segment[-1] if k else 0
-        seg[:k, j] = lane.segment
-        pseg[:, :, j] = 0.0
+        st.tgrid[:, j] = lane.grid[-1]
+        st.tgrid[:k, j] = lane.grid[1:]
+        st.seg[:, j] = lane.segment[-1] if k else 0
+        st.seg[:k, j] = lane.segment
+        st.pseg[:, :, j] = 0.0
         ps = np.asarray(lane.params, dtype=float).reshape(-1, npar)
-        pseg[: ps.shape[0], :, j] = ps
-        x[:, j], t[j], h[j], facold[j] = lane.x0, lane.grid[0], 0.0, 1e-4
-        kcount[j], kend[j], kpos[j] = k, min(k, chunk), 0
+        st.pseg[: ps.shape[0], :, j] = ps
+        st.x[:, j], st.t[j], st.h[j], st.facold[j] = lane.x0, lane.grid[0], 0.0, 1e-4
+        st.kcount[j], st.kend[j], st.kpos[j] = k, min(k, chunk), 0
+        st.status[j] = st.rejected[j] = 0
+        st.need[j] = 1
+        st.nsteps[j] = st.nrej[j] = st.isteps[j] = 0
         X = np.empty((k + 1, nx))
         X[0] = lane.x0
-        arrays[j], xout[j] = X, X.ctypes.data_as(dp)
-        status[j] = rejected[j] = 0
-        need[j] = 1
-        nsteps[j] = nrej[j] = isteps[j] = 0
-        slot[j] = i
+        st.arrays[j], st.xout[j] = X, X.ctypes.data_as(st.dp)
+        st.slot[j] = i
         started[i] = time.perf_counter()
 
-    def finish(j: int) -> None:
-        i = slot[j]
+    def finish(st: _Lanes, j: int) -> None:
+        i = st.slot[j]
         assert i is not None
-        X = arrays[j][: kpos[j] + 1]
+        X = st.arrays[j][: st.kpos[j] + 1]
         out = LaneOutcome(
-            lanes[i].grid[: X.shape[0]], X, int(status[j]), x[:, j].copy(),
-            int(nsteps[j]), int(nrej[j]), float(h[j]),
+            lanes[i].grid[: X.shape[0]], X, int(st.status[j]), st.x[:, j].copy(),
+            int(st.nsteps[j]), int(st.nrej[j]), float(st.h[j]),
         )  # fmt: skip
         if on_done is None:
             done[i] = out
         else:
             on_done(i, out)
-        arrays[j] = None
-        slot[j] = None
-        kcount[j] = 0  # idle until loaded again
+        st.arrays[j] = None
+        st.slot[j] = None
+        st.kcount[j] = 0  # idle until loaded again
 
-    def ptr(a: np.ndarray) -> Any:
-        return a.ctypes.data_as(ctypes.POINTER(np.ctypeslib.as_ctypes_type(a.dtype)))
-
+    cur, cur_lib = st, lib
     while True:
-        for j in range(L):
-            if slot[j] is None and queue:
-                load(j, queue.pop())
-        if all(s is None for s in slot):
+        if cur is st:
+            for j in range(st.L):
+                if st.slot[j] is None and queue:
+                    load(j, queue.pop())
+            busy = [j for j in range(st.L) if st.slot[j] is not None]
+            if not busy:
+                break
+            if len(busy) == 1 and single is not None and st.L > 1:  # the last run: alone
+                cur, cur_lib = _Lanes(1, K, nseg, nx, npar), single
+                cur.take(st, busy[0], 0)
+        elif cur.slot[0] is None:
             break
-        args = (kend, tgrid, kcount, seg, pseg, x, t, h, facold, rejected, kpos, status)
-        got = lib.fn(
-            K, *map(ptr, args), ptr(nsteps), ptr(nrej), ptr(isteps), ptr(k1), ptr(need),
-            xout, ptr(opts),
-        )  # fmt: skip
-        if got < 0:
-            raise MemoryError("dopri5: out of memory for the lane buffers")
-        nfev += int(got)
+        nfev += cur.call(cur_lib, opts)
         now = time.perf_counter()
-        for j in range(L):
-            i = slot[j]
+        for j in range(cur.L):
+            i = cur.slot[j]
             if i is None:
                 continue
-            kend[j] = min(kcount[j], kpos[j] + chunk)
+            cur.kend[j] = min(cur.kcount[j], cur.kpos[j] + chunk)
             timed_out = stop is not None and stop(i, now - started[i])
-            if status[j] != RUNNING or kpos[j] >= kcount[j] or timed_out:
-                finish(j)
+            if cur.status[j] != RUNNING or cur.kpos[j] >= cur.kcount[j] or timed_out:
+                finish(cur, j)
     return [d for d in done if d is not None], nfev
 
 
