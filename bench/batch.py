@@ -197,6 +197,38 @@ def breakdown(n: int = 16) -> dict[str, Any]:
     }
 
 
+def lane_cost() -> dict[str, Any]:
+    """CPU cost of the lane builds on one 60 s Case 3 run: per evaluation of the
+    right-hand side over the lanes and per lane, the steps, and the floor of a run
+    (evaluations x cost per evaluation) against its integration time."""
+    from arftc.scenarios.paper import paper_scenario
+    from arftc.simulate.batch import _lane
+    from arftc.simulate.dopri5 import LANES, integrate_lanes, lane_library
+    from arftc.simulate.integrate import SimulationOptions, lean_rhs
+
+    sc = paper_scenario(3)
+    opts = SimulationOptions(method="dopri5")
+    job = Job(sc.loop, np.asarray(sc.x0), opts)
+    lane, _ = _lane(job)
+    out: dict[str, Any] = {}
+    for L in (1, LANES):
+        lib = lane_library(lean_rhs(sc.loop), sc.loop.structure_key, L)
+        kw = dict(rtol=opts.rtol, atol=opts.atol, max_state=opts.max_state)
+        integrate_lanes(lib, [lane] * L, max_interval_steps=10**6, **kw)  # warm
+        t0 = time.process_time()
+        res, nfev = integrate_lanes(lib, [lane] * L, max_interval_steps=10**6, **kw)
+        cpu = time.process_time() - t0
+        out[f"lanes_{L}"] = {
+            "cpu_per_run": cpu / L,
+            "steps": res[0].n_steps,
+            "rejected": res[0].n_rejected,
+            "evaluations": nfev,
+            "us_per_evaluation": 1e6 * cpu / nfev,
+            "us_per_lane_evaluation": 1e6 * cpu / nfev / L,
+        }
+    return out
+
+
 def compare(
     sizes: tuple[int, ...] = (1, 8, 64),
     *,
@@ -223,6 +255,13 @@ def compare(
         f"  breakdown of a batch of {b['runs']}: {b['wall'] / b['runs']:.3f} s per run = "
         + ", ".join(f"{k} {1e3 * v:.0f} ms" for k, v in b["per_run_s"].items())
     )
+    res["lane_cost"] = lane_cost()
+    for k, v in res["lane_cost"].items():
+        log(
+            f"  {k}: {v['cpu_per_run']:.3f} CPU s per Case 3 run, {v['steps']} steps, "
+            f"{v['us_per_evaluation']:.2f} us per evaluation ({v['us_per_lane_evaluation']:.2f} "
+            "per lane)"
+        )
     res["agreement"] = agreement(agree)
     a = res["agreement"]
     log(

@@ -201,8 +201,9 @@ def rec_params(rec: dict) -> dict:
 
 
 def test_a_forty_trial_batched_study_compiles_once_per_structure():
-    """Forty trials of two draws each, batched (``method = "dopri5"``): the lane build of
-    the structure and the signal function, compiled once each."""
+    """Forty trials of two draws each, batched (``method = "dopri5"``): the structure's
+    lane builds (4 lanes, and 1 for the last run of a batch) and the signal function,
+    compiled once each, however many trials."""
     from arftc import Sinusoid
     from arftc.controllers.arftc import ARFTC
     from arftc.simulate.batch import Job, simulate_batch
@@ -225,5 +226,5 @@ def test_a_forty_trial_batched_study_compiles_once_per_structure():
             assert res.status.value == "ok"
             finals.add(round(float(res["y"][-1]), 12))
     after = cache_info()
-    assert after["jit_compiled"] - before["jit_compiled"] == 2  # lane build + signals
+    assert after["jit_compiled"] - before["jit_compiled"] == 3  # 2 lane builds + signals
     assert len(finals) == 80
