@@ -25,9 +25,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
-import subprocess
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -282,8 +279,16 @@ long arftc_dopri5(
 #: functions (``ARFTC_MVEC4``, x86-64 with glibc), then portable scalar code with libm.
 #: Builds of every lane count pick the same set, so they give the same bits.
 LANE_FLAG_SETS: tuple[tuple[str, ...], ...] = (
-    ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-DARFTC_MVEC4", "-lmvec"),
-    ("-O3", "-ffp-contract=off", "-fno-math-errno"),
+    (
+        "-O3",
+        "-march=native",
+        "-ffp-contract=off",
+        "-fno-math-errno",
+        "-DARFTC_MVEC4",
+        "-lmvec",
+        "-lm",
+    ),
+    ("-O3", "-ffp-contract=off", "-fno-math-errno", "-lm"),
 )
 
 
@@ -336,52 +341,20 @@ def lane_library(rhs: ca.Function, structure_key: str, lanes: int = LANES) -> La
     """The compiled ``lanes``-lane integrator of ``rhs``, from the process cache, the disk cache
     (``ARFTC_CACHE_DIR``/jit, keyed by structure, lane count, CasADi version, compiler and
     flags) or compiled now with the first flag set of :data:`LANE_FLAG_SETS` that works."""
-    from .integrate import cache_dir, flags_tag  # the JIT's cache conventions
+    from .integrate import compile_cached  # the JIT's disk cache and flag fallbacks
 
-    cc = os.environ.get("CC", "gcc")
+    def write(tmp: Path) -> Path:
+        (tmp / "lanes.c").write_text(lane_source(rhs, lanes))
+        return tmp / "lanes.c"
+
+    def load(path: str, flags: tuple[str, ...]) -> LaneLibrary:
+        CACHE.stats[f"lane_flags {' '.join(flags)}"] += 1
+        nx, npar = rhs.size1_in(1), max(1, rhs.size1_in(2))
+        return LaneLibrary(_bind(path), nx, npar, lanes, flags, path)
+
     tag = hashlib.sha256((_SOURCE + PRELUDE + str(LANE_OPS)).encode()).hexdigest()[:8]
     base = f"dopri5_{structure_key}-L{lanes}-{tag}-{ca.__version__}"  # tag: this code's version
-    keys = [(f, f"{base}-{flags_tag(cc, f)}") for f in LANE_FLAG_SETS]
-    for _flags, key in keys:
-        hit = CACHE.compiled.get(key)
-        if hit is not None:
-            return hit
-    root = cache_dir() / "jit"
-    found = next(((f, k) for f, k in keys if (root / f"{k}.so").exists()), None)
-    if found is None:
-        found = _compile(lane_source(rhs, lanes), cc, keys, root)
-    flags, key = found
-    path = str(root / f"{key}.so")
-    nx, npar = rhs.size1_in(1), max(1, rhs.size1_in(2))
-    lib = LaneLibrary(_bind(path), nx, npar, lanes, flags, path)
-    CACHE.stats["jit_loaded"] += 1
-    CACHE.stats[f"lane_flags {' '.join(flags)}"] += 1
-    CACHE.compiled[key] = lib
-    return lib
-
-
-def _compile(
-    src: str, cc: str, keys: list[tuple[tuple[str, ...], str]], root: Path
-) -> tuple[tuple[str, ...], str]:
-    root.mkdir(parents=True, exist_ok=True)
-    errors = []
-    with tempfile.TemporaryDirectory(dir=root) as tmp:
-        c_file, out = Path(tmp) / "lanes.c", Path(tmp) / "lanes.so"
-        c_file.write_text(src)
-        for flags, key in keys:
-            libs = [f for f in flags if f.startswith("-l")]
-            opts = [f for f in flags if not f.startswith("-l")]
-            cmd = [cc, *opts, "-fPIC", "-shared", str(c_file), "-o", str(out), *libs, "-lm"]
-            try:
-                subprocess.run(cmd, check=True, capture_output=True)
-            except (OSError, subprocess.CalledProcessError) as exc:
-                err = getattr(exc, "stderr", b"") or b""
-                errors.append(f"{' '.join(flags)}: {err.decode(errors='replace')[-300:]}")
-                continue
-            os.replace(out, root / f"{key}.so")  # atomic, as for the JIT
-            CACHE.stats["jit_compiled"] += 1
-            return flags, key
-    raise RuntimeError(f"dopri5: compiling the lane integrator with {cc!r} failed: {errors}")
+    return compile_cached(base, LANE_FLAG_SETS, write, load, "dopri5: compiling the lanes")
 
 
 @dataclass

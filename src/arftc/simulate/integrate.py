@@ -286,10 +286,43 @@ def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
     compiling, and a set that failed to compile is not tried again in this process.
     The flags used are counted in ``CACHE.stats`` (``"jit_flags <flags>"``).
     """
-    cc = os.environ.get("CC", "gcc")
+
+    def write(tmp: Path) -> Path:
+        cg = ca.CodeGenerator("fn.c", {"with_header": False})
+        cg.add(fn)
+        cg.generate(str(tmp) + os.sep)
+        return tmp / "fn.c"
+
+    def load(path: str, flags: tuple[str, ...]) -> ca.Function:
+        CACHE.stats[f"jit_flags {' '.join(flags)}"] += 1
+        return ca.external(fn.name(), path, {"enable_fd": True})
+
     base = f"{fn.name()}_{structure_key}-{ca.__version__}"
-    sets = [f for f in flag_sets() if (cc, f) not in _FAILED_FLAGS]
-    keys = [(f, f"{base}-{flags_tag(cc, f)}") for f in sets]
+    return compile_cached(base, flag_sets(), write, load, f"jit: compiling {fn.name()}")
+
+
+#: (compiler, flags) that failed to compile in this process.
+_FAILED_FLAGS: set[tuple[str, tuple[str, ...]]] = set()
+
+
+def compile_cached(
+    base: str,
+    sets: tuple[tuple[str, ...], ...],
+    write: Any,
+    load: Any,
+    what: str,
+) -> Any:
+    """A compiled library from the process cache, the disk cache or compiled now.
+
+    The key is ``base`` (a structure's hash, names, versions) and the compiler with each
+    flag set (:func:`flags_tag`), tried in order: a library on disk for a preferred set is
+    loaded without compiling; else ``write(tmp_dir)`` writes the C source and the first
+    set that compiles is used (``-l`` entries go to the end of the command line), written
+    atomically so that concurrent workers never load a half-written file. A set that fails
+    is not tried again in this process. ``load(path, flags)`` turns the library into the
+    object cached and returned."""
+    cc = os.environ.get("CC", "gcc")
+    keys = [(f, f"{base}-{flags_tag(cc, f)}") for f in sets if (cc, f) not in _FAILED_FLAGS]
     for _flags, key in keys:
         hit = CACHE.compiled.get(key)
         if hit is not None:
@@ -297,45 +330,32 @@ def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
     root = cache_dir() / "jit"
     found = next(((f, k) for f, k in keys if (root / f"{k}.so").exists()), None)
     if found is None:
-        found = _compile(fn, cc, keys, root)
+        root.mkdir(parents=True, exist_ok=True)
+        errors = []
+        with tempfile.TemporaryDirectory(dir=root) as tmp:
+            src, out = write(Path(tmp)), Path(tmp) / "lib.so"
+            for flags, key in keys:
+                libs = [f for f in flags if f.startswith("-l")]
+                opts = [f for f in flags if not f.startswith("-l")]
+                cmd = [cc, *opts, "-fPIC", "-shared", str(src), "-o", str(out), *libs]
+                try:
+                    subprocess.run(cmd, check=True, capture_output=True)
+                except (OSError, subprocess.CalledProcessError) as exc:
+                    _FAILED_FLAGS.add((cc, flags))
+                    err = getattr(exc, "stderr", b"") or b""
+                    errors.append(f"{' '.join(flags)}: {exc} {err.decode(errors='replace')[-300:]}")
+                    continue
+                os.replace(out, root / f"{key}.so")
+                CACHE.stats["jit_compiled"] += 1
+                found = (flags, key)
+                break
+        if found is None:
+            raise RuntimeError(f"{what} with {cc!r} failed: {'; '.join(errors)}")
     flags, key = found
-    compiled = ca.external(fn.name(), str(root / f"{key}.so"), {"enable_fd": True})
+    lib = load(str(root / f"{key}.so"), flags)
     CACHE.stats["jit_loaded"] += 1
-    CACHE.stats[f"jit_flags {' '.join(flags)}"] += 1
-    CACHE.compiled[key] = compiled
-    return compiled
-
-
-#: (compiler, flags) that failed to compile in this process.
-_FAILED_FLAGS: set[tuple[str, tuple[str, ...]]] = set()
-
-
-def _compile(
-    fn: ca.Function, cc: str, keys: list[tuple[tuple[str, ...], str]], root: Path
-) -> tuple[tuple[str, ...], str]:
-    """Generate C for ``fn`` and compile it with the first flag set that works."""
-    root.mkdir(parents=True, exist_ok=True)
-    errors = []
-    with tempfile.TemporaryDirectory(dir=root) as tmp:
-        cg = ca.CodeGenerator("fn.c", {"with_header": False})
-        cg.add(fn)
-        cg.generate(tmp + os.sep)
-        src, out = Path(tmp) / "fn.c", Path(tmp) / "fn.so"
-        for flags, key in keys:
-            cmd = [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(out)]
-            try:
-                subprocess.run(cmd, check=True, capture_output=True)
-            except (OSError, subprocess.CalledProcessError) as exc:
-                _FAILED_FLAGS.add((cc, flags))
-                err = getattr(exc, "stderr", b"") or b""
-                errors.append(f"{' '.join(flags)}: {exc} {err.decode(errors='replace')[-300:]}")
-                continue
-            os.replace(
-                out, root / f"{key}.so"
-            )  # atomic: concurrent workers never load a half-written file
-            CACHE.stats["jit_compiled"] += 1
-            return flags, key
-    raise RuntimeError(f"jit: compiling {fn.name()} with {cc!r} failed: {'; '.join(errors)}")
+    CACHE.compiled[key] = lib
+    return lib
 
 
 def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ...]) -> ca.Function:
