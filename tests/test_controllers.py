@@ -19,9 +19,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from arftc._limits import set_limit
 from arftc._validation import ConfigError
 from arftc.blocks.dynamic_gain import DynamicGain
 from arftc.blocks.nussbaum import Nussbaum
+from arftc.blocks.rbf import RBFNetwork
 from arftc.blocks.sigma import SwitchingSigma
 from arftc.controllers import _common
 from arftc.controllers.ablations import KnownSign
@@ -501,6 +503,39 @@ def test_k_filter_gain_q(kind):
     with pytest.raises(ConfigError) as info:
         cls(plant, [RBF] * plant.n, prm_cls(c=1.0, d=1.0), ())  # the plant, not its known model
     assert info.value.field == "controller.model"
+
+
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_theta_blocks_of_the_wrong_size_are_refused_by_name(kind):
+    sizes = {k: sl.stop - sl.start for k, sl in _ctrl(kind, "rho3_m1").theta_slices().items()}
+    assert sizes["kappa"] == 2
+    for ok in (0.5, [0.5], [0.5, -0.5]):  # one value for the block, or one per entry
+        assert _ctrl(kind, "rho3_m1", theta_hat0={"kappa": ok}).init(0.0, 0.0, _yr0(3)).size
+    with pytest.raises(ConfigError) as info:
+        _ctrl(kind, "rho3_m1", theta_hat0={"W": 0.0, "kappa": [1.0, 2.0, 3.0]})
+    assert info.value.field == "controller.theta_hat0.kappa"
+    assert info.value.reason == "expected 1 or 2 values (the size of the kappa block), got 3"
+
+
+def test_controller_memory_is_checked_before_the_build():
+    base = _ctrl("ARFTC", "rho3")
+    n, rho = base.model.n, base.model.rho
+    big = [RBFNetwork.grid(-4.0, 4.0, 2000)] * n  # about 70 MiB of expressions at 4 KiB a term
+
+    def make() -> Any:
+        return type(base)(base.model, big, base.params, base.stuck_basis)
+
+    need = 4096.0 * 2000 * n * n * rho / 2**20
+    set_limit("memory_mib", int(need) - 1)
+    try:
+        with pytest.raises(ConfigError) as info:
+            make()
+        assert info.value.field == "controller.rbf"
+        assert f"the controller ({2000 * n} RBF centres, n = {n}, rho = {rho})" in info.value.reason
+        set_limit("memory_mib", int(need) + 1)
+        assert make().filters.rbf[0].size == 2000
+    finally:
+        set_limit("memory_mib", None)
 
 
 ARFTC_NONNEG = ("gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "r_psi", "sigma_psi", "psi_hat0")

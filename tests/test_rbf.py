@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from arftc._limits import set_limit
 from arftc._validation import ConfigError
 from arftc.blocks.rbf import RBFNetwork
 
@@ -194,6 +195,20 @@ def test_grid_rejects_zero_nodes():
     with pytest.raises(ConfigError) as exc:
         RBFNetwork.grid(-1.0, 1.0, 0)
     assert exc.value.field == "rbf.nodes"
+
+
+def test_network_size_is_limited_before_allocation():
+    set_limit("rbf_nodes", 3)
+    try:
+        assert RBFNetwork.grid(-1.0, 1.0, 3).size == RBFNetwork([0.0, 1.0, 2.0]).size == 3
+        with pytest.raises(ConfigError) as exc:
+            RBFNetwork.grid(-1.0, 1.0, 10**12)  # refused before linspace could allocate it
+        assert exc.value.field == "rbf.nodes" and "limit 3" in exc.value.reason
+        with pytest.raises(ConfigError) as exc:
+            RBFNetwork([0.0, 1.0, 2.0, 3.0])
+        assert exc.value.field == "rbf.centers" and "is 4, above the limit" in exc.value.reason
+    finally:
+        set_limit("rbf_nodes", None)
 
 
 @pytest.mark.parametrize(("low", "high"), [(1.0, 1.0), (2.0, -1.0)])

@@ -8,6 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._limits import check_limit
 from .._validation import ConfigError
 
 __all__ = ["RBFNetwork"]
@@ -38,6 +39,7 @@ class RBFNetwork:
         c = np.atleast_1d(np.asarray(centers, dtype=float)).ravel()
         if c.size == 0:
             raise ConfigError("rbf.centers", "needs at least one centre")
+        check_limit("rbf.centers", "rbf_nodes", c.size)
         w_in = np.atleast_1d(np.asarray(widths, dtype=float)).ravel()
         if w_in.size not in (1, c.size):
             raise ConfigError("rbf.widths", f"expected 1 or {c.size} widths, got {w_in.size}")
@@ -54,6 +56,7 @@ class RBFNetwork:
         """Evenly spaced centres on ``[low, high]`` with a common width."""
         if nodes < 1:
             raise ConfigError("rbf.nodes", "must be >= 1")
+        check_limit("rbf.nodes", "rbf_nodes", nodes)  # before the centres are allocated
         if not high > low and nodes > 1:
             raise ConfigError("rbf.high", "must be greater than rbf.low")
         return cls(np.linspace(low, high, nodes), width)

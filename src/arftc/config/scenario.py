@@ -14,7 +14,7 @@ mapped onto key paths. :func:`scenario_to_dict` is the inverse, every default fi
 from __future__ import annotations
 
 import re
-from dataclasses import MISSING, dataclass, fields, replace
+from dataclasses import MISSING, dataclass, fields
 from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_type_hints
@@ -34,7 +34,6 @@ from pydantic import (
 
 from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
 from .._functions import PYTHON_CALLABLE, check_parameter_names
-from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
 from ..controllers import CONTROLLER_TYPES
@@ -267,10 +266,6 @@ class _Builder:
             self.problems.append((where, f"{type(exc).__name__}: {exc}".strip()))
 
 
-def _nodes(e: Any) -> int:
-    return len(e.centers) if isinstance(e, RBFCenters) else 0 if e == "none" else e.nodes
-
-
 def _rbf(e: Any) -> RBFNetwork | None:
     if isinstance(e, RBFCenters):
         return RBFNetwork(e.centers, e.widths)
@@ -278,46 +273,17 @@ def _rbf(e: Any) -> RBFNetwork | None:
 
 
 def _controller(c: Any, plant: Plant, faults: list[Any], b: _Builder) -> Any:
-    cls = CONTROLLER_TYPES[c.type]
-    if not _on_kfilters(cls):  # output-only controllers (PID, SMC): the model and the params
-        params = b("controller", lambda: _build(c, _params(cls)))
-        return None if params is None else b("controller", lambda: cls(plant.known, params))
-    basis = c.stuck_basis
-    if basis is None:  # the faults' signals, each once
-        basis = list(dict.fromkeys(s for f in faults for s in getattr(f, "signals", ())))
-    entries = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n
-    n0 = len(b.problems)
-    for i, e in enumerate(entries):  # sizes first: nothing is allocated before they pass
-        field = "nodes" if isinstance(e, RBFGrid) else "centers"
-        b(f"controller.rbf[{i}]", lambda e=e, f=field: check_limit(f, "rbf_nodes", _nodes(e)))
-    total = sum(_nodes(e) for e in entries)
-    what = f"the controller ({total} RBF centres, n = {plant.n}, rho = {plant.rho})"
-    if len(b.problems) == n0:
-        b("controller.rbf", lambda: memory_mib("", 4096.0 * total * plant.n * plant.rho, what))
-    if len(b.problems) > n0:
-        return None
-    rbfs = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(entries)]
-    params = b("controller", lambda: _build(c, _params(cls)))
-    if params is None or any(r is None and e != "none" for r, e in zip(rbfs, entries, strict=True)):
-        return None
-
-    def make(p: Any) -> Any:
-        return cls(plant.known, rbfs, p, tuple(basis))
-
-    th0 = params.theta_hat0
-    if isinstance(th0, dict):  # block sizes are known only once the filters are
-        bare = b("controller", lambda: make(replace(params, theta_hat0=None)))
-        if bare is None:
-            return None
-        n0 = len(b.problems)
-        for name, sl in bare.theta_slices().items():
-            v, size = th0.get(name), sl.stop - sl.start
-            if isinstance(v, tuple) and len(v) not in (1, size):
-                reason = f"expected 1 or {size} values (the size of the {name} block), got {len(v)}"
-                b.problems.append((f"controller.theta_hat0.{name}", reason))
-        if len(b.problems) > n0:
-            return None
-    return b("controller", lambda: make(params))
+    """The controller of table ``c``, its parts built first (None if one of them fails)."""
+    cls, n0 = CONTROLLER_TYPES[c.type], len(b.problems)
+    kw: dict[str, Any] = {"params": b("controller", lambda: _build(c, _params(cls)))}
+    if _on_kfilters(cls):  # RBF networks (the paper's grid by default) and stuck signals
+        entries = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n
+        kw["rbf"] = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(entries)]
+        signals = (s for f in faults for s in getattr(f, "signals", ()))  # each once
+        kw["stuck_basis"] = tuple(
+            dict.fromkeys(signals) if c.stuck_basis is None else c.stuck_basis
+        )
+    return None if len(b.problems) > n0 else b("controller", lambda: cls(plant.known, **kw))
 
 
 def _default_id(source: str) -> str:

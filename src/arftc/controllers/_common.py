@@ -86,14 +86,16 @@ def theta_vector(filters: KFilters, spec: Any, field_name: str) -> np.ndarray:
         return out
     if isinstance(spec, dict):
         sl = filters.theta_slices()
-        for key, val in spec.items():
+        for key, val in spec.items():  # each block: one value for all, or one per entry
             if key not in sl:
                 raise ConfigError(
                     f"{field_name}.{key}", f"unknown theta block; blocks are {list(sl)}"
                 )
-            out[sl[key]] = np.broadcast_to(
-                np.asarray(val, dtype=float), (sl[key].stop - sl[key].start,)
-            )
+            v, size = np.asarray(val, dtype=float).ravel(), sl[key].stop - sl[key].start
+            if v.size not in (1, size):
+                reason = f"expected 1 or {size} values (the size of the {key} block), got {v.size}"
+                raise ConfigError(f"{field_name}.{key}", reason)
+            out[sl[key]] = v
         return out
     arr = np.asarray(spec, dtype=float).ravel()
     if arr.size != p:

@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 
+from .._limits import memory_mib
 from ..blocks.kfilters import KFilters
 from ..blocks.rbf import RBFNetwork
 from ..core.layout import StateLayout
@@ -96,6 +97,9 @@ class KFilterBackstepping(Controller):
     def __post_init__(self) -> None:
         rho = self.model.rho
         flt = build_filters(self.model, self.rbf, self.stuck_basis, self.params.q)
+        total = sum(r.size for r in flt.rbf if r is not None)  # the law's size, before its build
+        what = f"the controller ({total} RBF centres, n = {self.model.n}, rho = {rho})"
+        memory_mib("controller.rbf", 4096.0 * total * self.model.n * rho, what)
         object.__setattr__(self, "filters", flt)
         object.__setattr__(self, "_c", per_step("c", self.params.c, rho))
         object.__setattr__(self, "_d", per_step("d", self.params.d, rho))
