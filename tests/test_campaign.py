@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -259,6 +260,40 @@ def test_distributions_stay_in_range():
     assert min(ys) >= 1e-3 and max(ys) <= 1e2
     ch = Distribution("choice", values=({"type": "stuck"}, 2), weights=(0.0, 1.0))
     assert all(ch.sample(rng) == 2 for _ in range(50))
+
+
+@pytest.mark.parametrize(
+    ("make", "reason"),
+    [
+        (lambda: Distribution("uniform", low=2.0, high=1.0), "high must be greater than low = 2"),
+        (lambda: Distribution("loguniform", low=0.0, high=1.0), "low must be > 0"),
+        (lambda: Distribution("normal", mean=0.0, std=0.0), "std must be > 0, got 0"),
+        (lambda: Distribution("truncnormal", mean=0.0, std=1.0), "needs low, high or both"),
+        (lambda: Distribution("normal", mean=0.0), "a normal distribution needs std"),
+        (lambda: Distribution("grid"), "a grid distribution needs values"),
+        (lambda: Distribution("choice", values=(1, 2), weights=(1.0,)), "expected 2 numbers"),
+        (lambda: Distribution("choice", values=(1, 2), weights=(2.0, -1.0)), "numbers >= 0"),
+        (lambda: Distribution("gauss", mean=0.0, std=1.0), "unknown distribution 'gauss'"),
+        (lambda: Draw("x0[0]"), "needs exactly one of dist, template"),
+        (lambda: Draw("x0[0]", template="{a}"), "placeholder {a} is not in vars"),
+        (lambda: Draw("x0[0]", expr="a +", vars={}), "expr: invalid expression 'a +'"),
+        (
+            lambda: Draw("x0[0]", expr="a", vars={"a": Distribution("grid", values=(1,))}),
+            "a grid cannot be a template variable",
+        ),
+    ],
+)
+def test_distributions_and_draws_are_validated_at_construction(make, reason):
+    with pytest.raises(ValueError, match=re.escape(reason)):
+        make()
+
+
+def test_draws_are_built_back_from_their_tables():
+    for d in (
+        Draw("a", Distribution("choice", values=(1, "x"), weights=(1.0, 3.0))),
+        Draw("b", template="{s}*t", vars={"s": Distribution("normal", mean=0.0, std=2.0)}),
+    ):
+        assert Draw.from_dict(d.key, d.to_dict()) == d
 
 
 def test_template_and_expr_values():

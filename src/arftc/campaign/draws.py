@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.special import ndtr, ndtri
 
-from ..expressions import parse
+from ..expressions import ExpressionError, parse
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -70,6 +70,40 @@ class Distribution:
     std: float | None = None
     values: tuple[Any, ...] = ()
     weights: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        """The rules of each kind (ValueError), besides the types a file's schema checks."""
+        kind, lo, hi, std = self.kind, self.low, self.high, self.std
+        if kind not in DISTRIBUTIONS:
+            raise ValueError(
+                f"unknown distribution {kind!r}; choose one of {', '.join(DISTRIBUTIONS)}"
+            )
+        missing = [k for k in DISTRIBUTIONS[kind][0] if getattr(self, k) in (None, ())]
+        if missing:
+            raise ValueError(f"a {kind} distribution needs {' and '.join(missing)}")
+        if kind in ("uniform", "loguniform", "truncnormal") and lo is not None and hi is not None:
+            if not lo < hi:
+                raise ValueError(f"high must be greater than low = {lo:g}, got {hi:g}")
+        if kind == "loguniform" and not lo > 0:  # type: ignore[operator]
+            raise ValueError(f"low must be > 0 for a log-uniform distribution, got {lo:g}")
+        if kind in ("normal", "truncnormal") and not std > 0:  # type: ignore[operator]
+            raise ValueError(f"std must be > 0, got {std:g}")
+        if kind == "truncnormal" and lo is None and hi is None:
+            raise ValueError("a truncated normal needs low, high or both")
+        w = self.weights
+        if w is not None and (
+            len(w) != len(self.values) or min(w, default=0) < 0 or not sum(w) > 0
+        ):
+            raise ValueError(
+                f"weights: expected {len(self.values)} numbers >= 0 (one per value) with a "
+                "positive sum"
+            )
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Distribution:
+        """The inverse of :meth:`to_dict` (arrays become tuples)."""
+        kw = {k: tuple(x) if isinstance(x, list) else x for k, x in d.items() if k != "dist"}
+        return cls(d["dist"], **kw)
 
     @property
     def is_grid(self) -> bool:
@@ -157,6 +191,30 @@ class Draw:
     template: str | None = None
     expr: str | None = None
     vars: Mapping[str, Distribution] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if sum(x is not None for x in (self.dist, self.template, self.expr)) != 1:
+            raise ValueError("needs exactly one of dist, template (a string) or expr (a number)")
+        if self.template is not None:
+            missing = sorted(set(PLACEHOLDER.findall(self.template)) - set(self.vars))
+            if missing:
+                raise ValueError(f"template: placeholder {{{missing[0]}}} is not in vars")
+        if self.expr is not None:
+            try:
+                parse(self.expr, list(self.vars))
+            except ExpressionError as exc:
+                raise ValueError(f"expr: invalid expression {self.expr!r}: {exc}") from None
+        if any(v.is_grid for v in self.vars.values()):
+            raise ValueError("a grid cannot be a template variable")
+
+    @classmethod
+    def from_dict(cls, key: str, d: Mapping[str, Any]) -> Draw:
+        """The draw of ``key`` from its table (the inverse of :meth:`to_dict`)."""
+        if "dist" in d:
+            return cls(key, dist=Distribution.from_dict(d))
+        return cls(
+            key, **{**d, "vars": {n: Distribution.from_dict(x) for n, x in d["vars"].items()}}
+        )
 
     @property
     def is_grid(self) -> bool:

@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import cache
 from typing import Annotated, Any, Literal, Union
 
@@ -22,9 +23,9 @@ from pydantic import (
 )
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
-from ..expressions import ExpressionError, parse
 from ..metrics import FaultMetrics
-from .draws import DISTRIBUTIONS, PLACEHOLDER
+from . import draws
+from .draws import DISTRIBUTIONS
 
 __all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema"]
 
@@ -51,32 +52,22 @@ class Campaign(BaseModel):
     trajectory_dt: Positive = 0.1
 
 
-def _check_dist(d: Any) -> Any:
-    lo, hi, kind = getattr(d, "low", None), getattr(d, "high", None), d.dist
-    if kind in ("uniform", "loguniform", "truncnormal") and None not in (lo, hi) and not lo < hi:
-        raise ValueError(f"high must be greater than low = {lo:g}, got {hi:g}")
-    if kind == "loguniform" and lo <= 0:
-        raise ValueError(f"low must be > 0 for a log-uniform distribution, got {lo:g}")
-    if kind in ("normal", "truncnormal") and not d.std > 0:
-        raise ValueError(f"std must be > 0, got {d.std:g}")
-    if kind == "truncnormal" and lo is None and hi is None:
-        raise ValueError("a truncated normal needs low, high or both")
-    w = getattr(d, "weights", None)
-    if w is not None and (len(w) != len(d.values) or not sum(w) > 0):
-        raise ValueError(
-            f"weights: expected {len(d.values)} numbers >= 0 (one per value) with a positive sum"
-        )
-    return d
+def _built(make: Callable[[dict[str, Any]], Any]) -> dict[str, Any]:
+    """A model's check: building its domain object from the table (which refuses bad values)."""
+
+    def check(doc: BaseModel) -> BaseModel:
+        make(doc.model_dump(exclude_none=True))
+        return doc
+
+    return {"_check": model_validator(mode="after")(check)}
 
 
 def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[BaseModel]:
     types = {"values": Annotated[list[Any], Field(min_length=1)], "weights": list[NonNegative]}
     own: dict[str, Any] = {k: (types.get(k, Finite), ...) for k in req}
     own |= {k: (types.get(k, Finite) | None, None) for k in opt}
-    check = model_validator(mode="after")(_check_dist)
-    return create_model(
-        kind, __config__=CONFIG, __validators__={"_check": check}, dist=(Literal[kind], ...), **own
-    )
+    checks, tag = _built(draws.Distribution.from_dict), (Literal[kind], ...)
+    return create_model(kind, __config__=CONFIG, __validators__=checks, dist=tag, **own)
 
 
 Dist = Annotated[
@@ -85,25 +76,10 @@ Dist = Annotated[
 ]
 
 
-def _check_formula(d: Any) -> Any:
-    if hasattr(d, "template"):
-        missing = sorted(set(PLACEHOLDER.findall(d.template)) - set(d.vars))
-        if missing:
-            raise ValueError(f"template: placeholder {{{missing[0]}}} is not in vars")
-    else:
-        try:
-            parse(d.expr, list(d.vars))
-        except ExpressionError as exc:
-            raise ValueError(f"expr: invalid expression {d.expr!r}: {exc}") from None
-    if any(v.dist == "grid" for v in d.vars.values()):
-        raise ValueError("a grid cannot be a template variable")
-    return d
-
-
 def _formula(form: str, doc: str) -> type[BaseModel]:
     """A string ``form`` (a template with ``{name}`` placeholders or an expression), each of
     ``vars`` drawn."""
-    validators = {"_check": model_validator(mode="after")(_check_formula)}
+    validators = _built(lambda d: draws.Draw.from_dict("", d))
     own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
     return create_model(form, __config__=CONFIG, __validators__=validators, **own)
 

@@ -39,7 +39,7 @@ from ..config import (
 )
 from ..config.errors import join, validate_tables
 from ..scenarios.scenario import Scenario
-from .draws import Distribution, Draw, draw_run, grid_shape, n_cells, run_seed
+from .draws import Draw, draw_run, grid_shape, n_cells, run_seed
 from .file import CampaignDoc, campaign_schema
 
 __all__ = ["CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
@@ -210,22 +210,11 @@ def spec_from_dict(
     doc = CampaignDoc.model_construct(**v).model_dump(exclude_none=True)  # defaults filled in
     doc["set"] = _flat(doc["set"])
     doc["variants"] = {name: _flat(x) for name, x in doc["variants"].items()}
-    draws = tuple(_draw(key, d) for key, d in doc["draws"].items())
+    draws = tuple(Draw.from_dict(key, d) for key, d in doc["draws"].items())
     spec = CampaignSpec(doc, copy.deepcopy(base_doc), draws, source)
     if probe:
         _probe(spec)
     return spec
-
-
-def _dist(d: dict[str, Any]) -> Distribution:
-    kw = {k: tuple(x) if isinstance(x, list) else x for k, x in d.items() if k != "dist"}
-    return Distribution(d["dist"], **kw)
-
-
-def _draw(key: str, d: dict[str, Any]) -> Draw:
-    if "dist" in d:
-        return Draw(key, dist=_dist(d))
-    return Draw(key, **{**d, "vars": {n: _dist(x) for n, x in d["vars"].items()}})
 
 
 def _flat(t: dict[str, Any]) -> dict[str, Any]:
