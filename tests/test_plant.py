@@ -243,7 +243,6 @@ def test_n_too_small_and_non_integers():
 @pytest.mark.parametrize(
     ("n", "rho", "q", "b"),
     [
-        (2, 2, 2, [[1.0]]),  # too few columns
         (2, 2, 1, [[1.0], [1.0]]),  # too many rows for m = 0
         (3, 2, 1, [[1.0]]),  # m = 1 needs two rows
         (2, 2, 1, [1.0]),  # 1-D
@@ -277,6 +276,18 @@ def test_combined_numerator_not_hurwitz():
         Plant(n=3, rho=2, q=2, b=[[1.0, -3.0], [1.0, -1.0]])
     assert exc.value.field == "plant.b"
     assert "combined" in exc.value.reason
+
+
+def test_ragged_b_names_the_row():
+    assert field_of(n=3, rho=2, q=2, b=[[1.0, 0.3], [1.0]]) == "plant.b[1]"
+    assert field_of(n=2, rho=2, q=2, b=[[1.0]]) == "plant.b[0]"  # too few columns
+    with pytest.raises(ConfigError) as exc:
+        Plant(n=2, rho=2, q=2, b=[[1.0, 0.3, 0.2]])
+    assert (exc.value.field, exc.value.reason) == (
+        "plant.b[0]",
+        "expected 2 entries (q = 2), got 3",
+    )
+    assert field_of(n=2, rho=2, q=2, b=[[1.0, 0.3], [1.0, 0.3]]) == "plant.b"  # rows: the shape
 
 
 def test_zero_leading_gain():

@@ -156,6 +156,12 @@ class Plant:
         check_limit("plant.q", "q", q)
         memory_mib("plant.n", 400.0 * n * n, f"the n x n matrix F(y) (n = {n})")
         m = n - rho
+        rows = self.b if isinstance(self.b, (list, tuple)) and len(self.b) == m + 1 else ()
+        for i, row in enumerate(rows):  # a ragged b: name the row that is off
+            if isinstance(row, (list, tuple)) and len(row) != q:
+                raise ConfigError(
+                    f"plant.b[{i}]", f"expected {q} entries (q = {q}), got {len(row)}"
+                )
         b = np.asarray(self.b, dtype=float) if not isinstance(self.b, str) else None
         if b is None or b.ndim != 2 or b.shape != (m + 1, q):
             raise ConfigError(

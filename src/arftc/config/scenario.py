@@ -29,7 +29,6 @@ from pydantic import (
     ValidationError,
     ValidationInfo,
     create_model,
-    model_validator,
 )
 
 from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
@@ -178,16 +177,6 @@ class PlantDoc(BaseModel):
     beta: list[Expr] | None = None
     disturbance: list[Expr] | None = None
     name: str = "plant"
-
-    @model_validator(mode="after")
-    def _shape_of_b(self) -> PlantDoc:
-        rows = self.n - self.rho + 1
-        for i, row in enumerate(self.b if len(self.b) == rows else []):
-            if len(row) != self.q:
-                raise ConfigError(
-                    f"b[{i}]", f"expected {self.q} entries (q = {self.q}), got {len(row)}"
-                )
-        return self
 
 
 def _distinct(v: list[str]) -> list[str]:
