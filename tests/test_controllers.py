@@ -392,7 +392,26 @@ def test_controller_to_config(kind):
     assert cfg["stuck_basis"] == [STUCK_SIGNAL]
     assert cfg["rbf"] == [RBF.to_config()] * 3
     rest = {k: v for k, v in cfg.items() if k not in ("type", "q", "rbf", "stuck_basis")}
-    assert rest == {k: v for k, v in ctrl.params.to_config().items() if k != "q"}
+    own = ("q", "theta_hat0")  # resolved: the filters' q, theta_hat0 by block
+    assert rest.pop("theta_hat0") == {k: 0.0 for k in ("W", "kappa", "mu", "nu")}
+    assert rest == {k: v for k, v in ctrl.params.to_config().items() if k not in own}
+
+
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_controller_config_resolves_theta_hat0_by_block(kind):
+    base = _ctrl(kind, "rho3_m1")
+    sl = base.theta_slices()
+    full = np.linspace(-1.0, 1.0, base.filters.n_theta)
+    want = {k: full[s].tolist() if s.stop - s.start > 1 else full[s][0] for k, s in sl.items()}
+    assert _ctrl(kind, "rho3_m1", theta_hat0=list(full)).to_config()["theta_hat0"] == want
+    blocks = {"kappa": [0.5, 0.5], "mu": 0.25}  # equal values: one number for the block
+    cfg = _ctrl(kind, "rho3_m1", theta_hat0=blocks).to_config()["theta_hat0"]
+    assert cfg == {"W": 0.0, "kappa": 0.5, "mu": 0.25, "nu": 0.0}
+    assert all(type(v) is float for v in cfg.values())
+    assert _ctrl(kind, "rho3_m1", theta_hat0=cfg).to_config()["theta_hat0"] == cfg  # round trip
+    bare = type(base)(base.model, base.rbf, base.params, ())  # no stuck signals: no nu entries
+    assert bare.theta_slices()["nu"] == slice(sl["nu"].start, sl["nu"].start)
+    assert list(bare.to_config()["theta_hat0"]) == ["W", "kappa", "mu"]
     json.dumps(cfg)
 
 

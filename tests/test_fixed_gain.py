@@ -172,5 +172,7 @@ def test_to_config_lists_every_field():
     cfg = FixedGainBackstepping(plant.known, [GRID, GRID], prm).to_config()
     assert cfg["type"] == "FGB"
     expect = {"c": [1.0, 2.0], "d": 0.3, "sign": -1, "rho_hat": 0.4, "l": 2.5, "q": [2.0, 1.0],
-              "theta_hat0": {"kappa": 1.1}, "zero_initial_errors": False}  # fmt: skip
+              "zero_initial_errors": False}  # fmt: skip
     assert {k: cfg[k] for k in expect} == expect
+    theta = cfg["theta_hat0"]  # resolved by block: the given kappa, the other blocks zero
+    assert theta.pop("kappa") == 1.1 and theta and set(theta.values()) == {0.0}

@@ -399,7 +399,7 @@ def test_to_config_round_trip():
     assert cfg["stuck_basis"] == list(case.signals)
     assert cfg["q"] == list(_hurwitz_q(3))
     assert cfg["rbf"][1] is None
-    rbf = [None if r is None else RBFNetwork(r["centers"], r["widths"]) for r in cfg["rbf"]]
+    rbf = [None if r is None else RBFNetwork.from_config(r) for r in cfg["rbf"]]
     again = KFilters(plant.known, rbf, cfg["stuck_basis"], cfg["q"])
     assert again == flt and again.to_config() == cfg
     _, flt0 = build(CASES[0])

@@ -65,7 +65,33 @@ def test_single_scalar_centre():
 def test_to_config_round_trip(net):
     cfg = net.to_config()
     assert cfg == {"centers": list(CENTERS), "widths": list(WIDTHS)}
-    assert RBFNetwork(**cfg) == net
+    assert RBFNetwork(**cfg) == net == RBFNetwork.from_config(cfg)
+
+
+def test_a_grid_is_written_as_a_grid():
+    grid = RBFNetwork.grid(-4.0, 4.0, 25, 1.0)
+    cfg = grid.to_config()
+    assert cfg == {"low": -4.0, "high": 4.0, "nodes": 25, "width": 1.0}
+    assert all(type(cfg[k]) is float for k in ("low", "high", "width"))
+    assert RBFNetwork.from_config(cfg) == grid
+    assert RBFNetwork.from_config({"low": 0.0, "high": 1.0, "nodes": 2}).widths == (1.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("centers", "widths"),
+    [
+        ([0.0, 1.0, 2.0], [1.0, 1.0, 0.5]),  # evenly spaced, but the widths differ
+        ([0.0, 1.0, 3.0], 1.0),  # one width, uneven centres
+        ([2.0, 1.0, 0.0], 1.0),  # evenly spaced, decreasing: no grid gives them
+        ([0.5], 1.0),  # one node
+        ([1.0, 1.0], 1.0),  # a repeated centre
+    ],
+)
+def test_what_no_grid_gives_is_written_by_centres(centers, widths):
+    net = RBFNetwork(centers, widths)
+    cfg = net.to_config()
+    assert set(cfg) == {"centers", "widths"}
+    assert RBFNetwork.from_config(cfg) == net
 
 
 # ---------------------------------------------------------------------------

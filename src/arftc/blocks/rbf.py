@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -92,4 +93,21 @@ class RBFNetwork:
         return w
 
     def to_config(self) -> dict[str, Any]:
+        """``{low, high, nodes, width}`` if the centres are :meth:`grid`'s, else the centres and
+        widths (the two forms of an RBF table in scenario files)."""
+        c, w = np.asarray(self.centers), np.asarray(self.widths)
+        if (
+            c[-1] > c[0]
+            and np.all(w == w[0])
+            and np.array_equal(np.linspace(c[0], c[-1], c.size), c)
+        ):
+            lo, hi, width = self.centers[0], self.centers[-1], self.widths[0]
+            return {"low": lo, "high": hi, "nodes": self.size, "width": width}
         return {"centers": list(self.centers), "widths": list(self.widths)}
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> RBFNetwork:
+        """The network of either form of :meth:`to_config`."""
+        if "centers" in cfg:
+            return cls(cfg["centers"], cfg.get("widths", 1.0))
+        return cls.grid(cfg["low"], cfg["high"], cfg["nodes"], cfg.get("width", 1.0))

@@ -19,7 +19,6 @@ from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_type_hints
 
-import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -255,19 +254,14 @@ class _Builder:
             self.problems.append((where, f"{type(exc).__name__}: {exc}".strip()))
 
 
-def _rbf(e: Any) -> RBFNetwork | None:
-    if isinstance(e, RBFCenters):
-        return RBFNetwork(e.centers, e.widths)
-    return None if e == "none" else RBFNetwork.grid(e.low, e.high, e.nodes, e.width)
-
-
 def _controller(c: Any, plant: Plant, faults: list[Any], b: _Builder) -> Any:
     """The controller of table ``c``, its parts built first (None if one of them fails)."""
     cls, n0 = CONTROLLER_TYPES[c.type], len(b.problems)
     kw: dict[str, Any] = {"params": b("controller", lambda: _build(c, _params(cls)))}
     if _on_kfilters(cls):  # RBF networks (the paper's grid by default) and stuck signals
-        entries = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n
-        kw["rbf"] = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(entries)]
+        tables = [None if e == "none" else dict(e) for e in c.rbf or [PAPER_RBF] * plant.n]
+        net, at = RBFNetwork.from_config, "controller.rbf[{}]".format
+        kw["rbf"] = [b(at(i), lambda t=t: net(t)) if t else None for i, t in enumerate(tables)]
         signals = (s for f in faults for s in getattr(f, "signals", ()))  # each once
         kw["stuck_basis"] = tuple(
             dict.fromkeys(signals) if c.stuck_basis is None else c.stuck_basis
@@ -335,21 +329,6 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
 # ---------------------------------------------------------------------------------------------
 
 
-def _theta0(ctrl: Any) -> dict[str, Any]:
-    blocks = {k: np.asarray(ctrl._theta0, dtype=float)[s] for k, s in ctrl.theta_slices().items()}
-    return {k: b[0] if np.all(b == b[0]) else b.tolist() for k, b in blocks.items() if b.size}
-
-
-def _rbf_data(r: RBFNetwork | None) -> Any:
-    if r is None:
-        return "none"
-    c, w = np.asarray(r.centers), np.asarray(r.widths)
-    even = c.size > 1 and np.all(w == w[0]) and np.array_equal(np.linspace(c[0], c[-1], c.size), c)
-    if even and c[-1] > c[0]:
-        return {"low": c[0], "high": c[-1], "nodes": c.size, "width": w[0]}
-    return r.to_config()
-
-
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The fully resolved scenario as plain data; :func:`scenario_from_dict` of it builds an
     equivalent scenario (and the same dict again). It is the objects' own ``config()`` (which
@@ -360,12 +339,12 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     parts = [("reference", sc.reference, REFERENCE_TYPES), ("controller", ctrl, CONTROLLER_TYPES)]
     parts += [(f"faults[{j}]", f, FAULT_TYPES) for j, f in enumerate(sc.faults.faults)]
     code = [where for where, obj, types in parts if type(obj) not in types.values()]
-    if not code:  # actuators are numbered 1..q, theta_hat0 and the networks as files give them
+    if not code:  # actuators are numbered 1..q in files
         cfg = sc.config()
         cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
         cfg["parameters"] = cfg["plant"].pop("parameters", {})  # a table of its own in files
-        if _on_kfilters(type(ctrl)):
-            cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": [*map(_rbf_data, ctrl.rbf)]}
+        if _on_kfilters(type(ctrl)):  # a network left out is "none" in files
+            cfg["controller"]["rbf"] = [r or "none" for r in cfg["controller"]["rbf"]]
         code = [p for p, v, _ in nodes(cfg) if isinstance(v, str) and v.startswith(PYTHON_CALLABLE)]
     if code:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"

@@ -314,4 +314,10 @@ class KFilterBackstepping(Controller):
         )
 
     def to_config(self) -> dict[str, Any]:
-        return {"type": self.name, **self.params.to_config(), **self.filters.to_config()}
+        """The parameters, with ``theta_hat0`` and the filters' values resolved (a block of
+        equal values as one number)."""
+        th = self._theta0  # type: ignore[attr-defined]
+        blocks = {k: th[s] for k, s in self.theta_slices().items() if s.stop > s.start}
+        theta = {k: float(b[0]) if np.all(b == b[0]) else b.tolist() for k, b in blocks.items()}
+        cfg = {**self.params.to_config(), "theta_hat0": theta, **self.filters.to_config()}
+        return {"type": self.name, **cfg}
