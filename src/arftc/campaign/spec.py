@@ -96,7 +96,7 @@ class CampaignSpec:
         return tuple(self.variants)
 
     def digest(self) -> str:
-        """SHA-256 of what decides the runs' results (everything but ``runs`` and ``debug``)."""
+        """SHA-256 of what decides the runs' results (all but ``runs``, ``summary`` and ``debug``)."""
         d = {k: v for k, v in self.doc.items() if k not in ("debug", "summary")}
         d["campaign"] = {k: v for k, v in self.campaign.items() if k != "runs"}
         text = json.dumps({"spec": d, "base": self.base_doc}, sort_keys=True, default=str)

@@ -45,10 +45,7 @@ def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     """A TOML document; every way of failing is a :class:`ScenarioError` naming the file."""
     src, p = str(path), Path(path)
     try:
-        raw = p.read_bytes()
-        if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark (Windows editors)
-            raw = raw[3:]
-        doc = tomllib.loads(raw.decode("utf-8"))
+        doc = tomllib.loads(p.read_bytes().decode("utf-8-sig"))  # -sig: a BOM (Windows editors)
     except (RecursionError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
         why = {
             RecursionError: "not valid TOML: nested too deeply",
@@ -57,8 +54,7 @@ def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
             IsADirectoryError: f"is a directory, not a {what}",
         }.get(type(exc), f"cannot read the file: {getattr(exc, 'strerror', None) or exc}")
         raise ScenarioError(src, [("", why)]) from None
-    deep = nesting_problem(doc)
-    if deep is not None:
+    if deep := nesting_problem(doc):
         raise ScenarioError(src, [deep])
     return doc
 
