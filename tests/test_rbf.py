@@ -75,6 +75,7 @@ def test_a_grid_is_written_as_a_grid():
     assert all(type(cfg[k]) is float for k in ("low", "high", "width"))
     assert RBFNetwork.from_config(cfg) == grid
     assert RBFNetwork.from_config({"low": 0.0, "high": 1.0, "nodes": 2}).widths == (1.0, 1.0)
+    assert RBFNetwork.from_config({"centers": [0.0, 3.0]}).widths == (1.0, 1.0)  # the default
 
 
 @pytest.mark.parametrize(

@@ -95,14 +95,14 @@ class RBFNetwork:
     def to_config(self) -> dict[str, Any]:
         """``{low, high, nodes, width}`` if the centres are :meth:`grid`'s, else the centres and
         widths (the two forms of an RBF table in scenario files)."""
-        c, w = np.asarray(self.centers), np.asarray(self.widths)
+        c, widths = np.asarray(self.centers), set(self.widths)
         if (
-            c[-1] > c[0]
-            and np.all(w == w[0])
+            len(widths) == 1
+            and c[-1] > c[0]
             and np.array_equal(np.linspace(c[0], c[-1], c.size), c)
         ):
-            lo, hi, width = self.centers[0], self.centers[-1], self.widths[0]
-            return {"low": lo, "high": hi, "nodes": self.size, "width": width}
+            lo, hi = self.centers[0], self.centers[-1]
+            return {"low": lo, "high": hi, "nodes": self.size, "width": widths.pop()}
         return {"centers": list(self.centers), "widths": list(self.widths)}
 
     @classmethod
