@@ -539,20 +539,22 @@ def test_theta_blocks_of_the_wrong_size_are_refused_by_name(kind):
 def test_controller_memory_is_checked_before_the_build():
     base = _ctrl("ARFTC", "rho3")
     n, rho = base.model.n, base.model.rho
-    big = [RBFNetwork.grid(-4.0, 4.0, 2000)] * n  # about 70 MiB of expressions at 4 KiB a term
+    assert (n, rho) == (3, 3)
+    # 256 centres: 4 KiB x 256 x n x rho = exactly 9 MiB of expressions
+    big = [RBFNetwork.grid(-4.0, 4.0, k) for k in (86, 85, 85)]
 
     def make() -> Any:
         return type(base)(base.model, big, base.params, base.stuck_basis)
 
-    need = 4096.0 * 2000 * n * n * rho / 2**20
-    set_limit("memory_mib", int(need) - 1)
+    set_limit("memory_mib", 8)
     try:
         with pytest.raises(ConfigError) as info:
             make()
         assert info.value.field == "controller.rbf"
-        assert f"the controller ({2000 * n} RBF centres, n = {n}, rho = {rho})" in info.value.reason
-        set_limit("memory_mib", int(need) + 1)
-        assert make().filters.rbf[0].size == 2000
+        what = "the controller (256 RBF centres, n = 3, rho = 3) needs about 9 MiB"
+        assert info.value.reason.startswith(what), info.value.reason
+        set_limit("memory_mib", 9)  # the estimate itself is allowed
+        assert make().filters.rbf[0].size == 86
     finally:
         set_limit("memory_mib", None)
 
