@@ -3,7 +3,8 @@
 ``[set]``, ``[draws]`` and ``[variants.NAME]`` are keyed by the scenario file's key paths
 (those of ``--set``); their values are checked by building the scenarios (see
 :mod:`arftc.campaign.spec`). The distributions are generated from
-:data:`~arftc.campaign.draws.DISTRIBUTIONS` (one model per ``dist``).
+:data:`~arftc.campaign.draws.DISTRIBUTIONS` (one model per ``dist``); a distribution or a draw
+is checked by building its :mod:`~arftc.campaign.draws` object, which holds the rules.
 """
 
 from __future__ import annotations
