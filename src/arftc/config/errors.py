@@ -74,7 +74,7 @@ def hint(word: Any, choices: list[Any]) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# Walking the JSON Schema (for --set paths, known keys and integer-vs-float output)
+# Walking the JSON Schema (for --set paths, the keys a type drops, and known keys)
 # ---------------------------------------------------------------------------------------------
 
 
