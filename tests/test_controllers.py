@@ -19,9 +19,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from arftc._limits import set_limit
 from arftc._validation import ConfigError
 from arftc.blocks.dynamic_gain import DynamicGain
 from arftc.blocks.nussbaum import Nussbaum
+from arftc.blocks.rbf import RBFNetwork
 from arftc.blocks.sigma import SwitchingSigma
 from arftc.controllers import _common
 from arftc.controllers.ablations import KnownSign
@@ -390,7 +392,26 @@ def test_controller_to_config(kind):
     assert cfg["stuck_basis"] == [STUCK_SIGNAL]
     assert cfg["rbf"] == [RBF.to_config()] * 3
     rest = {k: v for k, v in cfg.items() if k not in ("type", "q", "rbf", "stuck_basis")}
-    assert rest == {k: v for k, v in ctrl.params.to_config().items() if k != "q"}
+    own = ("q", "theta_hat0")  # resolved: the filters' q, theta_hat0 by block
+    assert rest.pop("theta_hat0") == {k: 0.0 for k in ("W", "kappa", "mu", "nu")}
+    assert rest == {k: v for k, v in ctrl.params.to_config().items() if k not in own}
+
+
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_controller_config_resolves_theta_hat0_by_block(kind):
+    base = _ctrl(kind, "rho3_m1")
+    sl = base.theta_slices()
+    full = np.linspace(-1.0, 1.0, base.filters.n_theta)
+    want = {k: full[s].tolist() if s.stop - s.start > 1 else full[s][0] for k, s in sl.items()}
+    assert _ctrl(kind, "rho3_m1", theta_hat0=list(full)).to_config()["theta_hat0"] == want
+    blocks = {"kappa": [0.5, 0.5], "mu": 0.25}  # equal values: one number for the block
+    cfg = _ctrl(kind, "rho3_m1", theta_hat0=blocks).to_config()["theta_hat0"]
+    assert cfg == {"W": 0.0, "kappa": 0.5, "mu": 0.25, "nu": 0.0}
+    assert all(type(v) is float for v in cfg.values())
+    assert _ctrl(kind, "rho3_m1", theta_hat0=cfg).to_config()["theta_hat0"] == cfg  # round trip
+    bare = type(base)(base.model, base.rbf, base.params, ())  # no stuck signals: no nu entries
+    assert bare.theta_slices()["nu"] == slice(sl["nu"].start, sl["nu"].start)
+    assert list(bare.to_config()["theta_hat0"]) == ["W", "kappa", "mu"]
     json.dumps(cfg)
 
 
@@ -501,6 +522,41 @@ def test_k_filter_gain_q(kind):
     with pytest.raises(ConfigError) as info:
         cls(plant, [RBF] * plant.n, prm_cls(c=1.0, d=1.0), ())  # the plant, not its known model
     assert info.value.field == "controller.model"
+
+
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_theta_blocks_of_the_wrong_size_are_refused_by_name(kind):
+    sizes = {k: sl.stop - sl.start for k, sl in _ctrl(kind, "rho3_m1").theta_slices().items()}
+    assert sizes["kappa"] == 2
+    for ok in (0.5, [0.5], [0.5, -0.5]):  # one value for the block, or one per entry
+        assert _ctrl(kind, "rho3_m1", theta_hat0={"kappa": ok}).init(0.0, 0.0, _yr0(3)).size
+    with pytest.raises(ConfigError) as info:
+        _ctrl(kind, "rho3_m1", theta_hat0={"W": 0.0, "kappa": [1.0, 2.0, 3.0]})
+    assert info.value.field == "controller.theta_hat0.kappa"
+    assert info.value.reason == "expected 1 or 2 values (the size of the kappa block), got 3"
+
+
+def test_controller_memory_is_checked_before_the_build():
+    base = _ctrl("ARFTC", "rho3")
+    n, rho = base.model.n, base.model.rho
+    assert (n, rho) == (3, 3)
+    # 256 centres: 4 KiB x 256 x n x rho = exactly 9 MiB of expressions
+    big = [RBFNetwork.grid(-4.0, 4.0, k) for k in (86, 85, 85)]
+
+    def make() -> Any:
+        return type(base)(base.model, big, base.params, base.stuck_basis)
+
+    set_limit("memory_mib", 8)
+    try:
+        with pytest.raises(ConfigError) as info:
+            make()
+        assert info.value.field == "controller.rbf"
+        what = "the controller (256 RBF centres, n = 3, rho = 3) needs about 9 MiB"
+        assert info.value.reason.startswith(what), info.value.reason
+        set_limit("memory_mib", 9)  # the estimate itself is allowed
+        assert make().filters.rbf[0].size == 86
+    finally:
+        set_limit("memory_mib", None)
 
 
 ARFTC_NONNEG = ("gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "r_psi", "sigma_psi", "psi_hat0")

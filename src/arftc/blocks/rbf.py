@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from .._limits import check_limit
 from .._validation import ConfigError
 
 __all__ = ["RBFNetwork"]
@@ -38,6 +40,7 @@ class RBFNetwork:
         c = np.atleast_1d(np.asarray(centers, dtype=float)).ravel()
         if c.size == 0:
             raise ConfigError("rbf.centers", "needs at least one centre")
+        check_limit("rbf.centers", "rbf_nodes", c.size)
         w_in = np.atleast_1d(np.asarray(widths, dtype=float)).ravel()
         if w_in.size not in (1, c.size):
             raise ConfigError("rbf.widths", f"expected 1 or {c.size} widths, got {w_in.size}")
@@ -54,6 +57,7 @@ class RBFNetwork:
         """Evenly spaced centres on ``[low, high]`` with a common width."""
         if nodes < 1:
             raise ConfigError("rbf.nodes", "must be >= 1")
+        check_limit("rbf.nodes", "rbf_nodes", nodes)  # before the centres are allocated
         if not high > low and nodes > 1:
             raise ConfigError("rbf.high", "must be greater than rbf.low")
         return cls(np.linspace(low, high, nodes), width)
@@ -89,4 +93,21 @@ class RBFNetwork:
         return w
 
     def to_config(self) -> dict[str, Any]:
+        """``{low, high, nodes, width}`` if the centres are :meth:`grid`'s, else the centres and
+        widths (the two forms of an RBF table in scenario files)."""
+        c, widths = np.asarray(self.centers), set(self.widths)
+        if (
+            len(widths) == 1
+            and c[-1] > c[0]
+            and np.array_equal(np.linspace(c[0], c[-1], c.size), c)
+        ):
+            lo, hi = self.centers[0], self.centers[-1]
+            return {"low": lo, "high": hi, "nodes": self.size, "width": widths.pop()}
         return {"centers": list(self.centers), "widths": list(self.widths)}
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> RBFNetwork:
+        """The network of either form of :meth:`to_config`."""
+        if "centers" in cfg:
+            return cls(cfg["centers"], cfg.get("widths", 1.0))
+        return cls.grid(cfg["low"], cfg["high"], cfg["nodes"], cfg.get("width", 1.0))

@@ -14,12 +14,11 @@ mapped onto key paths. :func:`scenario_to_dict` is the inverse, every default fi
 from __future__ import annotations
 
 import re
-from dataclasses import MISSING, dataclass, fields, replace
+from dataclasses import MISSING, dataclass, fields
 from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_type_hints
 
-import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -29,12 +28,10 @@ from pydantic import (
     ValidationError,
     ValidationInfo,
     create_model,
-    model_validator,
 )
 
 from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
 from .._functions import PYTHON_CALLABLE, check_parameter_names
-from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
 from ..controllers import CONTROLLER_TYPES
@@ -180,16 +177,6 @@ class PlantDoc(BaseModel):
     disturbance: list[Expr] | None = None
     name: str = "plant"
 
-    @model_validator(mode="after")
-    def _shape_of_b(self) -> PlantDoc:
-        rows = self.n - self.rho + 1
-        for i, row in enumerate(self.b if len(self.b) == rows else []):
-            if len(row) != self.q:
-                raise ConfigError(
-                    f"b[{i}]", f"expected {self.q} entries (q = {self.q}), got {len(row)}"
-                )
-        return self
-
 
 def _distinct(v: list[str]) -> list[str]:
     dup = sorted({f for f in v if v.count(f) > 1})
@@ -267,57 +254,19 @@ class _Builder:
             self.problems.append((where, f"{type(exc).__name__}: {exc}".strip()))
 
 
-def _nodes(e: Any) -> int:
-    return len(e.centers) if isinstance(e, RBFCenters) else 0 if e == "none" else e.nodes
-
-
-def _rbf(e: Any) -> RBFNetwork | None:
-    if isinstance(e, RBFCenters):
-        return RBFNetwork(e.centers, e.widths)
-    return None if e == "none" else RBFNetwork.grid(e.low, e.high, e.nodes, e.width)
-
-
 def _controller(c: Any, plant: Plant, faults: list[Any], b: _Builder) -> Any:
-    cls = CONTROLLER_TYPES[c.type]
-    if not _on_kfilters(cls):  # output-only controllers (PID, SMC): the model and the params
-        params = b("controller", lambda: _build(c, _params(cls)))
-        return None if params is None else b("controller", lambda: cls(plant.known, params))
-    basis = c.stuck_basis
-    if basis is None:  # the faults' signals, each once
-        basis = list(dict.fromkeys(s for f in faults for s in getattr(f, "signals", ())))
-    entries = c.rbf or [RBFGrid(**PAPER_RBF)] * plant.n
-    n0 = len(b.problems)
-    for i, e in enumerate(entries):  # sizes first: nothing is allocated before they pass
-        field = "nodes" if isinstance(e, RBFGrid) else "centers"
-        b(f"controller.rbf[{i}]", lambda e=e, f=field: check_limit(f, "rbf_nodes", _nodes(e)))
-    total = sum(_nodes(e) for e in entries)
-    what = f"the controller ({total} RBF centres, n = {plant.n}, rho = {plant.rho})"
-    if len(b.problems) == n0:
-        b("controller.rbf", lambda: memory_mib("", 4096.0 * total * plant.n * plant.rho, what))
-    if len(b.problems) > n0:
-        return None
-    rbfs = [b(f"controller.rbf[{i}]", lambda e=e: _rbf(e)) for i, e in enumerate(entries)]
-    params = b("controller", lambda: _build(c, _params(cls)))
-    if params is None or any(r is None and e != "none" for r, e in zip(rbfs, entries, strict=True)):
-        return None
-
-    def make(p: Any) -> Any:
-        return cls(plant.known, rbfs, p, tuple(basis))
-
-    th0 = params.theta_hat0
-    if isinstance(th0, dict):  # block sizes are known only once the filters are
-        bare = b("controller", lambda: make(replace(params, theta_hat0=None)))
-        if bare is None:
-            return None
-        n0 = len(b.problems)
-        for name, sl in bare.theta_slices().items():
-            v, size = th0.get(name), sl.stop - sl.start
-            if isinstance(v, tuple) and len(v) not in (1, size):
-                reason = f"expected 1 or {size} values (the size of the {name} block), got {len(v)}"
-                b.problems.append((f"controller.theta_hat0.{name}", reason))
-        if len(b.problems) > n0:
-            return None
-    return b("controller", lambda: make(params))
+    """The controller of table ``c``, its parts built first (None if one of them fails)."""
+    cls, n0 = CONTROLLER_TYPES[c.type], len(b.problems)
+    kw: dict[str, Any] = {"params": b("controller", lambda: _build(c, _params(cls)))}
+    if _on_kfilters(cls):  # RBF networks (the paper's grid by default) and stuck signals
+        tables = [None if e == "none" else dict(e) for e in c.rbf or [PAPER_RBF] * plant.n]
+        net, at = RBFNetwork.from_config, "controller.rbf[{}]".format
+        kw["rbf"] = [b(at(i), lambda t=t: net(t)) if t else None for i, t in enumerate(tables)]
+        signals = (s for f in faults for s in getattr(f, "signals", ()))  # each once
+        kw["stuck_basis"] = tuple(
+            dict.fromkeys(signals) if c.stuck_basis is None else c.stuck_basis
+        )
+    return None if len(b.problems) > n0 else b("controller", lambda: cls(plant.known, **kw))
 
 
 def _default_id(source: str) -> str:
@@ -380,21 +329,6 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
 # ---------------------------------------------------------------------------------------------
 
 
-def _theta0(ctrl: Any) -> dict[str, Any]:
-    blocks = {k: np.asarray(ctrl._theta0, dtype=float)[s] for k, s in ctrl.theta_slices().items()}
-    return {k: b[0] if np.all(b == b[0]) else b.tolist() for k, b in blocks.items() if b.size}
-
-
-def _rbf_data(r: RBFNetwork | None) -> Any:
-    if r is None:
-        return "none"
-    c, w = np.asarray(r.centers), np.asarray(r.widths)
-    even = c.size > 1 and np.all(w == w[0]) and np.array_equal(np.linspace(c[0], c[-1], c.size), c)
-    if even and c[-1] > c[0]:
-        return {"low": c[0], "high": c[-1], "nodes": c.size, "width": w[0]}
-    return r.to_config()
-
-
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The fully resolved scenario as plain data; :func:`scenario_from_dict` of it builds an
     equivalent scenario (and the same dict again). It is the objects' own ``config()`` (which
@@ -405,12 +339,12 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     parts = [("reference", sc.reference, REFERENCE_TYPES), ("controller", ctrl, CONTROLLER_TYPES)]
     parts += [(f"faults[{j}]", f, FAULT_TYPES) for j, f in enumerate(sc.faults.faults)]
     code = [where for where, obj, types in parts if type(obj) not in types.values()]
-    if not code:  # actuators are numbered 1..q, theta_hat0 and the networks as files give them
+    if not code:  # actuators are numbered 1..q in files
         cfg = sc.config()
         cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
         cfg["parameters"] = cfg["plant"].pop("parameters", {})  # a table of its own in files
-        if _on_kfilters(type(ctrl)):
-            cfg["controller"] |= {"theta_hat0": _theta0(ctrl), "rbf": [*map(_rbf_data, ctrl.rbf)]}
+        if _on_kfilters(type(ctrl)):  # a network left out is "none" in files
+            cfg["controller"]["rbf"] = [r or "none" for r in cfg["controller"]["rbf"]]
         code = [p for p, v, _ in nodes(cfg) if isinstance(v, str) and v.startswith(PYTHON_CALLABLE)]
     if code:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"
