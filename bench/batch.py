@@ -75,13 +75,22 @@ def _metrics(sc: Any, r: Any) -> dict[str, float]:
     return row
 
 
+def _lean(sc: Any, options: dict[str, Any]) -> Any:
+    """``sc`` with ``options``, logging only what a campaign worker logs (its record's)."""
+    from arftc.campaign.runner import RECORD_SIGNALS
+
+    loop = sc.loop
+    have = {*loop.outputs[1], *loop.controller.logged_blocks(), "x"}
+    signals = tuple(s for s in RECORD_SIGNALS if s in have)
+    opts = dataclasses.replace(sc.options, signals=signals, **options)
+    return dataclasses.replace(sc, options=opts)
+
+
 def run_batch(items: list[tuple[int, str]], **options: Any) -> list[dict[str, float]]:
-    """Build the runs' scenarios and simulate them in one batch; their metrics."""
+    """Build the runs' scenarios and simulate them in one batch, logging what a campaign
+    worker logs; their metrics."""
     spec = _spec()
-    scs = []
-    for run_id, variant in items:
-        sc = spec.scenario(run_id, variant)
-        scs.append(dataclasses.replace(sc, options=dataclasses.replace(sc.options, **options)))
+    scs = [_lean(spec.scenario(run_id, variant), options) for run_id, variant in items]
     jobs = [Job(sc.loop, np.asarray(sc.x0), sc.options) for sc in scs]
     return [_metrics(sc, r) for sc, r in zip(scs, simulate_batch(jobs), strict=True)]
 
@@ -91,8 +100,7 @@ def run_single(items: list[tuple[int, str]], **options: Any) -> list[dict[str, f
     spec = _spec()
     out = []
     for run_id, variant in items:
-        sc = spec.scenario(run_id, variant)
-        sc = dataclasses.replace(sc, options=dataclasses.replace(sc.options, **options))
+        sc = _lean(spec.scenario(run_id, variant), options)
         out.append(_metrics(sc, sc.run()))
     return out
 
@@ -180,12 +188,13 @@ def breakdown(n: int = 16) -> dict[str, Any]:
     wall = time.perf_counter() - t0
     st = pstats.Stats(prof).stats  # type: ignore[attr-defined]
 
-    def cum(name: str, own: bool = False) -> float:
-        return sum(v[2 if own else 3] for k, v in st.items() if k[2] == name)
+    def cum(name: str, own: bool = False, where: str = "") -> float:
+        keys = [k for k in st if k[2] == name and k[0].endswith(where)]
+        return sum(st[k][2 if own else 3] for k in keys)
 
     terms = {
-        "build (scenario, loop)": cum("scenario"),
-        "integration (compiled)": cum("integrate_lanes", own=True),
+        "build (scenario, loop)": cum("scenario", where="spec.py"),
+        "integration (compiled)": cum("call", own=True, where="dopri5.py"),
         "signals": cum("_signals"),
     }
     terms["rest (Python, metrics)"] = max(0.0, wall - sum(terms.values()))

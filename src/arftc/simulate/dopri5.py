@@ -92,10 +92,11 @@ static const double
 
 /* Integrate every running lane j from t[j] through its output times tgrid[k][j],
    k = kpos[j] .. min(kend[j], kcount[j]) - 1, writing the state at output k to row k + 1
-   of lane j's own array xout[j] (row-major, NX per row; row 0 is the start). Returns when every running lane has reached its kend, or as
-   soon as one lane finishes its grid or fails (so that the caller can give the lane a new
-   run). Everything a lane needs to go on is in the arguments (k1 and need included), so
-   where a call returns never changes a lane's arithmetic. opts: rtol, atol, max_state,
+   of lane j's own array xout[j] (row-major, NX per row; row 0 is the start). Returns as
+   soon as one lane reaches its kend, finishes its grid or fails (so that the caller can
+   extend its chunk or give the lane a new run). Everything a lane needs to go on is in
+   the arguments (k1 and need included), so where a call returns never changes a lane's
+   arithmetic. opts: rtol, atol, max_state,
    max steps per output interval, max steps in all (0: none). Returns the right-hand side
    evaluations made, or -1 if out of memory. */
 long arftc_dopri5(
@@ -268,7 +269,10 @@ long arftc_dopri5(
       if (max_interval > 0 && isteps[j] > max_interval) status[j] = ST_MANY;
       else if (max_total > 0 && nsteps[j] >= max_total) status[j] = ST_BUDGET;
     }
-    for (j = 0; j < LANES; j++) ended |= act[j] && (status[j] != ST_RUNNING || kpos[j] >= kcount[j]);
+    /* back to the caller as soon as a lane ends its run or its chunk (kend): a lane never
+       waits for the others */
+    for (j = 0; j < LANES; j++)
+      ended |= act[j] && (status[j] != ST_RUNNING || kpos[j] >= kcount[j] || kpos[j] >= kend[j]);
   }
   free(buf);
   return nfev;
