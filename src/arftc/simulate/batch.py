@@ -89,7 +89,7 @@ def _status(job: Job, lane: Lane, out: LaneOutcome) -> tuple[Status, Failure | N
     if out.code == RUNNING:
         if done:
             return Status.OK, None
-        msg = f"time limit {opts.time_limit:g} s exceeded (in a batch: times the lanes)"
+        msg = f"time limit {opts.time_limit:g} s exceeded (its share of the lanes' time)"
         return Status.TIMEOUT, Failure(t_last, "wall_clock", msg)
     if out.code == DIVERGED:
         msg = f"state left the finite bound max_state = {opts.max_state:g} before t = {nxt:g}"
@@ -132,9 +132,9 @@ def simulate_batch(jobs: Sequence[Job]) -> list[Result]:
     -------
     list of Result
         ``meta["batch"]`` records the lanes of the run's group and the group's wall time;
-        ``meta["wall_time"]`` is the group's wall time divided by its runs. Since the
-        lanes share one core, a run's wall-clock budget ``time_limit`` is counted while it
-        holds a lane, times the number of lanes.
+        ``meta["wall_time"]`` is the group's wall time divided by its runs. A run's
+        wall-clock budget ``time_limit`` counts its share of the integration's wall time
+        (each compiled call's time divided by the runs in it).
     """
     from .integrate import simulate
 
@@ -168,9 +168,8 @@ def _run_group(jobs: list[Job], lanes: int = LANES) -> list[Result]:
     single = lane_library(rhs, key, 1) if lanes > 1 else None  # for the last run, alone
 
     def stop(i: int, seconds: float) -> bool:
-        # lanes share the core: a run's budget is its time_limit times the lanes
         limit = jobs[i].options.time_limit
-        return bool(limit) and seconds > limit * lanes
+        return bool(limit) and seconds > limit
 
     results: list[Result | None] = [None] * len(jobs)
 

@@ -467,8 +467,9 @@ def integrate_lanes(
     more steps than others). When one run is left, it moves to ``single`` (the one-lane
     build of the same right-hand side, if given), which gives the same bits at half the
     cost. Each lane integrates ``chunk`` output intervals per call; ``stop(i, seconds)``
-    is asked for each running run ``i`` between calls (its wall time so far) and, when
-    true, ends that run there (code RUNNING with fewer points than its grid).
+    is asked for each running run ``i`` between calls, with its share of the calls' wall
+    time so far (each call's time divided by the runs in it), and, when true, ends that
+    run there (code RUNNING with fewer points than its grid).
 
     With ``on_done(i, outcome)``, each run's outcome is handed over as soon as the run
     ends (so its states can be turned into signals and dropped: the memory of a large
@@ -481,7 +482,7 @@ def integrate_lanes(
     nseg = max(lane.params.shape[0] for lane in lanes)
     st = _Lanes(lib.lanes, K, nseg, nx, npar)
     opts = np.array([rtol, atol, max_state, max_interval_steps, max_steps], dtype=float)
-    started = [0.0] * len(lanes)
+    used = [0.0] * len(lanes)  # each run's share of the calls' wall time
     done: list[LaneOutcome | None] = [None] * len(lanes)
     queue = list(range(len(lanes)))[::-1]
     nfev = 0
@@ -504,7 +505,6 @@ def integrate_lanes(
         X[0] = lane.x0
         st.arrays[j], st.xout[j] = X, X.ctypes.data_as(st.dp)
         st.slot[j] = i
-        started[i] = time.perf_counter()
 
     def finish(st: _Lanes, j: int) -> None:
         i = st.slot[j]
@@ -536,14 +536,17 @@ def integrate_lanes(
                 cur.take(st, busy[0], 0)
         elif cur.slot[0] is None:
             break
+        t_call = time.perf_counter()
         nfev += cur.call(cur_lib, opts)
-        now = time.perf_counter()
+        runs = [i for i in cur.slot if i is not None]
+        share = (time.perf_counter() - t_call) / max(1, len(runs))
         for j in range(cur.L):
             i = cur.slot[j]
             if i is None:
                 continue
+            used[i] += share
             cur.kend[j] = min(cur.kcount[j], cur.kpos[j] + chunk)
-            timed_out = stop is not None and stop(i, now - started[i])
+            timed_out = stop is not None and stop(i, used[i])
             if cur.status[j] != RUNNING or cur.kpos[j] >= cur.kcount[j] or timed_out:
                 finish(cur, j)
     return [d for d in done if d is not None], nfev
