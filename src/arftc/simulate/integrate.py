@@ -60,7 +60,9 @@ class SimulationOptions:
         compiled Dormand-Prince 5(4) lane integrator (:mod:`~arftc.simulate.dopri5`:
         adaptive steps, ``rtol`` and ``atol`` as for CVODES, always compiled; runs of one
         structure can be integrated together by
-        :func:`~arftc.simulate.batch.simulate_batch`, which campaigns and tuning do).
+        :func:`~arftc.simulate.batch.simulate_batch`, which campaigns and tuning do). A
+        sampled loop (``[implementation]``) integrates its plant between samples with
+        fixed-step RK4 for ``"rk"`` and with CVODES otherwise (``"dopri5"`` included).
     multistep : {"adams", "bdf"}
         CVODES scheme: Adams with functional iteration (default: measured 12x
         faster on the paper's 172-state loop, which is oscillatory rather than
