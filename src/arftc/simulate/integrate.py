@@ -96,7 +96,8 @@ class SimulationOptions:
         when it is used up the run stops with status TIMEOUT and a failure of
         signal ``"step_budget"``. Unlike ``time_limit`` it does not depend on the
         machine or its load, so tuning and campaign results are reproducible.
-        ``0`` (default): no budget.
+        With ``method = "dopri5"`` it counts every step attempted (accepted or
+        rejected) and is checked after each step, exactly. ``0`` (default): no budget.
     signals : tuple of str
         The signals to log. Empty (default) means ``("default",)``: every signal of
         the loop except the diagnostics in :data:`DIAGNOSTICS` (``alpha_dot``), plus
