@@ -77,12 +77,9 @@ def _metrics(sc: Any, r: Any) -> dict[str, float]:
 
 def _lean(sc: Any, options: dict[str, Any]) -> Any:
     """``sc`` with ``options``, logging only what a campaign worker logs (its record's)."""
-    from arftc.campaign.runner import RECORD_SIGNALS
+    from arftc.campaign.runner import record_signals
 
-    loop = sc.loop
-    have = {*loop.outputs[1], *loop.controller.logged_blocks(), "x"}
-    signals = tuple(s for s in RECORD_SIGNALS if s in have)
-    opts = dataclasses.replace(sc.options, signals=signals, **options)
+    opts = dataclasses.replace(sc.options, signals=record_signals(sc.loop), **options)
     return dataclasses.replace(sc, options=opts)
 
 

@@ -72,8 +72,7 @@ from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from ..config import ScenarioError
 from ..metrics import FaultMetrics, fault_metrics
-from ..scenarios.scenario import Scenario
-from ..simulate.batch import Job, simulate_batch
+from ..scenarios.scenario import Scenario, run_scenarios
 from ..simulate.cache import CACHE
 from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
@@ -188,6 +187,12 @@ def execute_run(
 RECORD_SIGNALS = ("z", "u", "theta_hat", "l", "k")
 
 
+def record_signals(loop: Any) -> tuple[str, ...]:
+    """The signals of :data:`RECORD_SIGNALS` that ``loop`` has (outputs and state blocks)."""
+    have = {*loop.outputs[1], *loop.controller.logged_blocks(), "x"}
+    return tuple(s for s in RECORD_SIGNALS if s in have)
+
+
 def _prepared(
     spec: CampaignSpec, run_id: int, variant: str, params: Mapping[str, Any] | None,
     attempt: int, time_limit: bool, lean: bool = False,
@@ -200,10 +205,9 @@ def _prepared(
         opts = sc.options
         if not time_limit and opts.time_limit:
             opts = replace(opts, time_limit=0.0)
-        loop = sc.loop
+        loop = sc.loop  # its errors are this run's, recorded here
         if lean and not opts.signals:  # the record needs no other signal
-            have = {*loop.outputs[1], *loop.controller.logged_blocks(), "x"}
-            opts = replace(opts, signals=tuple(s for s in RECORD_SIGNALS if s in have))
+            opts = replace(opts, signals=record_signals(loop))
     except Exception as exc:  # a bad draw, a library error: recorded, never fatal
         return _error(rec, exc), None, None
     return rec, sc, opts
@@ -229,31 +233,11 @@ def execute_runs(
     ``lean``: log only :data:`RECORD_SIGNALS` (workers: the record is all they keep)."""
     wall0 = time.perf_counter()
     prepared = [_prepared(spec, r, v, p, attempt, time_limit, lean) for r, v, p in items]
+    ready = [i for i, (_, sc, opts) in enumerate(prepared) if sc is not None and opts is not None]
+    runs = [(prepared[i][1], prepared[i][2], prepared[i][0]["seed"]) for i in ready]
     results: list[Result | Exception | None] = [None] * len(items)
-    batch: list[int] = []
-    for i, (rec, sc, opts) in enumerate(prepared):
-        if sc is None or opts is None:
-            continue
-        if opts.method == "dopri5" and not sc.implementation.active:
-            batch.append(i)
-            continue
-        try:
-            results[i] = sc.run(seed=rec["seed"], options=opts)
-        except Exception as exc:
-            results[i] = exc
-    if batch:
-        jobs = []
-        for i in batch:
-            rec, sc, opts = prepared[i]
-            cfg = sc.config()
-            cfg["simulation"] = opts.to_config()
-            jobs.append(Job(sc.loop, np.asarray(sc.x0), opts, seed=rec["seed"], config=cfg))
-        try:
-            for i, r in zip(batch, simulate_batch(jobs), strict=True):
-                results[i] = r
-        except Exception as exc:  # a library error: every run of the batch records it
-            for i in batch:
-                results[i] = exc
+    for i, r in zip(ready, run_scenarios(runs), strict=True):
+        results[i] = r
     out = []
     for (rec, sc, _), res in zip(prepared, results, strict=True):
         if isinstance(res, Exception):

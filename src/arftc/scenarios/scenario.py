@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -13,13 +14,14 @@ from ..controllers.base import Controller
 from ..faults import FaultSchedule
 from ..plant import Plant
 from ..reference import Reference
+from ..simulate.batch import Job, simulate_batch
 from ..simulate.closed_loop import ClosedLoop
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions, check_run_memory, default_config, simulate
 from ..simulate.result import Result
 from ..simulate.sampled import simulate_sampled
 
-__all__ = ["Scenario"]
+__all__ = ["Scenario", "run_scenarios"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,3 +101,43 @@ class Scenario:
         return simulate(
             self.loop, np.asarray(self.x0), opts, seed=seed, config=cfg, keep_state=keep_state
         )
+
+
+def run_scenarios(
+    runs: Sequence[tuple[Scenario, SimulationOptions, int | None]],
+) -> list[Result | Exception]:
+    """:meth:`Scenario.run` of each ``(scenario, options, seed)``, in order; the runs with
+    ``method = "dopri5"`` and no sampled implementation integrated together
+    (:func:`~arftc.simulate.batch.simulate_batch`, which gives each the bits it gives
+    alone), the others one by one. Never raises for the runs' own problems: a run that
+    raises (or a batch that does, for each of its runs) gives its exception instead."""
+    out: list[Result | Exception | None] = [None] * len(runs)
+    batch = [
+        i
+        for i, (sc, opts, _) in enumerate(runs)
+        if opts.method == "dopri5" and not sc.implementation.active
+    ]
+    jobs = []
+    for i in list(batch):
+        sc, opts, seed = runs[i]
+        try:
+            cfg = sc.config()
+            cfg["simulation"] = opts.to_config()
+            jobs.append(Job(sc.loop, np.asarray(sc.x0), opts, seed=seed, config=cfg))
+        except Exception as exc:  # this run's own problem (e.g. its loop cannot be built)
+            out[i] = exc
+            batch.remove(i)
+    if batch:
+        try:
+            for i, r in zip(batch, simulate_batch(jobs), strict=True):
+                out[i] = r
+        except Exception as exc:  # a library error: every run of the batch records it
+            for i in batch:
+                out[i] = exc
+    for i, (sc, opts, seed) in enumerate(runs):
+        if out[i] is None:
+            try:
+                out[i] = sc.run(seed=seed, options=opts)
+            except Exception as exc:
+                out[i] = exc
+    return [r for r in out if r is not None]

@@ -12,7 +12,7 @@ import numpy as np
 from ..campaign.spec import CampaignSpec
 from ..config import apply_overrides, scenario_from_dict
 from ..metrics import fault_metrics
-from ..simulate.batch import Job, simulate_batch
+from ..scenarios.scenario import run_scenarios
 
 __all__ = ["RunScore", "aggregate", "evaluate_run", "evaluate_runs", "trial_spec"]
 
@@ -108,40 +108,16 @@ def evaluate_runs(
             built.append(sc)
         except Exception as exc:  # a bad value of a constant, a library error: scored
             built.append(exc)
+    ready = [i for i, sc in enumerate(built) if not isinstance(sc, Exception)]
+    runs = [(built[i], built[i].options, spec.seed_of(items[i][0])) for i in ready]
     results: list[Any] = [None] * len(items)
-    batch = [i for i, sc in enumerate(built) if _batched(sc)]
-    if batch:
-        jobs = [_job(built[i], spec.seed_of(items[i][0])) for i in batch]
-        try:
-            for i, r in zip(batch, simulate_batch(jobs), strict=True):
-                results[i] = r
-        except Exception as exc:
-            for i in batch:
-                results[i] = exc
-    for i, sc in enumerate(built):
-        if results[i] is None and not isinstance(sc, Exception):
-            try:
-                results[i] = sc.run(seed=spec.seed_of(items[i][0]))
-            except Exception as exc:
-                results[i] = exc
+    for i, r in zip(ready, run_scenarios(runs), strict=True):
+        results[i] = r
     share = (time.perf_counter() - wall0) / max(1, len(items))
     return [
         _score(sc, res, run_id, sign, share, objective, constraints, spec)
         for (run_id, sign), sc, res in zip(items, built, results, strict=True)
     ]
-
-
-def _batched(sc: Any) -> bool:
-    return (
-        not isinstance(sc, Exception)
-        and sc.options.method == "dopri5"
-        and not sc.implementation.active
-    )
-
-
-def _job(sc: Any, seed: int) -> Job:
-    cfg = sc.config()
-    return Job(sc.loop, np.asarray(sc.x0), sc.options, seed=seed, config=cfg)
 
 
 def _score(
