@@ -36,7 +36,17 @@ from .dopri5 import (
     integrate_lanes,
     lane_library,
 )
-from .integrate import SimulationOptions, _explain, _logged, _worst_block, assemble, lean_rhs
+from .integrate import (
+    SimulationOptions,
+    _explain,
+    _logged,
+    assemble,
+    budget_failure,
+    diverged_failure,
+    lean_rhs,
+    solver_failure,
+    with_first_nonfinite,
+)
 from .result import Failure, Result, Status
 
 __all__ = ["Job", "lane_settings", "simulate_batch"]
@@ -92,27 +102,19 @@ def _status(job: Job, lane: Lane, out: LaneOutcome) -> tuple[Status, Failure | N
         msg = f"time limit {opts.time_limit:g} s exceeded (its share of the lanes' time)"
         return Status.TIMEOUT, Failure(t_last, "wall_clock", msg)
     if out.code == DIVERGED:
-        msg = f"state left the finite bound max_state = {opts.max_state:g} before t = {nxt:g}"
-        return Status.DIVERGED, Failure(t_last, _worst_block(loop, out.last), msg)
+        return Status.DIVERGED, diverged_failure(loop, t_last, out.last, nxt, opts)
     if out.code == STEP_BUDGET:
-        msg = f"step budget max_steps = {opts.max_steps} used up ({out.n_steps} solver steps)"
-        return Status.TIMEOUT, Failure(t_last, "step_budget", msg)
-    last = out.X[-1]
-    blk, big = _worst_block(loop, last), float(np.max(np.abs(last)))
+        return Status.TIMEOUT, budget_failure(t_last, opts, out.n_steps)
     why = {
         NONFINITE: "the right-hand side is non-finite",
         STEP_TOO_SMALL: f"dopri5: the step size fell to {out.h:.3g}, the error test failing",
         TOO_MANY_STEPS: f"dopri5: more than max_num_steps = {opts.max_num_steps} steps",
     }[out.code]
-    msg = f"{why} after t = {t_last:.6g} (largest |state| = {big:.3g} in {blk!r})"
+    last = out.X[-1]
+    status, failure = solver_failure(loop, t_last, last, f"{why} after t = {t_last:.6g}")
     P = lane.params[int(lane.segment[min(out.T.size, lane.grid.size - 1) - 1])]
     where = _explain(loop, t_last, last, P, opts)
-    path = blk
-    if where is not None:
-        path = where.split(" = ", 1)[0].split(":", 1)[0]
-        msg = f"{where} (the first non-finite signal); {msg}"
-    status = Status.DIVERGED if big > 1e6 else Status.SOLVER_FAILURE
-    return status, Failure(t_last, path, msg)
+    return status, failure if where is None else with_first_nonfinite(failure, where)
 
 
 def _group_key(job: Job) -> tuple[Any, ...] | None:

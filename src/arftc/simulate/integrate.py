@@ -505,9 +505,37 @@ def simulate(
                 )
                 where = f"{found} = non-finite after t = {float(r.t[-1]):.6g}"
         if where is not None:
-            msg = f"{where} (the first non-finite signal); {fail.message}"
-            r = replace(r, failure=Failure(fail.time, path, msg))
+            r = replace(r, failure=with_first_nonfinite(fail, where, path))
     return r
+
+
+def diverged_failure(
+    loop: ClosedLoop, t: float, bad: np.ndarray, before: float, opts: SimulationOptions
+) -> Failure:
+    """A state left ``max_state`` (or turned non-finite) between ``t`` and ``before``."""
+    msg = f"state left the finite bound max_state = {opts.max_state:g} before t = {before:g}"
+    return Failure(float(t), _worst_block(loop, bad), msg)
+
+
+def budget_failure(t: float, opts: SimulationOptions, n_steps: int) -> Failure:
+    msg = f"step budget max_steps = {opts.max_steps} used up ({n_steps} solver steps)"
+    return Failure(float(t), "step_budget", msg)
+
+
+def solver_failure(
+    loop: ClosedLoop, t: float, last: np.ndarray, why: str
+) -> tuple[Status, Failure]:
+    """The solver gave up at ``t`` (``why``): DIVERGED if a state is past 1e6, else
+    SOLVER_FAILURE, named by the largest state block."""
+    blk, big = _worst_block(loop, last), float(np.max(np.abs(last)))
+    status = Status.DIVERGED if big > 1e6 else Status.SOLVER_FAILURE
+    return status, Failure(float(t), blk, f"{why} (largest |state| = {big:.3g} in {blk!r})")
+
+
+def with_first_nonfinite(failure: Failure, where: str, path: str | None = None) -> Failure:
+    """``failure`` named by the first non-finite signal ``where`` (see :func:`_explain`)."""
+    path = path or where.split(" = ", 1)[0].split(":", 1)[0]
+    return Failure(failure.time, path, f"{where} (the first non-finite signal); {failure.message}")
 
 
 simulate.__doc__ = None  # set below, from _simulate
@@ -635,34 +663,17 @@ def _simulate(
             states.extend(Xs[:, :n_ok].T)
             times.extend(chunk[:n_ok])
             if n_ok < Xs.shape[1]:
-                bad = Xs[:, n_ok]
                 status = Status.DIVERGED
-                failure = Failure(
-                    float(times[-1]),
-                    _worst_block(loop, bad),
-                    f"state left the finite bound max_state = {opts.max_state:g} before t = {chunk[n_ok]:g}",
-                )
+                failure = diverged_failure(loop, times[-1], Xs[:, n_ok], chunk[n_ok], opts)
                 break
             if solver_failed:
-                status = Status.SOLVER_FAILURE
-                last = states[-1]
-                blk = _worst_block(loop, last)
-                big = float(np.max(np.abs(last)))
-                failure = Failure(
-                    float(times[-1]), blk, f"{fail_msg} (largest |state| = {big:.3g} in {blk!r})"
-                )
-                if big > 1e6:
-                    status = Status.DIVERGED
+                status, failure = solver_failure(loop, times[-1], states[-1], str(fail_msg))
                 break
             X = Xs[:, -1]
             start = float(chunk[-1])
             if opts.max_steps and n_steps > opts.max_steps and start < opts.t_final:
                 status = Status.TIMEOUT
-                failure = Failure(
-                    float(times[-1]),
-                    "step_budget",
-                    f"step budget max_steps = {opts.max_steps} used up ({n_steps} solver steps)",
-                )
+                failure = budget_failure(times[-1], opts, n_steps)
                 break
             elapsed = time.perf_counter() - wall0
             if opts.time_limit and elapsed > opts.time_limit and start < opts.t_final:
