@@ -548,12 +548,13 @@ def test_all_problems_are_reported_together(base: dict[str, Any], tmp_path: Path
         assert f"{path}: {key}: " in res.output, res.output
     with pytest.raises(ScenarioError) as exc:
         load_scenario(path)
+    # in the tables' order, a constructor's problem (the plant's F) among the others
     assert [p for p, _ in exc.value.problems] == [
+        "plant.F[0][1]",
         "faults[0].actuator",
         "reference.omgea",
         "controller.rbf[1].width",
         "simulation.dt",
-        "plant.F[0][1]",
     ]
     assert isinstance(exc.value, ValueError)
 

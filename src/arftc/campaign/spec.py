@@ -37,7 +37,7 @@ from ..config import (
     read_toml,
     scenario_from_dict,
 )
-from ..config.errors import join, validate_tables
+from ..config.errors import join, validate
 from ..scenarios.scenario import Scenario
 from .draws import Draw, draw_run, grid_shape, n_cells, run_seed
 from .file import CampaignDoc, campaign_schema
@@ -197,18 +197,18 @@ def spec_from_dict(
     ``base_doc`` (the stored base document) skips reading ``campaign.base`` from disk;
     ``probe`` builds each variant's scenario for the first draw of every grid cell.
     """
-    v, problems = validate_tables(CampaignDoc, doc, campaign_schema())
-    if problems:
+    v, problems = validate(CampaignDoc, doc, campaign_schema())
+    if v is None:
         why = "missing: this table is required (with base, seed and runs)"
         raise ScenarioError(source, [(p, why if p == "campaign" else r) for p, r in problems])
     if base_doc is None:
-        base = v["campaign"].base  # a file relative to the campaign's (an absolute one wins)
+        base = v.campaign.base  # a file relative to the campaign's (an absolute one wins)
         path = str(Path(base_dir or ".") / base) if base.endswith(".toml") else base
         try:
             base_doc, _ = read_scenario_dict(path)
         except ScenarioError as exc:
             raise ScenarioError(source, [("campaign.base", exc.problems[0][1])]) from None
-    doc = CampaignDoc.model_construct(**v).model_dump(exclude_none=True)  # defaults filled in
+    doc = v.model_dump(exclude_none=True)  # defaults filled in
     doc["set"] = _flat(doc["set"])
     doc["variants"] = {name: _flat(x) for name, x in doc["variants"].items()}
     draws = tuple(Draw.from_dict(key, d) for key, d in doc["draws"].items())

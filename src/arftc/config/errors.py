@@ -11,14 +11,16 @@ import difflib
 import json
 import re
 from collections.abc import Iterator, Mapping
-from functools import cache, reduce
-from typing import Annotated, Any
+from functools import reduce
+from typing import Any, TypeVar
 
-from pydantic import BaseModel, TypeAdapter, ValidationError
+from pydantic import BaseModel, ValidationError
 
 from .._validation import ConfigError
 
-__all__ = ["ScenarioError", "join", "problems_of", "split_key_path", "validate_tables", "walk"]
+__all__ = ["ScenarioError", "join", "problems_of", "split_key_path", "validate", "walk"]
+
+M = TypeVar("M", bound=BaseModel)
 
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
 MAX_NESTING = 32
@@ -270,37 +272,25 @@ def problems_of(
     return out
 
 
-def validate_tables(
-    model: type[BaseModel], doc: Any, root: dict[str, Any], ctx: dict[str, Any] | None = None
-) -> tuple[dict[str, Any], list[tuple[str, str]]]:
-    """Validate each top-level table of ``doc`` on its own against ``model``'s fields (so the
-    problems of every table are found), defaults filled in: ``(values, problems)``."""
-    problems: list[tuple[str, str]] = []
+def nesting_problem(doc: Any) -> tuple[str, str] | None:
+    """``(key path, reason)`` if ``doc`` nests deeper than :data:`MAX_NESTING`."""
+    deep = next((p for p, _, depth in nodes(doc) if depth > MAX_NESTING), None)
+    return (
+        None if deep is None else (deep, f"tables and arrays nest deeper than {MAX_NESTING} levels")
+    )
+
+
+def validate(
+    model: type[M], doc: Any, root: dict[str, Any], ctx: dict[str, Any] | None = None
+) -> tuple[M | None, list[tuple[str, str]]]:
+    """``(model of doc, [])``, defaults filled in, or ``(None, problems)`` (every one found;
+    ``root`` is the model's JSON Schema, for the known keys in messages)."""
     if not isinstance(doc, dict):
-        return {}, [("(document)", f"expected a table, got {describe(doc)}")]
-    for key in doc:
-        if key not in model.model_fields:
-            problems.append((join("", key), walk([key], doc, root)[1]))
-    out: dict[str, Any] = {}
-    for key, info in model.model_fields.items():
-        if key not in doc and info.is_required():
-            problems.append((key, "missing: this key is required"))
-            continue
-        value = doc[key] if key in doc else info.get_default(call_default_factory=True)
-        if key not in doc and not isinstance(value, dict):
-            out[key] = value
-            continue
-        try:
-            text = json.dumps(value, default=str)
-            out[key] = _adapter(model, key).validate_json(text, strict=True, context=ctx)
-        except ValidationError as exc:
-            problems += problems_of(exc, [key], doc if key in doc else {key: value}, root)
-        except (ValueError, RecursionError):
-            problems.append((key, "nests too deeply"))
-    return out, problems
-
-
-@cache
-def _adapter(model: type[BaseModel], key: str) -> TypeAdapter:
-    info = model.model_fields[key]
-    return TypeAdapter(Annotated[info.annotation, info])
+        return None, [("(document)", f"expected a table, got {describe(doc)}")]
+    if deep := nesting_problem(doc):
+        return None, [deep]
+    try:
+        text = json.dumps(doc, default=str)
+        return model.model_validate_json(text, strict=True, context=ctx), []
+    except ValidationError as exc:
+        return None, problems_of(exc, [], doc, root)

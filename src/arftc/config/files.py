@@ -19,7 +19,15 @@ import tomli_w
 from .._version import __version__
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
-from .errors import MAX_NESTING, ScenarioError, child, join, nodes, split_key_path, value_at, walk
+from .errors import (
+    ScenarioError,
+    child,
+    join,
+    nesting_problem,
+    split_key_path,
+    value_at,
+    walk,
+)
 from .scenario import scenario_from_dict, scenario_schema, scenario_to_dict
 
 __all__ = [
@@ -31,14 +39,6 @@ __all__ = [
     "read_toml",
     "scenario_toml",
 ]
-
-
-def nesting_problem(doc: Any) -> tuple[str, str] | None:
-    """``(key path, reason)`` if ``doc`` nests deeper than :data:`MAX_NESTING`."""
-    deep = next((p for p, _, depth in nodes(doc) if depth > MAX_NESTING), None)
-    return (
-        None if deep is None else (deep, f"tables and arrays nest deeper than {MAX_NESTING} levels")
-    )
 
 
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:

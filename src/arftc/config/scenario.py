@@ -6,15 +6,18 @@ models below are generated from those fields, so a new parameter is one new fiel
 models exist only where the file differs from the object: the plant (expression lists),
 RBF networks (grids or centres) and faults (actuators numbered 1..q in files).
 
-:func:`scenario_from_dict` validates each top-level table on its own (so every problem of
-every table is reported), then builds the objects, whose own constructors' ConfigErrors are
-mapped onto key paths. :func:`scenario_to_dict` is the inverse, every default filled in.
+:func:`scenario_from_dict` validates the document with the context ``build``: each table's
+validator then builds its object (a table after the ones it needs: the plant after the
+parameters, the controller after the plant and faults), so every table's problems, its
+structure's or its constructor's, are found in one pass. :func:`scenario_to_dict` is the
+inverse, every default filled in (validated without building).
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import MISSING, dataclass, fields
+from collections.abc import Callable
+from dataclasses import MISSING, fields
 from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_type_hints
@@ -41,7 +44,7 @@ from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
-from .errors import ScenarioError, nodes, problems_of, remap, validate_tables
+from .errors import ScenarioError, nodes, problems_of, remap, validate
 
 __all__ = [
     "OUTPUT_FORMATS",
@@ -84,6 +87,23 @@ def _by_type(default: str) -> Discriminator:
     return Discriminator(tag)
 
 
+def _when_built(make: Callable[[Any, ValidationInfo], Any]) -> AfterValidator:
+    """A validated table's object, ``make(table, info)``, when the context asks to ``build``
+    (a constructor's error is the table's problem); the table itself otherwise."""
+
+    def after(v: Any, info: ValidationInfo) -> Any:
+        if not (info.context or {}).get("build"):
+            return v
+        try:
+            return make(v, info)
+        except ConfigError:
+            raise
+        except (ValueError, TypeError, ArithmeticError, RuntimeError, KeyError) as exc:
+            raise ValueError(f"{type(exc).__name__}: {exc}".strip()) from None
+
+    return AfterValidator(after)
+
+
 # -- faults: one model per registered type, actuators 1..q --------------------------------------
 
 
@@ -98,12 +118,26 @@ _ACTUATOR = Annotated[
     int, Field(ge=1, description="actuator, numbered 1..q"), AfterValidator(_actuator_in_range)
 ]
 _FAULT_DOCS = {k: _tagged(k, c, True, actuator=(_ACTUATOR, ...)) for k, c in FAULT_TYPES.items()}
-FaultDoc = Annotated[Union[tuple(_FAULT_DOCS.values())], Field(discriminator="type")]  # noqa: UP007
+FaultDoc = Annotated[
+    Union[tuple(_FAULT_DOCS.values())],  # noqa: UP007
+    Field(discriminator="type"),
+    _when_built(lambda f, _: _build(f, FAULT_TYPES[f.type], actuator=f.actuator - 1)),
+]
+
+
+def _schedule(faults: list[Any], info: ValidationInfo) -> Any:
+    plant = info.data.get("plant")
+    return FaultSchedule(tuple(faults), plant.q) if isinstance(plant, Plant) else faults
+
 
 # -- reference, RBF networks, controllers ----------------------------------------------------
 
 _REF_DOCS = [Annotated[_tagged(k, c), Tag(k)] for k, c in REFERENCE_TYPES.items()]
-ReferenceDoc = Annotated[Union[tuple(_REF_DOCS)], _by_type("sinusoid")]  # noqa: UP007
+ReferenceDoc = Annotated[
+    Union[tuple(_REF_DOCS)],  # noqa: UP007
+    _by_type("sinusoid"),
+    _when_built(lambda r, _: _build(r, REFERENCE_TYPES[r.type])),
+]
 
 
 class RBFGrid(BaseModel):
@@ -131,11 +165,12 @@ def _rbf_kind(v: Any) -> str:
     return "by centres" if by_centres else "a grid"
 
 
+_NETWORK = _when_built(lambda e, _: RBFNetwork.from_config(dict(e)))
 RBFEntry = Annotated[
     Union[  # noqa: UP007
         Annotated[Literal["none"], Tag("none")],
-        Annotated[RBFGrid, Tag("a grid")],
-        Annotated[RBFCenters, Tag("by centres")],
+        Annotated[RBFGrid, _NETWORK, Tag("a grid")],
+        Annotated[RBFCenters, _NETWORK, Tag("by centres")],
     ],
     Discriminator(_rbf_kind),
 ]
@@ -155,11 +190,33 @@ def _on_kfilters(cls: type) -> bool:
     return "rbf" in cls.__dataclass_fields__
 
 
+def _controller(c: Any, info: ValidationInfo) -> Any:
+    """The controller of table ``c`` on the plant (its parameters alone without one)."""
+    cls = CONTROLLER_TYPES[c.type]
+    kw: dict[str, Any] = {"params": _build(c, _params(cls))}
+    plant = info.data.get("plant")
+    if not isinstance(plant, Plant):
+        return c  # the plant's problems are reported
+    if _on_kfilters(cls):  # RBF networks (the paper's grid by default) and stuck signals
+        nets = c.rbf or [RBFNetwork.from_config(PAPER_RBF)] * plant.n
+        kw["rbf"] = [None if e == "none" else e for e in nets]
+        faults = getattr(info.data.get("faults"), "faults", ())
+        signals = (s for f in faults for s in getattr(f, "signals", ()))  # each once
+        kw["stuck_basis"] = tuple(
+            dict.fromkeys(signals) if c.stuck_basis is None else c.stuck_basis
+        )
+    return cls(plant.known, **kw)
+
+
 _CTRL_DOCS = [
     Annotated[_tagged(k, _params(c), **(_CTRL_EXTRA if _on_kfilters(c) else {})), Tag(k)]
     for k, c in CONTROLLER_TYPES.items()
 ]
-ControllerDoc = Annotated[Union[tuple(_CTRL_DOCS)], _by_type("ARFTC")]  # noqa: UP007
+ControllerDoc = Annotated[
+    Union[tuple(_CTRL_DOCS)],  # noqa: UP007
+    _by_type("ARFTC"),
+    _when_built(_controller),
+]
 
 
 class PlantDoc(BaseModel):
@@ -178,6 +235,20 @@ class PlantDoc(BaseModel):
     name: str = "plant"
 
 
+def _plant(p: PlantDoc, info: ValidationInfo) -> Any:
+    if "parameters" not in info.data:
+        return p  # their problems are reported
+    kw = {k: v for k, v in p if v is not None}
+    return Plant(**kw, parameters=info.data["parameters"])
+
+
+def _x0_length(x0: list[float], info: ValidationInfo) -> list[float]:
+    n = (info.context or {}).get("n")
+    if n is not None and len(x0) != n:
+        raise ValueError(f"expected {n} entries (n = {n}), got {len(x0)}")
+    return x0
+
+
 def _distinct(v: list[str]) -> list[str]:
     dup = sorted({f for f in v if v.count(f) > 1})
     if dup:
@@ -187,7 +258,12 @@ def _distinct(v: list[str]) -> list[str]:
 
 _PARAMETER_NAME = r"^[A-Za-z][A-Za-z0-9_]*$"
 """A ``[parameters]`` key: an identifier of the expression grammar (its own names are
-refused when the plant is built, :func:`arftc._functions.check_parameter_names`)."""
+refused as well, :func:`arftc._functions.check_parameter_names`)."""
+
+
+def _parameter_names(v: dict[str, float], _: ValidationInfo) -> dict[str, float]:
+    check_parameter_names(list(v))
+    return v
 
 
 class Outputs(BaseModel):
@@ -204,19 +280,25 @@ ScenarioDoc = create_model(
     id=(Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None, None),
     description=(str, ""),
     parameters=(
-        dict[Annotated[str, Field(pattern=_PARAMETER_NAME)], Finite],
+        Annotated[
+            dict[Annotated[str, Field(pattern=_PARAMETER_NAME)], Finite],
+            _when_built(_parameter_names),
+        ],
         Field(
             default_factory=dict,
             description="named coefficients of the plant's expressions (runtime parameters)",
         ),
     ),
-    plant=(PlantDoc, ...),
-    faults=(list[FaultDoc], []),
-    reference=(ReferenceDoc, {"type": "sinusoid"}),
-    controller=(ControllerDoc, {"type": "ARFTC"}),
+    plant=(Annotated[PlantDoc, _when_built(_plant)], ...),
+    faults=(Annotated[list[FaultDoc], _when_built(_schedule)], Field([], validate_default=True)),
+    reference=(ReferenceDoc, Field({"type": "sinusoid"}, validate_default=True)),
+    controller=(ControllerDoc, Field({"type": "ARFTC"}, validate_default=True)),
     simulation=(SimulationOptions, Field(default_factory=SimulationOptions)),
     implementation=(Implementation, Field(default_factory=Implementation)),
-    x0=(list[Finite] | None, Field(None, description="initial state, n entries")),
+    x0=(
+        Annotated[list[Finite], AfterValidator(_x0_length)] | None,
+        Field(None, description="initial state, n entries"),
+    ),
     outputs=(Outputs, Field(default_factory=Outputs)),
 )
 
@@ -232,43 +314,6 @@ def scenario_schema() -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _dims(doc: Any) -> dict[str, int]:
-    """The plant's ``n`` and ``q`` where they are valid (to check x0 and actuators against)."""
-    plant = doc.get("plant") if isinstance(doc, dict) else None
-    dims = {k: plant.get(k) for k in ("n", "q")} if isinstance(plant, dict) else {}
-    return {k: v for k, v in dims.items() if type(v) is int and v >= (1 if k == "q" else 2)}
-
-
-@dataclass
-class _Builder:
-    """Calls constructors, turning their ConfigErrors into (key path, reason) problems."""
-
-    problems: list[tuple[str, str]]
-
-    def __call__(self, where: str, fn: Any) -> Any:
-        try:
-            return fn()
-        except ConfigError as exc:
-            self.problems.append((remap(where, exc.field), exc.reason))
-        except (ValueError, TypeError, ArithmeticError, RuntimeError, KeyError) as exc:
-            self.problems.append((where, f"{type(exc).__name__}: {exc}".strip()))
-
-
-def _controller(c: Any, plant: Plant, faults: list[Any], b: _Builder) -> Any:
-    """The controller of table ``c``, its parts built first (None if one of them fails)."""
-    cls, n0 = CONTROLLER_TYPES[c.type], len(b.problems)
-    kw: dict[str, Any] = {"params": b("controller", lambda: _build(c, _params(cls)))}
-    if _on_kfilters(cls):  # RBF networks (the paper's grid by default) and stuck signals
-        tables = [None if e == "none" else dict(e) for e in c.rbf or [PAPER_RBF] * plant.n]
-        net, at = RBFNetwork.from_config, "controller.rbf[{}]".format
-        kw["rbf"] = [b(at(i), lambda t=t: net(t)) if t else None for i, t in enumerate(tables)]
-        signals = (s for f in faults for s in getattr(f, "signals", ()))  # each once
-        kw["stuck_basis"] = tuple(
-            dict.fromkeys(signals) if c.stuck_basis is None else c.stuck_basis
-        )
-    return None if len(b.problems) > n0 else b("controller", lambda: cls(plant.known, **kw))
-
-
 def _default_id(source: str) -> str:
     stem = Path(source).stem if source.endswith(".toml") else "custom"
     return (re.sub(r"[^A-Za-z0-9._-]", "-", stem).lstrip(".-_") or "custom")[:128]
@@ -277,51 +322,35 @@ def _default_id(source: str) -> str:
 def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     """Validate a scenario document and build the :class:`Scenario` (nothing is simulated).
 
-    Every problem that can be found is collected (each table's structure, then each part's
-    own constructor) and raised in one :class:`ScenarioError`, named by key path.
+    Every problem that can be found is collected (each table's structure and its own
+    constructor's, then the parts' agreement) and raised in one :class:`ScenarioError`,
+    named by key path.
     """
-    source, dims = str(source), _dims(d)
-    docs, problems = validate_tables(ScenarioDoc, d, scenario_schema(), {"q": dims.get("q")})
-    x0 = docs.get("x0")
-    if x0 is not None and "n" in dims and len(x0) != dims["n"]:
-        problems.append(("x0", f"expected {dims['n']} entries (n = {dims['n']}), got {len(x0)}"))
-    b = _Builder(problems)
-    p, r, c, fs = (docs.get(k) for k in ("plant", "reference", "controller", "faults"))
-    coeffs, n0 = docs.get("parameters") or {}, len(problems)
-    b("", lambda: check_parameter_names(list(coeffs)))
-    plant = None
-    if p and len(problems) == n0:
-        kw = {k: v for k, v in p if v is not None}
-        plant = b("plant", lambda: Plant(**kw, parameters=coeffs))
-    faults = [
-        b(f"faults[{j}]", lambda f=f: _build(f, FAULT_TYPES[f.type], actuator=f.actuator - 1))
-        for j, f in enumerate(fs or [])
-    ]
-    schedule = None
-    if fs is not None and None not in faults and plant is not None:
-        schedule = b("faults", lambda: FaultSchedule(tuple(faults), plant.q))
-    reference = b("reference", lambda: _build(r, REFERENCE_TYPES[r.type])) if r else None
-    controller = _controller(c, plant, fs or [], b) if c and plant else None
-
-    parts = dict(plant=plant, controller=controller, reference=reference, faults=schedule)
-
-    def scenario() -> Scenario:
-        sc = Scenario(
-            docs["id"] or _default_id(source),
-            **parts,
-            x0=tuple(x0 or (0.0,) * plant.n),
-            options=docs["simulation"],
-            description=docs["description"],
-            implementation=docs["implementation"],
-            extra={"outputs": docs["outputs"].model_dump()},
-        )
-        _ = sc.loop  # plant, controller and faults agree
-        return sc
-
-    sc = None if problems else b("", scenario)
-    if problems:
-        raise ScenarioError(source, problems)
-    return sc
+    plant = d.get("plant") if isinstance(d, dict) else None
+    dims = {k: plant.get(k) for k in ("n", "q")} if isinstance(plant, dict) else {}
+    ctx = {k: v for k, v in dims.items() if type(v) is int and v >= 1}  # x0 and actuators' range
+    doc, problems = validate(ScenarioDoc, d, scenario_schema(), {"build": True, **ctx})
+    if doc is not None:
+        try:
+            sc = Scenario(
+                doc.id or _default_id(str(source)),
+                plant=doc.plant,
+                controller=doc.controller,
+                reference=doc.reference,
+                faults=doc.faults,
+                x0=tuple(doc.x0 or (0.0,) * doc.plant.n),
+                options=doc.simulation,
+                description=doc.description,
+                implementation=doc.implementation,
+                extra={"outputs": doc.outputs.model_dump()},
+            )
+            _ = sc.loop  # plant, controller and faults agree
+            return sc
+        except ConfigError as exc:
+            problems = [(remap("", exc.field), exc.reason)]
+        except (ValueError, TypeError, ArithmeticError, RuntimeError, KeyError) as exc:
+            problems = [("", f"{type(exc).__name__}: {exc}".strip())]
+    raise ScenarioError(str(source), problems)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ from ..campaign.file import Draw as DrawModel
 from ..campaign.file import Metrics
 from ..campaign.spec import CampaignSpec, spec_from_dict
 from ..config import ScenarioError, read_toml
-from ..config.errors import validate_tables
+from ..config.errors import validate
 from ..metrics import FaultMetrics
 
 __all__ = ["OBJECTIVE_METRICS", "SpaceEntry", "TuneSpec", "load_tune_spec", "tune_spec_from_dict"]
@@ -207,20 +207,15 @@ def tune_spec_from_dict(
     doc: Any, *, source: str = "<tune>", base_dir: str | Path | None = None
 ) -> TuneSpec:
     """Validate a tuning document and build its training and test campaigns."""
-    v, problems = validate_tables(TuneDoc, doc, TuneDoc.model_json_schema())
-    if problems:
+    v, problems = validate(TuneDoc, doc, TuneDoc.model_json_schema())
+    if v is None:
         raise ScenarioError(source, problems)
-    train: DrawSet = v["train"]
-    test: DrawSet = v["test"] or DrawSet(seed=train.seed + 1, runs=max(10, train.runs))
+    train: DrawSet = v.train
+    test: DrawSet = v.test or DrawSet(seed=train.seed + 1, runs=max(10, train.runs))
     if test.seed == train.seed:
         raise ScenarioError(source, [("test.seed", "must differ from train.seed (held out)")])
-    t = v["tune"]
-    norm = {
-        k: x.model_dump() if isinstance(x, BaseModel) else x
-        for k, x in v.items()
-        if k not in ("train", "test")
-    }
-    norm["space"] = {k: e.model_dump() for k, e in v["space"].items()}
+    t = v.tune
+    norm = v.model_dump(exclude={"train", "test"})
     train_d = {k: d.model_dump(exclude_none=True) for k, d in train.draws.items()}
     test_d = {k: d.model_dump(exclude_none=True) for k, d in test.draws.items()}
     norm["train"] = {"seed": train.seed, "runs": train.runs, "draws": train_d}
