@@ -20,7 +20,6 @@ Conventions
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -534,7 +533,7 @@ class FaultMetrics:
         return out
 
 
-def _first_onset(onset: float | Iterable[float] | None) -> float | None:
+def _first_onset(onset: ArrayLike | None) -> float | None:
     """Earliest onset time, or ``None`` without a fault."""
     if onset is None:
         return None
@@ -559,7 +558,7 @@ def fault_metrics(
     t: ArrayLike,
     z1: ArrayLike,
     u: ArrayLike,
-    onset: float | Iterable[float] | None = None,
+    onset: ArrayLike | None = None,
     *,
     settle: float = 5.0,
     peak_window: float = 10.0,

@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import (
     AfterValidator,
     BaseModel,
+    ConfigDict,
     Discriminator,
     Field,
     Tag,
@@ -67,14 +68,18 @@ def _built(make: Callable[[dict[str, Any]], Any]) -> dict[str, Any]:
 
 
 def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[BaseModel]:
-    types = {"values": Annotated[list[Any], Field(min_length=1)], "weights": list[NonNegative]}
-    own: dict[str, Any] = {k: (types.get(k, Finite), ...) for k in req}
+    types: dict[str, Any] = {
+        "values": Annotated[list[Any], Field(min_length=1)],
+        "weights": list[NonNegative],
+    }
+    own: dict[str, Any] = {"dist": (Literal[kind], ...)}
+    own |= {k: (types.get(k, Finite), ...) for k in req}
     own |= {k: (types.get(k, Finite) | None, None) for k in opt}
-    checks, tag = _built(draws.Distribution.from_dict), (Literal[kind], ...)
-    return create_model(kind, __config__=CONFIG, __validators__=checks, dist=tag, **own)
+    checks = _built(draws.Distribution.from_dict)
+    return create_model(kind, __config__=CONFIG, __validators__=checks, **own)
 
 
-Dist = Annotated[
+Dist: Any = Annotated[
     Union[tuple(_dist_model(k, *v) for k, v in DISTRIBUTIONS.items())],  # noqa: UP007
     Field(discriminator="dist"),
 ]
@@ -84,12 +89,12 @@ def _formula(form: str, doc: str) -> type[BaseModel]:
     """A string ``form`` (a template with ``{name}`` placeholders or an expression), each of
     ``vars`` drawn."""
     validators = _built(lambda d: draws.Draw.from_dict("", d))
-    own = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
+    own: dict[str, Any] = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
     return create_model(form, __config__=CONFIG, __validators__=validators, **own)
 
 
-Template = _formula("template", "a string with {name} placeholders")
-Expr = _formula("expr", "a number: an expression of the vars")
+Template: Any = _formula("template", "a string with {name} placeholders")
+Expr: Any = _formula("expr", "a number: an expression of the vars")
 
 
 def _form(v: Any) -> str | None:  # of a table being read, or of a model being written
@@ -98,7 +103,7 @@ def _form(v: Any) -> str | None:  # of a table being read, or of a model being w
     return f"a {forms[0]}" if len(forms) == 1 else None
 
 
-Draw = Annotated[
+Draw: Any = Annotated[
     Union[  # noqa: UP007
         Annotated[Dist, Tag("a dist")],
         Annotated[Template, Tag("a template")],
@@ -151,18 +156,18 @@ class Debug(BaseModel):
 
 
 Overrides = dict[str, Any]
-CampaignDoc = create_model(
-    "CampaignFile",
-    __config__=CONFIG,
-    campaign=(Campaign, ...),
-    set=(Overrides, Field({}, description="scenario key path -> value")),
-    draws=(dict[str, Draw], Field({}, description="key path -> draw")),
-    variants=(dict[Name, Overrides], Field({"default": {}}, min_length=1)),
-    metrics=(Metrics, Field(default_factory=Metrics)),
-    success=(Success, Field(default_factory=Success)),
-    summary=(Summary, Field(default_factory=Summary)),
-    debug=(Debug, Field(default_factory=Debug)),
-)
+
+
+class CampaignDoc(BaseModel):
+    model_config = ConfigDict(**CONFIG, title="CampaignFile")
+    campaign: Campaign
+    set: Overrides = Field({}, description="scenario key path -> value")
+    draws: dict[str, Draw] = Field({}, description="key path -> draw")
+    variants: dict[Name, Overrides] = Field({"default": {}}, min_length=1)
+    metrics: Metrics = Field(default_factory=Metrics)
+    success: Success = Field(default_factory=Success)
+    summary: Summary = Field(default_factory=Summary)
+    debug: Debug = Field(default_factory=Debug)
 
 
 @cache

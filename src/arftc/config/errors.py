@@ -15,6 +15,7 @@ from functools import reduce
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
 
 from .._validation import ConfigError
 
@@ -190,7 +191,7 @@ def remap(base: str, field: str) -> str:
 
 
 def _reason(
-    e: dict[str, Any], segs: list[str | int], doc: Any, root: dict[str, Any]
+    e: ErrorDetails, segs: list[str | int], doc: Any, root: dict[str, Any]
 ) -> tuple[str, str]:
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
     path = reduce(join, segs, "")

@@ -105,7 +105,7 @@ def apply_overrides(
             why = why or _assign(out, segs, copy.deepcopy(value))
         if why:
             problems.append((key, why))
-        elif segs[-1] == "type":  # the keys the new type does not have go
+        elif segs and segs[-1] == "type":  # the keys the new type does not have go
             parent, table = walk(segs[:-1], out, root)[0], value_at(out, segs[:-1])
             for k in [k for k in table if isinstance(child(parent, k, table, root), str)]:
                 del table[k]

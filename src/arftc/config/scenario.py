@@ -16,15 +16,16 @@ inverse, every default filled in (validated without building).
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import MISSING, fields
 from functools import cache
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union, get_type_hints
+from typing import Annotated, Any, Literal, Union, get_args, get_type_hints
 
 from pydantic import (
     AfterValidator,
     BaseModel,
+    ConfigDict,
     Discriminator,
     Field,
     Tag,
@@ -54,7 +55,8 @@ __all__ = [
     "scenario_to_dict",
 ]
 
-OUTPUT_FORMATS = ("npz", "mat", "csv", "json")
+OutputFormat = Literal["npz", "mat", "csv", "json"]
+OUTPUT_FORMATS: tuple[OutputFormat, ...] = get_args(OutputFormat)
 PAPER_RBF = {"low": -4.0, "high": 4.0, "nodes": 25, "width": 1.0}
 """The default RBF grid per ``f_i``: the paper's 25 nodes on [-4, 4], width 1 (sect. 4)."""
 
@@ -71,7 +73,7 @@ def _tagged(tag: str, cls: type, required: bool = False, **extra: Any) -> type[B
     for f in _own_fields(cls):
         factory = f.default_factory is not MISSING and Field(default_factory=f.default_factory)
         own[f.name] = (hints[f.name], f.default if f.default is not MISSING else factory or ...)
-    kind = (Literal[tag], ... if required else tag)
+    kind: Any = (Literal[tag], ... if required else tag)
     return create_model(f"{cls.__name__}_{tag}", __config__=CONFIG, type=kind, **(own | extra))
 
 
@@ -118,7 +120,7 @@ _ACTUATOR = Annotated[
     int, Field(ge=1, description="actuator, numbered 1..q"), AfterValidator(_actuator_in_range)
 ]
 _FAULT_DOCS = {k: _tagged(k, c, True, actuator=(_ACTUATOR, ...)) for k, c in FAULT_TYPES.items()}
-FaultDoc = Annotated[
+FaultDoc: Any = Annotated[
     Union[tuple(_FAULT_DOCS.values())],  # noqa: UP007
     Field(discriminator="type"),
     _when_built(lambda f, _: _build(f, FAULT_TYPES[f.type], actuator=f.actuator - 1)),
@@ -133,7 +135,7 @@ def _schedule(faults: list[Any], info: ValidationInfo) -> Any:
 # -- reference, RBF networks, controllers ----------------------------------------------------
 
 _REF_DOCS = [Annotated[_tagged(k, c), Tag(k)] for k, c in REFERENCE_TYPES.items()]
-ReferenceDoc = Annotated[
+ReferenceDoc: Any = Annotated[
     Union[tuple(_REF_DOCS)],  # noqa: UP007
     _by_type("sinusoid"),
     _when_built(lambda r, _: _build(r, REFERENCE_TYPES[r.type])),
@@ -174,25 +176,25 @@ RBFEntry = Annotated[
     ],
     Discriminator(_rbf_kind),
 ]
-_CTRL_EXTRA = {
+_CTRL_EXTRA: dict[str, Any] = {
     "rbf": (list[RBFEntry] | None, Field(None, description="one network per f_i, or 'none'")),
     "stuck_basis": (list[Expr] | None, Field(None, description="known signals f_l(t)")),
 }
 
 
-def _params(cls: type) -> type:
+def _params(cls: Any) -> type:
     """A controller class's parameters dataclass (the default of its ``params`` field)."""
     return cls.__dataclass_fields__["params"].default_factory
 
 
-def _on_kfilters(cls: type) -> bool:
+def _on_kfilters(cls: Any) -> bool:
     """Does the controller take RBF networks and stuck signals (the K-filter ones do)?"""
     return "rbf" in cls.__dataclass_fields__
 
 
 def _controller(c: Any, info: ValidationInfo) -> Any:
     """The controller of table ``c`` on the plant (its parameters alone without one)."""
-    cls = CONTROLLER_TYPES[c.type]
+    cls: Any = CONTROLLER_TYPES[c.type]
     kw: dict[str, Any] = {"params": _build(c, _params(cls))}
     plant = info.data.get("plant")
     if not isinstance(plant, Plant):
@@ -212,7 +214,7 @@ _CTRL_DOCS = [
     Annotated[_tagged(k, _params(c), **(_CTRL_EXTRA if _on_kfilters(c) else {})), Tag(k)]
     for k, c in CONTROLLER_TYPES.items()
 ]
-ControllerDoc = Annotated[
+ControllerDoc: Any = Annotated[
     Union[tuple(_CTRL_DOCS)],  # noqa: UP007
     _by_type("ARFTC"),
     _when_built(_controller),
@@ -268,39 +270,33 @@ def _parameter_names(v: dict[str, float], _: ValidationInfo) -> dict[str, float]
 
 class Outputs(BaseModel):
     model_config = CONFIG
-    formats: Annotated[list[Literal["npz", "mat", "csv", "json"]], AfterValidator(_distinct)] = (
-        list(OUTPUT_FORMATS)
-    )
+    formats: Annotated[list[OutputFormat], AfterValidator(_distinct)] = list(OUTPUT_FORMATS)
     figure: bool = True
 
 
-ScenarioDoc = create_model(
-    "Scenario",
-    __config__=CONFIG,
-    id=(Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None, None),
-    description=(str, ""),
-    parameters=(
-        Annotated[
-            dict[Annotated[str, Field(pattern=_PARAMETER_NAME)], Finite],
-            _when_built(_parameter_names),
-        ],
-        Field(
-            default_factory=dict,
-            description="named coefficients of the plant's expressions (runtime parameters)",
-        ),
-    ),
-    plant=(Annotated[PlantDoc, _when_built(_plant)], ...),
-    faults=(Annotated[list[FaultDoc], _when_built(_schedule)], Field([], validate_default=True)),
-    reference=(ReferenceDoc, Field({"type": "sinusoid"}, validate_default=True)),
-    controller=(ControllerDoc, Field({"type": "ARFTC"}, validate_default=True)),
-    simulation=(SimulationOptions, Field(default_factory=SimulationOptions)),
-    implementation=(Implementation, Field(default_factory=Implementation)),
-    x0=(
-        Annotated[list[Finite], AfterValidator(_x0_length)] | None,
-        Field(None, description="initial state, n entries"),
-    ),
-    outputs=(Outputs, Field(default_factory=Outputs)),
-)
+class ScenarioDoc(BaseModel):
+    """An arftc scenario file (docs/scenarios.md); its tables are read in this order."""
+
+    model_config = ConfigDict(**CONFIG, title="Scenario")
+    id: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None = None
+    description: str = ""
+    parameters: Annotated[
+        dict[Annotated[str, Field(pattern=_PARAMETER_NAME)], Finite],
+        _when_built(_parameter_names),
+    ] = Field(
+        default_factory=dict,
+        description="named coefficients of the plant's expressions (runtime parameters)",
+    )
+    plant: Annotated[PlantDoc, _when_built(_plant)]
+    faults: Annotated[list[FaultDoc], _when_built(_schedule)] = Field([], validate_default=True)
+    reference: ReferenceDoc = Field({"type": "sinusoid"}, validate_default=True)
+    controller: ControllerDoc = Field({"type": "ARFTC"}, validate_default=True)
+    simulation: SimulationOptions = Field(default_factory=SimulationOptions)
+    implementation: Implementation = Field(default_factory=Implementation)
+    x0: Annotated[list[Finite], AfterValidator(_x0_length)] | None = Field(
+        None, description="initial state, n entries"
+    )
+    outputs: Outputs = Field(default_factory=Outputs)
 
 
 @cache
@@ -331,14 +327,12 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     ctx = {k: v for k, v in dims.items() if type(v) is int and v >= 1}  # x0 and actuators' range
     doc, problems = validate(ScenarioDoc, d, scenario_schema(), {"build": True, **ctx})
     if doc is not None:
+        built = dict(doc)  # the tables' objects
         try:
             sc = Scenario(
                 doc.id or _default_id(str(source)),
-                plant=doc.plant,
-                controller=doc.controller,
-                reference=doc.reference,
-                faults=doc.faults,
-                x0=tuple(doc.x0 or (0.0,) * doc.plant.n),
+                **{k: built[k] for k in ("plant", "controller", "reference", "faults")},
+                x0=tuple(doc.x0 or (0.0,) * built["plant"].n),
                 options=doc.simulation,
                 description=doc.description,
                 implementation=doc.implementation,
@@ -365,7 +359,10 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     Parts given as Python callables or classes of no registered type cannot be written to a
     file: :class:`ScenarioError` names them."""
     sc, ctrl = scenario, scenario.controller
-    parts = [("reference", sc.reference, REFERENCE_TYPES), ("controller", ctrl, CONTROLLER_TYPES)]
+    parts: list[tuple[str, Any, Mapping[str, type]]] = [
+        ("reference", sc.reference, REFERENCE_TYPES),
+        ("controller", ctrl, CONTROLLER_TYPES),
+    ]
     parts += [(f"faults[{j}]", f, FAULT_TYPES) for j, f in enumerate(sc.faults.faults)]
     code = [where for where, obj, types in parts if type(obj) not in types.values()]
     if not code:  # actuators are numbered 1..q in files

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, create_model, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
 from ..campaign.file import Draw as DrawModel
@@ -96,7 +96,7 @@ class DrawSet(BaseModel):
     model_config = CONFIG
     seed: Annotated[int, Field(ge=0)]
     runs: Annotated[int, Field(ge=1, le=1_000_000)] = 4
-    draws: dict[str, DrawModel] = Field(  # type: ignore[valid-type]
+    draws: dict[str, DrawModel] = Field(
         {}, description="key path -> draw (the campaign [draws] syntax)"
     )
 
@@ -116,18 +116,16 @@ class Constraints(BaseModel):
     penalty: Positive = Field(1e3, description="a run's score when it fails or breaks a constraint")
 
 
-TuneDoc = create_model(
-    "TuneFile",
-    __config__=CONFIG,
-    tune=(Tune, ...),
-    set=(dict[str, Any], Field({}, description="scenario key path -> value")),
-    space=(dict[str, SpaceEntry], Field(..., min_length=1)),
-    train=(DrawSet, ...),
-    test=(DrawSet | None, None),
-    objective=(Objective, Field(default_factory=Objective)),
-    constraints=(Constraints, Field(default_factory=Constraints)),
-    metrics=(Metrics, Field(default_factory=Metrics)),
-)
+class TuneDoc(BaseModel):
+    model_config = ConfigDict(**CONFIG, title="TuneFile")
+    tune: Tune
+    set: dict[str, Any] = Field({}, description="scenario key path -> value")
+    space: dict[str, SpaceEntry] = Field(..., min_length=1)
+    train: DrawSet
+    test: DrawSet | None = None
+    objective: Objective = Field(default_factory=Objective)
+    constraints: Constraints = Field(default_factory=Constraints)
+    metrics: Metrics = Field(default_factory=Metrics)
 
 
 @dataclass(frozen=True)
