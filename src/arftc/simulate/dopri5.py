@@ -328,12 +328,13 @@ def lane_source(rhs: ca.Function, lanes: int = LANES) -> str:
 
 def _bind(path: str) -> Any:
     lib = ctypes.CDLL(path)
-    fn = lib.arftc_dopri5
+    fn: Any = lib.arftc_dopri5  # a ctypes function that also holds its library (below)
     dp, ip, lp = (ctypes.POINTER(c) for c in (ctypes.c_double, ctypes.c_int, ctypes.c_long))
     ci = ctypes.c_int
     pp = ctypes.POINTER(dp)
     kinds = "i ip dp ip ip dp dp dp dp dp ip ip ip lp lp lp dp ip pp dp".split()
-    fn.argtypes = [{"i": ci, "ip": ip, "dp": dp, "lp": lp, "pp": pp}[k] for k in kinds]
+    ctype: dict[str, Any] = {"i": ci, "ip": ip, "dp": dp, "lp": lp, "pp": pp}
+    fn.argtypes = [ctype[k] for k in kinds]
     fn.restype = ctypes.c_long
     fn._lib = lib  # keep the library loaded as long as the function lives
     lib.arftc_rhs.argtypes = [dp, dp, dp, dp]
@@ -357,7 +358,7 @@ def lane_library(rhs: ca.Function, structure_key: str, lanes: int = LANES) -> La
         return LaneLibrary(_bind(path), nx, npar, lanes, flags, path)
 
     tag = hashlib.sha256((_SOURCE + PRELUDE + str(LANE_OPS)).encode()).hexdigest()[:8]
-    base = f"dopri5_{structure_key}-L{lanes}-{tag}-{ca.__version__}"  # tag: this code's version
+    base = f"dopri5_{structure_key}-L{lanes}-{tag}-{ca.__version__}"  # type: ignore[attr-defined]  # tag: this code's version
     return compile_cached(base, LANE_FLAG_SETS, write, load, "dopri5: compiling the lanes")
 
 
@@ -403,6 +404,19 @@ class _Lanes:
 
     PER_LANE = ("t", "h", "facold", "kcount", "kend", "kpos", "status", "rejected", "need",
                 "nsteps", "nrej", "isteps")  # fmt: skip
+    # the per-lane arrays, set by name in __init__
+    t: np.ndarray
+    h: np.ndarray
+    facold: np.ndarray
+    kcount: np.ndarray
+    kend: np.ndarray
+    kpos: np.ndarray
+    status: np.ndarray
+    rejected: np.ndarray
+    need: np.ndarray
+    nsteps: np.ndarray
+    nrej: np.ndarray
+    isteps: np.ndarray
 
     def __init__(self, L: int, K: int, nseg: int, nx: int, npar: int) -> None:
         self.L = L

@@ -18,7 +18,7 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal, cast
 
 import casadi as ca
 import numpy as np
@@ -300,7 +300,7 @@ def compile_function(fn: ca.Function, structure_key: str) -> ca.Function:
         CACHE.stats[f"jit_flags {' '.join(flags)}"] += 1
         return ca.external(fn.name(), path, {"enable_fd": True})
 
-    base = f"{fn.name()}_{structure_key}-{ca.__version__}"
+    base = f"{fn.name()}_{structure_key}-{ca.__version__}"  # type: ignore[attr-defined]
     return compile_cached(base, flag_sets(), write, load, f"jit: compiling {fn.name()}")
 
 
@@ -379,13 +379,14 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
         return hit
     rhs = compiled_rhs(loop) if opts.jit else lean_rhs(loop)
     nx = rhs.size1_in(1)
-    S = ca.MX if opts.jit else ca.SX
+    S: Any = ca.MX if opts.jit else ca.SX  # the same calls build either symbol type
     X = S.sym("X", nx)
     tau = S.sym("tau")
     pa = S.sym("pa", 2 + rhs.size1_in(2))
     t0, h, P = pa[0], pa[1], pa[2:]
     ode = h * rhs(t0 + h * tau, X, P)
     dae = {"x": X, "p": pa, "t": tau, "ode": ode}
+    io: dict[str, Any]
     if opts.method == "cvodes":
         io = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps}
         if opts.multistep == "adams":
@@ -436,22 +437,24 @@ def evaluate(
         fn.sparsity_out(i).is_dense() for i in outs
     )
     if not dense:  # not needed by the simulator's functions; the ordinary call
-        res = fn.call({fn.name_in(i): ca.DM(np.asarray(v, dtype=float)) for i, v in ins.items()})
+        named = fn.call({fn.name_in(i): ca.DM(np.asarray(v, dtype=float)) for i, v in ins.items()})
         if stats is not None:
             stats.update(fn.stats())
-        return [np.asarray(res[fn.name_out(i)]) for i in outs]
+        return [np.asarray(named[fn.name_out(i)]) for i in outs]
     buf, trigger = fn.buffer()
     keep = []
     for i, v in ins.items():
         r, c = fn.size_in(i)
         a = np.ascontiguousarray(np.asarray(v, dtype=float).reshape((r, c), order="F").T)
         keep.append(a)
-        buf.set_arg(i, memoryview(a))
+        # casadi's stub wants a size (the binding takes it from the buffer); numpy's stub has
+        # no __buffer__ before Python 3.12
+        buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
     res = []
     for i in outs:
         r, c = fn.size_out(i)
         a = np.empty((c, r))
-        buf.set_res(i, memoryview(a))
+        buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         res.append(a)
     try:
         trigger()
@@ -632,7 +635,7 @@ def _simulate(
             try:
                 F = _integrator(loop, opts, norm)
                 st: dict[str, Any] = {}
-                args = {"x0": X, "p": np.concatenate([[start, h], P])}
+                args: dict[int | str, Any] = {"x0": X, "p": np.concatenate([[start, h], P])}
                 Xs = evaluate(F, args, ("xf",), stats=st)[0]
                 n_steps += int(st.get("nsteps", 0))
                 fail_msg = None
@@ -640,7 +643,8 @@ def _simulate(
                 Xs, fail_msg = None, str(exc).strip().splitlines()[-1][:500]
             if Xs is None:
                 # localise the failure to one output interval, keeping the good points
-                Xs_list, tprev = [], start
+                Xs_list: list[np.ndarray] = []
+                tprev = start
                 for tj in chunk:
                     try:
                         step = _integrator(loop, opts, (1.0,))
@@ -664,7 +668,8 @@ def _simulate(
             times.extend(chunk[:n_ok])
             if n_ok < Xs.shape[1]:
                 status = Status.DIVERGED
-                failure = diverged_failure(loop, times[-1], Xs[:, n_ok], chunk[n_ok], opts)
+                before = cast(float, chunk[n_ok])  # a grid time
+                failure = diverged_failure(loop, times[-1], Xs[:, n_ok], before, opts)
                 break
             if solver_failed:
                 status, failure = solver_failure(loop, times[-1], states[-1], str(fail_msg))

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -265,14 +265,14 @@ class _Hybrid:
         pcr = Pa[nP - self.ctrl.n_pc - self.ctrl.n_pr :]
         s_k = self.ctrl.advance(t - hc, hc, s, yprev, ym, impl.substeps, pcr)
         v, _ = self.ctrl.command(t, ym, s_k, pcr[: self.ctrl.n_pc], pcr[self.ctrl.n_pc :])
-        cmd = []
+        cmds = []
         for k in range(q):
             ck = ca.fmin(ca.fmax(v[k], -U[k]), U[k]) if lim[k] else v[k]
             if rate[k]:
                 step = R[k] * hsamp
                 ck = cprev[k] + ca.fmin(ca.fmax(ck - cprev[k], -step), step)
-            cmd.append(ck)
-        cmd = ca.vertcat(*cmd)
+            cmds.append(ck)
+        cmd = ca.vertcat(*cmds)
         u_now = self.faults(t, ca.vertcat(*[ua[k] if lag[k] else cmd[k] for k in range(q)]), Pa)
         head = [xp[0], ym, v, cmd, u_now]
 
@@ -351,12 +351,14 @@ def noise_at(impl: Implementation, times: np.ndarray, run_seed: int | None) -> n
     return np.interp(times, tg, vals)
 
 
-def _segments(loop: ClosedLoop, times: np.ndarray) -> tuple[list[int], dict[int, float]]:
+def _segments(
+    loop: ClosedLoop, times: np.ndarray
+) -> tuple[list[int], dict[int, tuple[float, float]]]:
     """Interval indices where the fault phase changes, and intervals split by an onset
     (index -> fraction of the interval before the onset, the onset)."""
     h = times[1] - times[0] if times.size > 1 else 1.0
     starts: set[int] = set()
-    split: dict[int, float] = {}
+    split: dict[int, tuple[float, float]] = {}
     for f in loop.schedule.breakpoints(float(times[-1]), float(times[0])):
         x = (f - times[0]) / h
         j = int(round(x))
@@ -493,6 +495,9 @@ def _simulate_sampled(
     i_y = n + L.ns
     k = 0
     bounds = sorted({*starts, *split, *(j + 1 for j in split), K + 1})
+    cols: np.ndarray  # this block's logged columns
+    nxt: np.ndarray | None  # the state after it (None: the solver failed)
+    err: str | None  # the solver's message
     while k <= K:
         hc = np.where(np.arange(k, k + 1) == 0, 0.0, h)
         if k in split:  # the phase at t_k until the onset, the new one from it
@@ -501,10 +506,9 @@ def _simulate_sampled(
             args = [Z, times[k], hc[0], h, h, noise[k], P, U, R, tau, Pb, frac]
             try:
                 Zn, lg = (np.asarray(v) for v in hy.step_split(*args))
+                cols, nxt, err = lg, Zn.ravel(), None
             except RuntimeError as exc:
-                Zn, lg = None, str(exc)
-            cols, nxt = (np.zeros((hy.n_log, 0)), None) if Zn is None else (lg, Zn.ravel())
-            err = lg if Zn is None else None
+                cols, nxt, err = np.zeros((hy.n_log, 0)), None, str(exc)
             N = 1
         else:
             P = loop.parameters(float(times[k] + 0.5 * h), b)
@@ -561,8 +565,8 @@ def _simulate_sampled(
         env_v.append(np.max(np.abs(v), axis=0) if v.size else np.zeros(0))
         signed = np.sign(v) * s_flag
         prev = np.column_stack([last_sign, signed[:, :-1]]) if signed.size else signed
-        sat_flags.append(((signed != 0) & (signed == prev)).any(axis=0))
-        sat_any.append(s_flag.any(axis=0))
+        sat_flags.append(cast(np.ndarray, ((signed != 0) & (signed == prev)).any(axis=0)))
+        sat_any.append(cast(np.ndarray, s_flag.any(axis=0)))
         if signed.size:
             last_sign = signed[:, -1]
         pick = (kk % every == 0) | (kk == K)
