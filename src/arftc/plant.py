@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 
 from ._functions import SymbolicFunction, check_parameter_names
 from ._limits import check_limit, memory_mib
@@ -79,6 +80,10 @@ class KnownModel:
         )
 
 
+FunctionSpec: TypeAlias = SymbolicFunction | Callable[..., Any] | Sequence[Any] | None
+"""What a function of :class:`Plant` may be given as (``None``: its default)."""
+
+
 @dataclass(frozen=True)
 class Plant:
     """A plant of the class of eq. (1).
@@ -127,6 +132,23 @@ class Plant:
     disturbance: SymbolicFunction = field(default=None)  # type: ignore[assignment]
     name: str = "plant"
     parameters: Mapping[str, float] = field(default_factory=dict)
+
+    if TYPE_CHECKING:  # what the constructor takes; the fields are what __post_init__ makes
+
+        def __init__(
+            self,
+            n: int,
+            rho: int,
+            q: int,
+            b: npt.ArrayLike,
+            f: FunctionSpec = None,
+            phi0: FunctionSpec = None,
+            F: FunctionSpec = None,
+            beta: FunctionSpec = None,
+            disturbance: FunctionSpec = None,
+            name: str = "plant",
+            parameters: Mapping[str, float] = ...,
+        ) -> None: ...
 
     def __post_init__(self) -> None:
         if not isinstance(self.parameters, Mapping):

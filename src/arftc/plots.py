@@ -33,16 +33,20 @@ from collections.abc import Iterable, Mapping, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib as mpl
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.rcsetup import cycler  # mpl.cycler (the validating one), which mpl's stub lacks
 
 from arftc.core.files import atomic_path
 from arftc.simulate.result import Result
+
+if TYPE_CHECKING:
+    from matplotlib.typing import RcKeyType  # the rcParams names
 
 __all__ = [
     "DOUBLE_COLUMN",
@@ -83,7 +87,7 @@ _COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#0
 _LINESTYLES = ("-", "--", "-.", ":")
 
 #: The journal style: serif 8 pt text, thin lines, inward ticks, light grid.
-JOURNAL_RC: dict[str, Any] = {
+JOURNAL_RC: dict[RcKeyType, Any] = {
     # text
     "font.family": "serif",
     "font.serif": ["DejaVu Serif"],
@@ -98,7 +102,7 @@ JOURNAL_RC: dict[str, Any] = {
     "lines.linewidth": 0.9,
     "lines.markersize": 3.0,
     "axes.linewidth": 0.6,
-    "axes.prop_cycle": mpl.cycler(color=list(_COLORS)),
+    "axes.prop_cycle": cycler(color=list(_COLORS)),
     "axes.xmargin": 0.0,
     "axes.ymargin": 0.06,
     "axes.grid": True,
@@ -170,7 +174,7 @@ _SYMBOLS: dict[str, str] = {
 _MAX_LEGEND = 8
 
 
-def journal_style(rc: Mapping[str, Any] | None = None) -> AbstractContextManager[None]:
+def journal_style(rc: Mapping[RcKeyType, Any] | None = None) -> AbstractContextManager[None]:
     """The journal style as a context manager.
 
     Parameters

@@ -106,6 +106,7 @@ class StepwiseController:
 
     def commands(self) -> np.ndarray:
         """Commands ``v_k = u*/beta_k(y)`` at the current sample."""
+        assert self.state is not None and self.t is not None and self.y is not None  # reset()
         v, _ = self._disc.command(self.t, self.y, self.state, self._pc, self._pr)
         return np.asarray(v).ravel()
 

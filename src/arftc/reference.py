@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, cast
 
 import casadi as ca
 import numpy as np
@@ -128,7 +128,7 @@ class SumOfSinusoids(Reference):
             a * ca.sin(w * t + p)
             for a, w, p in zip(self.amplitudes, self.omegas, self.phases, strict=True)
         ]
-        return self.offset + sum(terms)
+        return cast(ca.SX, self.offset + sum(terms))  # SX: at least one term
 
     def to_config(self) -> dict[str, Any]:
         return {
@@ -166,7 +166,7 @@ class SmoothSteps(Reference):
             h * (1 + ca.tanh((t - T) / self.tau)) / 2
             for T, h in zip(self.times, self.heights, strict=True)
         ]
-        return self.offset + sum(steps)
+        return cast(ca.SX, self.offset + sum(steps))  # SX: at least one step
 
     def to_config(self) -> dict[str, Any]:
         return {

@@ -53,9 +53,10 @@ class SwitchingSigma:
         """sigma as a function of the norm ``s = ||thetahat||``."""
         M, s0 = self.M, self.sigma0
         if isinstance(s, (ca.SX, ca.MX)):
-            r = (s - M) / M
+            sym: Any = s  # SX or MX (casadi's stubs type each alone, not their union)
+            r = (sym - M) / M
             mid = s0 * (3 * r**2 - 2 * r**3) if self.smooth else s0 * r
-            return ca.if_else(s <= M, 0.0, ca.if_else(s <= 2 * M, mid, s0))
+            return ca.if_else(sym <= M, 0.0, ca.if_else(sym <= 2 * M, mid, s0))
         s = np.asarray(s, dtype=float)
         r = np.clip((s - M) / M, 0.0, 1.0)
         out = s0 * (3 * r**2 - 2 * r**3) if self.smooth else s0 * r

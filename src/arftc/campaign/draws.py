@@ -102,7 +102,9 @@ class Distribution:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Distribution:
         """The inverse of :meth:`to_dict` (arrays become tuples)."""
-        kw = {k: tuple(x) if isinstance(x, list) else x for k, x in d.items() if k != "dist"}
+        kw: dict[str, Any] = {
+            k: tuple(x) if isinstance(x, list) else x for k, x in d.items() if k != "dist"
+        }
         return cls(d["dist"], **kw)
 
     @property

@@ -233,12 +233,16 @@ def execute_runs(
     ``lean``: log only :data:`RECORD_SIGNALS` (workers: the record is all they keep)."""
     wall0 = time.perf_counter()
     prepared = [_prepared(spec, r, v, p, attempt, time_limit, lean) for r, v, p in items]
-    ready = [i for i, (_, sc, opts) in enumerate(prepared) if sc is not None and opts is not None]
-    runs = [(prepared[i][1], prepared[i][2], prepared[i][0]["seed"]) for i in ready]
+    ready: list[int] = []  # the runs built, and what run_scenarios runs of them
+    runs: list[tuple[Scenario, SimulationOptions, int | None]] = []
+    for i, (rec, sc, opts) in enumerate(prepared):
+        if sc is not None and opts is not None:
+            ready.append(i)
+            runs.append((sc, opts, rec["seed"]))
     results: list[Result | Exception | None] = [None] * len(items)
     for i, r in zip(ready, run_scenarios(runs), strict=True):
         results[i] = r
-    out = []
+    out: list[tuple[dict[str, Any], Result | None, Scenario | None]] = []
     for (rec, sc, _), res in zip(prepared, results, strict=True):
         if isinstance(res, Exception):
             _error(rec, res)

@@ -20,7 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .report import Finding, fmt
+from .report import Finding, Verdict, fmt
 
 __all__ = ["check_assumptions", "hurwitz", "working_sets"]
 
@@ -54,7 +54,7 @@ def working_sets(faults: Any, q: int) -> list[dict[str, Any]]:
     for t in [0.0, *faults.breakpoints(np.inf)]:
         act = faults.active(t)
         base = np.array([e.gain for e in faults.effects(t)])
-        ranges = []
+        ranges: list[list[float]] = []
         for k in range(q):
             f = act.get(k)
             lo = getattr(f, "eta_min", None) if f is not None else None
@@ -62,8 +62,8 @@ def working_sets(faults: Any, q: int) -> list[dict[str, Any]]:
                 ranges.append(sorted({max(lo, 1e-3), float(base[k]), 1.0}))
             else:
                 ranges.append([float(base[k])])
-        for g in itertools.product(*ranges):
-            ga = np.array(g, dtype=float)
+        for gains in itertools.product(*ranges):
+            ga = np.array(gains, dtype=float)
             out.append({"t": t, "gains": ga, "label": _label(ga)})
     return out
 
@@ -169,6 +169,7 @@ def _assumption3(plant: Any, t_range: tuple[float, float]) -> Finding:
     vals = np.abs(np.array(fn.map(ts.size)(ts.reshape(1, -1), xs)))
     sup = vals.max(axis=1)
     finite = bool(np.all(np.isfinite(vals)))
+    verdict: Verdict
     if not depends_x:
         verdict = "PASS" if finite else "FAIL"
         how = f"d depends on t only: sampled on {ts.size} points of t in [{fmt(t_range[0])}, {fmt(t_range[1])}]"

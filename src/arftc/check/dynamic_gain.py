@@ -299,6 +299,7 @@ def check_dynamic_gain(
     bad = _intervals(a.ys, margin < -1e-12 * np.maximum(1.0, req))
     j = int(np.argmin(margin))
     coef_req = 2.0 * a.P_norm / a.sigma1  # gamma_required = coef_req * gamma_F
+    assert dynamic_gain is not None  # a.gamma is computed from it
     summary = (
         f"required gamma(y) >= {fmt(coef_req)} * gamma_F(y)"
         + (f" = {fmt(coef_req)}*{a.gamma_F_expr}" if a.gamma_F_expr not in (None, "0") else "")

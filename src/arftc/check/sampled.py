@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from .report import Finding, fmt
+from .report import Finding, Verdict, fmt
 
 __all__ = ["SampledAnalysis", "check_sampled", "linearise_run", "sampled_period", "stepwise_run"]
 
@@ -299,6 +299,7 @@ def check_sampled(
         "rule_of_thumb": a.rule_of_thumb,
         "max_real": float(np.max(a.max_real)),
     }
+    verdict: Verdict
     if sample_rate is None:
         verdict = "UNKNOWN"
         details.append("no target sample rate given (--sample-rate HZ)")

@@ -14,13 +14,16 @@ import traceback
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import click
 
 from .._limits import DEFAULT_LIMITS, LIMITS_DOC, set_limit
 from .._validation import ConfigError
 from .._version import __version__
+
+if TYPE_CHECKING:  # imported where used: the CLI starts without the engine
+    from ..scenarios.scenario import Scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_CODES = {
@@ -53,7 +56,7 @@ def clip(text: str, limit: int = MAX_ECHO) -> str:
     return f"{text[:limit]}... ({len(text) - limit} more characters)"
 
 
-def _fail(msg: str, code: int = EXIT_INPUT) -> None:
+def _fail(msg: str, code: int = EXIT_INPUT) -> NoReturn:
     for line in str(msg).splitlines()[:50] or [""]:
         click.echo(clip(f"error: {line}"), err=True)
     sys.exit(code)
@@ -102,7 +105,7 @@ class ArftcGroup(click.Group):
             raise
         except click.ClickException as exc:
             if exc.exit_code == EXIT_FAILED:  # e.g. click.FileError: bad input, not a failed run
-                exc.exit_code = EXIT_INPUT
+                exc.exit_code = EXIT_INPUT  # type: ignore[misc]  # click's stub: a ClassVar
             raise
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
@@ -218,7 +221,9 @@ def parse_sets(sets: tuple[str, ...]) -> dict[str, Any]:
     raise AssertionError  # pragma: no cover
 
 
-def load_scenario_or_exit(target: str, sets: tuple[str, ...], extra: dict[str, Any] | None = None):  # type: ignore[no-untyped-def]
+def load_scenario_or_exit(
+    target: str, sets: tuple[str, ...], extra: dict[str, Any] | None = None
+) -> Scenario:
     """The scenario of a built-in ID or file with ``--set`` overrides; user errors exit 2."""
     from ..config import load_scenario
 

@@ -9,11 +9,15 @@ import json
 import sys
 import zipfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ..core.files import strict_json
 from ._common import _fail, clip, load_scenario_or_exit, main, sets_option
+
+if TYPE_CHECKING:
+    from ..simulate.result import Result
 
 RESULT_SUFFIXES = (".npz",)
 
@@ -36,7 +40,7 @@ def _result_path(target: str) -> Path | None:
     return None
 
 
-def _load_result(path: Path):  # type: ignore[no-untyped-def]
+def _load_result(path: Path) -> Result:
     from ..simulate.result import Result
 
     try:
@@ -139,7 +143,7 @@ def check_cmd(
             rp = _result_path(result_path)
             if rp is None:
                 _fail(f"--result: {clip(result_path)}: no result (.npz) there")
-            result = _load_result(rp)  # type: ignore[arg-type]
+            result = _load_result(rp)
     if do_run:
         if not as_json:
             click.echo(f"running {sc.id} (t_final = {sc.options.t_final:g} s) ...", err=True)

@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import zipfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ._common import _fail, clip, main
 
+if TYPE_CHECKING:
+    from ..simulate.result import Result
+
 FORMATS = ("mat", "csv", "npz", "hdf5", "json")
 
 
-def _load(path: str):  # type: ignore[no-untyped-def]
+def _load(path: str) -> Result:
     from ..simulate.result import Result
 
     p = Path(path)

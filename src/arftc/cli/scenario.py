@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 import numpy as np
@@ -12,6 +13,11 @@ import numpy as np
 from .._validation import ConfigError
 from ..core.files import check_writable, strict_json, write_text_atomic
 from ._common import _fail, clip, load_scenario_or_exit, main, sets_option, user_errors
+
+if TYPE_CHECKING:
+    from ..check.report import Finding
+    from ..scenarios.scenario import Scenario
+    from ..simulate.result import Result
 
 
 @main.command("list")
@@ -129,7 +135,7 @@ def schema(kind: str, out: str | None) -> None:
     click.echo(f"wrote {out}")
 
 
-def _check_warnings(sc):  # type: ignore[no-untyped-def]
+def _check_warnings(sc: Scenario) -> list[Finding]:
     """The theorem's conditions that need no run (`arftc check`): FAILs as warnings, first."""
     from ..check import static_findings
 
@@ -150,7 +156,7 @@ def _check_warnings(sc):  # type: ignore[no-untyped-def]
     return findings
 
 
-def _record_check(sc, result, findings) -> None:  # type: ignore[no-untyped-def]
+def _record_check(sc: Scenario, result: Result, findings: list[Finding]) -> None:
     """The findings, and the RBF set against the run, in the result's metadata."""
     from ..check import check_rbf_domain, findings_json
 
@@ -163,7 +169,7 @@ def _record_check(sc, result, findings) -> None:  # type: ignore[no-untyped-def]
     result.meta["check"] = findings_json([*findings, *([rbf] if rbf is not None else [])])
 
 
-def _summary(name: str, result) -> None:  # type: ignore[no-untyped-def]
+def _summary(name: str, result: Result) -> None:
     t, z1 = result.t, result.z1
     m = t >= 5.0
     u = result["u"]

@@ -12,7 +12,7 @@ The known-sign variant (``"nussbaum"``) adds one block, ``rho_hat``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, TypeAlias
 
 import numpy as np
 
@@ -31,7 +31,10 @@ ABLATIONS: dict[str, str] = {
     "failure_compensation": "kappa, mu, nu frozen at their initial values",
 }
 
-Ablation = Literal[tuple(ABLATIONS)]  # type: ignore[valid-type]
+if TYPE_CHECKING:  # a Literal built from the registry is a run-time type only
+    Ablation: TypeAlias = str
+else:
+    Ablation = Literal[tuple(ABLATIONS)]
 """One name of :data:`ABLATIONS` (the type of an ``ablate`` entry in files)."""
 
 

@@ -12,6 +12,7 @@ template methods; each named term passes through :meth:`Controller._term`.
 from __future__ import annotations
 
 import abc
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, ClassVar
@@ -89,7 +90,7 @@ class KFilterBackstepping(Controller):
     adaptive: ClassVar[bool] = True  # False: thetahat constant, Gamma structurally zero
 
     model: KnownModel
-    rbf: tuple[RBFNetwork | None, ...]
+    rbf: Sequence[RBFNetwork | None]
     params: Any
     stuck_basis: tuple[Any, ...] = ()
     filters: KFilters = field(init=False, repr=False)

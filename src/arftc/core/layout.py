@@ -43,7 +43,8 @@ class StateLayout:
         """Concatenate block values (SX or arrays) in layout order, column-major."""
         items = [parts[n] for n in self.names]
         if any(isinstance(v, (ca.SX, ca.MX)) for v in items):
-            return ca.vertcat(*[ca.vec(ca.SX(v) if not isinstance(v, ca.MX) else v) for v in items])
+            parts_sym = [ca.vec(ca.SX(v) if not isinstance(v, ca.MX) else v) for v in items]
+            return ca.vertcat(*parts_sym)  # type: ignore[arg-type]  # stubs: one symbol type a call
         return np.concatenate([np.asarray(v, dtype=float).reshape(-1, order="F") for v in items])
 
     def unflatten_symbolic(self, x: ca.SX) -> dict[str, ca.SX]:

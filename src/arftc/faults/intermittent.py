@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, cast
 
 import numpy as np
 from pydantic import Field, TypeAdapter, ValidationError
@@ -64,8 +64,14 @@ class Intermittent(ActuatorFault):
         object.__setattr__(self, "fault", self._inner(self.fault))
         self.check_class()
 
+    @property
+    def _wrapped(self) -> ActuatorFault:
+        """The wrapped fault: ``fault`` is a table in a file and the fault object once built."""
+        return cast(ActuatorFault, self.fault)
+
     def _inner(self, spec: Any) -> ActuatorFault:
-        where = {"actuator": self.actuator, "onset": self.onset}
+        kind: str | None
+        where: dict[str, Any] = {"actuator": self.actuator, "onset": self.onset}
         if isinstance(spec, ActuatorFault):
             kind = spec.kind
         elif isinstance(spec, Mapping):
@@ -109,33 +115,33 @@ class Intermittent(ActuatorFault):
     @property
     def mode(self) -> int:  # type: ignore[override]
         """The wrapped fault's code in ``fault_mode``."""
-        return self.fault.mode
+        return self._wrapped.mode
 
     def class_violation(self) -> str | None:
-        reason = self.fault.class_violation()
-        return None if reason is None else f"the wrapped {self.fault.kind}: {reason}"
+        reason = self._wrapped.class_violation()
+        return None if reason is None else f"the wrapped {self._wrapped.kind}: {reason}"
 
     def end_time(self) -> float:
         return float(self.end)
 
     def times(self) -> tuple[float, ...]:
-        return tuple(sorted({*self.fault.times(), float(self.end)}))
+        return tuple(sorted({*self._wrapped.times(), float(self.end)}))
 
     def values(self) -> tuple[float, ...]:
-        return self.fault.values()
+        return self._wrapped.values()
 
     def output(self, t: Any, v: Any, p: Any) -> Any:
-        return self.fault.output(t, v, p)
+        return self._wrapped.output(t, v, p)
 
     def effect_at(self, t: float) -> ActuatorEffect:
-        return self.fault.effect_at(t)
+        return self._wrapped.effect_at(t)
 
     def effect(self) -> ActuatorEffect:
-        return self.fault.effect()
+        return self._wrapped.effect()
 
     def to_config(self) -> dict[str, Any]:
         out = super().to_config()
-        inner = self.fault.to_config()
+        inner = self._wrapped.to_config()
         for k in ("actuator", "onset", "outside_class"):
             inner.pop(k, None)
         out["fault"] = inner

@@ -26,6 +26,7 @@ import numpy as np
 from .._version import __version__
 from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
 from ..config.errors import split_key_path, walk
+from ..controllers.kfilter_backstepping import KFilterBackstepping
 from ..controllers.rac import RACParameters
 from ..core.files import atomic_path, write_json_atomic, write_text_atomic
 from ..metrics import fault_metrics
@@ -145,7 +146,9 @@ def scenarios(
 
 def _names_key(key: str, doc: dict[str, Any], root: dict[str, Any]) -> bool:
     segs = split_key_path(key)
-    return bool(segs) and walk(segs, doc, root)[0] is not None
+    if not segs:
+        return False
+    return walk(segs, doc, root)[0] is not None
 
 
 def _run_key(sc: Scenario) -> str:
@@ -593,6 +596,12 @@ def _vector_fn(fn: Any, y: np.ndarray) -> np.ndarray:
     return np.array(f.map(int(y.size))(np.asarray(y, dtype=float).reshape(1, -1))).T
 
 
+def _kf(sc: Scenario) -> KFilterBackstepping:
+    """The controller of a reproduction scenario (ARFTC or RAC: both K-filter laws)."""
+    assert isinstance(sc.controller, KFilterBackstepping)
+    return sc.controller
+
+
 def _c1d1(params: Any) -> float:
     return step1(params.c) + step1(params.d)
 
@@ -602,11 +611,11 @@ def _learned(r: Result, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     y = np.asarray(r["y"], dtype=float)
     truth = _vector_fn(sc.plant.f, y)
     th = np.asarray(r["theta_hat"])
-    sl = sc.controller.theta_slices()["W"]
+    sl = _kf(sc).theta_slices()["W"]
     W = th[:, sl]
     learned = np.zeros_like(truth)
     j = 0
-    for i, net in enumerate(sc.controller.rbf):
+    for i, net in enumerate(_kf(sc).rbf):
         if net is None:
             continue
         n = net.size
@@ -620,10 +629,10 @@ def _final_fit(r: Result, sc: Scenario) -> dict[str, np.ndarray]:
     y = np.asarray(r["y"], dtype=float)
     grid = np.linspace(float(y.min()), float(y.max()), 200)
     truth = _vector_fn(sc.plant.f, grid)
-    W = np.asarray(r["theta_hat"])[-1, sc.controller.theta_slices()["W"]]
+    W = np.asarray(r["theta_hat"])[-1, _kf(sc).theta_slices()["W"]]
     learned = np.zeros_like(truth)
     j = 0
-    for i, net in enumerate(sc.controller.rbf):
+    for i, net in enumerate(_kf(sc).rbf):
         if net is None:
             continue
         learned[:, i] = net.basis(grid) @ W[j : j + net.size]
@@ -697,7 +706,7 @@ def diagnostics(rep: Reproduction, protocol: str) -> tuple[dict[str, Any], dict[
         }
         for i in range(truth.shape[1])
     ]
-    pa, pr = sa.controller.params, sr.controller.params
+    pa, pr = _kf(sa).params, _kf(sr).params
     N = np.asarray(ra["N"], dtype=float)
     k = np.asarray(ra["k"], dtype=float)
     g_a = np.abs(N) * _c1d1(pa)
@@ -810,7 +819,10 @@ def _control_sizes(rep: Reproduction, p: str) -> str:
 
 def _axes_sentence(rep: Reproduction, p: str) -> str:
     """Which runs stay inside the paper's printed axes of Figs. 3-4 (error, control)."""
-    inside, outside, u_in, u_out = [], [], [], []
+    inside: list[str] = []
+    outside: list[str] = []
+    u_in: list[str] = []
+    u_out: list[str] = []
     for case in (2, 3):
         for ctrl in CONTROLLERS:
             v = _get(rep, p, case, ctrl, "max_z1_settled")
@@ -999,7 +1011,7 @@ def _pval(v: Any) -> str:
 
 def _param_table(rep: Reproduction) -> str:
     ps = rep.protocols
-    P = {(p, c): rep.scenarios[(p, 1, c)].controller.params for p in ps for c in CONTROLLERS}
+    P = {(p, c): _kf(rep.scenarios[(p, 1, c)]).params for p in ps for c in CONTROLLERS}
     lines = [
         "| ARFTC constant | paper (eq. 64, as printed) | "
         + " | ".join(f"`{p}`" for p in ps)
@@ -1044,8 +1056,8 @@ def _fairness(rep: Reproduction) -> str:
     lines = []
     shared = ("c", "d", "gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "q", "theta_hat0")
     for p in rep.protocols:
-        a = rep.scenarios[(p, 1, "ARFTC")].controller.params
-        r = rep.scenarios[(p, 1, "RAC")].controller.params
+        a = _kf(rep.scenarios[(p, 1, "ARFTC")]).params
+        r = _kf(rep.scenarios[(p, 1, "RAC")]).params
         same = [k for k in shared if _pval(getattr(a, k)) == _pval(getattr(r, k))]
         diff = [
             f"{k} (ARFTC {_pval(getattr(a, k))}, RAC {_pval(getattr(r, k))})"

@@ -17,7 +17,7 @@ Delta_2 = 0.3 sin 5t. y_r = sin(0.5 t), x(0) = (0, 1).
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -26,6 +26,7 @@ from ..blocks.nussbaum import Nussbaum
 from ..blocks.rbf import RBFNetwork
 from ..blocks.sigma import SwitchingSigma
 from ..controllers.arftc import ARFTC, ARFTCParameters
+from ..controllers.kfilter_backstepping import KFilterBackstepping
 from ..controllers.rac import RAC, RACParameters
 from ..faults import FaultSchedule, StuckActuator
 from ..plant import Plant
@@ -217,5 +218,12 @@ def with_params(s: Scenario, **changes: Any) -> Scenario:
     """A copy of a paper scenario with some ARFTC constants changed."""
     ctrl = s.controller
     assert isinstance(ctrl, (ARFTC, RAC))
+    return replace(s, controller=_with_params(ctrl, **changes))
+
+
+_C = TypeVar("_C", bound=KFilterBackstepping)
+
+
+def _with_params(ctrl: _C, **changes: Any) -> _C:
     new = replace(ctrl.params, **changes)
-    return replace(s, controller=type(ctrl)(ctrl.model, ctrl.rbf, new, ctrl.stuck_basis))
+    return type(ctrl)(ctrl.model, ctrl.rbf, new, ctrl.stuck_basis)

@@ -179,7 +179,7 @@ def locate_nonfinite(loop: ClosedLoop, t: float, X: np.ndarray, P: np.ndarray) -
         for name in ("u_star", "v", *names):
             val = vals.get(name)
             i = _first_bad(val) if val is not None else None
-            if i is not None:
+            if i is not None and val is not None:
                 return f"controller (signal {name}[{i}]) = {np.ravel(val)[i]} {at}"
     return None
 

@@ -159,7 +159,8 @@ class Result:
 
     def _write(self, out: Path, fmt: str, meta_json: str) -> None:
         if fmt == "npz":
-            np.savez_compressed(out, t=self.t, **self.signals, __metadata__=np.array(meta_json))
+            # numpy's stub: a ** of arrays could fill its allow_pickle: bool
+            np.savez_compressed(out, t=self.t, **self.signals, __metadata__=np.array(meta_json))  # type: ignore[arg-type]
         elif fmt == "mat":
             from scipy.io import savemat
 

@@ -493,7 +493,7 @@ def _plots(study: Any, out: Path) -> None:
         for name, fn in (("history", ovm.plot_optimization_history),
                          ("importance", ovm.plot_param_importances)):  # fmt: skip
             try:
-                ax = fn(study)
+                ax: Any = fn(study)  # an Axes, or an array of them (optuna's stub: Axes)
             except (ValueError, RuntimeError, ZeroDivisionError):
                 continue  # e.g. importance with fewer than two finished trials
             fig = ax.figure if hasattr(ax, "figure") else ax[0].figure
