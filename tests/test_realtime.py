@@ -52,3 +52,14 @@ def test_stepwise_rejects_out_of_order_samples():
         ctl.step(0.5, 0.0)
     with pytest.raises(ValueError, match="non-finite"):
         ctl.step(1.1, float("nan"))
+
+
+def test_stepwise_commands_before_the_first_sample_say_so():
+    sc = paper_scenario(1)
+    ctl = StepwiseController(sc.controller, sc.reference)
+    for ask in (ctl.commands, ctl.estimates):
+        with pytest.raises(RuntimeError, match=r"call reset\(t0, y0\) or step"):
+            ask()
+    v = ctl.step(0.0, 0.1)  # the first sample resets
+    assert v.shape == (sc.plant.q,) and np.all(np.isfinite(v))
+    assert np.array_equal(ctl.commands(), v)

@@ -106,13 +106,15 @@ class StepwiseController:
 
     def commands(self) -> np.ndarray:
         """Commands ``v_k = u*/beta_k(y)`` at the current sample."""
-        assert self.state is not None and self.t is not None and self.y is not None  # reset()
+        if self.state is None or self.t is None or self.y is None:
+            raise RuntimeError("no sample yet: call reset(t0, y0) or step(t, y) first")
         v, _ = self._disc.command(self.t, self.y, self.state, self._pc, self._pr)
         return np.asarray(v).ravel()
 
     def estimates(self) -> dict[str, np.ndarray]:
         """The controller's named state blocks at the current sample."""
-        assert self.state is not None
+        if self.state is None:
+            raise RuntimeError("no sample yet: call reset(t0, y0) or step(t, y) first")
         return self.layout.unflatten(self.state)
 
 
