@@ -246,16 +246,14 @@ def value_at(value: Any, segs: list[str | int]) -> Any:
     return value
 
 
-def problems_of(
-    exc: ValidationError, prefix: list[str | int], doc: Any, root: dict[str, Any]
-) -> list[tuple[str, str]]:
-    """``exc``'s errors (of validating ``doc`` at ``prefix``) as ``(key path, reason)``.
+def problems_of(exc: ValidationError, doc: Any, root: dict[str, Any]) -> list[tuple[str, str]]:
+    """``exc``'s errors (of validating ``doc``) as ``(key path, reason)``.
 
     Union tags in ``loc`` are dropped by walking the document alongside; ``root`` (the
     document's JSON Schema) lists the known keys in unknown-key messages."""
     out = []
     for e in exc.errors(include_url=False):
-        cur, segs, loc, tag = value_at(doc, prefix), list(prefix), e["loc"], True
+        cur, segs, loc, tag = doc, [], e["loc"], True
         for i, seg in enumerate(loc):
             if tag and isinstance(cur, Mapping) and seg in (cur.get("type"), cur.get("dist")):
                 tag = False  # the variant's tag (which may also be one of its keys: "bias")
@@ -294,4 +292,4 @@ def validate(
         text = json.dumps(doc, default=str)
         return model.model_validate_json(text, strict=True, context=ctx), []
     except ValidationError as exc:
-        return None, problems_of(exc, [], doc, root)
+        return None, problems_of(exc, doc, root)

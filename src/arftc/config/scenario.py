@@ -379,7 +379,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     try:
         doc = ScenarioDoc.model_validate(cfg)
     except ValidationError as exc:  # e.g. an ID no file may have
-        raise ScenarioError(sc.id, problems_of(exc, [], cfg, scenario_schema())) from None
+        raise ScenarioError(sc.id, problems_of(exc, cfg, scenario_schema())) from None
     out = doc.model_dump(mode="json", by_alias=True, exclude_none=True)
     if not out["parameters"]:
         del out["parameters"]  # files without named coefficients stay as they were
