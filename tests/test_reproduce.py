@@ -438,12 +438,12 @@ def test_figures_have_the_stated_size(repro):
         assert img.std() > 0.01  # not blank
 
 
-def test_bad_override_exits_2():
-    res = CliRunner().invoke(
-        main, ["reproduce", "--out", "/tmp/never", "--set", "controller.nope=1"]
-    )
+def test_bad_override_exits_2_before_writing_anything(tmp_path):
+    out = tmp_path / "never"
+    res = CliRunner().invoke(main, ["reproduce", "--out", str(out), "--set", "controller.nope=1"])
     assert res.exit_code == 2
     assert "controller.nope" in res.output and "Traceback" not in res.output
+    assert not out.exists()
 
 
 # ---------------------------------------------------------------------------------------------

@@ -256,11 +256,11 @@ def reproduce(
     rep.protocols = tuple(p for p in wanted if p not in rep.skipped)
     if not rep.protocols:
         raise ValueError("no protocol to run: " + "; ".join(rep.skipped.values()))
-    (out / "results").mkdir(parents=True, exist_ok=True)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
-    rep.scenarios = scenarios(
+    rep.scenarios = scenarios(  # validates the overrides: nothing is written before
         rep.protocols, SimulationOptions(t_final=t_final, dt=0.01), ov, rep.tuned
     )
+    (out / "results").mkdir(parents=True, exist_ok=True)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
     done: dict[str, Result] = {}
     for key, sc in rep.scenarios.items():
         rk = _run_key(sc)
