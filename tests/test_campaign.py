@@ -135,6 +135,25 @@ def _problems(tmp_path: Path, text: str) -> list[tuple[str, str]]:
     return info.value.problems
 
 
+def test_a_bad_override_does_not_knock_on_to_later_layers(tmp_path):
+    # [set] switches to RAC and misspells a key; the variant's l is RAC's: only cc is wrong
+    probs = _problems(
+        tmp_path,
+        """
+[campaign]
+base = "paper-case2-v1"
+seed = 1
+[set]
+"controller.type" = "RAC"
+"controller.cc" = 1.0
+[variants.slow]
+"controller.l" = 2.0
+""",
+    )
+    assert [p for p, _ in probs] == ['set."controller.cc"'], probs
+    assert "did you mean 'c'" in probs[0][1]
+
+
 def test_spec_refuses_unknown_keys_and_wrong_types(tmp_path):
     probs = _problems(
         tmp_path,

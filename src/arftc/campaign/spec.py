@@ -12,7 +12,7 @@ CLI exits with code 2). After the structure, each variant's scenario is built fo
 first draw of every grid cell, so a bad key path or value is refused before anything runs.
 
 Each run's scenario document is built in layers, each applied with
-:func:`~arftc.config.apply_overrides`: the base; the campaign's ``jit``, ``method`` and
+:func:`~arftc.config.files.overridden`: the base; the campaign's ``jit``, ``method`` and
 ``time_limit``; ``[set]``; the run's draws; the variant's overrides (so a variant's value
 wins over a drawn one).
 """
@@ -32,12 +32,12 @@ import numpy as np
 
 from ..config import (
     ScenarioError,
-    apply_overrides,
     read_scenario_dict,
     read_toml,
     scenario_from_dict,
 )
 from ..config.errors import join, validate
+from ..config.files import overridden
 from ..scenarios.scenario import Scenario
 from .draws import Draw, draw_run, grid_shape, n_cells, run_seed
 from .file import CampaignDoc, campaign_schema
@@ -140,11 +140,9 @@ class CampaignSpec:
             f"variants.{join('', variant)}": self.variants[variant],
         }
         doc, problems = self.base_doc, []
-        for where, layer in layers.items():
-            try:
-                doc = apply_overrides(doc, layer)
-            except ScenarioError as exc:  # report every layer's problems, not the first's
-                problems += [(_layer_path(where, p), r) for p, r in exc.problems]
+        for where, layer in layers.items():  # every layer's problems, each layer applied
+            doc, found = overridden(doc, layer)  # as far as it can be (no knock-on problems)
+            problems += [(_layer_path(where, p), r) for p, r in found]
         if problems:
             raise ScenarioError(self.source, problems)
         return doc

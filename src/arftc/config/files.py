@@ -93,6 +93,16 @@ def apply_overrides(
     the new type does not have. A path that names no key of the schema, or an index past
     the end of an array, raises :class:`ScenarioError` (source ``--set``).
     """
+    out, problems = overridden(doc, overrides, schema)
+    if problems:
+        raise ScenarioError("--set", problems)
+    return out
+
+
+def overridden(
+    doc: dict[str, Any], overrides: Mapping[str, object], schema: dict[str, Any] | None = None
+) -> tuple[dict[str, Any], list[tuple[str, str]]]:
+    """:func:`apply_overrides` that applies what it can: ``(copy, problems of the others)``."""
     root = schema or scenario_schema()
     out = copy.deepcopy(doc)
     problems: list[tuple[str, str]] = []
@@ -109,9 +119,7 @@ def apply_overrides(
             parent, table = walk(segs[:-1], out, root)[0], value_at(out, segs[:-1])
             for k in [k for k in table if isinstance(child(parent, k, table, root), str)]:
                 del table[k]
-    if problems:
-        raise ScenarioError("--set", problems)
-    return out
+    return out, problems
 
 
 def _under(path: str, key: str) -> bool:
