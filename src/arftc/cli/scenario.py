@@ -4,15 +4,24 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 import numpy as np
 
 from .._validation import ConfigError
 from ..core.files import check_writable, strict_json, write_text_atomic
-from ._common import _fail, clip, load_scenario_or_exit, main, sets_option, user_errors
+from ._common import (
+    _fail,
+    clip,
+    load_scenario_or_exit,
+    main,
+    parse_sets,
+    sets_option,
+    user_errors,
+)
 
 if TYPE_CHECKING:
     from ..check.report import Finding
@@ -111,9 +120,50 @@ def show(scenario: str, out: str | None, sets: tuple[str, ...]) -> None:
 @click.argument("file")
 @sets_option
 def validate(file: str, sets: tuple[str, ...]) -> None:
-    """Check a scenario FILE (or built-in ID) without simulating: 'ok: FILE' or one line per problem."""
-    load_scenario_or_exit(file, sets)
-    click.echo(f"ok: {file}")
+    """Check FILE without running anything: a scenario (or built-in ID), or a campaign, tuning or
+    comparison file (told by its [campaign], [tune] or [compare] table, and checked as those
+    commands check it). Prints 'ok: FILE' or one line per problem."""
+    from ..config import read_toml
+
+    kind = "scenario"
+    if file.endswith(".toml") and Path(file).is_file():
+        with user_errors():
+            kind = next((k for k in _LOADERS if k in read_toml(file)), "scenario")
+    if kind == "scenario":
+        load_scenario_or_exit(file, sets)
+        click.echo(f"ok: {file}")
+        return
+    overrides = parse_sets(sets)
+    what, load = _LOADERS[kind]
+    with user_errors():
+        load(file, overrides)
+    click.echo(f"ok: {file} (a {what})")
+
+
+def _campaign(path: str, sets: dict[str, Any]) -> Any:
+    from ..campaign.spec import load_spec
+
+    return load_spec(path, sets=sets)
+
+
+def _tune(path: str, sets: dict[str, Any]) -> Any:
+    from ..tune import load_tune_spec
+
+    return load_tune_spec(path, sets=sets)
+
+
+def _compare(path: str, sets: dict[str, Any]) -> Any:
+    from ..tune.compare import load_compare_spec
+
+    return load_compare_spec(path, sets=sets)
+
+
+#: The other files ``validate`` reads, by their top-level table.
+_LOADERS: dict[str, tuple[str, Callable[[str, dict[str, Any]], Any]]] = {
+    "campaign": ("campaign file", _campaign),
+    "tune": ("tuning file", _tune),
+    "compare": ("comparison file", _compare),
+}
 
 
 @main.command()

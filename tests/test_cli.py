@@ -1,0 +1,96 @@
+"""The command group (arftc.cli): every command on the one group, the one ``--set`` grammar,
+and ``validate`` for every kind of file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from arftc.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _commands(group: click.Group, path: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+    out: list[tuple[str, ...]] = []
+    for name, cmd in group.commands.items():
+        out += _commands(cmd, path + (name,)) if isinstance(cmd, click.Group) else [path + (name,)]
+    return out
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(main, list(args))
+
+
+@pytest.mark.parametrize("path", _commands(main), ids=" ".join)
+def test_every_command_has_help(path):
+    res = invoke(*path, "--help")
+    assert res.exit_code == 0, res.output
+    assert f"Usage: main {' '.join(path)}" in res.output or f"arftc {' '.join(path)}" in res.output
+    assert len(res.output.split("\n\n")[1].strip()) > 10  # a sentence of help, not blank
+
+
+# every command that takes --set, with what it reads: the same key path, the same reason
+SETS = {
+    "run": ["run", "paper-case2-v1"],
+    "show": ["show", "paper-case2-v1"],
+    "validate": ["validate", "paper-case2-v1"],
+    "check": ["check", "paper-case2-v1"],
+    "reproduce": ["reproduce"],
+    "campaign": ["campaign", str(EXAMPLES / "campaign_case2.toml")],
+    "validate-campaign": ["validate", str(EXAMPLES / "campaign_case2.toml")],
+    "tune": ["tune", str(EXAMPLES / "tune_case2.toml")],
+    "compare": ["compare", str(EXAMPLES / "compare_case2.toml")],
+}
+
+
+def test_the_table_covers_every_command_with_set():
+    with_set = {p[-1] for p in _commands(main) if "--set" in invoke(*p, "--help").output}
+    assert with_set == {args[0] for args in SETS.values()}
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_one_set_grammar_refused_before_any_work(name, tmp_path):
+    args = SETS[name]
+    takes_out = "--out" in invoke(args[0], "--help").output and name not in ("show", "validate")
+    out = tmp_path / "out"
+    res = invoke(*args, *(["--out", str(out)] if takes_out else []), "--set", "controller.cc=1")
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output
+    lines = res.output.strip().splitlines()
+    assert lines and all("controller.cc" in line for line in lines), res.output
+    assert all("did you mean 'c'?" in line for line in lines), res.output
+    assert not out.exists()  # nothing written
+    bad = invoke(*args, *(["--out", str(out)] if takes_out else []), "--set", "no-equals-sign")
+    assert bad.exit_code == 2 and "expected KEY=VALUE" in bad.output
+
+
+@pytest.mark.parametrize(
+    ("file", "what"),
+    [
+        ("campaign_case2.toml", "a campaign file"),
+        ("robustness_case2.toml", "a campaign file"),
+        ("tune_case2.toml", "a tuning file"),
+        ("compare_case2.toml", "a comparison file"),
+        ("paper_case2_parameters.toml", None),
+    ],
+)
+def test_validate_reads_every_kind_of_file(file, what):
+    res = invoke("validate", str(EXAMPLES / file))
+    assert res.exit_code == 0, res.output
+    assert res.output.strip() == f"ok: {EXAMPLES / file}" + (f" ({what})" if what else "")
+
+
+def test_validate_a_bad_campaign_says_what_the_campaign_command_says(tmp_path):
+    text = (EXAMPLES / "campaign_case2.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("[campaign]", "[campaign]\nseeds = 3", 1))
+    by_validate = invoke("validate", str(bad))
+    by_campaign = invoke("campaign", str(bad), "--out", str(tmp_path / "out"))
+    assert by_validate.exit_code == by_campaign.exit_code == 2
+    assert "campaign.seeds: unknown key; did you mean 'seed'?" in by_validate.output
+    assert by_validate.output == by_campaign.output
+    assert not (tmp_path / "out").exists()
