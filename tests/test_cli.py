@@ -94,3 +94,13 @@ def test_validate_a_bad_campaign_says_what_the_campaign_command_says(tmp_path):
     assert "campaign.seeds: unknown key; did you mean 'seed'?" in by_validate.output
     assert by_validate.output == by_campaign.output
     assert not (tmp_path / "out").exists()
+
+
+def test_validate_refuses_a_campaign_over_the_runs_limit(tmp_path):
+    text = (EXAMPLES / "campaign_case2.toml").read_text()
+    assert "\nruns = 1000 " in text
+    big = tmp_path / "big.toml"
+    big.write_text(text.replace("\nruns = 1000 ", "\nruns = 100000000 ", 1))
+    res = invoke("validate", str(big))
+    assert res.exit_code == 2, res.output
+    assert "campaign.runs:" in res.output and "above the limit" in res.output

@@ -141,9 +141,12 @@ def validate(file: str, sets: tuple[str, ...]) -> None:
 
 
 def _campaign(path: str, sets: dict[str, Any]) -> Any:
+    from ..campaign.runner import check_campaign_size
     from ..campaign.spec import load_spec
 
-    return load_spec(path, sets=sets)
+    spec = load_spec(path, sets=sets)
+    check_campaign_size(spec)  # as `arftc campaign` does before it allocates anything
+    return spec
 
 
 def _tune(path: str, sets: dict[str, Any]) -> Any:
