@@ -100,6 +100,36 @@ def test_horizon_that_overflows_or_cannot_be_resolved_is_refused():
     assert res.exit_code == 2 and "simulation.dt: 0.001 is too small" in res.output
 
 
+def test_a_sampled_loop_with_too_many_samples_is_refused_before_allocation():
+    # 60 s at 1 GHz: 6e10 sample times (447 GiB) were allocated before this limit
+    res = arftc_capped("run", "paper-case2-v1", "--set", "implementation.sample_rate=1e9")
+    refused(res, "implementation.sample_rate", "samples")
+    assert "60 x 1e+09 is 6e+10" in res.stderr
+    try:
+        ok = CliRunner().invoke(
+            main, ["--limit", "samples=60000000000", "validate", "paper-case2-v1",
+                   "--set", "implementation.sample_rate=1e9"],
+        )  # fmt: skip
+        assert ok.exit_code == 0, ok.output  # raised on the command line, it is accepted
+    finally:
+        set_limit("samples", None)
+
+
+def test_the_samples_limit_guards_the_python_api_too():
+    from dataclasses import replace
+
+    from arftc.scenarios.builtin import get_builtin
+    from arftc.simulate.implementation import Implementation
+    from arftc.simulate.sampled import simulate_sampled
+
+    sc = get_builtin("paper-case2-v1")
+    impl = Implementation(sample_rate=1e9)
+    with pytest.raises(ConfigError, match="implementation.sample_rate"):
+        replace(sc, implementation=impl)  # the scenario checks its own horizon
+    with pytest.raises(ConfigError, match="above the limit"):
+        simulate_sampled(sc.loop, sc.x0, impl, sc.options)  # and so does the simulator
+
+
 def test_huge_initial_state_is_refused_at_validation():
     res = CliRunner().invoke(main, ["validate", "paper-case1-v1", "--set", "x0=[1e308,1e308]"])
     assert res.exit_code == 2

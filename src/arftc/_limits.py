@@ -35,6 +35,7 @@ DEFAULT_LIMITS: dict[str, _Limit] = {
     "rbf_nodes": _Limit(5_000, "centres of one RBF network"),
     "faults": _Limit(256, "faults in one scenario"),
     "grid_points": _Limit(2_000_000, "points of the output grid ((t_final - t0) / dt)"),
+    "samples": _Limit(10_000_000, "controller samples of a sampled loop ((t_final - t0) x rate)"),
     "runs": _Limit(1_000_000, "runs of a campaign (draws x grid cells x variants)"),
     "memory_mib": _Limit(4_096, "estimated memory of one run or campaign, MiB"),
 }

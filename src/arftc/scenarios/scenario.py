@@ -55,6 +55,7 @@ class Scenario:
 
     def __post_init__(self) -> None:
         self.implementation.check(self.plant.q)
+        self.implementation.check_samples(self.options.t0, self.options.t_final)
         x0 = np.asarray(self.x0, dtype=float).ravel()
         bound = self.options.max_state
         for i, v in enumerate(x0):

@@ -16,6 +16,7 @@ import numpy as np
 from pydantic import Field
 
 from .._fields import CONFIG, NonNegative, Positive, num_or_list
+from .._limits import check_limit
 from .._validation import ConfigError
 
 __all__ = ["Implementation", "band_limited_noise"]
@@ -122,6 +123,13 @@ class Implementation:
     def _is_set(self, k: str) -> bool:
         v = getattr(self, k)
         return any(x > 0 for x in v) if isinstance(v, tuple) else bool(v)
+
+    def check_samples(self, t0: float, t_final: float) -> None:
+        """Refuse a sampled loop over the ``samples`` limit before anything is allocated."""
+        if self.active:
+            n = (t_final - t0) * self.sample_rate
+            what = f"the samples (t_final - t0) x sample_rate = {t_final - t0:g} x {self.sample_rate:g}"
+            check_limit("implementation.sample_rate", "samples", n, what)
 
     @property
     def active(self) -> bool:

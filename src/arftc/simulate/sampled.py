@@ -460,6 +460,7 @@ def _simulate_sampled(
     wall0 = time.perf_counter()
     q = loop.plant.q
     impl.check(q)
+    impl.check_samples(opts.t0, opts.t_final)
     hy = _hybrid(loop, impl, opts)
     L = hy.L
     times = sample_times(opts.t0, opts.t_final, impl.sample_rate)
