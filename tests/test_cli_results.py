@@ -55,3 +55,20 @@ def test_unknown_signal_exit_2(saved):
     d, _ = saved
     res = CliRunner().invoke(main, ["plot", str(d / "run"), "--signals", "nope"])
     assert res.exit_code == 2 and "unknown signal 'nope'" in res.output
+
+
+@pytest.mark.parametrize(
+    "command", [["plot"], ["export", "--format", "mat"], ["check", "--result"]]
+)
+def test_a_file_that_is_no_result_exits_2_saying_so(command, tmp_path):
+    bad = tmp_path / "notes.npz"
+    bad.write_text("not a result\n")
+    args = (
+        [*command, str(bad)]
+        if command[0] != "check"
+        else ["check", "paper-case2-v1", *command[1:], str(bad)]
+    )
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2, res.output
+    assert "not a readable arftc result" in res.output and "is not an .npz archive" in res.output
+    assert "pickle" not in res.output  # numpy's advice to load it unsafely is not passed on

@@ -12,8 +12,10 @@ import os
 import sys
 import traceback
 import warnings
+import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import click
@@ -24,6 +26,7 @@ from .._version import __version__
 
 if TYPE_CHECKING:  # imported where used: the CLI starts without the engine
     from ..scenarios.scenario import Scenario
+    from ..simulate.result import Result
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_CODES = {
@@ -230,3 +233,20 @@ def load_scenario_or_exit(
     overrides = {**(extra or {}), **parse_sets(sets)}
     with user_errors():
         return load_scenario(target, overrides)
+
+
+def load_result_or_exit(path: str | Path) -> Result:
+    """A result saved by ``arftc run`` (its ``.npz``); a missing or unreadable one exits 2."""
+    from ..simulate.result import Result
+
+    p = Path(path)
+    if not p.with_suffix(".npz").exists():
+        _fail(
+            f"{clip(str(path))}: no result here (expected {p.with_suffix('.npz')}, written by `arftc run`)"
+        )
+    try:
+        return Result.load(p)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        _fail(
+            f"{clip(str(path))}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})"
+        )

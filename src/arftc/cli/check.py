@@ -7,17 +7,23 @@ from __future__ import annotations
 
 import json
 import sys
-import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
 from ..core.files import strict_json
-from ._common import _fail, clip, load_scenario_or_exit, main, sets_option
+from ._common import (
+    _fail,
+    clip,
+    load_result_or_exit,
+    load_scenario_or_exit,
+    main,
+    sets_option,
+)
 
 if TYPE_CHECKING:
-    from ..simulate.result import Result
+    pass
 
 RESULT_SUFFIXES = (".npz",)
 
@@ -38,17 +44,6 @@ def _result_path(target: str) -> Path | None:
     if p.suffix in (".json", ".mat", ".csv") and p.with_suffix(".npz").exists():
         return p.with_suffix(".npz")
     return None
-
-
-def _load_result(path: Path) -> Result:
-    from ..simulate.result import Result
-
-    try:
-        return Result.load(path)
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        _fail(
-            f"{clip(str(path))}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})"
-        )
 
 
 def _parse_range(text: str | None) -> tuple[float, float] | None:
@@ -124,7 +119,7 @@ def check_cmd(
     result = None
     rpath = _result_path(target)
     if rpath is not None:
-        result = _load_result(rpath)
+        result = load_result_or_exit(rpath)
         sid = result.config.get("id")
         overrides = result.config.get("overrides") or {}
         from ..scenarios.builtin import BUILTIN
@@ -143,7 +138,7 @@ def check_cmd(
             rp = _result_path(result_path)
             if rp is None:
                 _fail(f"--result: {clip(result_path)}: no result (.npz) there")
-            result = _load_result(rp)
+            result = load_result_or_exit(rp)
     if do_run:
         if not as_json:
             click.echo(f"running {sc.id} (t_final = {sc.options.t_final:g} s) ...", err=True)

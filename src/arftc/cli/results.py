@@ -2,30 +2,17 @@
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from ._common import _fail, clip, main
+from ._common import _fail, clip, load_result_or_exit, main
 
 if TYPE_CHECKING:
-    from ..simulate.result import Result
+    pass
 
 FORMATS = ("mat", "csv", "npz", "hdf5", "json")
-
-
-def _load(path: str) -> Result:
-    from ..simulate.result import Result
-
-    p = Path(path)
-    if not p.with_suffix(".npz").exists():
-        _fail(f"{path}: no result here (expected {p.with_suffix('.npz')}, written by `arftc run`)")
-    try:
-        return Result.load(p)
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        _fail(f"{clip(path)}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})")
 
 
 @main.command()
@@ -41,7 +28,7 @@ def _load(path: str) -> Result:
 @click.option("--out", type=click.Path(), default=None, help="Output path without suffix.")
 def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     """Convert a saved RESULT (path with or without .npz) to other formats."""
-    r = _load(result)
+    r = load_result_or_exit(result)
     base = Path(out) if out else Path(result).with_suffix("")
     try:
         files = r.save(base, formats=formats)
@@ -67,7 +54,7 @@ def plot(result: str, signals: str, out: str | None) -> None:
     """Plot signals of a saved RESULT."""
     from ..plots import plot_run
 
-    r = _load(result)
+    r = load_result_or_exit(result)
     names = tuple(s.strip() for s in signals.split(",") if s.strip())
     path = Path(out) if out else Path(result).with_suffix("").with_name(Path(result).stem + "_plot")
     try:

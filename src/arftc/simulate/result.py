@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import enum
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -210,6 +211,8 @@ class Result:
         p = Path(path)
         if p.suffix != ".npz":
             p = p.with_suffix(".npz") if p.suffix else Path(str(p) + ".npz")
+        if p.is_file() and not zipfile.is_zipfile(p):  # np.load would call it pickled data
+            raise ValueError(f"{p} is not an .npz archive")
         with np.load(p, allow_pickle=False) as data:
             meta = json.loads(str(data["__metadata__"]))
             t = data["t"]
