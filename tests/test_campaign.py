@@ -11,6 +11,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +134,26 @@ def _problems(tmp_path: Path, text: str) -> list[tuple[str, str]]:
     with pytest.raises(ScenarioError) as info:
         load_spec(p)
     return info.value.problems
+
+
+def test_a_horizon_that_ends_before_success_is_judged_warns(tmp_path):
+    p = tmp_path / "short.toml"
+    text = """
+[campaign]
+base = "paper-case2-v1"
+seed = 1
+[set]
+"simulation.t_final" = {t}
+"""
+    p.write_text(text.format(t=2.0))
+    with pytest.warns(
+        UserWarning, match=r"success.settle = 5 s is not before the runs' t_final = 2 s"
+    ):
+        load_spec(p)
+    p.write_text(text.format(t=6.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_spec(p)
 
 
 def test_a_bad_override_does_not_knock_on_to_later_layers(tmp_path):

@@ -23,6 +23,7 @@ import copy
 import hashlib
 import json
 import re
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,7 +180,15 @@ def load_spec(
         doc["set"] = {**doc.get("set", {}), **sets}
     if runs is not None and isinstance(doc.get("campaign"), dict):
         doc["campaign"]["runs"] = runs
-    return spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe)
+    spec = spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe)
+    horizon = min(spec.scenario(0, v).options.t_final for v in spec.variants)
+    if spec.success["settle"] >= horizon:  # a campaign's verdicts would all be failures
+        warnings.warn(
+            f"{src}: success.settle = {spec.success['settle']:g} s is not before the runs' "
+            f"t_final = {horizon:g} s: no run can be judged a success (lower it)",
+            stacklevel=2,
+        )
+    return spec
 
 
 def spec_from_dict(
