@@ -50,6 +50,14 @@ def test_campaign_schema_validates_the_example(tmp_path: Path) -> None:
     assert json.loads(out.read_text()) == CampaignDoc.model_json_schema()
 
 
+def test_tune_schema_validates_the_example_and_refuses_a_misspelt_key() -> None:
+    doc = tomllib.loads((EXAMPLES / "tune_case2.toml").read_text())
+    jsonschema.validate(doc, schema("tune"))
+    doc["tune"]["trails"] = 3
+    errors = list(jsonschema.Draft202012Validator(schema("tune")).iter_errors(doc))
+    assert any("trails" in e.message for e in errors)
+
+
 def test_one_definition_per_parameter() -> None:
     """Every field of the parameter dataclasses is a key of the file and of the schema."""
     from dataclasses import fields

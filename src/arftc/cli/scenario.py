@@ -170,14 +170,17 @@ _LOADERS: dict[str, tuple[str, Callable[[str, dict[str, Any]], Any]]] = {
 
 
 @main.command()
-@click.argument("kind", type=click.Choice(["scenario", "campaign"]), default="scenario")
+@click.argument("kind", type=click.Choice(["scenario", "campaign", "tune"]), default="scenario")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write to this file.")
 def schema(kind: str, out: str | None) -> None:
-    """Print the JSON Schema of scenario (default) or campaign files, for editors (see docs/scenarios.md)."""
+    """Print the JSON Schema of scenario (default), campaign or tuning files, for editors (see docs/scenarios.md)."""
     from ..campaign.file import campaign_schema
     from ..config import scenario_schema
+    from ..tune.spec import TuneDoc
 
-    text = json.dumps(scenario_schema() if kind == "scenario" else campaign_schema(), indent=2)
+    schemas = {"scenario": scenario_schema, "campaign": campaign_schema}
+    doc = schemas[kind]() if kind in schemas else TuneDoc.model_json_schema()
+    text = json.dumps(doc, indent=2)
     if out is None:
         click.echo(text)
         return
