@@ -58,6 +58,11 @@ def test_tune_schema_validates_the_example_and_refuses_a_misspelt_key() -> None:
     assert any("trails" in e.message for e in errors)
 
 
+def test_compare_schema_validates_the_examples() -> None:
+    for name in ("compare_case2.toml", "compare_baselines_case2.toml", "ablation_case2.toml"):
+        jsonschema.validate(tomllib.loads((EXAMPLES / name).read_text()), schema("compare"))
+
+
 def test_one_definition_per_parameter() -> None:
     """Every field of the parameter dataclasses is a key of the file and of the schema."""
     from dataclasses import fields

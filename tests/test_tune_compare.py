@@ -61,7 +61,9 @@ def test_bad_comparison_files_name_the_key():
             source="c.toml",
         )
     text = "\n".join(info.value.lines())
-    assert "c.toml: extra: unknown table" in text
+    assert "c.toml: extra: unknown key; did you mean" in text
+    assert "c.toml: compare.trials: must be >= 1" in text  # every table's problems at once
+    assert 'c.toml: controllers.A.space."controller.k0": high must be greater' in text
     with pytest.raises(ScenarioError) as info:
         compare_spec_from_dict(
             {

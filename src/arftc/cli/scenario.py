@@ -24,6 +24,8 @@ from ._common import (
 )
 
 if TYPE_CHECKING:
+    from pydantic import BaseModel
+
     from ..check.report import Finding
     from ..scenarios.scenario import Scenario
     from ..simulate.result import Result
@@ -170,17 +172,25 @@ _LOADERS: dict[str, tuple[str, Callable[[str, dict[str, Any]], Any]]] = {
 
 
 @main.command()
-@click.argument("kind", type=click.Choice(["scenario", "campaign", "tune"]), default="scenario")
+@click.argument(
+    "kind", type=click.Choice(["scenario", "campaign", "tune", "compare"]), default="scenario"
+)
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write to this file.")
 def schema(kind: str, out: str | None) -> None:
-    """Print the JSON Schema of scenario (default), campaign or tuning files, for editors (see docs/scenarios.md)."""
-    from ..campaign.file import campaign_schema
-    from ..config import scenario_schema
+    """Print the JSON Schema of scenario (default), campaign, tuning or comparison files, for
+    editors (see docs/scenarios.md)."""
+    from ..campaign.file import CampaignDoc
+    from ..config.scenario import ScenarioDoc
+    from ..tune.compare import CompareDoc
     from ..tune.spec import TuneDoc
 
-    schemas = {"scenario": scenario_schema, "campaign": campaign_schema}
-    doc = schemas[kind]() if kind in schemas else TuneDoc.model_json_schema()
-    text = json.dumps(doc, indent=2)
+    models: dict[str, type[BaseModel]] = {
+        "scenario": ScenarioDoc,
+        "campaign": CampaignDoc,
+        "tune": TuneDoc,
+        "compare": CompareDoc,
+    }
+    text = json.dumps(models[kind].model_json_schema(), indent=2)
     if out is None:
         click.echo(text)
         return

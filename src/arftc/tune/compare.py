@@ -24,9 +24,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pydantic import BaseModel, ConfigDict, Field
+
+from .._fields import CONFIG
 from ..config import ScenarioError
+from ..config.errors import join, validate
 from ..core.files import write_json_atomic, write_text_atomic
-from .spec import TuneSpec, read_with_sets, tune_spec_from_dict
+from .spec import (
+    SpaceEntry,
+    StudyHead,
+    StudyTables,
+    TuneSpec,
+    read_with_sets,
+    tune_spec_from_dict,
+)
 from .study import TuneResult, run_tune
 
 __all__ = ["CompareSpec", "compare_report", "load_compare_spec", "run_compare"]
@@ -51,6 +62,21 @@ def load_compare_spec(
     return compare_spec_from_dict(doc, source=str(path), base_dir=Path(path).parent, trials=trials)
 
 
+class ControllerStudy(BaseModel):
+    """``[controllers.NAME]``: one controller's overrides and search space."""
+
+    model_config = CONFIG
+    sign_neutral: bool = True
+    set: dict[str, Any] = Field({}, description="overrides of this controller's scenario")
+    space: dict[str, SpaceEntry] = Field(..., min_length=1)
+
+
+class CompareDoc(StudyTables):
+    model_config = ConfigDict(**CONFIG, title="CompareFile")
+    compare: StudyHead  # each controller's [tune] table, its sign protocol its own
+    controllers: dict[str, ControllerStudy] = Field(..., min_length=1)
+
+
 def compare_spec_from_dict(
     doc: Any,
     *,
@@ -58,39 +84,20 @@ def compare_spec_from_dict(
     base_dir: str | Path | None = None,
     trials: int | None = None,
 ) -> CompareSpec:
-    if not isinstance(doc, dict):
-        raise ScenarioError(source, [("(document)", "expected a table")])
-    problems: list[tuple[str, str]] = []
-    unknown = set(doc) - {"compare", "controllers", *SHARED}
-    problems += [(k, "unknown table (known: compare, controllers, " + ", ".join(SHARED) + ")")
-                 for k in sorted(unknown)]  # fmt: skip
-    head = doc.get("compare")
-    ctrls = doc.get("controllers")
-    if not isinstance(head, dict):
-        problems.append(("compare", "missing: this table is required (with base)"))
-    if not isinstance(ctrls, dict) or len(ctrls) < 1:
-        problems.append(("controllers", "missing: give at least one [controllers.NAME] table"))
-    if problems:
+    v, problems = validate(CompareDoc, doc, CompareDoc.model_json_schema())
+    if v is None:
         raise ScenarioError(source, problems)
-    assert isinstance(head, dict) and isinstance(ctrls, dict)
-    name = str(head.get("name", "compare"))
+    name = v.compare.name
     specs: dict[str, TuneSpec] = {}
-    for cname, c in ctrls.items():
-        where = f"controllers.{cname}"
-        if not isinstance(c, dict):
-            problems.append((where, "expected a table"))
-            continue
-        extra = set(c) - {"sign_neutral", "set", "space"}
-        problems += [(f"{where}.{k}", "unknown key (known: sign_neutral, set, space)")
-                     for k in sorted(extra)]  # fmt: skip
+    for cname, c in v.controllers.items():
         tdoc = {k: copy.deepcopy(doc[k]) for k in SHARED if k in doc}
         tdoc["tune"] = {
-            **head,
+            **doc["compare"],
             "name": f"{name}-{cname}"[:64],
-            "sign_neutral": c.get("sign_neutral", True),
+            "sign_neutral": c.sign_neutral,
         }
-        tdoc["set"] = {**tdoc.get("set", {}), **c.get("set", {})}
-        tdoc["space"] = c.get("space", {})
+        tdoc["set"] = {**tdoc.get("set", {}), **doc["controllers"][cname].get("set", {})}
+        tdoc["space"] = doc["controllers"][cname]["space"]
         try:
             spec = tune_spec_from_dict(tdoc, source=source, base_dir=base_dir)
             specs[cname] = spec.with_trials(trials)
@@ -103,10 +110,11 @@ def compare_spec_from_dict(
 
 def _where(path: str, cname: str) -> str:
     if path.startswith("space"):
-        return f"controllers.{cname}.{path}"
+        return f"controllers.{join('', cname)}.{path}"
     if path.startswith("tune."):
         key = path[len("tune.") :]
-        return f"controllers.{cname}.{key}" if key == "sign_neutral" else f"compare.{key}"
+        where = f"controllers.{join('', cname)}" if key == "sign_neutral" else "compare"
+        return f"{where}.{key}"
     if path == "tune":
         return "compare"
     return path

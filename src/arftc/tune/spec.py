@@ -47,7 +47,9 @@ OBJECTIVE_METRICS: tuple[str, ...] = tuple(
 Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
 
 
-class Tune(BaseModel):
+class StudyHead(BaseModel):
+    """``[tune]`` without the sign protocol: also the ``[compare]`` table of a comparison."""
+
     model_config = CONFIG
     name: Name = "tune"
     base: str = Field(description="a built-in scenario ID or a scenario .toml (relative)")
@@ -59,6 +61,9 @@ class Tune(BaseModel):
         "dopri5", description="simulation.method of every run; dopri5 runs are batched"
     )
     time_limit: NonNegative = 120.0
+
+
+class Tune(StudyHead):
     sign_neutral: bool = Field(
         False,
         description="evaluate every draw with b and with -b; the worse of the two counts "
@@ -116,16 +121,22 @@ class Constraints(BaseModel):
     penalty: Positive = Field(1e3, description="a run's score when it fails or breaks a constraint")
 
 
-class TuneDoc(BaseModel):
-    model_config = ConfigDict(**CONFIG, title="TuneFile")
-    tune: Tune
+class StudyTables(BaseModel):
+    """The tables a tuning file shares with a comparison file."""
+
+    model_config = CONFIG
     set: dict[str, Any] = Field({}, description="scenario key path -> value")
-    space: dict[str, SpaceEntry] = Field(..., min_length=1)
     train: DrawSet
     test: DrawSet | None = None
     objective: Objective = Field(default_factory=Objective)
     constraints: Constraints = Field(default_factory=Constraints)
     metrics: Metrics = Field(default_factory=Metrics)
+
+
+class TuneDoc(StudyTables):
+    model_config = ConfigDict(**CONFIG, title="TuneFile")
+    tune: Tune
+    space: dict[str, SpaceEntry] = Field(..., min_length=1)
 
 
 @dataclass(frozen=True)
