@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 import re
 import warnings
 from collections.abc import Mapping
@@ -180,8 +181,8 @@ def load_spec(
         doc["set"] = {**doc.get("set", {}), **sets}
     if runs is not None and isinstance(doc.get("campaign"), dict):
         doc["campaign"]["runs"] = runs
-    spec = spec_from_dict(doc, source=src, base_dir=p.parent, probe=probe)
-    horizon = min(spec.scenario(0, v).options.t_final for v in spec.variants)
+    spec = spec_from_dict(doc, source=src, base_dir=p.parent, probe=False)
+    horizon = _probe(spec) if probe else math.inf
     if spec.success["settle"] >= horizon:  # a campaign's verdicts would all be failures
         warnings.warn(
             f"{src}: success.settle = {spec.success['settle']:g} s is not before the runs' "
@@ -236,15 +237,17 @@ def _flat(t: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _probe(spec: CampaignSpec) -> None:
-    """Build each variant's scenario for the first draw of every grid cell (no simulation)."""
+def _probe(spec: CampaignSpec) -> float:
+    """Build each variant's scenario for the first draw of every grid cell (no simulation);
+    the shortest ``t_final`` of them."""
     found: dict[tuple[str, str], tuple[str, str]] = {}  # the first run of each problem
+    horizon = math.inf
     shape = grid_shape(spec.draws)  # every value of every grid entry, once (C order):
     cells = {j * int(np.prod(shape[a + 1 :])) for a, size in enumerate(shape) for j in range(size)}
     for cell in sorted(cells | {0}):
         for variant in spec.variants:
             try:
-                spec.scenario(cell, variant)
+                horizon = min(horizon, spec.scenario(cell, variant).options.t_final)
             except ScenarioError as exc:
                 where = "" if exc.source == spec.source else f" (run {cell}, {variant})"
                 for p, r in exc.problems:
@@ -252,6 +255,7 @@ def _probe(spec: CampaignSpec) -> None:
     problems = list(found.values())
     if problems:
         raise ScenarioError(spec.source, problems)
+    return horizon
 
 
 def spec_payload(spec: CampaignSpec) -> dict[str, Any]:

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import click
 
@@ -21,9 +20,6 @@ from ._common import (
     main,
     sets_option,
 )
-
-if TYPE_CHECKING:
-    pass
 
 RESULT_SUFFIXES = (".npz",)
 

@@ -3,14 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import click
 
 from ._common import _fail, clip, load_result_or_exit, main
-
-if TYPE_CHECKING:
-    pass
 
 FORMATS = ("mat", "csv", "npz", "hdf5", "json")
 

@@ -89,6 +89,14 @@ def _by_type(default: str) -> Discriminator:
     return Discriminator(tag)
 
 
+_REFUSALS = (ValueError, TypeError, ArithmeticError, RuntimeError, KeyError)
+"""What a constructor raises on values it refuses (besides ConfigError, which names a key)."""
+
+
+def _refusal(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}".strip()
+
+
 def _when_built(make: Callable[[Any, ValidationInfo], Any]) -> AfterValidator:
     """A validated table's object, ``make(table, info)``, when the context asks to ``build``
     (a constructor's error is the table's problem); the table itself otherwise."""
@@ -100,8 +108,8 @@ def _when_built(make: Callable[[Any, ValidationInfo], Any]) -> AfterValidator:
             return make(v, info)
         except ConfigError:
             raise
-        except (ValueError, TypeError, ArithmeticError, RuntimeError, KeyError) as exc:
-            raise ValueError(f"{type(exc).__name__}: {exc}".strip()) from None
+        except _REFUSALS as exc:
+            raise ValueError(_refusal(exc)) from None
 
     return AfterValidator(after)
 
@@ -342,8 +350,8 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
             return sc
         except ConfigError as exc:
             problems = [(remap("", exc.field), exc.reason)]
-        except (ValueError, TypeError, ArithmeticError, RuntimeError, KeyError) as exc:
-            problems = [("", f"{type(exc).__name__}: {exc}".strip())]
+        except _REFUSALS as exc:
+            problems = [("", _refusal(exc))]
     raise ScenarioError(str(source), problems)
 
 

@@ -34,7 +34,7 @@ from ..campaign.file import Draw as DrawModel
 from ..campaign.file import Metrics
 from ..campaign.spec import CampaignSpec, spec_from_dict
 from ..config import ScenarioError, read_toml
-from ..config.errors import validate
+from ..config.errors import join, validate
 from ..metrics import FaultMetrics
 
 __all__ = ["OBJECTIVE_METRICS", "SpaceEntry", "TuneSpec", "load_tune_spec", "tune_spec_from_dict"]
@@ -279,13 +279,9 @@ def _probe_ends(
             except ScenarioError as exc:
                 for p, r in exc.problems:
                     if p == key or p.startswith(key + ".") or p.startswith(key + "["):
-                        problems.append((f"space.{_q(key)}.{end}", r.split(" (run ")[0]))
+                        problems.append((f"space.{join('', key)}.{end}", r.split(" (run ")[0]))
     if problems:
         raise ScenarioError(src, problems)
-
-
-def _q(key: str) -> str:
-    return f'"{key}"' if any(c in key for c in '.[]"') else key
 
 
 def _probe_value(e: dict[str, Any]) -> Any:
@@ -300,7 +296,10 @@ def _tune_path(problem: tuple[str, str], which: str, probe: dict[str, Any]) -> t
     path, reason = problem
     for key, value in probe.items():
         if path == key or path.startswith((key + ".", key + "[")):
-            return f"space.{_q(key)}", f"{reason.split(' (run ')[0]} (at the centre, {value!r})"
+            return (
+                f"space.{join('', key)}",
+                f"{reason.split(' (run ')[0]} (at the centre, {value!r})",
+            )
     if path.startswith("variants.trial."):
         return "space." + path[len("variants.trial.") :], reason
     if path.startswith("draws."):
