@@ -203,6 +203,29 @@ def breakdown(n: int = 16) -> dict[str, Any]:
     }
 
 
+def build_memo(n: int = 32) -> dict[str, Any]:
+    """Building ``n`` runs' scenarios and loops (validation, plant checks, controller law,
+    closed-loop right-hand side and signals) as a campaign worker does, with the memo of
+    equal builds (:mod:`arftc.core.memo`) and without it, in this process; per run."""
+    from arftc.core.memo import BUILDS
+
+    spec, items = _spec(), _items(n)
+
+    def build_all() -> float:
+        t0 = time.perf_counter()
+        for r, v in items:
+            _ = spec.scenario(r, v).loop.outputs
+        return (time.perf_counter() - t0) / n
+
+    with BUILDS.disabled():
+        build_all()  # warm the other caches alike
+        without = build_all()
+    BUILDS.clear()
+    with_memo = build_all()
+    return {"runs": n, "without_memo_s": without, "with_memo_s": with_memo,
+            "speedup": without / with_memo}  # fmt: skip
+
+
 def lane_cost() -> dict[str, Any]:
     """CPU cost of the lane builds on one 60 s Case 3 run: per evaluation of the
     right-hand side over the lanes and per lane, the steps, and the floor of a run
@@ -260,6 +283,11 @@ def compare(
     log(
         f"  breakdown of a batch of {b['runs']}: {b['wall'] / b['runs']:.3f} s per run = "
         + ", ".join(f"{k} {1e3 * v:.0f} ms" for k, v in b["per_run_s"].items())
+    )
+    res["build_memo"] = m = build_memo()
+    log(
+        f"  building a run (scenario and loop): {1e3 * m['without_memo_s']:.1f} ms afresh, "
+        f"{1e3 * m['with_memo_s']:.1f} ms with the memo of equal builds: {m['speedup']:.2f}x"
     )
     res["lane_cost"] = lane_cost()
     for k, v in res["lane_cost"].items():

@@ -14,6 +14,7 @@ import numpy.typing as npt
 from ._functions import SymbolicFunction, check_parameter_names
 from ._limits import check_limit, memory_mib
 from ._validation import ConfigError, ExpressionWarning
+from .core.memo import BUILDS
 from .core.parameters import RuntimeParameters
 
 __all__ = ["KnownModel", "Plant"]
@@ -209,8 +210,10 @@ class Plant:
         object.__setattr__(
             self, "disturbance", fn(self.disturbance, _zeros(n), (n, 1), ("t", "x"), "disturbance")
         )
-        self._validate()
-        used = set().union(*(getattr(self, k).used_parameters() for k in _FUNCTIONS))
+        # the same functions (every run of a campaign) are checked once: b is not involved
+        funcs = (n, q, *(getattr(self, k) for k in _FUNCTIONS))
+        used = BUILDS.get("plant functions", funcs, self._check_functions)
+        self._check_gains()
         for key in params:
             if key not in used:
                 warnings.warn(
@@ -220,7 +223,9 @@ class Plant:
                 )
 
     # -- validation -----------------------------------------------------------------
-    def _validate(self) -> None:
+    def _check_functions(self) -> frozenset[str]:
+        """Check the functions' arguments, F's structure and their values on sample points;
+        the named coefficients they use."""
         n, q = self.n, self.q
         y = ca.SX.sym("y")
         for key in ("f", "phi0", "F", "beta"):
@@ -260,8 +265,12 @@ class Plant:
                 raise ConfigError(
                     f"plant.beta[{k}]", "must be nonzero for all y (checked on [-10, 10])"
                 )
+        return frozenset().union(*(getattr(self, k).used_parameters() for k in _FUNCTIONS))
+
+    def _check_gains(self) -> None:
+        """The leading gains and Hurwitz B(s) of Assumption 2."""
         b = np.asarray(self.b)
-        m = self.m
+        m, q = self.m, self.q
         for k in range(q):
             if b[m, k] == 0.0:
                 raise ConfigError(

@@ -24,6 +24,7 @@ from .._limits import memory_mib
 from ..blocks.kfilters import KFilters
 from ..blocks.rbf import RBFNetwork
 from ..core.layout import StateLayout
+from ..core.memo import BUILDS
 from ..core.parameters import RuntimeParameters, symbolic_copy
 from ..plant import KnownModel
 from ._common import (
@@ -173,7 +174,11 @@ class KFilterBackstepping(Controller):
 
     @cached_property
     def _expr(self) -> ControllerExpressions:
-        return self._build()
+        # equal controllers (a campaign's runs) share one build: it is a function of the
+        # fields and the class only
+        e = BUILDS.get("controller", self, self._build)
+        e.param_values.setflags(write=False)
+        return e
 
     def expressions(self) -> ControllerExpressions:
         return self._expr

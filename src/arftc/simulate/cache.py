@@ -8,6 +8,8 @@ from typing import Any
 import casadi as ca
 from cachetools import LRUCache
 
+from ..core.memo import BUILDS, BuildMemo
+
 __all__ = ["CACHE", "CACHE_LIMIT", "FunctionCache"]
 
 #: Entries kept per cache; drawn fault times make chunk shapes (integrator keys) unique.
@@ -20,10 +22,13 @@ class FunctionCache:
 
     Keys are structures (hashes of the serialised functions) and shapes, never loop
     objects, so the runs of a campaign share one entry. Dropping entries changes no
-    result: they are rebuilt identically when needed.
+    result: they are rebuilt identically when needed. ``builds`` is the memo of controller
+    builds and plant checks by value (:mod:`arftc.core.memo`), which lives below the
+    simulator so that controllers and plants can use it.
     """
 
-    def __init__(self, maxsize: int = CACHE_LIMIT) -> None:
+    def __init__(self, maxsize: int = CACHE_LIMIT, builds: BuildMemo = BUILDS) -> None:
+        self.builds = builds
         self.integrators: LRUCache[Any, ca.Function] = LRUCache(maxsize)
         self.compiled: LRUCache[Any, ca.Function] = LRUCache(maxsize)
         self.output_maps: LRUCache[Any, ca.Function] = LRUCache(maxsize)
@@ -34,6 +39,7 @@ class FunctionCache:
         """Empty every cache (the counters stay)."""
         for c in (self.integrators, self.compiled, self.output_maps, self.lean):
             c.clear()
+        self.builds.clear()
 
     def trim(self, limit: int) -> None:
         """Empty the caches holding more than ``limit`` entries (long-lived workers)."""
@@ -42,9 +48,11 @@ class FunctionCache:
                 c.clear()
 
     def info(self) -> dict[str, int]:
-        """Counters (built vs reused) and the number of cached integrators."""
+        """Counters (built vs reused) and the number of cached integrators; the memo's
+        counters (``controller_built``, ``controller_reused``, ...) follow."""
         keys = ("integrators_built", "integrator_cache_hits", "jit_compiled", "jit_loaded")
-        return {**{k: self.stats[k] for k in keys}, "cached": len(self.integrators)}
+        out = {**{k: self.stats[k] for k in keys}, "cached": len(self.integrators)}
+        return out | dict(self.builds.stats)
 
 
 CACHE = FunctionCache()

@@ -1,0 +1,118 @@
+"""Builds memoised by value: a symbolic build is reused only for equal plain data.
+
+A campaign or a tuning study builds the same controller (and checks the same plant
+functions) for every run: only the drawn fault values and gains differ. :func:`value_key`
+turns an object made of plain data (numbers, strings, arrays, tuples, mappings, enums and
+dataclasses of these) into a hashable key that is equal exactly when the data are; an
+object holding anything else (a Python callable, a CasADi symbol) has no key and is
+built every time. Keys compare floats by their bits, so ``0.0`` and ``-0.0`` differ.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import threading
+import warnings
+from collections import Counter
+from collections.abc import Callable, Hashable, Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any, TypeVar
+
+import numpy as np
+from cachetools import LRUCache
+
+__all__ = ["BUILDS", "BuildMemo", "Unkeyable", "value_key"]
+
+T = TypeVar("T")
+
+
+class Unkeyable(TypeError):
+    """The object holds something that is not plain data (so it is never memoised)."""
+
+
+def value_key(obj: Any) -> Hashable:
+    """A hashable key of ``obj``'s value; equal keys mean equal data, types included.
+
+    Raises
+    ------
+    Unkeyable
+        For callables, CasADi expressions and any object that is not plain data.
+    """
+    if obj is None or isinstance(obj, (bool, str, bytes)):
+        return (type(obj), obj)
+    if isinstance(obj, (int, np.integer)):
+        return (int, int(obj))
+    if isinstance(obj, (float, np.floating)):
+        return (float, float(obj).hex())
+    if isinstance(obj, enum.Enum):
+        return (type(obj), obj.value)
+    if isinstance(obj, np.ndarray):
+        if obj.dtype == object:
+            return (np.ndarray, obj.shape, tuple(value_key(v) for v in obj.ravel()))
+        return (np.ndarray, obj.dtype.str, obj.shape, obj.tobytes())
+    if isinstance(obj, (tuple, list)):
+        return (type(obj), tuple(value_key(v) for v in obj))
+    if isinstance(obj, Mapping):  # in order: a build may iterate over it
+        return (dict, tuple((value_key(k), value_key(v)) for k, v in obj.items()))
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        fields = dataclasses.fields(obj)
+        return (type(obj), tuple((f.name, value_key(getattr(obj, f.name))) for f in fields))
+    raise Unkeyable(f"{type(obj).__name__} is not plain data")
+
+
+class BuildMemo:
+    """An LRU of built objects by ``(kind, value_key(inputs))``.
+
+    A build that raises is not kept, and neither is one that warns: its warnings are
+    passed on, and the next equal build warns again (as it would without the memo).
+    Builds run one at a time (threads of a Dask worker share the memo).
+    """
+
+    def __init__(self, maxsize: int = 16) -> None:
+        self.entries: LRUCache[Any, Any] = LRUCache(maxsize)
+        self.stats: Counter[str] = Counter()
+        self.enabled = True
+        self._lock = threading.RLock()
+
+    def get(self, kind: str, inputs: Any, build: Callable[[], T]) -> T:
+        """``build()``, or the result of an earlier build of equal ``inputs``."""
+        if not self.enabled:
+            return build()
+        try:
+            key = (kind, value_key(inputs))
+        except Unkeyable:
+            self.stats[f"{kind}_unkeyable"] += 1
+            return build()
+        with self._lock:
+            hit = self.entries.get(key)
+            if hit is not None:
+                self.stats[f"{kind}_reused"] += 1
+                return hit
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                out = build()
+            if not caught:
+                self.entries[key] = out
+            self.stats[f"{kind}_built"] += 1
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+        return out
+
+    def clear(self) -> None:
+        with self._lock:
+            self.entries.clear()
+
+    @contextmanager
+    def disabled(self) -> Iterator[None]:
+        """Build everything afresh inside the block (for measuring what the memo saves)."""
+        with self._lock:
+            before, self.enabled = self.enabled, False
+        try:
+            yield
+        finally:
+            self.enabled = before
+
+
+BUILDS = BuildMemo()  # few entries: a large RBF controller build holds a large graph
+"""The process's memo of controller builds and plant function checks."""
