@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import casadi as ca
@@ -62,6 +63,17 @@ class ControllerExpressions:
     params: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
     param_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
     param_names: tuple[str, ...] = ()
+
+    @cached_property
+    def alpha_rate_function(self) -> ca.Function | None:
+        """``(t, y, yr, state, p, ydot) -> [d alpha_i / dt]`` along a given ``y'`` (None
+        without stabilising functions); built once per build, which campaigns share."""
+        if not self.alpha_rates:
+            return None
+        ydot = ca.SX.sym("ydot")
+        rates = ca.vertcat(*[r(ydot) for r in self.alpha_rates])
+        inputs = [self.t, self.y, self.yr, self.state_flat, self.params, ydot]
+        return ca.Function("alpha_rates", inputs, [rates])
 
     def function(self, name: str, outputs: list[Any], *, parametric: bool = False) -> ca.Function:
         """``ca.Function`` of ``(t, y, yr, state)`` -> ``outputs`` (the one controller wrapper).

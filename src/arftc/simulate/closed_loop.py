@@ -164,12 +164,7 @@ class ClosedLoop:
         if "xhat" in signals:
             signals["x_tilde"] = x - signals["xhat"]
         # d alpha_{i}/dt along the true y' (diagnostic; logged, never in the RHS)
-        if e.alpha_rates:
-            ydot_sym = ca.SX.sym("ydot")
-            rates = ca.vertcat(*[r(ydot_sym) for r in e.alpha_rates])
-            rate_fn = ca.Function(
-                "alpha_rates", [e.t, e.y, e.yr, e.state_flat, e.params, ydot_sym], [rates]
-            )
+        if (rate_fn := e.alpha_rate_function) is not None:
             signals["alpha_dot"] = rate_fn(t, y, yr, s, pc, xdot[0])
         return {"t": t, "X": X, "P": P, "Xdot": Xdot, "signals": signals}
 
