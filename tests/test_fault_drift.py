@@ -106,6 +106,9 @@ jit = false
 dist = "uniform"
 low = -1.0
 high = 1.0
+
+[success]
+settle = 3.0   # before t_final (else load_spec warns that no run can be judged)
 """
 
 

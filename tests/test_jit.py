@@ -171,6 +171,9 @@ low = 0.5
 high = 2.0
 
 [variants.ARFTC]
+
+[success]
+settle = 0.1   # before t_final (else load_spec warns that no run can be judged)
 """
     )
     spec = load_spec(spec_file)
