@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._fields import Finite, NonNegative
+
 __all__ = [
     "FaultMetrics",
     "Window",
@@ -560,9 +562,9 @@ def fault_metrics(
     u: ArrayLike,
     onset: ArrayLike | None = None,
     *,
-    settle: float = 5.0,
-    peak_window: float = 10.0,
-    recovery_threshold: float = 0.05,
+    settle: Finite = 5.0,
+    peak_window: NonNegative = 10.0,
+    recovery_threshold: NonNegative = 0.05,
     theta_hat: ArrayLike | None = None,
     l: ArrayLike | None = None,
     k: ArrayLike | None = None,

@@ -9,9 +9,10 @@ is checked by building its :mod:`~arftc.campaign.draws` object, which holds the 
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from functools import cache
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_type_hints
 
 from pydantic import (
     AfterValidator,
@@ -25,7 +26,7 @@ from pydantic import (
 )
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
-from ..metrics import FaultMetrics
+from ..metrics import FaultMetrics, fault_metrics
 from . import draws
 from .draws import DISTRIBUTIONS
 
@@ -117,13 +118,15 @@ Draw: Any = Annotated[
 ]
 
 
-class Metrics(BaseModel):
-    """Arguments of :func:`arftc.metrics.fault_metrics`."""
+def _arguments(fn: Callable[..., Any], *names: str) -> type[BaseModel]:
+    """The model of some keyword arguments of ``fn``: their annotations and defaults."""
+    hints, sig = get_type_hints(fn, include_extras=True), inspect.signature(fn).parameters
+    own: dict[str, Any] = {k: (hints[k], sig[k].default) for k in names}
+    doc = f"Arguments of :func:`{fn.__module__}.{fn.__name__}`."
+    return create_model("Metrics", __config__=CONFIG, __doc__=doc, **own)
 
-    model_config = CONFIG
-    settle: Finite = 5.0
-    peak_window: NonNegative = 10.0
-    recovery_threshold: NonNegative = 0.05
+
+Metrics: Any = _arguments(fault_metrics, "settle", "peak_window", "recovery_threshold")
 
 
 class Success(BaseModel):

@@ -149,9 +149,7 @@ def _score(
                 result.z1,
                 result["u"],
                 sc.faults.first_onset,
-                settle=m["settle"],
-                peak_window=m["peak_window"],
-                recovery_threshold=m["recovery_threshold"],
+                **m,
             )
         except ValueError:
             fm = None
