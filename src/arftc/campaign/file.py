@@ -27,6 +27,7 @@ from pydantic import (
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
 from ..metrics import FaultMetrics, fault_metrics
+from ..simulate.integrate import Method
 from . import draws
 from .draws import DISTRIBUTIONS
 
@@ -51,7 +52,7 @@ class Campaign(BaseModel):
     chunk_size: Annotated[int, Field(ge=0)] = 0
     time_limit: NonNegative = 0.0
     jit: bool = True
-    method: Literal["dopri5", "cvodes", "rk"] = Field(
+    method: Method = Field(
         "dopri5", description="simulation.method of every run; dopri5 runs are batched"
     )
     trajectories: bool = True

@@ -34,13 +34,17 @@ from .diagnose import capped_output, describe_row, locate_nonfinite
 from .lean import lean, select_outputs
 from .result import Failure, Result, Status
 
-__all__ = ["DIAGNOSTICS", "SimulationOptions", "cache_info", "logged_names", "simulate"]
+__all__ = ["DIAGNOSTICS", "Method", "SimulationOptions", "cache_info", "logged_names", "simulate"]
 
 #: Signals of the loop's outputs that are diagnostics: logged only on request
 #: (``SimulationOptions(signals=("default", "alpha_dot"))`` or ``("all",)``).
 DIAGNOSTICS: tuple[str, ...] = ("alpha_dot",)
 #: Group names in ``SimulationOptions.signals``.
 SIGNAL_GROUPS: tuple[str, ...] = ("default", "all")
+
+
+Method = Literal["cvodes", "rk", "dopri5"]
+"""An integrator of :class:`SimulationOptions` (campaigns and studies default to dopri5)."""
 
 
 @dataclass(frozen=True)
@@ -112,7 +116,7 @@ class SimulationOptions:
     t_final: Positive = 60.0
     dt: Positive = 0.01
     t0: Finite = 0.0
-    method: Literal["cvodes", "rk", "dopri5"] = "cvodes"
+    method: Method = "cvodes"
     multistep: Literal["adams", "bdf"] = "adams"
     rtol: Positive = 1e-6
     atol: Positive = 1e-8

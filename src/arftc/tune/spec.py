@@ -36,6 +36,7 @@ from ..campaign.spec import CampaignSpec, spec_from_dict
 from ..config import ScenarioError, read_toml
 from ..config.errors import join, validate
 from ..metrics import FaultMetrics
+from ..simulate.integrate import Method
 
 __all__ = ["OBJECTIVE_METRICS", "SpaceEntry", "TuneSpec", "load_tune_spec", "tune_spec_from_dict"]
 
@@ -57,7 +58,7 @@ class StudyHead(BaseModel):
     seed: Annotated[int, Field(ge=0)] = 0
     sampler: Literal["tpe", "cmaes", "random"] = "tpe"
     jit: bool = True
-    method: Literal["dopri5", "cvodes", "rk"] = Field(
+    method: Method = Field(
         "dopri5", description="simulation.method of every run; dopri5 runs are batched"
     )
     time_limit: NonNegative = 120.0
