@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -59,7 +59,15 @@ def test_equal_data_give_equal_keys_and_any_difference_a_different_one():
         assert value_key(x) != value_key(y), (x, y)
 
 
-@pytest.mark.parametrize("obj", [print, lambda y: y, ca.SX.sym("y"), object(), _Pair(len)])
+@dataclass(frozen=True)
+class _Lazy:
+    a: float = 1.0
+    b: float = field(init=False)  # never set
+
+
+@pytest.mark.parametrize(
+    "obj", [print, lambda y: y, ca.SX.sym("y"), object(), _Pair(len), np.bool_(True), _Lazy()]
+)
 def test_callables_symbols_and_objects_have_no_key(obj):
     with pytest.raises(Unkeyable):
         value_key(obj)

@@ -56,8 +56,11 @@ def value_key(obj: Any) -> Hashable:
     if isinstance(obj, Mapping):  # in order: a build may iterate over it
         return (dict, tuple((value_key(k), value_key(v)) for k, v in obj.items()))
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        fields = dataclasses.fields(obj)
-        return (type(obj), tuple((f.name, value_key(getattr(obj, f.name))) for f in fields))
+        try:  # (an init=False field may not be set yet)
+            items = [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj)]
+        except AttributeError as exc:
+            raise Unkeyable(str(exc)) from None
+        return (type(obj), tuple((k, value_key(v)) for k, v in items))
     raise Unkeyable(f"{type(obj).__name__} is not plain data")
 
 
