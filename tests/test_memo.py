@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 import warnings
 from dataclasses import dataclass, field, replace
 
@@ -229,3 +232,16 @@ def test_replace_gives_a_new_controller_with_its_own_build():
     b = replace(a, params=replace(a.params, r_psi=a.params.r_psi * 2))
     assert b.expressions() is not a.expressions()
     assert not np.array_equal(a.expressions().param_values, b.expressions().param_values)
+
+
+def test_the_switch_turns_the_memo_off_in_a_new_process():
+    code = (
+        "from arftc.core.memo import BUILDS\n"
+        "from arftc.scenarios.paper import paper_scenario\n"
+        "a, b = paper_scenario(2).controller, paper_scenario(2).controller\n"
+        "print(a.expressions() is b.expressions(), BUILDS.enabled)\n"
+    )
+    for value, shared in (("0", "False False"), ("1", "True True")):
+        env = {**os.environ, "ARFTC_BUILD_MEMO": value}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+        assert out.stdout.split() == shared.split(), out.stderr

@@ -180,6 +180,7 @@ def run_mutmut(patterns: list[str], log: Path) -> float:
         rc = subprocess.run(
             [mutmut_exe(), "run", "--max-children", "1", *patterns],
             cwd=ROOT,
+            env={**os.environ, "ARFTC_BUILD_MEMO": "0"},  # each mutant's law built afresh
             stdout=fh,
             stderr=subprocess.STDOUT,
         ).returncode

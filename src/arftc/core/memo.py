@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import os
 import threading
 import warnings
 from collections import Counter
@@ -72,10 +73,10 @@ class BuildMemo:
     Builds run one at a time (threads of a Dask worker share the memo).
     """
 
-    def __init__(self, maxsize: int = 16) -> None:
+    def __init__(self, maxsize: int = 16, enabled: bool = True) -> None:
         self.entries: LRUCache[Any, Any] = LRUCache(maxsize)
         self.stats: Counter[str] = Counter()
-        self.enabled = True
+        self.enabled = enabled
         self._lock = threading.RLock()
 
     def get(self, kind: str, inputs: Any, build: Callable[[], T]) -> T:
@@ -117,5 +118,8 @@ class BuildMemo:
             self.enabled = before
 
 
-BUILDS = BuildMemo()  # few entries: a large RBF controller build holds a large graph
-"""The process's memo of controller builds and plant function checks."""
+BUILDS = BuildMemo(enabled=os.environ.get("ARFTC_BUILD_MEMO", "1") != "0")
+"""The process's memo of controller builds and plant function checks (few entries: a large
+RBF controller's law is a large graph). ``ARFTC_BUILD_MEMO=0`` turns it off: for code that
+changes the builders while a process runs, as mutation testing does (mutmut switches the
+mutant inside one process, so a memoised build would hide it)."""
