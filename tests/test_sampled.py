@@ -184,6 +184,9 @@ dist = "grid"
 values = [1, 2]
 
 [variants.ARFTC]
+
+[success]
+settle = 0.5   # before t_final (else load_spec warns that no run can be judged)
 """
 
 

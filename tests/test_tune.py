@@ -219,7 +219,8 @@ def test_cli_tune_bad_file_exits_2(tmp_path):
 
 @pytest.mark.slow
 def test_a_killed_study_resumes_to_its_exact_budget(tmp_path):
-    spec_file = _write(tmp_path, trials=4, runs=2, draws=DRAW)
+    # enough trials that the study is still running when the first one is seen complete
+    spec_file = _write(tmp_path, trials=20, runs=2, draws=DRAW)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "arftc.cli", "tune", str(spec_file), "--out", str(out)]
     cmd += ["--no-progress", "--no-test"]
@@ -227,7 +228,7 @@ def test_a_killed_study_resumes_to_its_exact_budget(tmp_path):
     deadline = time.time() + 300
     done = 0
     while time.time() < deadline and done < 1:
-        time.sleep(0.5)
+        time.sleep(0.1)
         if (out / "study.sqlite").exists():
             try:
                 with sqlite3.connect(out / "study.sqlite", timeout=5) as con:
@@ -246,7 +247,7 @@ def test_a_killed_study_resumes_to_its_exact_budget(tmp_path):
     assert r.returncode == 0, r.stderr
     with sqlite3.connect(out / "study.sqlite") as con:
         states = dict(con.execute("select state, count(*) from trials group by state").fetchall())
-    assert states.get("COMPLETE", 0) + states.get("PRUNED", 0) == 4
+    assert states.get("COMPLETE", 0) + states.get("PRUNED", 0) == 20
     assert states.get("RUNNING", 0) == 0
     sc = load_scenario(str(out / "best.toml"))
     assert np.isfinite(sc.controller.params.c[0])
