@@ -121,5 +121,6 @@ class BuildMemo:
 BUILDS = BuildMemo(enabled=os.environ.get("ARFTC_BUILD_MEMO", "1") != "0")
 """The process's memo of controller builds and plant function checks (few entries: a large
 RBF controller's law is a large graph). ``ARFTC_BUILD_MEMO=0`` turns it off: for code that
-changes the builders while a process runs, as mutation testing does (mutmut switches the
-mutant inside one process, so a memoised build would hide it)."""
+changes the builders while a process runs, as mutation testing does (mutmut forks each
+mutant's tests from a process that has run the suite: a build memoised there could hide
+the mutant)."""
