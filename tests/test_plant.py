@@ -482,3 +482,27 @@ def test_lifted_known_model_takes_its_coefficients_from_runtime_parameters():
     fn = ca.Function("F", [y, ps.symbols], [lifted.F(y)])
     assert float(fn(2.0, 4.0)[1, 1]) == 8.0  # k * y at the parameter's value, not 2.5
     assert paper_plant(1).known.lifted(ps) == paper_plant(1).known  # nothing to lift
+
+
+def test_the_type_checkers_constructor_lists_every_field():
+    """``Plant``'s ``if TYPE_CHECKING: def __init__`` (what mypy checks callers against) must
+    name the dataclass's init fields, in order, with the same defaults' presence."""
+    import ast
+    import inspect
+
+    import arftc.plant as mod
+
+    tree = ast.parse(inspect.getsource(mod))
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Plant")
+    guard = next(n for n in cls.body if isinstance(n, ast.If))
+    init = next(n for n in guard.body if isinstance(n, ast.FunctionDef) and n.name == "__init__")
+    args = init.args.args[1:]  # without self
+    with_default = {a.arg for a in args[len(args) - len(init.args.defaults) :]}
+    fields = [f for f in dataclasses.fields(Plant) if f.init]
+    assert [a.arg for a in args] == [f.name for f in fields]
+    has_default = {
+        f.name
+        for f in fields
+        if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+    }
+    assert with_default == has_default
