@@ -81,6 +81,13 @@ class KFilterBackstepping(Controller):
     stuck_basis : sequence
         Known signals of time-varying stuck failures (eq. 3), strings in ``t`` or callables.
 
+    Notes
+    -----
+    The symbolic law is built once per *value*: controllers of the same class with equal
+    fields share one build (:mod:`arftc.core.memo`; a campaign's runs). A subclass whose
+    law depends on anything but its class and its fields (state set outside the fields,
+    a global) must keep that in a field, or run with ``ARFTC_BUILD_MEMO=0``.
+
     References
     ----------
     Eqs. (31)-(53); reading guide sects. 5, 7 and 8.
