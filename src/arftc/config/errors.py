@@ -19,7 +19,15 @@ from pydantic_core import ErrorDetails
 
 from .._validation import ConfigError
 
-__all__ = ["ScenarioError", "join", "problems_of", "split_key_path", "validate", "walk"]
+__all__ = [
+    "ScenarioError",
+    "join",
+    "problems_of",
+    "split_key_path",
+    "under",
+    "validate",
+    "walk",
+]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -51,6 +59,11 @@ def join(path: str, seg: str | int) -> str:
         return f"{path}[{seg}]"
     key = seg if _BARE.fullmatch(seg) else json.dumps(seg)
     return f"{path}.{key}" if path else key
+
+
+def under(path: str, key: str) -> bool:
+    """Is ``path`` the key path ``key`` or inside it (``faults[0].eta`` is under ``faults[0]``)?"""
+    return path == key or path.startswith((key + ".", key + "["))
 
 
 def split_key_path(path: str) -> list[str | int] | None:

@@ -25,6 +25,7 @@ from .errors import (
     join,
     nesting_problem,
     split_key_path,
+    under,
     value_at,
     walk,
 )
@@ -122,10 +123,6 @@ def overridden(
     return out, problems
 
 
-def _under(path: str, key: str) -> bool:
-    return path == key or path.startswith((key + ".", key + "["))
-
-
 def _assign(doc: dict[str, Any], segs: list[str | int], value: Any) -> str:
     node: Any = doc
     where = ""
@@ -159,7 +156,7 @@ def load_scenario(
         sc = scenario_from_dict(doc, source=source)
     except ScenarioError as exc:
         marked = [
-            (p, f"{r} (set on the command line)" if any(_under(p, k) for k in overrides) else r)
+            (p, f"{r} (set on the command line)" if any(under(p, k) for k in overrides) else r)
             for p, r in exc.problems
         ]
         raise ScenarioError(exc.source, marked) from None

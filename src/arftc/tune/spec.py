@@ -34,7 +34,7 @@ from ..campaign.file import Draw as DrawModel
 from ..campaign.file import Metrics
 from ..campaign.spec import CampaignSpec, spec_from_dict
 from ..config import ScenarioError, read_toml
-from ..config.errors import join, validate
+from ..config.errors import join, under, validate
 from ..metrics import FaultMetrics
 from ..simulate.integrate import Method
 
@@ -279,7 +279,7 @@ def _probe_ends(
                 trial.scenario(0, "trial")
             except ScenarioError as exc:
                 for p, r in exc.problems:
-                    if p == key or p.startswith(key + ".") or p.startswith(key + "["):
+                    if under(p, key):
                         problems.append((f"space.{join('', key)}.{end}", r.split(" (run ")[0]))
     if problems:
         raise ScenarioError(src, problems)
@@ -296,7 +296,7 @@ def _probe_value(e: dict[str, Any]) -> Any:
 def _tune_path(problem: tuple[str, str], which: str, probe: dict[str, Any]) -> tuple[str, str]:
     path, reason = problem
     for key, value in probe.items():
-        if path == key or path.startswith((key + ".", key + "[")):
+        if under(path, key):
             return (
                 f"space.{join('', key)}",
                 f"{reason.split(' (run ')[0]} (at the centre, {value!r})",
