@@ -513,7 +513,7 @@ def test_dask_gives_the_same_store(reference, tmp_path):
     spec_file, ref = reference
     out = tmp_path / "dask"
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
     ) as cluster:
         rep = run_campaign(
             load_spec(spec_file), out, dask=cluster.scheduler_address, progress=False

@@ -265,7 +265,7 @@ def test_trials_run_on_a_dask_cluster_to_the_exact_budget(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = load_tune_spec(_write(tmp_path, trials=3))
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0"
     ) as cluster:
         res = run_tune(
             spec, tmp_path / "out", progress=False, evaluate=False, dask=cluster.scheduler_address
