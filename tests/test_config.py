@@ -202,3 +202,51 @@ def test_campaign_schema_validates_the_robustness_example() -> None:
     assert doc["summary"]["bins"] == 5
     doc["summary"]["bins"] = 0
     assert list(jsonschema.Draft202012Validator(schema("campaign")).iter_errors(doc))
+
+
+DEEP = "[" * 5000 + "1" + "]" * 5000  # past the recursion limit of the TOML parser
+
+
+def test_a_set_value_nested_past_the_recursion_limit_is_refused_by_name():
+    from arftc.config import parse_sets
+
+    with pytest.raises(ScenarioError) as exc:
+        parse_sets([f"simulation.t_final={DEEP}"])
+    assert exc.value.lines() == ["--set: simulation.t_final: not a TOML value: nested too deeply"]
+    r = CliRunner().invoke(main, ["validate", "paper-case2-v1", "--set", f"x={DEEP}"])
+    assert r.exit_code == 2 and "nested too deeply" in r.output  # not an internal error
+
+
+def test_toml_is_parsed_with_the_collector_paused(tmp_path):
+    """A deep document takes the parser to the recursion limit: no collection (whose
+    finalisers would run at that depth) may start meanwhile, and the collector's state
+    is restored."""
+    import gc
+    import sys
+
+    from arftc.config.files import loads, read_toml
+
+    depths: list[int] = []  # of the stack, at each collection
+
+    def record(phase, info):
+        f, depth = sys._getframe(), 0
+        while f is not None:
+            f, depth = f.f_back, depth + 1
+        depths.append(depth)
+
+    p = tmp_path / "deep.toml"
+    p.write_text(f"a = {DEEP}\n")
+    old = gc.get_threshold()
+    gc.callbacks.append(record)
+    gc.set_threshold(1)  # a collection at nearly every allocation, were it enabled
+    try:
+        with pytest.raises(ScenarioError, match="nested too deeply"):
+            read_toml(p)
+        assert depths and max(depths) < 200  # collections ran, none inside the deep parse
+        assert gc.isenabled()
+        gc.disable()
+        assert loads("a = 1") == {"a": 1} and not gc.isenabled()  # left as it was
+    finally:
+        gc.enable()
+        gc.set_threshold(*old)
+        gc.callbacks.remove(record)

@@ -8,6 +8,7 @@ One override grammar for every command: ``KEY`` is a key path of the scenario fi
 from __future__ import annotations
 
 import copy
+import gc
 import json
 import tomllib
 from collections.abc import Mapping
@@ -42,11 +43,27 @@ __all__ = [
 ]
 
 
+def loads(text: str) -> dict[str, Any]:
+    """``tomllib.loads`` with the cyclic garbage collector paused.
+
+    A document nested deeper than the recursion limit makes the parser reach it (and raise
+    RecursionError, reported as "nested too deeply"); a finaliser the collector ran at that
+    depth could fail as well, as an unraisable exception.
+    """
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        return tomllib.loads(text)
+    finally:
+        if paused:
+            gc.enable()
+
+
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     """A TOML document; every way of failing is a :class:`ScenarioError` naming the file."""
     src, p = str(path), Path(path)
     try:
-        doc = tomllib.loads(p.read_bytes().decode("utf-8-sig"))  # -sig: a BOM (Windows editors)
+        doc = loads(p.read_bytes().decode("utf-8-sig"))  # -sig: a BOM (Windows editors)
     except (RecursionError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
         why = {
             RecursionError: "not valid TOML: nested too deeply",
@@ -79,9 +96,12 @@ def parse_sets(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
         if not sep or not key.strip():
             raise ScenarioError("--set", [("", f"expected KEY=VALUE, got {item!r}")])
         try:
-            out[key.strip()] = tomllib.loads(f"v = {raw.strip()}")["v"]
+            out[key.strip()] = loads(f"v = {raw.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             out[key.strip()] = raw.strip()
+        except RecursionError:
+            why = "not a TOML value: nested too deeply"
+            raise ScenarioError("--set", [(key.strip(), why)]) from None
     return out
 
 
