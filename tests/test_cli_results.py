@@ -72,3 +72,22 @@ def test_a_file_that_is_no_result_exits_2_saying_so(command, tmp_path):
     assert res.exit_code == 2, res.output
     assert "not a readable arftc result" in res.output and "is not an .npz archive" in res.output
     assert "pickle" not in res.output  # numpy's advice to load it unsafely is not passed on
+
+
+@pytest.mark.parametrize(
+    ("meta", "why"),
+    [
+        ('{"a": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
+        ("[1]", "not a JSON object"),
+        ('{"status": "ok", "failure": {"x": 1}}', "failure record"),
+        ('{"status": "ok", "failure": 3}', "failure record"),
+        ("{}", "KeyError: 'status'"),
+        ("{", "JSONDecodeError"),
+    ],
+)
+def test_a_damaged_result_exits_2_saying_what_is_wrong(meta, why, tmp_path):
+    bad = tmp_path / "run.npz"
+    np.savez(bad, __metadata__=np.array(meta), t=np.zeros(3))
+    res = CliRunner().invoke(main, ["plot", str(bad), "--out", str(tmp_path / "f.png")])
+    assert res.exit_code == 2, res.output  # not an internal error (exit 3)
+    assert "not a readable arftc result" in res.output and why in res.output

@@ -214,15 +214,24 @@ class Result:
         if p.is_file() and not zipfile.is_zipfile(p):  # np.load would call it pickled data
             raise ValueError(f"{p} is not an .npz archive")
         with np.load(p, allow_pickle=False) as data:
-            meta = json.loads(str(data["__metadata__"]))
+            try:
+                meta = json.loads(str(data["__metadata__"]))
+            except RecursionError:
+                raise ValueError(f"{p}: its metadata is nested too deeply") from None
             t = data["t"]
             signals = {k: data[k] for k in data.files if k not in ("t", "__metadata__")}
+        if not isinstance(meta, dict):
+            raise ValueError(f"{p}: its metadata is not a JSON object")
         fail = meta.get("failure")
+        try:
+            failure = Failure(**fail) if fail else None
+        except TypeError:  # not a table, or other keys than Failure's
+            raise ValueError(f"{p}: its failure record is not one arftc writes: {fail!r}") from None
         return cls(
             t=t,
             signals=signals,
             status=Status(meta["status"]),
-            failure=Failure(**fail) if fail else None,
+            failure=failure,
             config=meta.get("config", {}),
             seed=meta.get("seed"),
             version=meta.get("version", ""),
