@@ -33,6 +33,7 @@ from matplotlib.image import imread
 
 import arftc.report.tuned as tuned_mod
 from arftc.cli import main
+from arftc.config import ScenarioError
 from arftc.metrics import fault_metrics
 from arftc.plots import DOUBLE_COLUMN, DPI, SINGLE_COLUMN
 from arftc.report.reproduce import CLAIMS, PROTOCOLS, evaluate_claim, reproduce
@@ -523,6 +524,27 @@ def test_tuned_without_a_record_is_skipped_with_the_commands(short_pair):
 # ---------------------------------------------------------------------------------------------
 # The tuned record
 # ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "why"),
+    [
+        ("comparison.json", "[1]", "not an `arftc compare` output"),
+        ("comparison.json", '{"rows": {"a": 1}}', "not an `arftc compare` output"),
+        ("comparison.json", "[" * 100_000 + "]" * 100_000, "nested too deeply"),
+        ("rec.toml", "controllers = 3", "not a tuned record"),
+        ("rec.toml", '[controllers.A]\nconstants = {a = 1}\ntrial = "x"', "not a tuned record"),
+        ("rec.toml", "provenance = 3\n[controllers.A]\nconstants = {a = 1}", "not a tuned"),
+    ],
+)
+def test_a_damaged_tuned_source_is_refused_by_name(name, content, why, tmp_path):
+    (tmp_path / name).write_text(content)
+    where = tmp_path if name.endswith(".json") else tmp_path / name
+    with pytest.raises(ScenarioError, match=re.escape(why)) as exc:
+        load_tuned(where)
+    assert exc.value.source.endswith(name)
+    r = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path / "o"), "--tuned", str(where)])
+    assert r.exit_code == 2 and why in r.output, r.output  # not an internal error (exit 3)
 
 
 def test_tuned_record_copies_the_comparison(compare_dir, tmp_path):

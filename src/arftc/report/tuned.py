@@ -24,7 +24,7 @@ from typing import Any
 import tomli_w
 
 from .._version import __version__
-from ..config import ScenarioError
+from ..config import ScenarioError, read_toml
 from ..core.files import write_text_atomic
 
 __all__ = [
@@ -113,10 +113,22 @@ def _read_json(path: Path) -> Any:
         ) from None
     except ValueError as exc:
         raise ScenarioError(str(path), [("", f"not JSON: {exc}")]) from None
+    except RecursionError:
+        raise ScenarioError(str(path), [("", "not JSON: nested too deeply")]) from None
 
 
 def _from_compare_dir(d: Path) -> dict[str, Any]:
     """The record's document built from an ``arftc compare`` output directory."""
+    try:
+        return _compare_record(d)
+    except (AttributeError, TypeError, KeyError, ValueError) as exc:  # a damaged or foreign file
+        if isinstance(exc, ScenarioError):
+            raise
+        why = f"not an `arftc compare` output ({type(exc).__name__}: {exc})"
+        raise ScenarioError(str(d / "comparison.json"), [("", why)]) from None
+
+
+def _compare_record(d: Path) -> dict[str, Any]:
     cmp_path = d / "comparison.json"
     table = _read_json(cmp_path)
     digest = hashlib.sha256(cmp_path.read_bytes()).hexdigest()
@@ -129,7 +141,7 @@ def _from_compare_dir(d: Path) -> dict[str, Any]:
         ctype, desc = name, ""
         best_toml = d / name / "best.toml"
         if best_toml.exists():
-            doc = tomllib.loads(best_toml.read_text())
+            doc = read_toml(best_toml, "tuned scenario")
             ctype = str(doc.get("controller", {}).get("type", name))
             desc = str(doc.get("description", ""))
         base = best.get("baseline", {}) or {}
@@ -196,6 +208,16 @@ def write_tuned_record(compare_dir: str | Path, path: str | Path | None = None) 
 
 
 def _parse(doc: dict[str, Any], source: str) -> TunedConstants:
+    try:
+        return _parse_record(doc, source)
+    except (AttributeError, TypeError, KeyError, ValueError) as exc:  # a damaged record
+        if isinstance(exc, ScenarioError):
+            raise
+        why = f"not a tuned record ({type(exc).__name__}: {exc})"
+        raise ScenarioError(source, [("", why)]) from None
+
+
+def _parse_record(doc: dict[str, Any], source: str) -> TunedConstants:
     ctrls = {}
     for name, c in (doc.get("controllers") or {}).items():
         if not isinstance(c, dict) or not isinstance(c.get("constants"), dict):
