@@ -618,3 +618,36 @@ def test_robustness_family_end_to_end(tmp_path):
 
 
 PARAMETERISED_BASE = Path(__file__).parent.parent / "examples" / "paper_case2_parameters.toml"
+
+
+@pytest.mark.parametrize(
+    ("sql", "why"),
+    [
+        ("UPDATE meta SET value = '{' WHERE key = 'payload'", "'payload' is damaged"),
+        ("UPDATE meta SET value = '{}' WHERE key = 'payload'", "'payload' is not a campaign's"),
+        ("UPDATE meta SET value = '[1]' WHERE key = 'payload'", "'payload' is not a campaign's"),
+        ("UPDATE meta SET value = '3' WHERE key = 'sessions'", "'sessions' is not a list"),
+        (
+            "UPDATE meta SET value = '"
+            + "[" * 100_000
+            + "]" * 100_000
+            + "' WHERE key = 'sessions'",
+            "'sessions' is damaged (not JSON: nested too deeply)",
+        ),
+        ("UPDATE meta SET value = '[1]' WHERE key = 'schema_version'", "is not a number"),
+        ("UPDATE runs SET params = '[1' WHERE run_id = 0", "run 0 (ARFTC): column params"),
+        ("UPDATE runs SET max_abs_u = 'x' WHERE run_id = 1", "column max_abs_u is damaged"),
+    ],
+)
+def test_a_damaged_store_is_refused_by_name(reference, tmp_path, sql, why):
+    import shutil
+
+    _, ref = reference
+    out = tmp_path / "damaged"
+    shutil.copytree(ref, out)
+    con = sqlite3.connect(out / "campaign.sqlite")
+    with con:
+        con.execute(sql)
+    con.close()
+    r = CliRunner().invoke(main, ["summarize", str(out)])
+    assert r.exit_code == 2 and why in r.output, r.output  # not an internal error (exit 3)

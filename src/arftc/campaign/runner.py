@@ -776,7 +776,7 @@ def run_campaign(
             if bar is not None:
                 bar.close()
             rep = report()  # also for an interrupted session (Ctrl-C, an error)
-            sessions = store.get_meta("sessions", [])
+            sessions = store.sessions()
             store.set_meta("sessions", [*sessions, rep.to_dict()])
         return rep
     finally:

@@ -147,7 +147,9 @@ class Store:
                 f"(tables: {', '.join(sorted(names)) or 'none'})"
             )
         version = self.get_meta("schema_version", 1)
-        if not isinstance(version, int) or version > SCHEMA_VERSION:
+        if not isinstance(version, int) or isinstance(version, bool):
+            raise StoreError(f"{self.path}: its schema_version {version!r} is not a number")
+        if version > SCHEMA_VERSION:
             raise StoreError(
                 f"{self.path}: written with store schema {version!r}, newer than this arftc's "
                 f"({SCHEMA_VERSION}); use a newer arftc"
@@ -188,7 +190,15 @@ class Store:
     # -- meta -----------------------------------------------------------------------------
     def get_meta(self, key: str, default: Any = None) -> Any:
         row = self.conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return default if row is None else json.loads(row[0])
+        return default if row is None else self._decode(row[0], f"its meta entry {key!r}")
+
+    def _decode(self, text: Any, what: str) -> Any:
+        """A JSON column's value; a damaged one is a :class:`StoreError` naming it."""
+        try:
+            return json.loads(text)
+        except (TypeError, ValueError, RecursionError) as exc:
+            why = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)[:200]
+            raise StoreError(f"{self.path}: {what} is damaged (not JSON: {why})") from None
 
     def set_meta(self, key: str, value: Any) -> None:
         with self.transaction():
@@ -206,7 +216,20 @@ class Store:
 
     @property
     def payload(self) -> dict[str, Any] | None:
-        return self.get_meta("payload")
+        """The campaign's spec payload (None before one is recorded)."""
+        p = self.get_meta("payload")
+        if p is not None and not (
+            isinstance(p, dict) and isinstance(p.get("spec"), dict) and "base_doc" in p
+        ):
+            raise StoreError(f"{self.path}: its meta entry 'payload' is not a campaign's")
+        return p
+
+    def sessions(self) -> list[dict[str, Any]]:
+        """The recorded sessions (one table per ``arftc campaign`` invocation)."""
+        s = self.get_meta("sessions", [])
+        if not (isinstance(s, list) and all(isinstance(x, dict) for x in s)):
+            raise StoreError(f"{self.path}: its meta entry 'sessions' is not a list of tables")
+        return s
 
     # -- runs -----------------------------------------------------------------------------
     def write(self, records: Iterable[Mapping[str, Any]]) -> int:
@@ -261,10 +284,11 @@ class Store:
             for c in _REAL:
                 if d[c] is None:
                     d[c] = math.nan
-            d["params"] = json.loads(d["params"])
-            d["max_abs_u"] = json.loads(d["max_abs_u"]) if d["max_abs_u"] else []
+            where = f"run {d['run_id']} ({d['variant']}): column"
+            d["params"] = self._decode(d["params"], f"{where} params")
+            for c in ("max_abs_u", "outside_class"):
+                d[c] = self._decode(d[c], f"{where} {c}") if d[c] else []
             d["success"] = bool(d["success"])
-            d["outside_class"] = json.loads(d["outside_class"]) if d["outside_class"] else []
             out.append(d)
         return out
 

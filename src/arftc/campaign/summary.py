@@ -161,7 +161,7 @@ def summarize(out: str | Path, *, plots: bool = True) -> Summary:
         if payload is None:
             raise CampaignError(f"{store.path}: no campaign recorded in this store")
         spec = spec_from_payload(payload)
-        sessions = store.get_meta("sessions", [])
+        sessions = store.sessions()
         names = list(spec.variant_names) + [v for v in store.variants() if v not in spec.variants]
         by_variant = {v: store.rows(v) for v in names}
         variants = {}
