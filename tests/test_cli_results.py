@@ -91,3 +91,25 @@ def test_a_damaged_result_exits_2_saying_what_is_wrong(meta, why, tmp_path):
     res = CliRunner().invoke(main, ["plot", str(bad), "--out", str(tmp_path / "f.png")])
     assert res.exit_code == 2, res.output  # not an internal error (exit 3)
     assert "not a readable arftc result" in res.output and why in res.output
+
+
+@pytest.mark.parametrize(
+    ("change", "why"),
+    [
+        ({"weird": np.array(["a", "b"])}, "signal 'weird' is not numbers"),
+        ({"y": np.zeros(3)}, "signal 'y' is not numbers on the"),
+        ({"y": "3d"}, "signal 'y' is not numbers on the"),
+        ({"t": np.array(["x"])}, "t is not a 1-D array of times"),
+    ],
+)
+def test_a_result_with_damaged_arrays_exits_2_naming_the_signal(saved, change, why, tmp_path):
+    d, _ = saved
+    with np.load(d / "run.npz", allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    n = arrays["t"].size
+    arrays |= {k: np.zeros((n, 2, 2)) if isinstance(v, str) else v for k, v in change.items()}
+    bad = tmp_path / "run.npz"
+    np.savez(bad, **arrays)
+    for cmd in (["export", str(bad), "--format", "csv"], ["plot", str(bad), "--out", "x.png"]):
+        res = CliRunner().invoke(main, cmd)
+        assert res.exit_code == 2 and why in res.output, res.output

@@ -222,6 +222,14 @@ class Result:
             signals = {k: data[k] for k in data.files if k not in ("t", "__metadata__")}
         if not isinstance(meta, dict):
             raise ValueError(f"{p}: its metadata is not a JSON object")
+        if t.ndim != 1 or t.dtype.kind != "f":
+            raise ValueError(f"{p}: t is not a 1-D array of times (shape {t.shape}, {t.dtype})")
+        for k, v in signals.items():  # each (N,) or (N, k) numbers on the grid of t
+            if v.dtype.kind not in "fiub" or v.ndim not in (1, 2) or v.shape[0] != t.size:
+                raise ValueError(
+                    f"{p}: signal {k!r} is not numbers on the {t.size} times of t "
+                    f"(shape {v.shape}, {v.dtype})"
+                )
         fail = meta.get("failure")
         try:
             failure = Failure(**fail) if fail else None
