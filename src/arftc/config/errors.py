@@ -7,6 +7,7 @@ quote keys that are not bare (``draws."faults[0].onset".high``).
 
 from __future__ import annotations
 
+import datetime as dt
 import difflib
 import json
 import re
@@ -79,8 +80,9 @@ def describe(v: Any) -> str:
     if isinstance(v, dict):
         return "a table"
     kinds = {bool: "a boolean", int: "an integer", float: "a float", str: "a string"}
+    kinds |= {dt.datetime: "a TOML date-time", dt.date: "a TOML date", dt.time: "a TOML time"}
     kind = kinds.get(type(v), f"a {type(v).__name__}")
-    text = repr(v)
+    text = v.isoformat() if isinstance(v, (dt.date, dt.time)) else repr(v)
     return f"{kind} ({text if len(text) <= 40 else text[:37] + '...'})"
 
 
@@ -208,8 +210,10 @@ def _reason(
 ) -> tuple[str, str]:
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
     path = reduce(join, segs, "")
-    if t in _MESSAGES:
-        return path, _MESSAGES[t].format(**ctx, input=got, seen=describe(got))
+    if t in _MESSAGES:  # (a TOML date reached pydantic as a string: described as itself)
+        orig = value_at(doc, segs)
+        seen = describe(orig if isinstance(orig, (dt.date, dt.time)) else got)
+        return path, _MESSAGES[t].format(**ctx, input=got, seen=seen)
     if t in ("extra_forbidden", "unexpected_keyword_argument"):
         node, table = walk(segs[:-1], doc, root)[0], value_at(doc, segs[:-1])
         ts = tables(node, root, table) if node else []
