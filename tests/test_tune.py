@@ -307,3 +307,17 @@ def test_plant_coefficients_in_the_space_and_the_draws(tmp_path):
     with pytest.raises(ScenarioError) as info:
         tune_spec_from_dict(bad, source="t.toml")
     assert "function of the expression grammar" in "\n".join(info.value.lines())
+
+
+def test_a_damaged_study_store_exits_2_naming_it(tmp_path):
+    spec = _write(tmp_path, trials=1)
+    out = tmp_path / "out"
+    cmd = ["tune", str(spec), "--out", str(out), "--no-progress", "--no-test"]
+    assert CliRunner().invoke(main, cmd).exit_code == 0
+    with sqlite3.connect(out / "study.sqlite") as con:  # a study attribute that is not JSON
+        con.execute("UPDATE study_user_attributes SET value_json = '{'")
+    r = CliRunner().invoke(main, cmd)
+    assert r.exit_code == 2 and "study.sqlite: not a readable tuning store" in r.output, r.output
+    (out / "study.sqlite").write_text("not a database\n")
+    r = CliRunner().invoke(main, cmd)
+    assert r.exit_code == 2 and "study.sqlite: not a readable tuning store" in r.output, r.output

@@ -107,17 +107,22 @@ def _sampler(spec: TuneSpec, worker: int) -> Any:
 
 def _open_study(spec: TuneSpec, out: Path, worker: int = 0) -> Any:
     import optuna
+    from sqlalchemy.exc import SQLAlchemyError
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        study_name=spec.name,
-        storage=_storage(out),
-        direction="minimize",
-        sampler=_sampler(spec, worker),
-        pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
-        load_if_exists=True,
-    )
-    digest = study.user_attrs.get("digest")
+    try:
+        study = optuna.create_study(
+            study_name=spec.name,
+            storage=_storage(out),
+            direction="minimize",
+            sampler=_sampler(spec, worker),
+            pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
+            load_if_exists=True,
+        )
+        digest = study.user_attrs.get("digest")
+    except (SQLAlchemyError, ValueError, RecursionError) as exc:  # a damaged or foreign file
+        why = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise TuneError(f"{out / STORE}: not a readable tuning store ({why})") from None
     if digest is None:
         study.set_user_attr("digest", spec.digest())
         study.set_user_attr("spec", spec.doc)
