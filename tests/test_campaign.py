@@ -628,6 +628,11 @@ PARAMETERISED_BASE = Path(__file__).parent.parent / "examples" / "paper_case2_pa
         ("UPDATE meta SET value = '[1]' WHERE key = 'payload'", "'payload' is not a campaign's"),
         ("UPDATE meta SET value = '3' WHERE key = 'sessions'", "'sessions' is not a list"),
         (
+            'UPDATE meta SET value = \'[{"finished": "x", "wall_time": "1"}]\' '
+            "WHERE key = 'sessions'",
+            "session 1 lacks backend, workers",
+        ),
+        (
             "UPDATE meta SET value = '"
             + "[" * 100_000
             + "]" * 100_000

@@ -52,6 +52,21 @@ SCHEMA_VERSION = 1
 """Version of the store's tables (meta ``schema_version``; stores without it are version 1)."""
 
 
+_NUM = (int, float)
+_SESSION: dict[str, Any] = {
+    "finished": str,
+    "backend": str,
+    "workers": int,
+    "done_now": int,
+    "pool_restarts": int,
+    "wall_time": _NUM,
+    "rate": _NUM,
+    "maxrss_self_mib": _NUM,
+    "maxrss_children_mib": _NUM,
+}
+"""The entries of a recorded session (``CampaignReport.to_dict``) and their types."""
+
+
 class StoreError(ValueError):
     """A campaign store that cannot be used: corrupt, foreign, or of a newer schema."""
 
@@ -229,6 +244,11 @@ class Store:
         s = self.get_meta("sessions", [])
         if not (isinstance(s, list) and all(isinstance(x, dict) for x in s)):
             raise StoreError(f"{self.path}: its meta entry 'sessions' is not a list of tables")
+        for i, x in enumerate(s):  # the entries the summary prints
+            bad = [k for k, kind in _SESSION.items() if not isinstance(x.get(k), kind)]
+            if bad:
+                why = f"session {i + 1} lacks {', '.join(bad)} (or they are of another type)"
+                raise StoreError(f"{self.path}: its meta entry 'sessions' is damaged: {why}")
         return s
 
     # -- runs -----------------------------------------------------------------------------
