@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
-from functools import cache
 from typing import Annotated, Any, Literal, Union, get_type_hints
 
 from pydantic import (
@@ -26,6 +25,7 @@ from pydantic import (
 )
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
+from ..config.errors import schema_of
 from ..metrics import FaultMetrics, fault_metrics
 from ..simulate.integrate import Method
 from . import draws
@@ -174,7 +174,6 @@ class CampaignDoc(BaseModel):
     debug: Debug = Field(default_factory=Debug)
 
 
-@cache
 def campaign_schema() -> dict[str, Any]:
     """The JSON Schema of a campaign file."""
-    return CampaignDoc.model_json_schema()
+    return schema_of(CampaignDoc)

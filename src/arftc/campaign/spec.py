@@ -42,7 +42,7 @@ from ..config.errors import join, validate
 from ..config.files import overridden
 from ..scenarios.scenario import Scenario
 from .draws import Draw, draw_run, grid_shape, n_cells, run_seed
-from .file import CampaignDoc, campaign_schema
+from .file import CampaignDoc
 
 __all__ = ["CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
 
@@ -205,7 +205,7 @@ def spec_from_dict(
     ``base_doc`` (the stored base document) skips reading ``campaign.base`` from disk;
     ``probe`` builds each variant's scenario for the first draw of every grid cell.
     """
-    v, problems = validate(CampaignDoc, doc, campaign_schema())
+    v, problems = validate(CampaignDoc, doc)
     if v is None:
         why = "missing: this table is required (with base, seed and runs)"
         raise ScenarioError(source, [(p, why if p == "campaign" else r) for p, r in problems])

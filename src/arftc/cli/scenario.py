@@ -180,6 +180,7 @@ def schema(kind: str, out: str | None) -> None:
     """Print the JSON Schema of scenario (default), campaign, tuning or comparison files, for
     editors (see docs/scenarios.md)."""
     from ..campaign.file import CampaignDoc
+    from ..config.errors import schema_of
     from ..config.scenario import ScenarioDoc
     from ..tune.compare import CompareDoc
     from ..tune.spec import TuneDoc
@@ -190,7 +191,7 @@ def schema(kind: str, out: str | None) -> None:
         "tune": TuneDoc,
         "compare": CompareDoc,
     }
-    text = json.dumps(models[kind].model_json_schema(), indent=2)
+    text = json.dumps(schema_of(models[kind]), indent=2)
     if out is None:
         click.echo(text)
         return

@@ -12,7 +12,7 @@ import difflib
 import json
 import re
 from collections.abc import Iterator, Mapping
-from functools import reduce
+from functools import cache, reduce
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
@@ -24,6 +24,7 @@ __all__ = [
     "ScenarioError",
     "join",
     "problems_of",
+    "schema_of",
     "split_key_path",
     "under",
     "validate",
@@ -296,11 +297,17 @@ def nesting_problem(doc: Any) -> tuple[str, str] | None:
     )
 
 
+@cache
+def schema_of(model: type[BaseModel]) -> dict[str, Any]:
+    """The JSON Schema of a document model (built once per model)."""
+    return model.model_json_schema()
+
+
 def validate(
-    model: type[M], doc: Any, root: dict[str, Any], ctx: dict[str, Any] | None = None
+    model: type[M], doc: Any, ctx: dict[str, Any] | None = None
 ) -> tuple[M | None, list[tuple[str, str]]]:
     """``(model of doc, [])``, defaults filled in, or ``(None, problems)`` (every one found;
-    ``root`` is the model's JSON Schema, for the known keys in messages)."""
+    the model's JSON Schema names the known keys in messages)."""
     if not isinstance(doc, dict):
         return None, [("(document)", f"expected a table, got {describe(doc)}")]
     if deep := nesting_problem(doc):
@@ -309,4 +316,4 @@ def validate(
         text = json.dumps(doc, default=str)
         return model.model_validate_json(text, strict=True, context=ctx), []
     except ValidationError as exc:
-        return None, problems_of(exc, doc, root)
+        return None, problems_of(exc, doc, schema_of(model))

@@ -18,7 +18,6 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, fields
-from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args, get_type_hints
 
@@ -45,7 +44,7 @@ from ..reference import REFERENCE_TYPES
 from ..scenarios.scenario import Scenario
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
-from .errors import ScenarioError, nodes, problems_of, remap, validate
+from .errors import ScenarioError, nodes, problems_of, remap, schema_of, validate
 
 __all__ = [
     "OUTPUT_FORMATS",
@@ -307,10 +306,9 @@ class ScenarioDoc(BaseModel):
     outputs: Outputs = Field(default_factory=Outputs)
 
 
-@cache
 def scenario_schema() -> dict[str, Any]:
     """The JSON Schema of a scenario file."""
-    return ScenarioDoc.model_json_schema()
+    return schema_of(ScenarioDoc)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -333,7 +331,7 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     plant = d.get("plant") if isinstance(d, dict) else None
     dims = {k: plant.get(k) for k in ("n", "q")} if isinstance(plant, dict) else {}
     ctx = {k: v for k, v in dims.items() if type(v) is int and v >= 1}  # x0 and actuators' range
-    doc, problems = validate(ScenarioDoc, d, scenario_schema(), {"build": True, **ctx})
+    doc, problems = validate(ScenarioDoc, d, {"build": True, **ctx})
     if doc is not None:
         built = dict(doc)  # the tables' objects
         try:

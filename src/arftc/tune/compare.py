@@ -84,7 +84,7 @@ def compare_spec_from_dict(
     base_dir: str | Path | None = None,
     trials: int | None = None,
 ) -> CompareSpec:
-    v, problems = validate(CompareDoc, doc, CompareDoc.model_json_schema())
+    v, problems = validate(CompareDoc, doc)
     if v is None:
         raise ScenarioError(source, problems)
     name = v.compare.name

@@ -217,7 +217,7 @@ def tune_spec_from_dict(
     doc: Any, *, source: str = "<tune>", base_dir: str | Path | None = None
 ) -> TuneSpec:
     """Validate a tuning document and build its training and test campaigns."""
-    v, problems = validate(TuneDoc, doc, TuneDoc.model_json_schema())
+    v, problems = validate(TuneDoc, doc)
     if v is None:
         raise ScenarioError(source, problems)
     train: DrawSet = v.train
