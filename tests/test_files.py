@@ -168,3 +168,38 @@ def test_strict_json_and_its_atomic_writer(tmp_path):
     text = path.read_text()
     assert "NaN" not in text and "Infinity" not in text and text.endswith("\n")
     assert json.loads(text) == strict_json(doc)
+
+
+def test_json_is_parsed_with_the_collector_paused(monkeypatch):
+    """As TOML (tests/test_config.py): a document nested past the recursion limit takes the
+    parser there, and no collection may start while it parses; the collector's state is kept."""
+    import gc
+
+    from arftc.core.files import load_json
+
+    parsing, during = [False], []
+    original = json.loads
+
+    def watched(*a, **kw):
+        parsing[0] = True
+        try:
+            return original(*a, **kw)
+        finally:
+            parsing[0] = False
+
+    def record(phase, info):
+        during.append(parsing[0])
+
+    monkeypatch.setattr(json, "loads", watched)
+    old = gc.get_threshold()
+    gc.callbacks.append(record)
+    gc.set_threshold(1)  # a collection at nearly every allocation, were it enabled
+    try:
+        with pytest.raises(RecursionError):
+            load_json("[" * 100_000 + "]" * 100_000)
+        assert load_json('{"a": [1, 2]}') == {"a": [1, 2]}
+        [0 for _ in range(1000)]  # collections run again once it returns
+        assert during and not any(during) and gc.isenabled()
+    finally:
+        gc.set_threshold(*old)
+        gc.callbacks.remove(record)

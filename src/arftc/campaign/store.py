@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
+from ..core.files import load_json
 from ..metrics import FaultMetrics
 
 __all__ = ["METRIC_COLUMNS", "RUN_COLUMNS", "SCHEMA_VERSION", "STORE_NAME", "Store", "StoreError"]
@@ -210,7 +211,7 @@ class Store:
     def _decode(self, text: Any, what: str) -> Any:
         """A JSON column's value; a damaged one is a :class:`StoreError` naming it."""
         try:
-            return json.loads(text)
+            return load_json(text)
         except (TypeError, ValueError, RecursionError) as exc:
             why = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)[:200]
             raise StoreError(f"{self.path}: {what} is damaged (not JSON: {why})") from None

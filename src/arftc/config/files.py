@@ -8,7 +8,6 @@ One override grammar for every command: ``KEY`` is a key path of the scenario fi
 from __future__ import annotations
 
 import copy
-import gc
 import json
 import tomllib
 from collections.abc import Mapping
@@ -18,6 +17,7 @@ from typing import Any
 import tomli_w
 
 from .._version import __version__
+from ..core.files import collector_paused
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
 from .errors import (
@@ -44,19 +44,11 @@ __all__ = [
 
 
 def loads(text: str) -> dict[str, Any]:
-    """``tomllib.loads`` with the cyclic garbage collector paused.
-
-    A document nested deeper than the recursion limit makes the parser reach it (and raise
-    RecursionError, reported as "nested too deeply"); a finaliser the collector ran at that
-    depth could fail as well, as an unraisable exception.
-    """
-    paused = gc.isenabled()
-    gc.disable()
-    try:
+    """``tomllib.loads`` with the collector paused (see
+    :func:`~arftc.core.files.collector_paused`; RecursionError for a document nested past
+    the recursion limit, reported as "nested too deeply")."""
+    with collector_paused():
         return tomllib.loads(text)
-    finally:
-        if paused:
-            gc.enable()
 
 
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:

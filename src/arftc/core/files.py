@@ -1,4 +1,5 @@
 """Atomic output files: written under a temporary name, then renamed over the final one.
+Reading JSON that may be hostile: :func:`load_json`.
 
 A process killed while writing (``kill -9``, a full disk, an exception) leaves at most a
 hidden ``.NAME.part-PID.SUFFIX`` file next to the target, never a partial file under the
@@ -10,6 +11,7 @@ later ``tune``) goes through :func:`atomic_path` or :func:`write_text_atomic`.
 from __future__ import annotations
 
 import enum
+import gc
 import json
 import os
 from collections.abc import Iterator
@@ -23,6 +25,8 @@ __all__ = [
     "json_ready",
     "atomic_path",
     "check_writable",
+    "collector_paused",
+    "load_json",
     "partial_files",
     "strict_json",
     "write_json_atomic",
@@ -174,3 +178,24 @@ def write_json_atomic(final: str | Path, doc: Any) -> Path:
     Path
     """
     return write_text_atomic(final, json.dumps(strict_json(doc), indent=2, allow_nan=False) + "\n")
+
+
+@contextmanager
+def collector_paused() -> Iterator[None]:
+    """The cyclic garbage collector paused inside the block, for parsers that a document
+    nested past the recursion limit takes there (they raise RecursionError): a collection
+    started at that depth would run finalisers that fail as unraisable exceptions."""
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if paused:
+            gc.enable()
+
+
+def load_json(text: str | bytes) -> Any:
+    """``json.loads`` with the collector paused (RecursionError for a document nested too
+    deeply, as json raises it; callers name it)."""
+    with collector_paused():
+        return json.loads(text)

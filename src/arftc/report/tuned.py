@@ -25,7 +25,7 @@ import tomli_w
 
 from .._version import __version__
 from ..config import ScenarioError, read_toml
-from ..core.files import write_text_atomic
+from ..core.files import load_json, write_text_atomic
 
 __all__ = [
     "PACKAGE_RECORD",
@@ -103,10 +103,8 @@ def _pair(v: Any) -> tuple[float, float]:
 
 
 def _read_json(path: Path) -> Any:
-    import json
-
     try:
-        return json.loads(path.read_text())
+        return load_json(path.read_text())
     except FileNotFoundError:
         raise ScenarioError(
             str(path), [("", "no such file (not an `arftc compare` output?)")]

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.files import atomic_path, json_ready
+from ..core.files import atomic_path, json_ready, load_json
 
 __all__ = ["Failure", "Result", "Status"]
 
@@ -215,7 +215,7 @@ class Result:
             raise ValueError(f"{p} is not an .npz archive")
         with np.load(p, allow_pickle=False) as data:
             try:
-                meta = json.loads(str(data["__metadata__"]))
+                meta = load_json(str(data["__metadata__"]))
             except RecursionError:
                 raise ValueError(f"{p}: its metadata is nested too deeply") from None
             t = data["t"]
