@@ -16,6 +16,8 @@ import datetime as _dt
 import hashlib
 import math
 import tomllib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -115,15 +117,22 @@ def _read_json(path: Path) -> Any:
         raise ScenarioError(str(path), [("", "not JSON: nested too deeply")]) from None
 
 
+@contextmanager
+def _refused_as(source: str, what: str) -> Iterator[None]:
+    """A damaged or foreign file's surprise (a list where a table belongs, a string where a
+    number does) as one ScenarioError naming ``source``: ``what (TypeError: ...)``."""
+    try:
+        yield
+    except ScenarioError:
+        raise
+    except (AttributeError, TypeError, KeyError, ValueError) as exc:
+        raise ScenarioError(source, [("", f"{what} ({type(exc).__name__}: {exc})")]) from None
+
+
 def _from_compare_dir(d: Path) -> dict[str, Any]:
     """The record's document built from an ``arftc compare`` output directory."""
-    try:
+    with _refused_as(str(d / "comparison.json"), "not an `arftc compare` output"):
         return _compare_record(d)
-    except (AttributeError, TypeError, KeyError, ValueError) as exc:  # a damaged or foreign file
-        if isinstance(exc, ScenarioError):
-            raise
-        why = f"not an `arftc compare` output ({type(exc).__name__}: {exc})"
-        raise ScenarioError(str(d / "comparison.json"), [("", why)]) from None
 
 
 def _compare_record(d: Path) -> dict[str, Any]:
@@ -206,13 +215,8 @@ def write_tuned_record(compare_dir: str | Path, path: str | Path | None = None) 
 
 
 def _parse(doc: dict[str, Any], source: str) -> TunedConstants:
-    try:
+    with _refused_as(source, "not a tuned record"):
         return _parse_record(doc, source)
-    except (AttributeError, TypeError, KeyError, ValueError) as exc:  # a damaged record
-        if isinstance(exc, ScenarioError):
-            raise
-        why = f"not a tuned record ({type(exc).__name__}: {exc})"
-        raise ScenarioError(source, [("", why)]) from None
 
 
 def _parse_record(doc: dict[str, Any], source: str) -> TunedConstants:
