@@ -1,20 +1,9 @@
-"""The campaign file: a base scenario, distributions over its keys, and variants to compare.
+"""The resolved campaign: a validated campaign file, and every run's scenario from it.
 
-A campaign file is TOML (its tables are the models of :mod:`arftc.campaign.file`; see
-``docs/campaigns.md`` and ``examples/campaign_case2.toml``). Keys inside ``[set]``,
-``[draws]`` and ``[variants.NAME]`` are the scenario key paths of ``arftc run --set``
-(``faults[0].onset``, ``plant.b[0][1]``, ``controller.type``); values are plain TOML
-values, and expression strings stay strings for the scenario loader.
-
-Validation follows the scenario files: every problem is collected and reported as
-``SOURCE: key.path: reason`` in one :class:`~arftc.config.ScenarioError` (the
-CLI exits with code 2). After the structure, each variant's scenario is built for the
-first draw of every grid cell, so a bad key path or value is refused before anything runs.
-
-Each run's scenario document is built in layers, each applied with
-:func:`~arftc.config.files.overridden`: the base; the campaign's ``jit``, ``method`` and
-``time_limit``; ``[set]``; the run's draws; the variant's overrides (so a variant's value
-wins over a drawn one).
+The file's tables are the models of :mod:`arftc.campaign.file` (``docs/campaigns.md``). As in
+scenario files, every problem is collected in one :class:`~arftc.config.ScenarioError`
+(``SOURCE: key.path: reason``; exit 2); after the structure, each variant's scenario is built
+for the first draw of every grid cell, so a bad key path or value is refused before any run.
 """
 
 from __future__ import annotations
@@ -51,9 +40,7 @@ class CampaignError(ValueError):
     """A user error about a campaign that is not a key of its file (e.g. a store mismatch)."""
 
 
-# ---------------------------------------------------------------------------------------------
-# The resolved spec
-# ---------------------------------------------------------------------------------------------
+# -- The resolved spec ------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -123,8 +110,10 @@ class CampaignSpec:
     def scenario_doc(
         self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
     ) -> dict[str, Any]:
-        """The scenario document of one run, unvalidated: the base and the override layers,
-        each named in messages by where it comes from."""
+        """The scenario document of one run, unvalidated: the base, then these layers, each
+        applied with :func:`~arftc.config.files.overridden` and named in messages: the
+        campaign's ``jit``, ``method`` and ``time_limit``; ``[set]``; the run's draws; the
+        variant's overrides (so a variant's value wins over a drawn one)."""
         if variant not in self.variants:
             raise CampaignError(f"no variant {variant!r}; have {', '.join(self.variants)}")
         drawn = self.params(run_id) if params is None else params
@@ -156,9 +145,7 @@ def _layer_path(where: str, path: str) -> str:
     return f"{where}.{join('', path)}" if path else where
 
 
-# ---------------------------------------------------------------------------------------------
-# Reading
-# ---------------------------------------------------------------------------------------------
+# -- Reading ----------------------------------------------------------------------------------
 
 
 def load_spec(

@@ -92,9 +92,7 @@ def hint(word: Any, choices: list[Any]) -> str:
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
-# ---------------------------------------------------------------------------------------------
-# Walking the JSON Schema (for --set paths, the keys a type drops, and known keys)
-# ---------------------------------------------------------------------------------------------
+# -- Walking the JSON Schema (for --set paths, the keys a type drops, and known keys) ---------
 
 
 def variants(node: dict[str, Any], root: dict[str, Any]) -> list[dict[str, Any]]:
@@ -169,9 +167,7 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
     return node, ""
 
 
-# ---------------------------------------------------------------------------------------------
-# pydantic's errors as (key path, reason)
-# ---------------------------------------------------------------------------------------------
+# -- pydantic's errors as (key path, reason) --------------------------------------------------
 
 _EXPECTED = {
     "an integer": "int_type int_from_float",
