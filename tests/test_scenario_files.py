@@ -14,13 +14,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+import tomli_w
 from click.testing import CliRunner
 
 from arftc.cli import main
 from arftc.config import (
     ScenarioError,
     apply_overrides,
-    dump_toml,
     load_scenario,
     scenario_from_dict,
     scenario_to_dict,
@@ -116,7 +116,7 @@ def test_minimal_file_gets_every_default(tmp_path: Path) -> None:
     assert d["outputs"] == {"formats": ["npz", "mat", "csv", "json"], "figure": True}
     # actuators are 1-based in files, 0-based in the library
     assert d["faults"][0]["actuator"] == 2 and sc.faults.faults[0].actuator == 1
-    assert scenario_to_dict(scenario_from_dict(tomllib.loads(dump_toml(d)))) == d
+    assert scenario_to_dict(scenario_from_dict(tomllib.loads(tomli_w.dumps(d)))) == d
 
 
 def test_stuck_basis_defaults_to_the_fault_signals(base: dict[str, Any]) -> None:
@@ -158,7 +158,7 @@ def test_rac_and_other_references_round_trip(base: dict[str, Any]) -> None:
             "onset": 40.0,
             "outside_class": False,  # every default is written
         }
-        text = dump_toml(out)
+        text = tomli_w.dumps(out)
         assert scenario_to_dict(scenario_from_dict(tomllib.loads(text))) == out
 
 
@@ -171,11 +171,11 @@ def test_python_callables_cannot_be_written() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# dump_toml
+# TOML writing (tomli-w): what scenario_toml relies on
 # ---------------------------------------------------------------------------------------------
 
 
-def test_dump_toml_round_trips_tricky_values() -> None:
+def test_toml_writer_round_trips_tricky_values() -> None:
     doc = {
         "s": 'quote " backslash \\ newline \n tab \t bell \x07 del \x7f unicode \u00e9 \U0001f600',
         "a b": 1,
@@ -190,16 +190,16 @@ def test_dump_toml_round_trips_tricky_values() -> None:
         "aot": [{"name": "first", "tbl": {"q": 1}}, {"name": "second"}],
         "empty_table": {},
     }
-    text = dump_toml(doc)
+    text = tomli_w.dumps(doc)
     assert tomllib.loads(text) == doc
-    nan = tomllib.loads(dump_toml({"v": math.nan, "w": [math.nan]}))
+    nan = tomllib.loads(tomli_w.dumps({"v": math.nan, "w": [math.nan]}))
     assert math.isnan(nan["v"]) and math.isnan(nan["w"][0])
 
 
 @pytest.mark.parametrize("bad", [{"v": None}, {"v": object()}, {"v": [1, None]}, {1: 2}])
-def test_dump_toml_refuses_what_toml_cannot_hold(bad: dict) -> None:
+def test_toml_writer_refuses_what_toml_cannot_hold(bad: dict) -> None:
     with pytest.raises(TypeError):
-        dump_toml(bad)
+        tomli_w.dumps(bad)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -499,7 +499,7 @@ def test_invalid_scenario_is_refused(
     d = copy.deepcopy(base)
     mutate(d)
     path = tmp_path / "bad.toml"
-    path.write_text(dump_toml(d))
+    path.write_text(tomli_w.dumps(d))
     _assert_refused(path, key, tmp_path)
 
 
@@ -534,7 +534,7 @@ def test_all_problems_are_reported_together(base: dict[str, Any], tmp_path: Path
     d["controller"]["rbf"][1]["width"] = -1.0
     d["simulation"]["dt"] = 0.0
     path = tmp_path / "many.toml"
-    path.write_text(dump_toml(d))
+    path.write_text(tomli_w.dumps(d))
     res = invoke("validate", str(path))
     assert res.exit_code == 2
     keys = [

@@ -10,7 +10,6 @@ The campaign file's models are in :mod:`arftc.campaign.file` (built on these).
 from .errors import ScenarioError, split_key_path
 from .files import (
     apply_overrides,
-    dump_toml,
     load_scenario,
     parse_sets,
     read_scenario_dict,
@@ -28,7 +27,6 @@ __all__ = [
     "OUTPUT_FORMATS",
     "ScenarioError",
     "apply_overrides",
-    "dump_toml",
     "load_scenario",
     "parse_sets",
     "read_scenario_dict",

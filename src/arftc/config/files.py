@@ -34,7 +34,6 @@ from .scenario import scenario_from_dict, scenario_schema, scenario_to_dict
 
 __all__ = [
     "apply_overrides",
-    "dump_toml",
     "load_scenario",
     "parse_sets",
     "read_scenario_dict",
@@ -177,15 +176,6 @@ def load_scenario(
     return sc
 
 
-def dump_toml(d: Mapping[str, Any]) -> str:
-    """``d`` as a TOML document (``tomllib.loads(dump_toml(d)) == d``); TypeError for values
-    TOML cannot hold."""
-    try:
-        return tomli_w.dumps(d)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(str(exc)) from None
-
-
 def scenario_toml(scenario: Scenario) -> str:
     """The fully resolved scenario as a TOML document with a short explanatory header."""
     header = (
@@ -200,4 +190,4 @@ def scenario_toml(scenario: Scenario) -> str:
         "# Editors: `arftc schema --out scenario.schema.json` and a first line\n"
         "# `#:schema ./scenario.schema.json` (docs/scenarios.md).\n\n"
     )
-    return header + dump_toml(scenario_to_dict(scenario))
+    return header + tomli_w.dumps(scenario_to_dict(scenario))
