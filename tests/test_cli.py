@@ -104,3 +104,29 @@ def test_validate_refuses_a_campaign_over_the_runs_limit(tmp_path):
     res = invoke("validate", str(big))
     assert res.exit_code == 2, res.output
     assert "campaign.runs:" in res.output and "above the limit" in res.output
+
+
+def test_list_aligns_every_description_after_the_longest_id():
+    from arftc.scenarios.builtin import BUILTIN
+
+    res = invoke("list")
+    assert res.exit_code == 0
+    lines = res.output.splitlines()
+    assert [line.split()[0] for line in lines] == list(BUILTIN)
+    starts = {len(line) - len(line.split(None, 1)[1]) for line in lines}
+    assert len(starts) == 1 and min(starts) > max(map(len, BUILTIN))
+
+
+@pytest.mark.parametrize(
+    ("given", "suggested"),
+    [("case2", "paper-case2-v1"), ("CASE1", "paper-case1-v1"), ("papr-case3-v1", "paper-case3-v1")],
+)
+def test_an_unknown_scenario_id_suggests_built_in_ones(given, suggested):
+    res = invoke("show", given)
+    assert res.exit_code == 2
+    assert f"did you mean {suggested!r}" in res.output and "arftc list" in res.output
+
+
+def test_an_unknown_file_suggests_nothing():
+    res = invoke("show", "galaxy-far-away.toml")
+    assert res.exit_code == 2 and "did you mean" not in res.output

@@ -36,8 +36,9 @@ def list_cmd() -> None:
     """List the built-in scenarios."""
     from ..scenarios.builtin import BUILTIN
 
+    width = max(map(len, BUILTIN))
     for sid, make in BUILTIN.items():
-        click.echo(f"{sid:28s} {make().description}")
+        click.echo(f"{sid:{width}s}  {make().description}")
 
 
 @main.command()

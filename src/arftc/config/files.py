@@ -8,6 +8,7 @@ One override grammar for every command: ``KEY`` is a key path of the scenario fi
 from __future__ import annotations
 
 import copy
+import difflib
 import json
 import tomllib
 from collections.abc import Mapping
@@ -74,7 +75,9 @@ def read_scenario_dict(path_or_id: str | Path) -> tuple[dict[str, Any], str]:
     if src in BUILTIN:
         return scenario_to_dict(get_builtin(src)), src
     if not Path(src).exists():
-        reason = f"no such file, and not a built-in scenario ID (built-in: {', '.join(BUILTIN)})"
+        like = [b for b in BUILTIN if src.lower() in b] or difflib.get_close_matches(src, BUILTIN)
+        hint = f"; did you mean {' or '.join(map(repr, like[:3]))}?" if like else ""
+        reason = f"no such file, and not a built-in scenario ID{hint} (see `arftc list`)"
         raise ScenarioError(src, [("", reason)])
     return read_toml(src, "scenario file"), src
 
