@@ -150,7 +150,7 @@ seed = 1
         UserWarning, match=r"success.settle = 5 s is not before the runs' t_final = 2 s"
     ):
         load_spec(p)
-    p.write_text(text.format(t=6.0))
+    p.write_text(text.format(t=40.0))  # after the fault (30 s) and settle: no warning
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         load_spec(p)

@@ -3,6 +3,7 @@
 The curated public API; everything else lives in its own module.
 """
 
+from ._validation import ConfigError, ExpressionWarning, HorizonWarning
 from ._version import __version__
 from .blocks import DynamicGain, KFilters, Nussbaum, RBFNetwork, SwitchingSigma
 from .controllers import ARFTC, ARFTCParameters, Controller
@@ -25,12 +26,15 @@ __all__ = [
     "ARFTC",
     "ARFTCParameters",
     "ClosedLoop",
+    "ConfigError",
     "Controller",
     "DynamicGain",
     "ExpressionReference",
+    "ExpressionWarning",
     "Failure",
     "FaultSchedule",
     "Healthy",
+    "HorizonWarning",
     "KFilters",
     "KnownModel",
     "LossOfEffectiveness",

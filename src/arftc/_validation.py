@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "ExpressionWarning"]
+__all__ = ["ConfigError", "ExpressionWarning", "HorizonWarning"]
 
 
 class ConfigError(ValueError):
@@ -16,3 +16,8 @@ class ConfigError(ValueError):
 
 class ExpressionWarning(UserWarning):
     """An expression that is finite on part of its sampled domain only (see the message)."""
+
+
+class HorizonWarning(UserWarning):
+    """A part of a valid scenario that cannot act within its horizon (a fault whose onset is
+    not before ``t_final``)."""

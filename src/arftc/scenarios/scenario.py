@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -9,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import ConfigError
+from .._validation import ConfigError, HorizonWarning
 from ..controllers.base import Controller
 from ..faults import FaultSchedule
 from ..plant import Plant
@@ -63,6 +64,15 @@ class Scenario:
                 raise ConfigError(
                     f"x0[{i}]",
                     f"{v:g} is beyond simulation.max_state = {bound:g} (the bound of divergence)",
+                )
+        t_final = self.options.t_final
+        for j, f in enumerate(self.faults.faults):  # a run cannot show what was meant to be tested
+            if f.onset >= t_final:
+                warnings.warn(
+                    f"faults[{j}].onset = {f.onset:g} s is not before simulation.t_final = "
+                    f"{t_final:g} s: this fault never acts",
+                    HorizonWarning,
+                    stacklevel=3,
                 )
 
     @cached_property

@@ -1,0 +1,50 @@
+"""The runnable scenario (arftc.scenarios): checks made when it is built."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import pytest
+from click.testing import CliRunner
+
+from arftc import (
+    FaultSchedule,
+    HorizonWarning,
+    LossOfEffectiveness,
+    Scenario,
+    SimulationOptions,
+)
+from arftc.cli import main
+from arftc.scenarios.builtin import get_builtin
+
+
+def _with_horizon(t_final: float) -> Scenario:
+    sc = get_builtin("paper-case2-v1")  # u1 stuck from 30 s; a loss of u2 added at 5 s
+    loe = LossOfEffectiveness(actuator=1, onset=5.0, eta=0.5)
+    faults = FaultSchedule((loe, *sc.faults.faults), sc.plant.q)
+    opts = SimulationOptions(**{**sc.options.to_config(), "t_final": t_final})
+    return replace(sc, faults=faults, options=opts)
+
+
+@pytest.mark.parametrize("t_final", [20.0, 30.0])  # at t_final: it would act on no interval
+def test_a_fault_after_the_horizon_warns_naming_it(t_final):
+    with pytest.warns(HorizonWarning) as seen:
+        _with_horizon(t_final)
+    assert [str(w.message) for w in seen] == [
+        f"faults[1].onset = 30 s is not before simulation.t_final = {t_final:g} s: "
+        "this fault never acts"
+    ]
+
+
+def test_faults_inside_the_horizon_do_not_warn():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _with_horizon(30.5)
+
+
+@pytest.mark.filterwarnings("default::arftc.HorizonWarning")  # (the suite ignores it)
+def test_validate_reports_it_as_a_warning_and_still_accepts_the_file():
+    res = CliRunner().invoke(main, ["validate", "paper-case2-v1", "--set", "simulation.t_final=20"])
+    assert res.exit_code == 0
+    assert "warning: faults[0].onset = 30 s is not before" in res.stderr
