@@ -24,7 +24,7 @@ import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -107,31 +107,38 @@ def _sampler(spec: TuneSpec, worker: int) -> Any:
 
 def _open_study(spec: TuneSpec, out: Path, worker: int = 0) -> Any:
     import optuna
-    from sqlalchemy.exc import SQLAlchemyError
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    try:
+    _check_tables(out)
+    sampler = _sampler(spec, worker)
+    pruner = optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0)
+    try:  # every read of the store's contents is here, before any trial is run
+        storage = _storage(out)
         study = optuna.create_study(
             study_name=spec.name,
-            storage=_storage(out),
+            storage=storage,
             direction="minimize",
-            sampler=_sampler(spec, worker),
-            pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
+            sampler=sampler,
+            pruner=pruner,
             load_if_exists=True,
         )
         digest = study.user_attrs.get("digest")
-    except (SQLAlchemyError, ValueError, RecursionError) as exc:  # a damaged or foreign file
-        why = " ".join(str(exc).split())[:200] or type(exc).__name__
-        raise TuneError(f"{out / STORE}: not a readable tuning store ({why})") from None
-    if digest is None:
-        study.set_user_attr("digest", spec.digest())
-        study.set_user_attr("spec", spec.doc)
-        study.set_user_attr("version", __version__)
-    elif digest != spec.digest():
+        # from the store itself: the study's cache keeps one trial per number
+        trials = storage.get_all_trials(storage.get_study_id_from_name(spec.name), deepcopy=False)
+    except _damage() as exc:  # a damaged or foreign file
+        why = " ".join(str(exc).split())[:200]
+        raise _unreadable(out, why or f"a row Optuna cannot decode: {type(exc).__name__}") from None
+    _check_study(study, digest, len(trials), out)
+    if digest is not None and digest != spec.digest():  # before its trials: [space] may differ
         raise TuneError(
             f"{out / STORE} holds a study of another tuning file (or other settings); "
             "use a new --out directory, or the file it was made with"
         )
+    _check_trials(trials, spec.space, out)
+    if digest is None:
+        study.set_user_attr("digest", spec.digest())
+        study.set_user_attr("spec", spec.doc)
+        study.set_user_attr("version", __version__)
     return study
 
 
@@ -373,6 +380,118 @@ def finish(
     write_text_atomic(out / "summary.md", summary(spec, res))
     _plots(study, out)
     return res
+
+
+# ---------------------------------------------------------------------------------------------
+# A damaged store: refused when it is opened, naming what is wrong
+# ---------------------------------------------------------------------------------------------
+
+
+def _unreadable(out: Path, why: str) -> TuneError:
+    return TuneError(f"{out / STORE}: not a readable tuning store ({why})")
+
+
+def _damage() -> tuple[type[BaseException], ...]:
+    """What decoding a damaged store raises in Optuna and SQLAlchemy.
+
+    SQL errors; bad JSON or datetimes (``ValueError``); a name outside an enum (SQLAlchemy's
+    ``LookupError``); JSON of the wrong shape (``TypeError``, ``KeyError``); a NULL value
+    (Optuna asserts it is not); JSON nested too deep (``RecursionError``).
+    """
+    from sqlalchemy.exc import SQLAlchemyError
+
+    return (SQLAlchemyError, ValueError, TypeError, LookupError, AssertionError, RecursionError)
+
+
+def _check_study(study: Any, digest: Any, n_trials: int, out: Path) -> None:
+    """The study's own rows: its direction and the digest of its tuning file."""
+    from optuna.study import StudyDirection
+
+    if study.directions != [StudyDirection.MINIMIZE]:  # optuna keeps a loaded study's
+        names = ", ".join(d.name.lower() for d in study.directions)
+        raise _unreadable(out, f"the study's direction is {names}, not minimize")
+    if digest is None and n_trials:  # adopting it would mix its trials with another file's
+        raise _unreadable(out, f"{n_trials} trial(s) but no study attribute 'digest'")
+    if digest is not None and not isinstance(digest, str):
+        raise _unreadable(out, f"study attribute 'digest' = {digest!r:.60} is not a string")
+
+
+def _check_tables(out: Path) -> None:
+    """Refuse a store that lacks some of Optuna's tables.
+
+    Optuna creates missing tables when it opens a store, so a dropped table would otherwise
+    come back empty: its trials silently without values, parameters or attributes.
+    """
+    import sqlite3
+
+    from optuna.storages._rdb.models import BaseModel  # the tables of Optuna's schema
+
+    path = out / STORE
+    if not path.exists():
+        return
+    try:  # not read-only: a killed study's journal is rolled back, as Optuna would
+        with closing(sqlite3.connect(path, timeout=120)) as con:
+            rows = con.execute("SELECT name FROM sqlite_master WHERE type = 'table'").fetchall()
+    except sqlite3.Error as exc:
+        raise _unreadable(out, str(exc) or type(exc).__name__) from None
+    missing = sorted(set(BaseModel.metadata.tables) - {r[0] for r in rows})
+    if rows and missing:  # no table at all: a new, empty store
+        raise _unreadable(out, f"missing table(s) {', '.join(missing)}")
+
+
+def _check_trials(trials: list[Any], space: dict[str, dict[str, Any]], out: Path) -> None:
+    """Every trial holds what the study's code reads back: numbers, values, parameters of
+    ``space`` and the ``feasible`` attribute (a store can open fine and hold damaged rows)."""
+    numbers = [t.number for t in trials]
+    if numbers != list(range(len(trials))):  # e.g. a duplicate: the plots index by number
+        raise _unreadable(out, f"trial numbers {numbers[:10]} are not 0, 1, 2, ...")
+    for t in trials:
+        why = _trial_problem(t, space)
+        if why is not None:
+            raise _unreadable(out, f"trial {t.number}: {why}")
+
+
+def _trial_problem(t: Any, space: dict[str, dict[str, Any]]) -> str | None:
+    """What is wrong with one stored trial, or None."""
+    from optuna.trial import TrialState
+
+    told = t.state in (TrialState.COMPLETE, TrialState.PRUNED)  # every attribute was set
+    if t.state == TrialState.COMPLETE and not (
+        t.values is not None and len(t.values) == 1 and _finite(t.values[0])
+    ):  # the objective's scores are finite: a failed run scores a graded penalty
+        return f"value {t.values!r:.60} is not one finite number"
+    for key, value in t.params.items():
+        if key not in space:
+            return f"parameter {key!r} is not in [space]"
+        if t.distributions[key] != _distribution(space[key]):
+            return f"parameter {key!r} has the distribution {t.distributions[key]}, not [space]'s"
+        if not _in_space(value, space[key]):
+            return f"parameter {key!r} = {value!r:.60} is outside [space]"
+    if told and (missing := [k for k in space if k not in t.params]):
+        return f"no parameter {', '.join(map(repr, missing))}"
+    feasible = t.user_attrs.get("feasible")
+    if (told or feasible is not None) and not isinstance(feasible, bool):
+        return f"user attribute 'feasible' = {feasible!r:.60} is not true or false"
+    return None
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _distribution(e: dict[str, Any]) -> Any:
+    """The Optuna distribution :func:`_suggest` samples ``e`` (a ``[space]`` entry) from."""
+    from optuna.distributions import CategoricalDistribution, FloatDistribution
+
+    if e["values"] is not None:
+        return CategoricalDistribution(e["values"])
+    return FloatDistribution(e["low"], e["high"], log=e["log"])
+
+
+def _in_space(value: Any, e: dict[str, Any]) -> bool:
+    if e["values"] is not None:
+        return bool(value in e["values"])
+    return _finite(value) and e["low"] <= value <= e["high"]
 
 
 # ---------------------------------------------------------------------------------------------
