@@ -5,11 +5,13 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import sqlite3
 import subprocess
 import sys
 import time
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -321,3 +323,147 @@ def test_a_damaged_study_store_exits_2_naming_it(tmp_path):
     (out / "study.sqlite").write_text("not a database\n")
     r = CliRunner().invoke(main, cmd)
     assert r.exit_code == 2 and "study.sqlite: not a readable tuning store" in r.output, r.output
+
+
+# ---------------------------------------------------------------------------------------------
+# A store that opens but holds damaged rows: refused by name (exit 2), before any trial
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tuned_store(tmp_path_factory) -> tuple[list[str], Path]:
+    """A finished two-trial study: (the CLI arguments after ``--out``, its directory)."""
+    d = tmp_path_factory.mktemp("store")
+    out = d / "out"
+    args = [str(_write(d, trials=2)), "--no-progress", "--no-test"]
+    r = CliRunner().invoke(main, ["tune", *args[:1], "--out", str(out), *args[1:]])
+    assert r.exit_code == 0, r.output
+    return args, out
+
+
+T1 = "(SELECT trial_id FROM trials WHERE number = 1)"  # the second trial's row id
+C0 = f"trial_id = {T1} AND param_name = 'controller.c[0]'"
+FEASIBLE = "UPDATE trial_user_attributes SET value_json = '{v}' " + (
+    f"WHERE key = 'feasible' AND trial_id = {T1}"
+)
+DAMAGES = {
+    # what used to end in an internal error (exit 3) on resuming or reporting
+    "attribute not JSON": (FEASIBLE.format(v="{"), "Expecting property name"),
+    "distribution of the wrong shape": (
+        f"UPDATE trial_params SET distribution_json = '[1]' WHERE {C0}",
+        "list indices",
+    ),
+    "distribution unknown": (
+        f"""UPDATE trial_params SET distribution_json = '{{"name": "No", "attributes": {{}}}}'
+        WHERE {C0}""",
+        "Unknown distribution class: No",
+    ),
+    "value NULL": (
+        f"UPDATE trial_values SET value = NULL WHERE trial_id = {T1}",
+        "a row Optuna cannot decode: AssertionError",
+    ),
+    "value text": (
+        f"UPDATE trial_values SET value = 'abc' WHERE trial_id = {T1}",
+        "trial 1: value ['abc'] is not one finite number",
+    ),
+    "value missing": (
+        f"DELETE FROM trial_values WHERE trial_id = {T1}",
+        "trial 1: value None is not one finite number",
+    ),
+    "two values": (
+        "INSERT INTO trial_values (trial_id, objective, value, value_type) "
+        f"VALUES ({T1}, 1, 1.0, 'FINITE')",
+        "trial 1: value [",
+    ),
+    "value type unknown": (
+        f"UPDATE trial_values SET value_type = 'WEIRD' WHERE trial_id = {T1}",
+        "'WEIRD' is not among the defined enum values",
+    ),
+    "state unknown": (
+        f"UPDATE trials SET state = 'WEIRD' WHERE trial_id = {T1}",
+        "'WEIRD' is not among the defined enum values",
+    ),
+    "number repeated": (
+        f"UPDATE trials SET number = 0 WHERE trial_id = {T1}",
+        "trial numbers [0, 0] are not 0, 1, 2, ...",
+    ),
+    "datetime": (
+        f"UPDATE trials SET datetime_start = 'x' WHERE trial_id = {T1}",
+        "Invalid isoformat string",
+    ),
+    "intermediate value type": (
+        "UPDATE trial_intermediate_values SET intermediate_value_type = 'WEIRD'",
+        "'WEIRD' is not among the defined enum values",
+    ),
+    "direction unknown": (
+        "UPDATE study_directions SET direction = 'SIDEWAYS'",
+        "'SIDEWAYS' is not among",
+    ),
+    "attribute too deep": (
+        FEASIBLE.format(v="[" * 100_000 + "]" * 100_000),
+        "maximum recursion depth exceeded",
+    ),
+    # what used to be read as if it were right (exit 0, wrong outputs)
+    "feasible a string": (
+        FEASIBLE.format(v='"yes"'),
+        "trial 1: user attribute 'feasible' = 'yes' is not true or false",
+    ),
+    "feasible a list": (
+        FEASIBLE.format(v="[1]"),
+        "trial 1: user attribute 'feasible' = [1] is not true or false",
+    ),
+    "parameter outside [space]": (
+        f"UPDATE trial_params SET param_value = 99 WHERE {C0}",
+        "trial 1: parameter 'controller.c[0]' = 99.0 is outside [space]",
+    ),
+    "parameter of another distribution": (
+        f"""UPDATE trial_params SET distribution_json = '{{"name": "FloatDistribution",
+        "attributes": {{"step": null, "low": 0.1, "high": 200.0, "log": false}}}}' WHERE {C0}""",
+        "trial 1: parameter 'controller.c[0]' has the distribution FloatDistribution(",
+    ),
+    "parameter missing": (f"DELETE FROM trial_params WHERE {C0}", "trial 1: no parameter"),
+    "value infinite": (
+        f"UPDATE trial_values SET value = NULL, value_type = 'INF_NEG' WHERE trial_id = {T1}",
+        "trial 1: value [-inf] is not one finite number",
+    ),
+    "direction maximize": (
+        "UPDATE study_directions SET direction = 'MAXIMIZE'",
+        "the study's direction is maximize, not minimize",
+    ),
+    "digest a number": (
+        "UPDATE study_user_attributes SET value_json = '3' WHERE key = 'digest'",
+        "study attribute 'digest' = 3 is not a string",
+    ),
+    "digest missing": (
+        "DELETE FROM study_user_attributes WHERE key = 'digest'",
+        "2 trial(s) but no study attribute 'digest'",
+    ),
+    "table dropped": ("DROP TABLE trial_values", "missing table(s) trial_values"),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGES))
+def test_a_store_with_damaged_rows_exits_2_naming_it_and_the_problem(tuned_store, tmp_path, damage):
+    args, made = tuned_store
+    out = tmp_path / "out"
+    shutil.copytree(made, out)
+    sql, why = DAMAGES[damage]
+    with closing(sqlite3.connect(out / "study.sqlite")) as con, con:
+        con.executescript(sql)
+    before = (out / "study.sqlite").read_bytes()
+    r = CliRunner().invoke(main, ["tune", args[0], "--out", str(out), *args[1:]])
+    lines = r.output.strip().splitlines()
+    assert r.exit_code == 2 and len(lines) == 1, r.output
+    assert lines[0].startswith(f"error: {out / 'study.sqlite'}: not a readable tuning store (")
+    assert why in lines[0], lines[0]
+    assert (out / "study.sqlite").read_bytes() == before  # refused before anything is written
+
+
+def test_an_undamaged_copy_of_the_store_resumes(tuned_store, tmp_path):
+    """The damage tests' control: their copy of the store is read and reported as it is."""
+    args, made = tuned_store
+    out = tmp_path / "out"
+    shutil.copytree(made, out)
+    r = CliRunner().invoke(main, ["tune", args[0], "--out", str(out), *args[1:]])
+    assert r.exit_code == 0, r.output
+    assert (out / "best.toml").read_text() == (made / "best.toml").read_text()
