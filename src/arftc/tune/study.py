@@ -424,8 +424,10 @@ def _check_tables(out: Path) -> None:
     """
     import sqlite3
 
-    from optuna.storages._rdb.models import BaseModel  # the tables of Optuna's schema
-
+    try:  # Optuna's schema is a private module: without it, this check is skipped
+        from optuna.storages._rdb.models import BaseModel
+    except ImportError:  # pragma: no cover - depends on the Optuna version
+        return
     path = out / STORE
     if not path.exists():
         return
