@@ -429,9 +429,10 @@ def test_as_list_and_theta_config():
 
 # -- validation ----------------------------------------------------------------------
 def _field(fn: Any) -> str:
+    """The key ``fn``'s ConfigError names, without an entry's index (``c[1]`` is ``c``)."""
     with pytest.raises(ConfigError) as info:
         fn()
-    return info.value.field
+    return re.sub(r"\[\d+\]$", "", info.value.field)
 
 
 @pytest.mark.parametrize("kind", ["ARFTC", "RAC"])

@@ -219,7 +219,7 @@ def test_running_mean_k2cos_matches_closed_form():
 def test_unknown_kind_rejected(kind):
     with pytest.raises(ConfigError) as exc:
         Nussbaum(kind)
-    assert exc.value.field == "nussbaum"
+    assert exc.value.field == "nussbaum.kind"
     assert repr(kind) in exc.value.reason
 
 

@@ -233,14 +233,14 @@ def test_of_vector_zero_inside_half_radius():
 def test_rejects_bad_sigma0(sigma0):
     with pytest.raises(ConfigError) as exc:
         SwitchingSigma(sigma0, M)
-    assert exc.value.field == "sigma0"
+    assert exc.value.field == "sigma.sigma0"
 
 
 @pytest.mark.parametrize("m", [0.0, -1.0, np.nan, np.inf])
 def test_rejects_bad_M(m):
     with pytest.raises(ConfigError) as exc:
         SwitchingSigma(SIGMA0, m)
-    assert exc.value.field == "M"
+    assert exc.value.field == "sigma.M"
 
 
 # ---------------------------------------------------------------------------

@@ -1,27 +1,65 @@
-"""Field types shared by the configurable dataclasses (a bottom module: pydantic only).
+"""Field types shared by the configurable dataclasses (a bottom module: pydantic and numpy).
 
 The domain dataclasses declare their parameters with these annotations; pydantic reads
-them to validate configuration files and to write their JSON Schema, so each constraint
-is written once, next to the parameter it constrains.
+them to validate configuration files and to write their JSON Schema, and
+:func:`check_fields` to validate the objects built in Python, so each constraint is written
+once, next to the parameter it constrains.
 """
 
-from typing import Annotated, Any, Union
+import datetime as dt
+from dataclasses import fields
+from functools import cache
+from typing import Annotated, Any, Literal, Union, get_type_hints
 
-from pydantic import ConfigDict, Discriminator, Field, Tag
+import numpy as np
+from pydantic import (
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    TypeAdapter,
+    ValidationError,
+)
 from typing_extensions import TypedDict
 
-__all__ = ["CONFIG", "Expr", "Finite", "NonNegative", "PerStep", "Positive", "ThetaInit"]
+from ._validation import ConfigError
+
+__all__ = [
+    "CONFIG",
+    "MESSAGES",
+    "Expr",
+    "Finite",
+    "NonNegative",
+    "PerStep",
+    "Positive",
+    "Sign",
+    "ThetaInit",
+    "check_fields",
+    "describe",
+]
 
 CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False, arbitrary_types_allowed=True)
 """``__pydantic_config__`` of every configurable dataclass: unknown keys and inf/nan refused."""
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+# strict: a boolean is no number (an integer is), from Python as in files
+Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False, strict=True)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)]
+
+
+def _no_boolean(v: Any) -> Any:
+    if isinstance(v, bool):  # True == 1 would pass the literal
+        raise ValueError(f"must be 1 or -1, got {v!r}")
+    return v
+
+
+Sign = Annotated[Literal[1, -1], BeforeValidator(_no_boolean)]
+"""A known sign, +1 or -1 (of ``kappa_m``, the control direction)."""
 
 
 def _shape(v: Any) -> str:
-    if isinstance(v, (list, tuple)):
+    if isinstance(v, (list, tuple)) or getattr(v, "ndim", 0) > 0:  # (or a numpy array)
         return "array"
     return "table" if isinstance(v, dict) else "number"
 
@@ -59,3 +97,108 @@ ThetaInit = Annotated[
     Discriminator(_shape),
 ]
 """``theta_hat0``: the full vector or a table of blocks ``{W, kappa, mu, nu}``."""
+
+
+# -- the reasons of pydantic's errors, and objects validated against their fields ------------
+
+
+def describe(v: Any) -> str:
+    if isinstance(v, list):
+        return f"an array of {len(v)} entries"
+    if isinstance(v, dict):
+        return "a table"
+    kinds = {bool: "a boolean", int: "an integer", float: "a float", str: "a string"}
+    kinds |= {dt.datetime: "a TOML date-time", dt.date: "a TOML date", dt.time: "a TOML time"}
+    kind = kinds.get(type(v), f"a {type(v).__name__}")
+    text = v.isoformat() if isinstance(v, (dt.date, dt.time)) else repr(v)
+    return f"{kind} ({text if len(text) <= 40 else text[:37] + '...'})"
+
+
+_EXPECTED = {
+    "an integer": "int_type int_from_float",
+    "a number": "float_type",
+    "true or false": "bool_type",
+    "a string": "string_type",
+    "an array": "list_type tuple_type",
+    "a table": "dict_type model_type dataclass_type model_attributes_type",
+}
+MESSAGES = {  # formatted with the error's ctx, its input and ``seen`` (the input described)
+    **{t: f"expected {kind}, got {{seen}}" for kind, ts in _EXPECTED.items() for t in ts.split()},
+    "missing": "missing: this key is required",
+    "greater_than": "must be > {gt:g}, got {input:g}",
+    "greater_than_equal": "must be >= {ge:g}, got {input:g}",
+    "less_than": "must be < {lt:g}, got {input:g}",
+    "less_than_equal": "must be <= {le:g}, got {input:g}",
+    "finite_number": "must be finite, got {input}",
+    "too_short": "needs at least {min_length} entries, got {actual_length}",
+    "string_pattern_mismatch": "{input!r} is not allowed: use letters, digits, '.', '_' and '-'",
+}
+_TAGS = {"number", "array", "table", "string"}
+"""The union tags above: segments of pydantic's error locations that are no keys."""
+
+
+@cache
+def _adapters(cls: Any) -> dict[str, TypeAdapter[Any]]:
+    hints = get_type_hints(cls, include_extras=True)
+    return {
+        f.name: TypeAdapter(hints[f.name])
+        for f in fields(cls)
+        if f.init and not f.name.startswith("_")
+    }
+
+
+def check_fields(obj: Any, prefix: str, skip: tuple[str, ...] = ()) -> None:
+    """Validate a dataclass's public init fields against their annotations, in place.
+
+    The ranges declared on the fields (``gamma_W: NonNegative``) hold for objects built in
+    Python as for files, with no second list of checks. Values are normalised as a file's
+    are (a list of numbers becomes a tuple of floats, a table the dataclass it describes).
+    ``skip`` names fields that Python may also give as what no file holds (a callable).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``prefix.field`` (and the entry, ``prefix.field[1]``) and the reason.
+    """
+    for name, adapter in _adapters(obj.__class__).items():
+        if name in skip:
+            continue
+        try:
+            value = adapter.validate_python(_as_vector(getattr(obj, name)))
+        except ValidationError as exc:
+            raise _refused(exc, f"{prefix}.{name}" if prefix else name) from None
+        object.__setattr__(obj, name, value)
+
+
+def _as_vector(v: Any) -> Any:
+    """A row or a column of numbers (1 x n or n x 1, as MATLAB and .mat files give vectors)
+    as a flat list; anything else unchanged."""
+    if isinstance(v, (list, tuple)) or getattr(v, "ndim", 0) > 1:
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return v
+        if a.ndim > 1 and a.size == max(a.shape):
+            return a.ravel().tolist()
+    return v
+
+
+def _refused(exc: ValidationError, path: str) -> ConfigError:
+    e = exc.errors(include_url=False)[0]
+    ctx, got = e.get("ctx") or {}, e.get("input")
+    if isinstance(ctx.get("error"), ConfigError):  # a nested object's own refusal
+        return ctx["error"]
+    for seg in e["loc"]:
+        if isinstance(seg, int) or seg not in _TAGS:
+            path += f"[{seg}]" if isinstance(seg, int) else f".{seg}"
+    if e["type"] == "literal_error":
+        return ConfigError(path, f"must be {ctx.get('expected')}, got {got!r}")
+    if e["type"] == "value_error":
+        return ConfigError(path, str(ctx.get("error")))
+    if e["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
+        return ConfigError(path, "unknown key")
+    if e["type"] == "union_tag_invalid":  # the tags of the unions above: what a value is
+        return ConfigError(path, f"expected {ctx.get('expected_tags')}, got {describe(got)}")
+    if e["type"] in MESSAGES:
+        return ConfigError(path, MESSAGES[e["type"]].format(**ctx, input=got, seen=describe(got)))
+    return ConfigError(path, f"{e['msg']}, got {describe(got)}")

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, Literal
 
 import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Expr, Positive
+from .._fields import CONFIG, Expr, Positive, check_fields
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
 
@@ -51,17 +51,9 @@ class DynamicGain:
     kappa: Positive = 0.5
     gamma: Expr = "y^2"
     l0: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 1.0
-    LAWS: ClassVar[tuple[str, ...]] = ("bounded", "literal", "constant")
 
     def __post_init__(self) -> None:
-        if self.law not in self.LAWS:
-            raise ConfigError(
-                "dynamic_gain.law", f"unknown law {self.law!r}; choose from {self.LAWS}"
-            )
-        if not (np.isfinite(self.kappa) and self.kappa > 0):
-            raise ConfigError("dynamic_gain.kappa", "must be finite and > 0")
-        if not (np.isfinite(self.l0) and self.l0 >= 1.0):
-            raise ConfigError("dynamic_gain.l0", "must be >= 1")
+        check_fields(self, "dynamic_gain", skip=("gamma",))  # (a callable from Python)
         fn = SymbolicFunction([self.gamma], (1, 1), ("y",), "dynamic_gain.gamma")
         object.__setattr__(self, "_gamma_fn", fn)
         y = ca.SX.sym("y")

@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, get_args
 
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG
-from .._validation import ConfigError
+from .._fields import CONFIG, check_fields
 
 __all__ = ["Nussbaum"]
 
 
 def _lib(k: Any) -> Any:
     return ca if isinstance(k, (ca.SX, ca.MX, ca.DM)) else np
+
+
+Kind = Literal["k2cos", "k2sin", "exp_cos"]
+"""The Nussbaum functions of :class:`Nussbaum`."""
 
 
 @dataclass(frozen=True)
@@ -37,12 +40,11 @@ class Nussbaum:
     """
 
     __pydantic_config__ = CONFIG
-    kind: Literal["k2cos", "k2sin", "exp_cos"] = "k2cos"
-    KINDS: ClassVar[tuple[str, ...]] = ("k2cos", "k2sin", "exp_cos")
+    kind: Kind = "k2cos"
+    KINDS: ClassVar[tuple[str, ...]] = get_args(Kind)
 
     def __post_init__(self) -> None:
-        if self.kind not in self.KINDS:
-            raise ConfigError("nussbaum", f"unknown kind {self.kind!r}; choose one of {self.KINDS}")
+        check_fields(self, "nussbaum")
 
     def __call__(self, k: Any) -> Any:
         m = _lib(k)

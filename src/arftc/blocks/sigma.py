@@ -8,8 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, NonNegative, Positive
-from .._validation import ConfigError
+from .._fields import CONFIG, NonNegative, Positive, check_fields
 
 __all__ = ["SwitchingSigma"]
 
@@ -44,10 +43,7 @@ class SwitchingSigma:
     smooth: bool = True
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.sigma0) and self.sigma0 >= 0):
-            raise ConfigError("sigma0", "must be finite and >= 0")
-        if not (np.isfinite(self.M) and self.M > 0):
-            raise ConfigError("M", "must be finite and > 0")
+        check_fields(self, "sigma")
 
     def __call__(self, s: Any) -> Any:
         """sigma as a function of the norm ``s = ||thetahat||``."""

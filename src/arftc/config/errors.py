@@ -18,6 +18,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
 
+from .._fields import MESSAGES, describe
 from .._validation import ConfigError
 
 __all__ = [
@@ -73,18 +74,6 @@ def split_key_path(path: str) -> list[str | int] | None:
     if not re.fullmatch(r"[A-Za-z0-9_-]+(\[\d+\])*(\.[A-Za-z0-9_-]+(\[\d+\])*)*", path):
         return None
     return [int(i) if i else k for k, i in re.findall(r"([A-Za-z0-9_-]+)|\[(\d+)\]", path)]
-
-
-def describe(v: Any) -> str:
-    if isinstance(v, list):
-        return f"an array of {len(v)} entries"
-    if isinstance(v, dict):
-        return "a table"
-    kinds = {bool: "a boolean", int: "an integer", float: "a float", str: "a string"}
-    kinds |= {dt.datetime: "a TOML date-time", dt.date: "a TOML date", dt.time: "a TOML time"}
-    kind = kinds.get(type(v), f"a {type(v).__name__}")
-    text = v.isoformat() if isinstance(v, (dt.date, dt.time)) else repr(v)
-    return f"{kind} ({text if len(text) <= 40 else text[:37] + '...'})"
 
 
 def hint(word: Any, choices: list[Any]) -> str:
@@ -169,25 +158,6 @@ def walk(segs: list[str | int], doc: Any, root: dict[str, Any]) -> tuple[Any, st
 
 # -- pydantic's errors as (key path, reason) --------------------------------------------------
 
-_EXPECTED = {
-    "an integer": "int_type int_from_float",
-    "a number": "float_type",
-    "true or false": "bool_type",
-    "a string": "string_type",
-    "an array": "list_type tuple_type",
-    "a table": "dict_type model_type dataclass_type model_attributes_type",
-}
-_MESSAGES = {  # formatted with the error's ctx, its input and ``seen`` (the input described)
-    **{t: f"expected {kind}, got {{seen}}" for kind, ts in _EXPECTED.items() for t in ts.split()},
-    "missing": "missing: this key is required",
-    "greater_than": "must be > {gt:g}, got {input:g}",
-    "greater_than_equal": "must be >= {ge:g}, got {input:g}",
-    "less_than": "must be < {lt:g}, got {input:g}",
-    "less_than_equal": "must be <= {le:g}, got {input:g}",
-    "finite_number": "must be finite, got {input}",
-    "too_short": "needs at least {min_length} entries, got {actual_length}",
-    "string_pattern_mismatch": "{input!r} is not allowed: use letters, digits, '.', '_' and '-'",
-}
 _OWN = {"controller", "plant", "simulation", "reference", "fault", "faults", "rbf"}
 
 
@@ -207,10 +177,10 @@ def _reason(
 ) -> tuple[str, str]:
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
     path = reduce(join, segs, "")
-    if t in _MESSAGES:  # (a TOML date reached pydantic as a string: described as itself)
+    if t in MESSAGES:  # (a TOML date reached pydantic as a string: described as itself)
         orig = value_at(doc, segs)
         seen = describe(orig if isinstance(orig, (dt.date, dt.time)) else got)
-        return path, _MESSAGES[t].format(**ctx, input=got, seen=seen)
+        return path, MESSAGES[t].format(**ctx, input=got, seen=seen)
     if t in ("extra_forbidden", "unexpected_keyword_argument"):
         node, table = walk(segs[:-1], doc, root)[0], value_at(doc, segs[:-1])
         ts = tables(node, root, table) if node else []

@@ -14,9 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, TypeAlias
 
-import numpy as np
-
-from .._fields import CONFIG, Finite, NonNegative
+from .._fields import CONFIG, Finite, NonNegative, Sign, check_fields
 from .._validation import ConfigError
 
 __all__ = ["ABLATIONS", "Ablation", "KnownSign", "check_ablate"]
@@ -77,18 +75,12 @@ class KnownSign:
     """
 
     __pydantic_config__ = CONFIG
-    sign: Literal[1, -1] = 1
+    sign: Sign = 1
     gamma: NonNegative = 1.0
     rho_hat0: Finite = 0.77
 
     def __post_init__(self) -> None:
-        if self.sign not in (1, -1) or isinstance(self.sign, bool):
-            raise ConfigError("controller.known_sign.sign", "must be +1 or -1")
-        g = self.gamma
-        if isinstance(g, bool) or not isinstance(g, (int, float)) or not np.isfinite(g) or g < 0:
-            raise ConfigError("controller.known_sign.gamma", "must be a finite number >= 0")
-        if not np.isfinite(self.rho_hat0):
-            raise ConfigError("controller.known_sign.rho_hat0", "must be finite")
+        check_fields(self, "controller.known_sign")
 
     def to_config(self) -> dict[str, float]:
         return {"sign": self.sign, "gamma": self.gamma, "rho_hat0": self.rho_hat0}

@@ -8,8 +8,7 @@ from typing import Any, ClassVar, Literal, final
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit
-from .._validation import ConfigError
+from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit, check_fields
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum
 from ..blocks.sigma import SwitchingSigma
@@ -107,43 +106,10 @@ class ARFTCParameters:
     robust: bool = True
     ablate: tuple[Ablation, ...] = ()
     known_sign: KnownSign = field(default_factory=KnownSign)
-    DAMPINGS: ClassVar[tuple[str, ...]] = ("constant", "observer_gain_weighted")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "ablate", check_ablate(self.ablate))
-        for key in (
-            "gamma_W",
-            "gamma_kappa",
-            "gamma_mu",
-            "gamma_nu",
-            "r_psi",
-            "sigma_psi",
-            "psi_hat0",
-            "damping_exponent",
-        ):
-            v = getattr(self, key)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, (int, float))
-                or not np.isfinite(v)
-                or v < 0
-            ):
-                raise ConfigError(f"controller.{key}", f"must be a finite number >= 0, got {v!r}")
-        if self.damping not in self.DAMPINGS:
-            raise ConfigError(
-                "controller.damping",
-                f"unknown damping {self.damping!r}; choose from {self.DAMPINGS}",
-            )
-        if not np.isfinite(self.k0):
-            raise ConfigError("controller.k0", "must be finite")
-        for key, typ in (
-            ("sigma", SwitchingSigma),
-            ("nussbaum", Nussbaum),
-            ("dynamic_gain", DynamicGain),
-            ("known_sign", KnownSign),
-        ):
-            if not isinstance(getattr(self, key), typ):
-                raise ConfigError(f"controller.{key}", f"must be a {typ.__name__}")
+        object.__setattr__(self, "ablate", check_ablate(self.ablate))  # (its messages name both)
+        check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
         th0 = theta_config(self.theta_hat0)

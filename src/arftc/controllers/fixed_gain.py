@@ -12,14 +12,13 @@ baseline that shows what adaptation buys.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Any, ClassVar, Literal, final
+from typing import Annotated, Any, ClassVar, final
 
 import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Finite, PerStep, Positive, ThetaInit
-from .._validation import ConfigError
+from .._fields import CONFIG, Finite, PerStep, Positive, Sign, ThetaInit, check_fields
 from ..core.parameters import RuntimeParameters
 from ._common import as_list, theta_config
 from .base import register_controller
@@ -53,7 +52,7 @@ class FixedGainParameters:
     __pydantic_config__ = CONFIG
     c: PerStep = (1.0, 12.0)
     d: PerStep = 0.5
-    sign: Literal[1, -1] = 1
+    sign: Sign = 1
     rho_hat: Positive = 0.77
     l: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
     q: tuple[Finite, ...] | None = None
@@ -61,12 +60,7 @@ class FixedGainParameters:
     zero_initial_errors: bool = True
 
     def __post_init__(self) -> None:
-        if self.sign not in (1, -1):
-            raise ConfigError("controller.sign", "must be +1 or -1 (the sign of kappa_m)")
-        if not (np.isfinite(self.rho_hat) and self.rho_hat > 0):
-            raise ConfigError("controller.rho_hat", f"must be finite and > 0, got {self.rho_hat!r}")
-        if not (np.isfinite(self.l) and self.l >= 1.0):
-            raise ConfigError("controller.l", "must be >= 1")
+        check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
         return {

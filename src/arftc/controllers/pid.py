@@ -12,13 +12,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, ClassVar, Literal, final
+from typing import Any, ClassVar, final
 
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, NonNegative, Positive
-from .._validation import ConfigError
+from .._fields import CONFIG, NonNegative, Positive, Sign, check_fields
 from ..core.layout import StateLayout
 from ..core.parameters import RuntimeParameters
 from ..plant import KnownModel
@@ -53,29 +52,10 @@ class PIDParameters:
     t_filter: Positive = 0.01
     u_max: Positive = 5000.0
     t_track: Positive = 0.1
-    sign: Literal[1, -1] = 1
+    sign: Sign = 1
 
     def __post_init__(self) -> None:
-        for key in ("kp", "ki", "kd"):
-            v = getattr(self, key)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, (int, float))
-                or not np.isfinite(v)
-                or v < 0
-            ):
-                raise ConfigError(f"controller.{key}", f"must be a finite number >= 0, got {v!r}")
-        for key in ("t_filter", "u_max", "t_track"):
-            v = getattr(self, key)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, (int, float))
-                or not np.isfinite(v)
-                or v <= 0
-            ):
-                raise ConfigError(f"controller.{key}", f"must be a finite number > 0, got {v!r}")
-        if self.sign not in (1, -1):
-            raise ConfigError("controller.sign", "must be +1 or -1 (the control direction)")
+        check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
         return {

@@ -11,14 +11,13 @@ K-filters and the same AD machinery as :class:`~arftc.controllers.ARFTC`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Any, ClassVar, Literal, final
+from typing import Annotated, Any, ClassVar, final
 
 import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit
-from .._validation import ConfigError
+from .._fields import CONFIG, Finite, NonNegative, PerStep, Sign, ThetaInit, check_fields
 from ..core.parameters import RuntimeParameters
 from ._common import as_list, theta_config
 from .base import register_controller
@@ -61,7 +60,7 @@ class RACParameters:
     gamma_nu: NonNegative = 55.0
     Gamma: tuple[NonNegative, ...] | None = None
     gamma_rho: NonNegative = 1.0
-    sign: Literal[1, -1] = 1
+    sign: Sign = 1
     rho_hat0: Finite = 0.77
     l: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
     q: tuple[Finite, ...] | None = None
@@ -69,21 +68,7 @@ class RACParameters:
     zero_initial_errors: bool = True
 
     def __post_init__(self) -> None:
-        for key in ("gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "gamma_rho"):
-            v = getattr(self, key)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, (int, float))
-                or not np.isfinite(v)
-                or v < 0
-            ):
-                raise ConfigError(f"controller.{key}", f"must be a finite number >= 0, got {v!r}")
-        if self.sign not in (1, -1):
-            raise ConfigError("controller.sign", "must be +1 or -1 (RAC needs the sign of kappa_m)")
-        if not np.isfinite(self.rho_hat0):
-            raise ConfigError("controller.rho_hat0", "must be finite")
-        if not (np.isfinite(self.l) and self.l >= 1.0):
-            raise ConfigError("controller.l", "must be >= 1")
+        check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
         th0 = theta_config(self.theta_hat0)

@@ -19,8 +19,7 @@ from typing import Any, ClassVar, Literal, final
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, NonNegative, Positive
-from .._validation import ConfigError
+from .._fields import CONFIG, NonNegative, Positive, Sign, check_fields
 from ..core.layout import StateLayout
 from ..core.parameters import RuntimeParameters
 from ..plant import KnownModel
@@ -59,19 +58,10 @@ class SMCParameters:
     phi: Positive = 0.1
     t_filter: Positive = 0.02
     layer: Literal["sat", "tanh"] = "sat"
-    sign: Literal[1, -1] = 1
+    sign: Sign = 1
 
     def __post_init__(self) -> None:
-        for key, low in (("lam", 0), ("k", None), ("k_s", None), ("phi", 0), ("t_filter", 0)):
-            v = getattr(self, key)
-            bad = isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v)
-            if bad or v < 0 or (low is not None and v <= low):
-                need = "> 0" if low is not None else ">= 0"
-                raise ConfigError(f"controller.{key}", f"must be a finite number {need}, got {v!r}")
-        if self.layer not in ("sat", "tanh"):
-            raise ConfigError("controller.layer", "must be 'sat' or 'tanh'")
-        if self.sign not in (1, -1):
-            raise ConfigError("controller.sign", "must be +1 or -1 (the control direction)")
+        check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
         return {

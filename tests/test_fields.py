@@ -1,0 +1,98 @@
+"""Field types and check_fields: each range is declared once, on its field, for Python too."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, get_type_hints
+
+import numpy as np
+import pytest
+
+from arftc._fields import Finite, NonNegative, Positive, Sign, check_fields
+from arftc._validation import ConfigError
+from arftc.blocks import DynamicGain, Nussbaum, SwitchingSigma
+from arftc.controllers import CONTROLLER_TYPES, ARFTCParameters
+from arftc.controllers.ablations import KnownSign
+
+CHECKED = [
+    *(c.__dataclass_fields__["params"].default_factory for c in CONTROLLER_TYPES.values()),
+    SwitchingSigma,
+    Nussbaum,
+    DynamicGain,
+    KnownSign,
+]
+BAD = {Finite: math.nan, NonNegative: -1.0, Positive: 0.0, Sign: 0}
+
+
+def _typed_fields() -> list[tuple[type, str, Any]]:
+    out = []
+    for cls in dict.fromkeys(CHECKED):
+        hints = get_type_hints(cls, include_extras=True)
+        for f in dataclasses.fields(cls):
+            for ann, bad in BAD.items():
+                if f.init and hints[f.name] == ann:
+                    out.append((cls, f.name, bad))
+    return out
+
+
+@pytest.mark.parametrize(("cls", "name", "bad"), _typed_fields())
+def test_every_annotated_range_is_checked_from_python(cls, name, bad):
+    with pytest.raises(ConfigError) as info:
+        cls(**{name: bad})
+    assert info.value.field.endswith(name), info.value.field
+
+
+def test_the_list_above_covers_many_fields():
+    assert len(_typed_fields()) >= 30  # (a failed lookup would make the test above vacuous)
+
+
+@pytest.mark.parametrize("cls", dict.fromkeys(CHECKED))
+def test_defaults_pass_and_values_are_normalised(cls):
+    obj = cls()
+    before = dataclasses.asdict(obj)
+    check_fields(obj, "x")  # idempotent on valid values
+    assert dataclasses.asdict(obj) == before
+
+
+def test_a_boolean_is_no_number_nor_sign():
+    with pytest.raises(ConfigError, match="expected a number, got a boolean"):
+        SwitchingSigma(M=True)
+    with pytest.raises(ConfigError, match="must be 1 or -1, got True"):
+        KnownSign(sign=True)
+    assert KnownSign(gamma=2).gamma == 2.0  # an integer is a number
+
+
+def test_lists_rows_and_tables_become_what_a_file_gives():
+    prm = ARFTCParameters(
+        c=[1, 12], Gamma=np.ones((1, 3)), sigma={"M": 3.0}, theta_hat0={"mu": [1]}
+    )
+    assert prm.c == (1.0, 12.0) and all(type(v) is float for v in prm.c)
+    assert prm.Gamma == (1.0, 1.0, 1.0)  # a 1 x n row (MATLAB, .mat files) is a vector
+    assert prm.sigma == SwitchingSigma(M=3.0)
+    assert prm.theta_hat0 == {"mu": (1.0,)}
+    with pytest.raises(ConfigError) as info:
+        ARFTCParameters(Gamma=np.ones((2, 2)))  # a matrix is not
+    assert info.value.field.startswith("controller.Gamma")
+
+
+def test_the_entry_and_the_nested_key_are_named():
+    cls = ARFTCParameters
+    cases = {
+        "controller.c[1]": {"c": [1.0, -2.0]},
+        "controller.sigma.M": {"sigma": {"M": -3.0}},
+        "controller.theta_hat0.lambda": {"theta_hat0": {"lambda": 1.0}},
+        "controller.damping": {"damping": "x"},
+    }
+    for field, kw in cases.items():
+        with pytest.raises(ConfigError) as info:
+            cls(**kw)
+        assert info.value.field == field
+    with pytest.raises(ConfigError) as info:
+        cls(sigma={"M": 1.0, "typo": 2})
+    assert (info.value.field, info.value.reason) == ("controller.sigma.typo", "unknown key")
+
+
+def test_a_skipped_field_may_hold_what_no_file_can():
+    dg = DynamicGain(gamma=lambda y: y**2)
+    assert float(dg.gamma_of(2.0)) == 4.0
