@@ -415,16 +415,16 @@ def test_controller_config_resolves_theta_hat0_by_block(kind):
     json.dumps(cfg)
 
 
-def test_as_list_and_theta_config():
-    assert _common.as_list(None) is None
-    assert _common.as_list(2) == 2.0 and type(_common.as_list(2)) is float
-    assert _common.as_list((1, 2)) == [1.0, 2.0]
-    assert all(type(v) is float for v in _common.as_list((1, 2)))
-    assert _common.theta_config(None) is None
-    assert _common.theta_config([1, 2]) == [1.0, 2.0]
-    out = _common.theta_config({"kappa": (1, 2), "mu": 3})
-    assert out == {"kappa": [1.0, 2.0], "mu": 3.0}
-    assert type(out["mu"]) is float
+def test_parameters_config_is_plain_floats_and_lists():
+    prm = ARFTCParameters(c=2, Gamma=(1, 2), theta_hat0={"kappa": (1, 2), "mu": 3})
+    cfg = prm.to_config()
+    assert cfg["c"] == 2.0 and type(cfg["c"]) is float
+    assert cfg["Gamma"] == [1.0, 2.0] and all(type(v) is float for v in cfg["Gamma"])
+    assert cfg["theta_hat0"] == {"kappa": [1.0, 2.0], "mu": 3.0}
+    assert type(cfg["theta_hat0"]["mu"]) is float
+    assert cfg["q"] is None and cfg["sigma"] == {"sigma0": 0.1, "M": 30.0, "smooth": True}
+    assert list(cfg) == [f.name for f in dataclasses.fields(prm)]  # every field, in order
+    assert ARFTCParameters(**{**cfg, "sigma": SwitchingSigma(**cfg["sigma"])}) == prm
 
 
 # -- validation ----------------------------------------------------------------------

@@ -7,7 +7,7 @@ once, next to the parameter it constrains.
 """
 
 import datetime as dt
-from dataclasses import fields
+from dataclasses import fields, is_dataclass
 from functools import cache
 from typing import Annotated, Any, Literal, Union, get_type_hints
 
@@ -36,6 +36,7 @@ __all__ = [
     "Sign",
     "ThetaInit",
     "check_fields",
+    "config_of",
     "describe",
 ]
 
@@ -202,3 +203,21 @@ def _refused(exc: ValidationError, path: str) -> ConfigError:
     if e["type"] in MESSAGES:
         return ConfigError(path, MESSAGES[e["type"]].format(**ctx, input=got, seen=describe(got)))
     return ConfigError(path, f"{e['msg']}, got {describe(got)}")
+
+
+def config_of(obj: Any) -> dict[str, Any]:
+    """A dataclass's public init fields as plain data, as a file holds them: tuples as
+    lists, nested objects as their tables (their ``to_config()`` where they have one)."""
+    return {name: _plain(getattr(obj, name)) for name in _adapters(obj.__class__)}
+
+
+def _plain(v: Any) -> Any:
+    if hasattr(v, "to_config"):
+        return v.to_config()
+    if is_dataclass(v) and not isinstance(v, type):
+        return config_of(v)
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)) or getattr(v, "ndim", 0) > 0:
+        return [_plain(x) for x in v]
+    return v.item() if isinstance(v, np.generic) else v

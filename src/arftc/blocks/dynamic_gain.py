@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Expr, Positive, check_fields
+from .._fields import CONFIG, Expr, Positive, check_fields, config_of
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
 
@@ -78,9 +78,4 @@ class DynamicGain:
 
     def to_config(self) -> dict[str, Any]:
         gcfg = self._gamma_fn.to_config()  # type: ignore[attr-defined]
-        return {
-            "law": self.law,
-            "kappa": self.kappa,
-            "gamma": gcfg[0] if isinstance(gcfg, list) else gcfg,
-            "l0": self.l0,
-        }
+        return config_of(self) | {"gamma": gcfg[0] if isinstance(gcfg, list) else gcfg}

@@ -26,16 +26,6 @@ __all__ = [
 ]
 
 
-def as_list(v: Any) -> Any:
-    """A design constant as a JSON list (``None`` stays ``None``)."""
-    return None if v is None else np.asarray(v, dtype=float).tolist()
-
-
-def theta_config(spec: Any) -> Any:
-    """``theta_hat0`` as JSON: a dict of blocks or a full vector."""
-    return {k: as_list(v) for k, v in spec.items()} if isinstance(spec, dict) else as_list(spec)
-
-
 def per_step(name: str, value: Any, rho: int, positive: bool = True) -> tuple[float, ...]:
     """A per-step design constant (scalar broadcast to ``rho`` steps), validated."""
     arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()

@@ -12,9 +12,9 @@ The known-sign variant (``"nussbaum"``) adds one block, ``rho_hat``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, TypeAlias
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
-from .._fields import CONFIG, Finite, NonNegative, Sign, check_fields
+from .._fields import CONFIG, Finite, NonNegative, Sign, check_fields, config_of
 from .._validation import ConfigError
 
 __all__ = ["ABLATIONS", "Ablation", "KnownSign", "check_ablate"]
@@ -82,5 +82,5 @@ class KnownSign:
     def __post_init__(self) -> None:
         check_fields(self, "controller.known_sign")
 
-    def to_config(self) -> dict[str, float]:
-        return {"sign": self.sign, "gamma": self.gamma, "rho_hat0": self.rho_hat0}
+    def to_config(self) -> dict[str, Any]:
+        return config_of(self)

@@ -8,12 +8,12 @@ from typing import Any, ClassVar, Literal, final
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit, check_fields
+from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit, check_fields, config_of
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum
 from ..blocks.sigma import SwitchingSigma
 from ..core.parameters import RuntimeParameters
-from ._common import as_list, per_step, theta_config
+from ._common import per_step
 from .ablations import ABLATIONS, Ablation, KnownSign, check_ablate
 from .backstepping import partial
 from .base import register_controller
@@ -112,32 +112,7 @@ class ARFTCParameters:
         check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
-        th0 = theta_config(self.theta_hat0)
-        return {
-            "c": as_list(self.c),
-            "d": as_list(self.d),
-            "damping": self.damping,
-            "damping_exponent": self.damping_exponent,
-            "delta": as_list(self.delta),
-            "gamma_W": self.gamma_W,
-            "gamma_kappa": self.gamma_kappa,
-            "gamma_mu": self.gamma_mu,
-            "gamma_nu": self.gamma_nu,
-            "Gamma": as_list(self.Gamma),
-            "r_psi": self.r_psi,
-            "sigma_psi": self.sigma_psi,
-            "sigma": {"sigma0": self.sigma.sigma0, "M": self.sigma.M, "smooth": self.sigma.smooth},
-            "nussbaum": {"kind": self.nussbaum.kind},
-            "dynamic_gain": self.dynamic_gain.to_config(),
-            "q": as_list(self.q),
-            "k0": self.k0,
-            "psi_hat0": self.psi_hat0,
-            "theta_hat0": th0,
-            "zero_initial_errors": self.zero_initial_errors,
-            "robust": self.robust,
-            "ablate": list(self.ablate),
-            "known_sign": self.known_sign.to_config(),
-        }
+        return config_of(self)
 
 
 @final

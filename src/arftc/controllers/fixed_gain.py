@@ -18,9 +18,8 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Finite, PerStep, Positive, Sign, ThetaInit, check_fields
+from .._fields import CONFIG, Finite, PerStep, Positive, Sign, ThetaInit, check_fields, config_of
 from ..core.parameters import RuntimeParameters
-from ._common import as_list, theta_config
 from .base import register_controller
 from .kfilter_backstepping import BuildContext, KFilterBackstepping
 
@@ -63,16 +62,7 @@ class FixedGainParameters:
         check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
-        return {
-            "c": as_list(self.c),
-            "d": as_list(self.d),
-            "sign": self.sign,
-            "rho_hat": self.rho_hat,
-            "l": self.l,
-            "q": as_list(self.q),
-            "theta_hat0": theta_config(self.theta_hat0),
-            "zero_initial_errors": self.zero_initial_errors,
-        }
+        return config_of(self)
 
 
 @final

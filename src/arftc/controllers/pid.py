@@ -17,7 +17,7 @@ from typing import Any, ClassVar, final
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, NonNegative, Positive, Sign, check_fields
+from .._fields import CONFIG, NonNegative, Positive, Sign, check_fields, config_of
 from ..core.layout import StateLayout
 from ..core.parameters import RuntimeParameters
 from ..plant import KnownModel
@@ -58,15 +58,7 @@ class PIDParameters:
         check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
-        return {
-            "kp": self.kp,
-            "ki": self.ki,
-            "kd": self.kd,
-            "t_filter": self.t_filter,
-            "u_max": self.u_max,
-            "t_track": self.t_track,
-            "sign": self.sign,
-        }
+        return config_of(self)
 
 
 @final

@@ -17,9 +17,8 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Finite, NonNegative, PerStep, Sign, ThetaInit, check_fields
+from .._fields import CONFIG, Finite, NonNegative, PerStep, Sign, ThetaInit, check_fields, config_of
 from ..core.parameters import RuntimeParameters
-from ._common import as_list, theta_config
 from .base import register_controller
 from .kfilter_backstepping import BuildContext, KFilterBackstepping
 
@@ -71,23 +70,7 @@ class RACParameters:
         check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
-        th0 = theta_config(self.theta_hat0)
-        return {
-            "c": as_list(self.c),
-            "d": as_list(self.d),
-            "gamma_W": self.gamma_W,
-            "gamma_kappa": self.gamma_kappa,
-            "gamma_mu": self.gamma_mu,
-            "gamma_nu": self.gamma_nu,
-            "Gamma": as_list(self.Gamma),
-            "gamma_rho": self.gamma_rho,
-            "sign": self.sign,
-            "rho_hat0": self.rho_hat0,
-            "l": self.l,
-            "q": as_list(self.q),
-            "theta_hat0": th0,
-            "zero_initial_errors": self.zero_initial_errors,
-        }
+        return config_of(self)
 
 
 @final

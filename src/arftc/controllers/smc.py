@@ -19,7 +19,7 @@ from typing import Any, ClassVar, Literal, final
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, NonNegative, Positive, Sign, check_fields
+from .._fields import CONFIG, NonNegative, Positive, Sign, check_fields, config_of
 from ..core.layout import StateLayout
 from ..core.parameters import RuntimeParameters
 from ..plant import KnownModel
@@ -64,15 +64,7 @@ class SMCParameters:
         check_fields(self, "controller")
 
     def to_config(self) -> dict[str, Any]:
-        return {
-            "lam": self.lam,
-            "k": self.k,
-            "k_s": self.k_s,
-            "phi": self.phi,
-            "t_filter": self.t_filter,
-            "layer": self.layer,
-            "sign": self.sign,
-        }
+        return config_of(self)
 
 
 @final
