@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, get_type_hints
+from typing import Any
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
-from arftc._fields import Finite, NonNegative, Positive, Sign, check_fields
+from arftc._fields import _adapters, check_fields
 from arftc._validation import ConfigError
 from arftc.blocks import DynamicGain, Nussbaum, SwitchingSigma
 from arftc.controllers import CONTROLLER_TYPES, ARFTCParameters
 from arftc.controllers.ablations import KnownSign
+from arftc.faults import FAULT_TYPES, Healthy
 
 CHECKED = [
     *(c.__dataclass_fields__["params"].default_factory for c in CONTROLLER_TYPES.values()),
@@ -22,29 +24,42 @@ CHECKED = [
     DynamicGain,
     KnownSign,
 ]
-BAD = {Finite: math.nan, NonNegative: -1.0, Positive: 0.0, Sign: 0}
+FAULTS = [c for c in FAULT_TYPES.values() if c is not Healthy]
+REQUIRED = {c: {"actuator": 0, "onset": 1.0} for c in [*FAULTS, Healthy]}
+CANDIDATES = (-1.0, 0.0, 1.5, math.nan, math.inf, True, "x", [1.0, -1.0])
 
 
-def _typed_fields() -> list[tuple[type, str, Any]]:
+def _refused_by_annotation() -> list[tuple[type, str, Any]]:
+    """Every (class, field, value) the field's annotation refuses (the classes' defaults)."""
     out = []
-    for cls in dict.fromkeys(CHECKED):
-        hints = get_type_hints(cls, include_extras=True)
-        for f in dataclasses.fields(cls):
-            for ann, bad in BAD.items():
-                if f.init and hints[f.name] == ann:
-                    out.append((cls, f.name, bad))
+    for cls in dict.fromkeys([*CHECKED, *FAULTS, Healthy]):
+        skip = getattr(cls, "unchecked", ())
+        for name, adapter in _adapters(cls).items():
+            for bad in CANDIDATES:
+                if name in skip:
+                    continue
+                try:
+                    adapter.validate_python(bad)
+                except ValidationError:
+                    out.append((cls, name, bad))
     return out
 
 
-@pytest.mark.parametrize(("cls", "name", "bad"), _typed_fields())
-def test_every_annotated_range_is_checked_from_python(cls, name, bad):
-    with pytest.raises(ConfigError) as info:
-        cls(**{name: bad})
-    assert info.value.field.endswith(name), info.value.field
+@pytest.mark.parametrize(
+    "cls", dict.fromkeys([*CHECKED, *FAULTS, Healthy]), ids=lambda c: c.__name__
+)
+def test_what_an_annotation_refuses_the_constructor_refuses(cls):
+    for c, name, bad in _refused_by_annotation():
+        if c is cls:
+            with pytest.raises(ConfigError) as info:
+                cls(**{**REQUIRED.get(cls, {}), name: bad})
+            assert info.value.field.split("[")[0].endswith(name), (name, bad, info.value.field)
 
 
-def test_the_list_above_covers_many_fields():
-    assert len(_typed_fields()) >= 30  # (a failed lookup would make the test above vacuous)
+def test_the_cases_above_cover_every_class_and_many_fields():
+    found = _refused_by_annotation()  # (a failed lookup would make the test above vacuous)
+    assert {c for c, _, _ in found} == set(CHECKED) | set(FAULTS) | {Healthy}
+    assert len({(c, n) for c, n, _ in found}) >= 60
 
 
 @pytest.mark.parametrize("cls", dict.fromkeys(CHECKED))
@@ -58,7 +73,7 @@ def test_defaults_pass_and_values_are_normalised(cls):
 def test_a_boolean_is_no_number_nor_sign():
     with pytest.raises(ConfigError, match="expected a number, got a boolean"):
         SwitchingSigma(M=True)
-    with pytest.raises(ConfigError, match="must be 1 or -1, got True"):
+    with pytest.raises(ConfigError, match="sign: expected a number, got a boolean"):
         KnownSign(sign=True)
     assert KnownSign(gamma=2).gamma == 2.0  # an integer is a number
 

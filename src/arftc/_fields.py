@@ -30,6 +30,8 @@ __all__ = [
     "MESSAGES",
     "Expr",
     "Finite",
+    "Flag",
+    "Index",
     "NonNegative",
     "PerStep",
     "Positive",
@@ -50,13 +52,23 @@ NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)]
 
 
 def _no_boolean(v: Any) -> Any:
-    if isinstance(v, bool):  # True == 1 would pass the literal
-        raise ValueError(f"must be 1 or -1, got {v!r}")
+    if isinstance(v, bool):  # True == 1 would pass an integer or a literal
+        raise ValueError(f"expected a number, got {describe(v)}")
     return v
 
 
 Sign = Annotated[Literal[1, -1], BeforeValidator(_no_boolean)]
 """A known sign, +1 or -1 (of ``kappa_m``, the control direction)."""
+def _integer(v: Any) -> Any:
+    if isinstance(v, (bool, float)):  # 1.0 would pass as 1
+        raise ValueError(f"expected an integer, got {describe(v)}")
+    return v
+
+
+Index = Annotated[int, BeforeValidator(_integer), Field(ge=0)]
+"""A 0-based index (numpy integers accepted)."""
+Flag = Annotated[bool, BeforeValidator(lambda v: bool(v) if isinstance(v, np.bool_) else v)]
+"""True or false (a numpy boolean accepted; no number or string is one)."""
 
 
 def _shape(v: Any) -> str:

@@ -18,9 +18,9 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Annotated, Any, ClassVar
 
-import numpy as np
 from pydantic import ConfigDict, Field
 
+from .._fields import Flag, Index, NonNegative, check_fields
 from .._validation import ConfigError
 from ..core.registry import registrar
 
@@ -58,28 +58,23 @@ class ActuatorFault(abc.ABC):
     mode: ClassVar[int]
     __pydantic_config__ = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
 
-    actuator: Annotated[int, Field(ge=0, description="actuator index (0-based in code)")]
-    onset: Annotated[float, Field(ge=0, allow_inf_nan=False, description="failure time")]
+    unchecked: ClassVar[tuple[str, ...]] = ()
+    """Fields Python may give as what no file holds (a callable, a built fault): the type
+    checks them itself; every other field is checked against its annotation."""
+    actuator: Annotated[Index, Field(description="actuator index (0-based in code)")]
+    onset: Annotated[NonNegative, Field(description="failure time")]
     # keyword-only: it follows every type's own fields, positional construction unchanged
     outside_class: Annotated[
-        bool,
+        Flag,
         Field(
+            strict=True,
             description="accept a fault (or a schedule) outside the paper's class: "
-            "the theorem does not cover the run"
+            "the theorem does not cover the run",
         ),
     ] = field(default=False, kw_only=True)
 
     def __post_init__(self) -> None:
-        if isinstance(self.actuator, bool) or not isinstance(self.actuator, (int, np.integer)):
-            raise ConfigError("fault.actuator", f"must be an integer index, got {self.actuator!r}")
-        if self.actuator < 0:
-            raise ConfigError("fault.actuator", "must be >= 0")
-        if not np.isfinite(self.onset) or self.onset < 0:
-            raise ConfigError("fault.onset", "must be finite and >= 0")
-        if not isinstance(self.outside_class, (bool, np.bool_)):
-            raise ConfigError(
-                "fault.outside_class", f"must be true or false, got {self.outside_class!r}"
-            )
+        check_fields(self, "fault", skip=self.unchecked)
 
     def check_class(self) -> None:
         """Refuse a fault outside the paper's class unless ``outside_class`` is set.

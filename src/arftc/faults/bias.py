@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar
 
-import numpy as np
 from pydantic import Field
 
-from .._validation import ConfigError
+from .._fields import Finite
 from .base import ActuatorEffect, ActuatorFault, register_fault
 
 __all__ = ["ActuatorBias"]
@@ -27,12 +26,7 @@ class ActuatorBias(ActuatorFault):
     kind: ClassVar[str] = "bias"
     mode: ClassVar[int] = 3
 
-    bias: Annotated[float, Field(allow_inf_nan=False, description="the additive offset")] = 0.0
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if not np.isfinite(self.bias):
-            raise ConfigError("fault.bias", "must be finite")
+    bias: Annotated[Finite, Field(description="the additive offset")] = 0.0
 
     def values(self) -> tuple[float, ...]:
         return (float(self.bias),)

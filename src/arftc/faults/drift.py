@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
+from .._fields import Finite, Positive
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault, register_fault
 
@@ -50,25 +51,18 @@ class Drift(ActuatorFault):
     kind: ClassVar[str] = "drift"
     mode: ClassVar[int] = 6
 
-    value: Annotated[float, Field(allow_inf_nan=False, description="u_k at the onset")] = 0.0
-    rate: Annotated[float, Field(allow_inf_nan=False, description="du_k/dt of the ramp")] = 0.0
+    value: Annotated[Finite, Field(description="u_k at the onset")] = 0.0
+    rate: Annotated[Finite, Field(description="du_k/dt of the ramp")] = 0.0
     max: Annotated[
-        float | None,
-        Field(gt=0, allow_inf_nan=False, description="the ramp stops at |u_k| = max (none: never)"),
+        Positive | None, Field(description="the ramp stops at |u_k| = max (none: never)")
     ] = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("value", "rate"):
-            if not np.isfinite(getattr(self, name)):
-                raise ConfigError(f"fault.{name}", "must be finite")
-        if self.max is not None:
-            if not (np.isfinite(self.max) and self.max > 0):
-                raise ConfigError("fault.max", f"must be finite and > 0, got {self.max!r}")
-            if abs(self.value) > self.max:
-                raise ConfigError(
-                    "fault.value", f"|value| = {abs(self.value):g} exceeds max = {self.max:g}"
-                )
+        if self.max is not None and abs(self.value) > self.max:
+            raise ConfigError(
+                "fault.value", f"|value| = {abs(self.value):g} exceeds max = {self.max:g}"
+            )
         self.check_class()
 
     def class_violation(self) -> str | None:

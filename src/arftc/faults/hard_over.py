@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar
 
-import numpy as np
 from pydantic import Field
 
-from .._validation import ConfigError
+from .._fields import Positive, Sign
 from .base import ActuatorEffect, ActuatorFault, register_fault
 
 __all__ = ["HardOver"]
@@ -32,18 +31,8 @@ class HardOver(ActuatorFault):
     kind: ClassVar[str] = "hard_over"
     mode: ClassVar[int] = 5
 
-    limit: Annotated[
-        float, Field(gt=0, allow_inf_nan=False, description="the actuator's limit |u_k| <= limit")
-    ] = 1.0
-    side: Annotated[int, Field(description="+1 (upper limit) or -1 (lower limit)")] = 1
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if not np.isfinite(self.limit) or self.limit <= 0:
-            raise ConfigError("fault.limit", f"must be finite and > 0, got {self.limit!r}")
-        if isinstance(self.side, bool) or self.side not in (1, -1):
-            raise ConfigError("fault.side", f"must be +1 or -1, got {self.side!r}")
-        object.__setattr__(self, "side", int(self.side))
+    limit: Annotated[Positive, Field(description="the actuator's limit |u_k| <= limit")] = 1.0
+    side: Annotated[Sign, Field(description="+1 (upper limit) or -1 (lower limit)")] = 1
 
     def values(self) -> tuple[float, ...]:
         return (float(self.limit), float(self.side))

@@ -7,9 +7,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar, cast
 
-import numpy as np
 from pydantic import Field, TypeAdapter, ValidationError
 
+from .._fields import Finite
 from .._validation import ConfigError
 from .base import FAULT_TYPES, ActuatorEffect, ActuatorFault, register_fault
 
@@ -48,8 +48,9 @@ class Intermittent(ActuatorFault):
     """
 
     kind: ClassVar[str] = "intermittent"
+    unchecked: ClassVar[tuple[str, ...]] = ("fault",)  # (a table, or the built fault)
 
-    end: Annotated[float, Field(allow_inf_nan=False, description="the fault ends (> onset)")] = 0.0
+    end: Annotated[Finite, Field(description="the fault ends (> onset)")] = 0.0
     fault: Annotated[
         dict[str, Any],
         Field(description="the fault while in force: a table with its type and fields"),
@@ -57,7 +58,7 @@ class Intermittent(ActuatorFault):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (np.isfinite(self.end) and self.end > self.onset):
+        if self.end <= self.onset:
             raise ConfigError(
                 "fault.end", f"must be finite and > onset = {self.onset:g}, got {self.end!r}"
             )

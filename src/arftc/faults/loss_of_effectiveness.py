@@ -7,6 +7,7 @@ from typing import Annotated, Any, ClassVar
 
 from pydantic import Field
 
+from .._fields import NonNegative, Positive
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault, register_fault
 
@@ -26,14 +27,12 @@ class LossOfEffectiveness(ActuatorFault):
     kind: ClassVar[str] = "loss_of_effectiveness"
     mode: ClassVar[int] = 1
 
-    eta: Annotated[float, Field(gt=0, le=1, description="remaining effectiveness")] = 1.0
-    eta_min: Annotated[float, Field(ge=0, le=1, description="the known lower bound")] = 0.0
+    eta: Annotated[Positive, Field(le=1, description="remaining effectiveness")] = 1.0
+    eta_min: Annotated[NonNegative, Field(le=1, description="the known lower bound")] = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (0.0 <= self.eta_min <= 1.0):
-            raise ConfigError("fault.eta_min", "must lie in [0, 1]")
-        if not (self.eta_min <= self.eta <= 1.0) or self.eta == 0.0:
+        if self.eta < self.eta_min:
             raise ConfigError(
                 "fault.eta", f"must lie in [eta_min, 1] = [{self.eta_min}, 1] and be > 0"
             )

@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar
 
-import numpy as np
 from pydantic import Field
 
-from .._validation import ConfigError
+from .._fields import Positive
 from .base import ActuatorEffect, ActuatorFault, register_fault
 
 __all__ = ["SignReversal"]
@@ -34,14 +33,10 @@ class SignReversal(ActuatorFault):
     kind: ClassVar[str] = "sign_reversal"
     mode: ClassVar[int] = 8
 
-    eta: Annotated[
-        float, Field(gt=0, le=1, allow_inf_nan=False, description="size of the reversed gain")
-    ] = 1.0
+    eta: Annotated[Positive, Field(le=1, description="size of the reversed gain")] = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (np.isfinite(self.eta) and 0.0 < self.eta <= 1.0):
-            raise ConfigError("fault.eta", f"must lie in (0, 1], got {self.eta!r}")
         self.check_class()
 
     def class_violation(self) -> str | None:

@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
+from .._fields import Finite
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault, register_fault
@@ -38,16 +39,15 @@ class StuckActuator(ActuatorFault):
 
     kind: ClassVar[str] = "stuck"
     mode: ClassVar[int] = 2
+    unchecked: ClassVar[tuple[str, ...]] = ("amplitudes", "signals")  # (a number; callables)
 
-    value: Annotated[float, Field(allow_inf_nan=False, description="ubar")] = 0.0
+    value: Annotated[Finite, Field(description="ubar")] = 0.0
     amplitudes: Annotated[tuple[float, ...], Field(description="dbar_l")] = ()
     signals: Annotated[tuple[Any, ...], Field(description="f_l(t): expressions in t")] = ()
     _signal_fn: SymbolicFunction | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not np.isfinite(self.value):
-            raise ConfigError("fault.value", "must be finite")
         amps = tuple(float(a) for a in np.atleast_1d(np.asarray(self.amplitudes, dtype=float)))
         sigs = (
             tuple(self.signals)

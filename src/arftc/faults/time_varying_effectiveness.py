@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import Expr
+from .._fields import Expr, Positive
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault, register_fault
@@ -52,22 +52,13 @@ class TimeVaryingEffectiveness(ActuatorFault):
 
     eta: Annotated[Expr, Field(description="eta(t) in (0, 1]: an expression in t")] = 1.0
     horizon: Annotated[
-        float,
-        Field(
-            gt=0, allow_inf_nan=False, description="eta(t) is checked on [onset, onset + horizon]"
-        ),
+        Positive, Field(description="eta(t) is checked on [onset, onset + horizon]")
     ] = 100.0
     _spec: Any = field(default=None, init=False, repr=False, compare=False)
     _varies: bool = field(default=False, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if isinstance(self.eta, bool) or not isinstance(self.eta, (str, int, float)):
-            raise ConfigError(
-                "fault.eta", f"expected a number or an expression in t, got {self.eta!r}"
-            )
-        if not (np.isfinite(self.horizon) and self.horizon > 0):
-            raise ConfigError("fault.horizon", "must be finite and > 0")
         spec = SymbolicFunction([self.eta], (1, 1), ("t",), "fault.eta")
         t = ca.SX.sym("t")
         try:
