@@ -16,6 +16,17 @@ from arftc.blocks import DynamicGain, Nussbaum, SwitchingSigma
 from arftc.controllers import CONTROLLER_TYPES, ARFTCParameters
 from arftc.controllers.ablations import KnownSign
 from arftc.faults import FAULT_TYPES, Healthy
+from arftc.faults.intermittent import Intermittent
+from arftc.faults.sign_reversal import SignReversal
+from arftc.reference import (
+    REFERENCE_TYPES,
+    ExpressionReference,
+    Polynomial,
+    SmoothSteps,
+    SumOfSinusoids,
+)
+from arftc.simulate.implementation import Implementation
+from arftc.simulate.integrate import SimulationOptions
 
 CHECKED = [
     *(c.__dataclass_fields__["params"].default_factory for c in CONTROLLER_TYPES.values()),
@@ -25,14 +36,25 @@ CHECKED = [
     KnownSign,
 ]
 FAULTS = [c for c in FAULT_TYPES.values() if c is not Healthy]
-REQUIRED = {c: {"actuator": 0, "onset": 1.0} for c in [*FAULTS, Healthy]}
+REFERENCES = [c for c in REFERENCE_TYPES.values() if c is not ExpressionReference]  # (a callable)
+REQUIRED: dict[type, dict[str, Any]] = {
+    c: {"actuator": 0, "onset": 1.0} for c in [*FAULTS, Healthy]
+}
+REQUIRED[Intermittent] |= {"end": 2.0}
+REQUIRED[SignReversal] |= {"outside_class": True}
+REQUIRED |= {
+    SumOfSinusoids: {"amplitudes": (1.0,), "omegas": (1.0,)},
+    SmoothSteps: {"times": (1.0,), "heights": (1.0,)},
+    Polynomial: {"coefficients": (1.0,)},
+}
+ALL = [*CHECKED, *FAULTS, Healthy, *REFERENCES, SimulationOptions, Implementation]
 CANDIDATES = (-1.0, 0.0, 1.5, math.nan, math.inf, True, "x", [1.0, -1.0])
 
 
 def _refused_by_annotation() -> list[tuple[type, str, Any]]:
     """Every (class, field, value) the field's annotation refuses (the classes' defaults)."""
     out = []
-    for cls in dict.fromkeys([*CHECKED, *FAULTS, Healthy]):
+    for cls in dict.fromkeys(ALL):
         skip = getattr(cls, "unchecked", ())
         for name, adapter in _adapters(cls).items():
             for bad in CANDIDATES:
@@ -58,15 +80,15 @@ def test_what_an_annotation_refuses_the_constructor_refuses(cls):
 
 def test_the_cases_above_cover_every_class_and_many_fields():
     found = _refused_by_annotation()  # (a failed lookup would make the test above vacuous)
-    assert {c for c, _, _ in found} == set(CHECKED) | set(FAULTS) | {Healthy}
-    assert len({(c, n) for c, n, _ in found}) >= 60
+    assert {c for c, _, _ in found} == set(ALL)
+    assert len({(c, n) for c, n, _ in found}) >= 90
 
 
-@pytest.mark.parametrize("cls", dict.fromkeys(CHECKED))
+@pytest.mark.parametrize("cls", dict.fromkeys(ALL), ids=lambda c: c.__name__)
 def test_defaults_pass_and_values_are_normalised(cls):
-    obj = cls()
+    obj = cls(**REQUIRED.get(cls, {}))
     before = dataclasses.asdict(obj)
-    check_fields(obj, "x")  # idempotent on valid values
+    check_fields(obj, "x", skip=getattr(cls, "unchecked", ()))  # idempotent on valid values
     assert dataclasses.asdict(obj) == before
 
 

@@ -21,7 +21,7 @@ def test_defaults_are_the_continuous_loop():
     ("kw", "field"),
     [
         ({"sample_rate": -1.0}, "implementation.sample_rate"),
-        ({"sample_rate": 100.0, "limits": (1.0, -2.0)}, "implementation.limits"),
+        ({"sample_rate": 100.0, "limits": (1.0, -2.0)}, "implementation.limits[1]"),
         ({"sample_rate": 100.0, "tau": float("inf")}, "implementation.tau"),
         ({"sample_rate": 100.0, "delay": -1}, "implementation.delay"),
         ({"sample_rate": 100.0, "noise_bandwidth": 0.0}, "implementation.noise_bandwidth"),

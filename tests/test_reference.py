@@ -191,10 +191,13 @@ def test_polynomial_constant_has_zero_derivatives():
 
 
 def test_polynomial_rejects_empty_or_non_finite():
-    for bad in ((), (1.0, np.nan)):
+    for bad, field in (
+        ((), "reference.coefficients"),
+        ((1.0, np.nan), "reference.coefficients[1]"),
+    ):
         with pytest.raises(ConfigError) as exc:
             Polynomial(bad)
-        assert exc.value.field == "reference.coefficients"
+        assert exc.value.field == field
 
 
 # ---------------------------------------------------------------------------

@@ -59,6 +59,8 @@ def _no_boolean(v: Any) -> Any:
 
 Sign = Annotated[Literal[1, -1], BeforeValidator(_no_boolean)]
 """A known sign, +1 or -1 (of ``kappa_m``, the control direction)."""
+
+
 def _integer(v: Any) -> Any:
     if isinstance(v, (bool, float)):  # 1.0 would pass as 1
         raise ValueError(f"expected an integer, got {describe(v)}")
@@ -67,7 +69,9 @@ def _integer(v: Any) -> Any:
 
 Index = Annotated[int, BeforeValidator(_integer), Field(ge=0)]
 """A 0-based index (numpy integers accepted)."""
-Flag = Annotated[bool, BeforeValidator(lambda v: bool(v) if isinstance(v, np.bool_) else v)]
+Flag = Annotated[
+    bool, BeforeValidator(lambda v: bool(v) if isinstance(v, np.bool_) else v), Field(strict=True)
+]
 """True or false (a numpy boolean accepted; no number or string is one)."""
 
 

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from ._fields import CONFIG, Expr, Finite, Positive
+from ._fields import CONFIG, Expr, Finite, Positive, check_fields, config_of
 from ._functions import SymbolicFunction
 from ._validation import ConfigError
 from .core.parameters import RuntimeParameters
@@ -33,8 +33,12 @@ class Reference:
     symbolic derivatives of one definition.
     """
 
+    kind: ClassVar[str]
     runtime: ClassVar[tuple[str, ...]] = ()
     """Numeric fields that are runtime parameters of the compiled loop (not its structure)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference")
 
     def expression(self, t: ca.SX) -> ca.SX:
         raise NotImplementedError
@@ -57,13 +61,7 @@ class Reference:
         return np.array(fn.map(tt.size)(tt.reshape(1, -1)))
 
     def to_config(self) -> dict[str, Any]:
-        raise NotImplementedError
-
-
-def _finite(name: str, v: float) -> float:
-    if not np.isfinite(v):
-        raise ConfigError(f"reference.{name}", "must be finite")
-    return float(v)
+        return {"type": self.kind, **config_of(self)}
 
 
 @dataclass(frozen=True)
@@ -78,21 +76,8 @@ class Sinusoid(Reference):
     phase: Finite = 0.0
     offset: Finite = 0.0
 
-    def __post_init__(self) -> None:
-        for k in ("amplitude", "omega", "phase", "offset"):
-            _finite(k, getattr(self, k))
-
     def expression(self, t: ca.SX) -> ca.SX:
         return self.offset + self.amplitude * ca.sin(self.omega * t + self.phase)
-
-    def to_config(self) -> dict[str, Any]:
-        return {
-            "type": "sinusoid",
-            "amplitude": self.amplitude,
-            "omega": self.omega,
-            "phase": self.phase,
-            "offset": self.offset,
-        }
 
 
 @dataclass(frozen=True)
@@ -108,20 +93,14 @@ class SumOfSinusoids(Reference):
     offset: Finite = 0.0
 
     def __post_init__(self) -> None:
-        a, w = tuple(map(float, self.amplitudes)), tuple(map(float, self.omegas))
-        p = tuple(map(float, self.phases)) or (0.0,) * len(a)
-        if not a:
-            raise ConfigError("reference.amplitudes", "needs at least 1 entry")
-        for name, v in (("omegas", w), ("phases", p)):
-            if len(v) != len(a):
+        super().__post_init__()
+        a = self.amplitudes
+        object.__setattr__(self, "phases", self.phases or (0.0,) * len(a))
+        for name in ("omegas", "phases"):
+            if len(getattr(self, name)) != len(a):
                 raise ConfigError(
                     f"reference.{name}", f"expected {len(a)} entries (as many as amplitudes)"
                 )
-        if not all(np.isfinite(a + w + p)):
-            raise ConfigError("reference", "must be finite")
-        object.__setattr__(self, "amplitudes", a)
-        object.__setattr__(self, "omegas", w)
-        object.__setattr__(self, "phases", p)
 
     def expression(self, t: ca.SX) -> ca.SX:
         terms = [
@@ -129,15 +108,6 @@ class SumOfSinusoids(Reference):
             for a, w, p in zip(self.amplitudes, self.omegas, self.phases, strict=True)
         ]
         return cast(ca.SX, self.offset + sum(terms))  # SX: at least one term
-
-    def to_config(self) -> dict[str, Any]:
-        return {
-            "type": "sum_of_sinusoids",
-            "amplitudes": list(self.amplitudes),
-            "omegas": list(self.omegas),
-            "phases": list(self.phases),
-            "offset": self.offset,
-        }
 
 
 @dataclass(frozen=True)
@@ -153,13 +123,9 @@ class SmoothSteps(Reference):
     offset: Finite = 0.0
 
     def __post_init__(self) -> None:
-        t, h = tuple(map(float, self.times)), tuple(map(float, self.heights))
-        if len(t) != len(h) or not t:
+        super().__post_init__()
+        if len(self.times) != len(self.heights):
             raise ConfigError("reference.heights", "times and heights need the same length >= 1")
-        if not self.tau > 0:
-            raise ConfigError("reference.tau", "must be > 0")
-        object.__setattr__(self, "times", t)
-        object.__setattr__(self, "heights", h)
 
     def expression(self, t: ca.SX) -> ca.SX:
         steps = [
@@ -167,15 +133,6 @@ class SmoothSteps(Reference):
             for T, h in zip(self.times, self.heights, strict=True)
         ]
         return cast(ca.SX, self.offset + sum(steps))  # SX: at least one step
-
-    def to_config(self) -> dict[str, Any]:
-        return {
-            "type": "smooth_steps",
-            "times": list(self.times),
-            "heights": list(self.heights),
-            "tau": self.tau,
-            "offset": self.offset,
-        }
 
 
 @dataclass(frozen=True)
@@ -187,17 +144,8 @@ class Polynomial(Reference):
     runtime: ClassVar[tuple[str, ...]] = ("coefficients",)
     coefficients: Annotated[tuple[Finite, ...], Field(min_length=1)]
 
-    def __post_init__(self) -> None:
-        c = tuple(map(float, self.coefficients))
-        if not c or not all(np.isfinite(c)):
-            raise ConfigError("reference.coefficients", "need >= 1 finite coefficient")
-        object.__setattr__(self, "coefficients", c)
-
     def expression(self, t: ca.SX) -> ca.SX:
         return sum(c * t**j for j, c in enumerate(self.coefficients)) + 0 * t
-
-    def to_config(self) -> dict[str, Any]:
-        return {"type": "polynomial", "coefficients": list(self.coefficients)}
 
 
 @dataclass(frozen=True)
@@ -208,7 +156,7 @@ class ExpressionReference(Reference):
     kind: ClassVar[str] = "expression"
     spec: Annotated[Expr, Field(alias="expression")]
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # (spec may be a callable: checked by its parse)
         fn = SymbolicFunction([self.spec], (1, 1), ("t",), "reference.expression")
         object.__setattr__(self, "_fn", fn)
         fn(ca.SX.sym("t"))

@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, NonNegative, Positive, num_or_list
+from .._fields import CONFIG, Index, NonNegative, Positive, check_fields, num_or_list
 from .._limits import check_limit
 from .._validation import ConfigError
 
@@ -71,42 +71,19 @@ class Implementation:
     """
 
     __pydantic_config__ = CONFIG
-    sample_rate: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    sample_rate: NonNegative = 0.0
     hold: Literal["linear", "zoh"] = "linear"
-    substeps: Annotated[int, Field(ge=1, le=1000)] = 1
+    substeps: Annotated[Index, Field(ge=1, le=1000)] = 1
     limits: PerActuator = 0.0  # type: ignore[valid-type]
     rate_limits: PerActuator = 0.0  # type: ignore[valid-type]
     tau: PerActuator = 0.0  # type: ignore[valid-type]
     noise_std: NonNegative = 0.0
     noise_bandwidth: Positive = 50.0
-    seed: Annotated[int, Field(ge=0)] = 0
-    delay: Annotated[int, Field(ge=0, le=100000)] = 0
+    seed: Index = 0
+    delay: Annotated[Index, Field(le=100000)] = 0
 
     def __post_init__(self) -> None:
-        sr = self.sample_rate
-        if isinstance(sr, bool) or not isinstance(sr, (int, float)) or not 0 <= sr < np.inf:
-            raise ConfigError("implementation.sample_rate", "must be a finite number >= 0")
-        if self.hold not in ("zoh", "linear"):
-            raise ConfigError("implementation.hold", "must be 'zoh' or 'linear'")
-        for k in ("substeps", "seed", "delay"):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if k == "substeps" else 0):
-                raise ConfigError(f"implementation.{k}", "must be a whole number >= 0")
-        for k in ("limits", "rate_limits", "tau"):
-            v = getattr(self, k)
-            vals = v if isinstance(v, (tuple, list)) else (v,)
-            if not vals or not all(
-                isinstance(x, (int, float)) and not isinstance(x, bool) and 0 <= x < np.inf
-                for x in vals
-            ):
-                raise ConfigError(f"implementation.{k}", "must be finite numbers >= 0 (0: none)")
-            object.__setattr__(self, k, tuple(float(x) for x in v) if vals is v else float(v))
-        for k in ("noise_std", "noise_bandwidth"):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < np.inf:
-                raise ConfigError(f"implementation.{k}", "must be a finite number >= 0")
-        if not self.noise_bandwidth > 0:
-            raise ConfigError("implementation.noise_bandwidth", "must be > 0")
+        check_fields(self, "implementation")
         if not self.sample_rate:
             used = [k for k in self._needs_sampling() if self._is_set(k)]
             if used:

@@ -18,13 +18,13 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Literal, cast
+from typing import Annotated, Any, ClassVar, Literal, cast, get_args
 
 import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Finite, NonNegative, Positive
+from .._fields import CONFIG, Finite, Flag, Index, NonNegative, Positive, check_fields
 from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from .._version import __version__
@@ -120,46 +120,23 @@ class SimulationOptions:
     multistep: Literal["adams", "bdf"] = "adams"
     rtol: Positive = 1e-6
     atol: Positive = 1e-8
-    rk_substeps: Annotated[int, Field(ge=1)] = 4
-    chunk: Annotated[int, Field(ge=1)] = 200
+    rk_substeps: Annotated[Index, Field(ge=1)] = 4
+    chunk: Annotated[Index, Field(ge=1)] = 200
     max_state: Positive = 1e8
-    max_num_steps: Annotated[int, Field(ge=1)] = 200000
-    jit: bool = False
+    max_num_steps: Annotated[Index, Field(ge=1)] = 200000
+    jit: Flag = False
     time_limit: NonNegative = 0.0
-    max_steps: Annotated[int, Field(ge=0)] = 0
-    signals: tuple[str, ...] = ()
-    METHODS: ClassVar[tuple[str, ...]] = ("cvodes", "rk", "dopri5")
+    max_steps: Index = 0
+    signals: tuple[Annotated[str, Field(min_length=1)], ...] = ()
+    METHODS: ClassVar[tuple[str, ...]] = get_args(Method)
 
     def __post_init__(self) -> None:
-        if self.multistep not in ("adams", "bdf"):
-            raise ConfigError("simulation.multistep", "must be 'adams' or 'bdf'")
-        if self.method not in self.METHODS:
-            raise ConfigError(
-                "simulation.method", f"unknown method {self.method!r}; use {self.METHODS}"
-            )
-        for k in ("t_final", "dt", "rtol", "atol", "max_state"):
-            v = getattr(self, k)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"simulation.{k}", "must be finite and > 0")
-        if not np.isfinite(self.t0) or self.t_final <= self.t0:
+        check_fields(self, "simulation")
+        if self.t_final <= self.t0:
             raise ConfigError("simulation.t_final", "must be greater than t0")
         self._check_grid()
         if self.dt > self.t_final - self.t0:
             raise ConfigError("simulation.dt", "is longer than the horizon")
-        tl = self.time_limit
-        if isinstance(tl, bool) or not isinstance(tl, (int, float)) or not 0 <= tl < np.inf:
-            raise ConfigError("simulation.time_limit", "must be a finite number >= 0 (0: no limit)")
-        ms = self.max_steps
-        if isinstance(ms, bool) or not isinstance(ms, int) or ms < 0:
-            raise ConfigError("simulation.max_steps", "must be an integer >= 0 (0: no budget)")
-        sig = self.signals
-        if isinstance(sig, str) or not all(isinstance(v, str) and v for v in sig):
-            raise ConfigError("simulation.signals", "must be a list of signal names")
-        object.__setattr__(self, "signals", tuple(sig))
-        for k in ("rk_substeps", "chunk", "max_num_steps"):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ConfigError(f"simulation.{k}", "must be an integer >= 1")
 
     def _check_grid(self) -> None:
         """Refuse a grid that overflows, cannot resolve its times or is too long (no allocation)."""
