@@ -250,3 +250,32 @@ def test_toml_is_parsed_with_the_collector_paused(tmp_path):
         gc.enable()
         gc.set_threshold(*old)
         gc.callbacks.remove(record)
+
+
+# JSON Schema's own validation keywords (draft 2020-12) and the annotations pydantic writes:
+# a constraint pydantic cannot place (e.g. after a validator) would appear under its own
+# name ("ge"), which editors and jsonschema silently ignore.
+_PYDANTIC_ONLY = {"ge", "le", "gt", "lt", "strict", "allow_inf_nan", "min_length", "max_length"}
+
+
+@pytest.mark.parametrize("kind", ["scenario", "campaign", "tune", "compare"])
+def test_schemas_state_every_constraint_in_json_schema_terms(kind: str) -> None:
+    found = []
+
+    def walk(node: object, path: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if k in _PYDANTIC_ONLY:
+                    found.append(f"{path}/{k}")
+                if k in ("properties", "$defs"):  # names of keys and models, not keywords
+                    for name, sub in v.items():
+                        walk(sub, f"{path}/{k}/{name}")
+                else:
+                    walk(v, f"{path}/{k}")
+        elif isinstance(node, list):
+            for i, v in enumerate(node):
+                walk(v, f"{path}[{i}]")
+
+    walk(schema(kind), "")
+    assert not found, found
+    jsonschema.Draft202012Validator.check_schema(schema(kind))

@@ -38,6 +38,7 @@ __all__ = [
     "Sign",
     "ThetaInit",
     "check_fields",
+    "whole",
     "config_of",
     "describe",
 ]
@@ -67,8 +68,14 @@ def _integer(v: Any) -> Any:
     return v
 
 
-Index = Annotated[int, BeforeValidator(_integer), Field(ge=0)]
-"""A 0-based index (numpy integers accepted)."""
+def whole(ge: int | None = None, le: int | None = None) -> Any:
+    """An integer in ``[ge, le]`` (numpy integers accepted). The bounds come before the
+    validator, so that the JSON Schema states them."""
+    return Annotated[int, Field(ge=ge, le=le), BeforeValidator(_integer)]
+
+
+Index = whole(ge=0)
+"""A 0-based index, or a count."""
 Flag = Annotated[
     bool, BeforeValidator(lambda v: bool(v) if isinstance(v, np.bool_) else v), Field(strict=True)
 ]

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Finite, Flag, Index, NonNegative, Positive, check_fields
+from .._fields import CONFIG, Finite, Flag, Index, NonNegative, Positive, check_fields, whole
 from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from .._version import __version__
@@ -120,10 +120,10 @@ class SimulationOptions:
     multistep: Literal["adams", "bdf"] = "adams"
     rtol: Positive = 1e-6
     atol: Positive = 1e-8
-    rk_substeps: Annotated[Index, Field(ge=1)] = 4
-    chunk: Annotated[Index, Field(ge=1)] = 200
+    rk_substeps: whole(ge=1) = 4  # type: ignore[valid-type]
+    chunk: whole(ge=1) = 200  # type: ignore[valid-type]
     max_state: Positive = 1e8
-    max_num_steps: Annotated[Index, Field(ge=1)] = 200000
+    max_num_steps: whole(ge=1) = 200000  # type: ignore[valid-type]
     jit: Flag = False
     time_limit: NonNegative = 0.0
     max_steps: Index = 0
