@@ -429,6 +429,8 @@ CASES: list[tuple[str, Any, str]] = [
     ("step longer than horizon", _set("simulation.dt", 100.0), "simulation.dt"),
     ("negative rtol", _set("simulation.rtol", -1e-6), "simulation.rtol"),
     ("zero chunk", _set("simulation.chunk", 0), "simulation.chunk"),
+    # unrolled into the integrator: 10**8 hung, 10**30 overflowed CasADi's step count
+    ("huge rk_substeps", _set("simulation.rk_substeps", 10**8), "simulation.rk_substeps"),
     ("infinite amplitude", _set("reference.amplitude", math.inf), "reference.amplitude"),
     (
         "zero step width",

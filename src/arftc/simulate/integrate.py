@@ -74,7 +74,9 @@ class SimulationOptions:
     rtol, atol : float
         CVODES tolerances.
     rk_substeps : int
-        RK4 steps per output interval (``method="rk"``).
+        RK4 steps per output interval (``method="rk"``), at most 1000: the steps are
+        unrolled into the integrator (per sample in a sampled loop), so a huge count hangs
+        or overflows CasADi's step counter rather than adding accuracy.
     chunk : int
         Output intervals per integrator call (the granularity of blow-up checks).
     max_state : float
@@ -120,7 +122,7 @@ class SimulationOptions:
     multistep: Literal["adams", "bdf"] = "adams"
     rtol: Positive = 1e-6
     atol: Positive = 1e-8
-    rk_substeps: Annotated[int, Field(ge=1)] = 4
+    rk_substeps: Annotated[int, Field(ge=1, le=1000)] = 4
     chunk: Annotated[int, Field(ge=1)] = 200
     max_state: Positive = 1e8
     max_num_steps: Annotated[int, Field(ge=1)] = 200000
