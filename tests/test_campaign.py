@@ -314,12 +314,20 @@ def test_distributions_stay_in_range():
         (lambda: Distribution("choice", values=(1, 2), weights=(1.0,)), "expected 2 numbers"),
         (lambda: Distribution("choice", values=(1, 2), weights=(2.0, -1.0)), "numbers >= 0"),
         (lambda: Distribution("gauss", mean=0.0, std=1.0), "unknown distribution 'gauss'"),
+        (
+            lambda: Distribution("choice", values=(1, 2), weights=(1e308, 1e308)),
+            "weights: their sum overflows",
+        ),
         (lambda: Draw("x0[0]"), "needs exactly one of dist, template"),
         (lambda: Draw("x0[0]", template="{a}"), "placeholder {a} is not in vars"),
         (lambda: Draw("x0[0]", expr="a +", vars={}), "expr: invalid expression 'a +'"),
         (
             lambda: Draw("x0[0]", expr="a", vars={"a": Distribution("grid", values=(1,))}),
             "a grid cannot be a template variable",
+        ),
+        (  # was an internal error (exit 3) when the first run was built
+            lambda: Draw("x0[0]", expr="s", vars={"s": Distribution("choice", values=(1, "a"))}),
+            "vars.s: an expr variable takes numbers, got 'a'",
         ),
     ],
 )

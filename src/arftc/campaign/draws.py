@@ -98,6 +98,8 @@ class Distribution:
                 f"weights: expected {len(self.values)} numbers >= 0 (one per value) with a "
                 "positive sum"
             )
+        if w is not None and not math.isfinite(sum(w)):  # the draw's cumsum would be inf
+            raise ValueError("weights: their sum overflows; scale them down")
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Distribution:
@@ -208,6 +210,17 @@ class Draw:
                 raise ValueError(f"expr: invalid expression {self.expr!r}: {exc}") from None
         if any(v.is_grid for v in self.vars.values()):
             raise ValueError("a grid cannot be a template variable")
+        if self.expr is not None:
+            self._check_numeric_vars()
+
+    def _check_numeric_vars(self) -> None:
+        """An expression is evaluated on numbers: a choice of strings or tables cannot feed it."""
+        for name, d in self.vars.items():
+            bad = [v for v in d.values if not isinstance(v, (int, float))]
+            if bad:
+                raise ValueError(
+                    f"vars.{name}: an expr variable takes numbers, got {bad[0]!r} among its values"
+                )
 
     @classmethod
     def from_dict(cls, key: str, d: Mapping[str, Any]) -> Draw:
