@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 from click.testing import CliRunner
 
 from arftc.campaign.draws import Distribution, Draw, draw_run, run_seed
@@ -220,6 +221,26 @@ high = 10.0
     text = "\n".join(f"{p}: {r}" for p, r in probs)
     assert "onsett" in text and "did you mean 'onset'" in text
     assert "k0" in text  # an ARFTC-only constant given to RAC
+
+
+def test_an_oversized_grid_is_refused_before_any_scenario_is_built(tmp_path, monkeypatch):
+    """Two grids of 1001 values: over the runs limit. The limit is checked before the probe
+    builds a scenario per grid value (that took 36 s for 2 x 2000 values)."""
+    from arftc.campaign.spec import CampaignSpec
+
+    def built(*a, **kw):
+        raise AssertionError("a scenario was built before the size check")
+
+    monkeypatch.setattr(CampaignSpec, "scenario", built)
+    grid = {"dist": "grid", "values": list(range(1001))}
+    text = tomli_w.dumps(
+        {
+            "campaign": {"base": "paper-case2-v1", "seed": 1, "runs": 1},
+            "draws": {"faults[0].value": grid, "faults[0].onset": grid},
+        }
+    )
+    probs = _problems(tmp_path, text)
+    assert probs[0][0] == "campaign.runs" and "above the limit" in probs[0][1]
 
 
 def test_spec_cli_exit_code_2(tmp_path):

@@ -68,15 +68,18 @@ from typing import Any
 
 import numpy as np
 
-from .._limits import check_limit, memory_mib
-from .._validation import ConfigError
-from ..config import ScenarioError
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario, run_scenarios
 from ..simulate.cache import CACHE
 from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
-from .spec import CampaignError, CampaignSpec, spec_from_payload, spec_payload
+from .spec import (  # check_campaign_size: also this module's, as callers import it
+    CampaignError,
+    CampaignSpec,
+    check_campaign_size,
+    spec_from_payload,
+    spec_payload,
+)
 from .store import METRIC_COLUMNS, Store
 
 __all__ = [
@@ -658,25 +661,6 @@ def _run_dask(
 def _maxrss_mib(who: int) -> float:
     kb = resource.getrusage(who).ru_maxrss
     return kb / 1024.0 if sys.platform != "darwin" else kb / 2**20
-
-
-def check_campaign_size(spec: CampaignSpec) -> None:
-    """Refuse a campaign over the ``runs`` or memory limit before anything is allocated.
-
-    Raises
-    ------
-    ScenarioError
-        On ``campaign.runs``, naming the limit and how to raise it.
-    """
-    n_var = len(spec.variant_names)
-    total = spec.total_runs * n_var
-    what = f"the campaign's runs ({spec.runs} draws x {spec.n_cells} grid cells x {n_var} variants)"
-    try:
-        check_limit("campaign.runs", "runs", total, what)
-        # the run list, the store's rows and the summary's copies: about 4 KiB a run
-        memory_mib("campaign.runs", 4096.0 * total, f"the campaign's {total} runs")
-    except ConfigError as exc:
-        raise ScenarioError(spec.source, [(exc.field, exc.reason)]) from None
 
 
 def run_campaign(

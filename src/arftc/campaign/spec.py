@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from .._limits import check_limit, memory_mib
+from .._validation import ConfigError
 from ..config import (
     ScenarioError,
     read_scenario_dict,
@@ -33,7 +35,7 @@ from ..scenarios.scenario import Scenario
 from .draws import Draw, draw_run, grid_shape, n_cells, run_seed
 from .file import CampaignDoc
 
-__all__ = ["CampaignError", "CampaignSpec", "load_spec", "spec_from_dict"]
+__all__ = ["CampaignError", "CampaignSpec", "check_campaign_size", "load_spec", "spec_from_dict"]
 
 
 class CampaignError(ValueError):
@@ -224,9 +226,30 @@ def _flat(t: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def check_campaign_size(spec: CampaignSpec) -> None:
+    """Refuse a campaign over the ``runs`` or memory limit before anything is allocated.
+
+    Raises
+    ------
+    ScenarioError
+        On ``campaign.runs``, naming the limit and how to raise it.
+    """
+    n_var = len(spec.variant_names)
+    total = spec.total_runs * n_var
+    what = f"the campaign's runs ({spec.runs} draws x {spec.n_cells} grid cells x {n_var} variants)"
+    try:
+        check_limit("campaign.runs", "runs", total, what)
+        # the run list, the store's rows and the summary's copies: about 4 KiB a run
+        memory_mib("campaign.runs", 4096.0 * total, f"the campaign's {total} runs")
+    except ConfigError as exc:
+        raise ScenarioError(spec.source, [(exc.field, exc.reason)]) from None
+
+
 def _probe(spec: CampaignSpec) -> float:
     """Build each variant's scenario for the first draw of every grid cell (no simulation);
-    the shortest ``t_final`` of them."""
+    the shortest ``t_final`` of them. The campaign's size is checked first: a grid of
+    thousands of values is refused by the runs limit at once, not after building each."""
+    check_campaign_size(spec)
     found: dict[tuple[str, str], tuple[str, str]] = {}  # the first run of each problem
     horizon = math.inf
     shape = grid_shape(spec.draws)  # every value of every grid entry, once (C order):
