@@ -235,6 +235,20 @@ def load_scenario_or_exit(
         return load_scenario(target, overrides)
 
 
+def writable_dir_or_exit(out: str | Path) -> None:
+    """Exit 2 unless files can be written in the directory ``out`` (created if missing).
+
+    Checked before the work, so an ``--out`` that is a file, a device or under one is
+    reported at once, as one line, rather than as an internal error after the work.
+    """
+    from ..core.files import check_writable
+
+    try:
+        check_writable(out)
+    except OSError as exc:
+        _fail(f"{clip(str(out))}: cannot write the results: {exc.strerror or exc}")
+
+
 def load_result_or_exit(path: str | Path) -> Result:
     """A result saved by ``arftc run`` (its ``.npz``); a missing or unreadable one exits 2."""
     from ..simulate.result import Result

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..campaign.store import StoreError
-from ._common import _fail, main, parse_sets, sets_option, user_errors
+from ._common import _fail, main, parse_sets, sets_option, user_errors, writable_dir_or_exit
 
 # ---------------------------------------------------------------------------------------------
 # Campaigns (arftc.campaign): campaign, summarize, rerun
@@ -71,6 +71,7 @@ def campaign(
     with user_errors():
         sp = load_spec(spec, runs=runs, sets=overrides)
     outdir = Path(out) if out is not None else Path("campaigns") / sp.name
+    writable_dir_or_exit(outdir)
     # SIGTERM ends the campaign like Ctrl-C: workers stopped, the session recorded
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     try:
@@ -131,6 +132,8 @@ def rerun(directory: str, run_id: int, variants: tuple[str, ...], out: str | Non
     from ..campaign.runner import rerun as run_again
     from ..campaign.spec import CampaignError
 
+    if out is not None:
+        writable_dir_or_exit(out)
     try:
         done = run_again(directory, run_id, variants or None, dest=out)
     except (CampaignError, StoreError, FileNotFoundError) as exc:

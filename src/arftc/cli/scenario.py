@@ -12,7 +12,7 @@ import click
 import numpy as np
 
 from .._validation import ConfigError
-from ..core.files import check_writable, strict_json, write_text_atomic
+from ..core.files import strict_json, write_text_atomic
 from ._common import (
     _fail,
     clip,
@@ -21,6 +21,7 @@ from ._common import (
     parse_sets,
     sets_option,
     user_errors,
+    writable_dir_or_exit,
 )
 
 if TYPE_CHECKING:
@@ -62,11 +63,7 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
     sc = load_scenario_or_exit(scenario, sets, extra)
     outputs = sc.extra.get("outputs") or {}
     outdir = Path(out)
-    try:  # before simulating: an unwritable --out is reported at once
-        check_writable(outdir)
-    except OSError as exc:
-        _fail(f"{clip(out)}: cannot write the results: {exc.strerror or exc}")
-        return
+    writable_dir_or_exit(outdir)  # before simulating: an unwritable --out is reported at once
     findings = _check_warnings(sc)
     try:
         result = sc.run()
