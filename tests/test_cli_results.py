@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import h5py
 import numpy as np
 import pytest
@@ -83,6 +85,8 @@ def test_a_file_that_is_no_result_exits_2_saying_so(command, tmp_path):
         ('{"status": "ok", "failure": 3}', "failure record"),
         ("{}", "KeyError: 'status'"),
         ("{", "JSONDecodeError"),
+        ('{"status": "ok", "meta": [1]}', "'meta' is not a JSON object"),  # were exit 3
+        ('{"status": "ok", "config": "x"}', "'config' is not a JSON object"),
     ],
 )
 def test_a_damaged_result_exits_2_saying_what_is_wrong(meta, why, tmp_path):
@@ -100,6 +104,7 @@ def test_a_damaged_result_exits_2_saying_what_is_wrong(meta, why, tmp_path):
         ({"y": np.zeros(3)}, "signal 'y' is not numbers on the"),
         ({"y": "3d"}, "signal 'y' is not numbers on the"),
         ({"t": np.array(["x"])}, "t is not a 1-D array of times"),
+        ({"t": np.zeros(0)}, "t is not a 1-D array of times"),  # no times: was exit 3 in check
     ],
 )
 def test_a_result_with_damaged_arrays_exits_2_naming_the_signal(saved, change, why, tmp_path):
@@ -113,3 +118,43 @@ def test_a_result_with_damaged_arrays_exits_2_naming_the_signal(saved, change, w
     for cmd in (["export", str(bad), "--format", "csv"], ["plot", str(bad), "--out", "x.png"]):
         res = CliRunner().invoke(main, cmd)
         assert res.exit_code == 2 and why in res.output, res.output
+
+
+def test_an_array_header_claiming_gigabytes_is_refused_before_loading(saved, tmp_path):
+    """A header (a few bytes) can declare 80 GB: refused by the memory limit from the headers,
+    not a MemoryError (exit 3) or, for compressed zeros, gigabytes of RSS."""
+    import zipfile
+
+    d, _ = saved
+    bad = tmp_path / "run.npz"
+    with zipfile.ZipFile(d / "run.npz") as src, zipfile.ZipFile(bad, "w") as dst:
+        for name in src.namelist():
+            if name != "u.npy":
+                dst.writestr(name, src.read(name))
+        with dst.open("u.npy", "w") as fh:
+            header = {"descr": "<f8", "fortran_order": False, "shape": (10**6, 10**4)}
+            np.lib.format.write_array_header_1_0(fh, header)
+    for cmd in (["export", str(bad), "--format", "csv"], ["check", str(bad)]):
+        res = CliRunner().invoke(main, cmd)
+        assert res.exit_code == 2, res.output
+        assert "the data of its arrays needs about 76294 MiB, above the memory limit" in res.output
+
+
+@pytest.mark.parametrize(
+    ("config", "why"),
+    [
+        ({"id": ["paper-case2-v1"]}, "is not built in"),
+        ({"id": "paper-case2-v1", "overrides": [1]}, "recorded overrides are not a table"),
+    ],
+)
+def test_check_of_a_result_with_a_damaged_config_exits_2(saved, config, why, tmp_path):
+    d, _ = saved
+    with np.load(d / "run.npz", allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays["__metadata__"]))
+    arrays["__metadata__"] = np.array(json.dumps({**meta, "config": config}))
+    bad = tmp_path / "run.npz"
+    np.savez(bad, **arrays)
+    res = CliRunner().invoke(main, ["check", str(bad)])
+    assert res.exit_code == 2, res.output  # were internal errors (exit 3)
+    assert why in res.output

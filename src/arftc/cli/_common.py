@@ -260,6 +260,8 @@ def load_result_or_exit(path: str | Path) -> Result:
         )
     try:
         return Result.load(p)
+    except ConfigError as exc:  # over a resource limit: the reason names it
+        _fail(f"{clip(str(path))}: {exc.reason}")
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         _fail(
             f"{clip(str(path))}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})"

@@ -120,11 +120,13 @@ def check_cmd(
         overrides = result.config.get("overrides") or {}
         from ..scenarios.builtin import BUILTIN
 
-        if sid not in BUILTIN:
+        if not isinstance(sid, str) or sid not in BUILTIN:
             _fail(
                 f"{clip(target)}: the result's scenario {sid!r} is not built in; "
                 "give it: arftc check SCENARIO --result RESULT"
             )
+        if not isinstance(overrides, dict):  # a damaged or foreign result
+            _fail(f"{clip(target)}: the result's recorded overrides are not a table")
         extra = dict(overrides)
         sc = load_scenario_or_exit(sid, sets, extra)
     else:

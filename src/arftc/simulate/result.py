@@ -213,6 +213,7 @@ class Result:
             p = p.with_suffix(".npz") if p.suffix else Path(str(p) + ".npz")
         if p.is_file() and not zipfile.is_zipfile(p):  # np.load would call it pickled data
             raise ValueError(f"{p} is not an .npz archive")
+        _check_array_sizes(p)
         with np.load(p, allow_pickle=False) as data:
             try:
                 meta = load_json(str(data["__metadata__"]))
@@ -222,7 +223,10 @@ class Result:
             signals = {k: data[k] for k in data.files if k not in ("t", "__metadata__")}
         if not isinstance(meta, dict):
             raise ValueError(f"{p}: its metadata is not a JSON object")
-        if t.ndim != 1 or t.dtype.kind != "f":
+        for key in ("config", "meta"):  # read as tables by every command
+            if not isinstance(meta.get(key, {}), dict):
+                raise ValueError(f"{p}: its metadata's {key!r} is not a JSON object")
+        if t.ndim != 1 or t.dtype.kind != "f" or not t.size:
             raise ValueError(f"{p}: t is not a 1-D array of times (shape {t.shape}, {t.dtype})")
         for k, v in signals.items():  # each (N,) or (N, k) numbers on the grid of t
             if v.dtype.kind not in "fiub" or v.ndim not in (1, 2) or v.shape[0] != t.size:
@@ -245,3 +249,29 @@ class Result:
             version=meta.get("version", ""),
             meta=meta.get("meta", {}),
         )
+
+
+def _check_array_sizes(p: Path) -> None:
+    """Refuse an archive whose arrays would not fit the ``memory_mib`` limit, from the
+    headers alone: a few MB of compressed zeros can declare gigabytes (a zip bomb), and a
+    header can claim more than its data."""
+    from .._limits import memory_mib
+
+    total = 0.0
+    with zipfile.ZipFile(p) as zf:
+        for info in zf.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with zf.open(info) as fh:
+                try:
+                    version = np.lib.format.read_magic(fh)
+                    read = (
+                        np.lib.format.read_array_header_1_0
+                        if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0
+                    )
+                    shape, _, dtype = read(fh)
+                except (ValueError, OSError, EOFError):
+                    continue  # not an array header: np.load says what is wrong
+            total += float(np.prod(shape, dtype=float)) * dtype.itemsize
+    memory_mib(str(p), total, "the data of its arrays")
