@@ -613,6 +613,15 @@ def test_summarize_and_rerun_cli(reference, tmp_path):
     assert res.exit_code == 2
 
 
+def test_rerun_into_an_out_that_cannot_be_a_directory_exits_2(reference, tmp_path):
+    _, out = reference
+    (tmp_path / "afile").write_text("")
+    for dest in (tmp_path / "afile" / "sub", Path("/dev/null")):
+        res = CliRunner().invoke(main, ["rerun", str(out), "0", "--out", str(dest)])
+        assert res.exit_code == 2, res.output  # was an internal error (exit 3) from mkdir
+        assert f"error: {dest}: cannot write the results: " in res.output
+
+
 def test_robustness_family_end_to_end(tmp_path):
     """A tiny family over the plant's named coefficients (the robustness example's draws, a
     short horizon): both variants run on the same draws, and the summary gives success

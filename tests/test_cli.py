@@ -136,7 +136,6 @@ def test_an_unknown_file_suggests_nothing():
 OUTS = {
     "run": ["run", "paper-case2-v1", "--t-final", "0.1"],
     "campaign": ["campaign", str(EXAMPLES / "campaign_case2.toml"), "--no-progress"],
-    "rerun": ["rerun", "{tmp}", "0"],
     "reproduce": ["reproduce", "--protocol", "printed", "--t-final", "0.1"],
 }
 
@@ -144,12 +143,11 @@ OUTS = {
 @pytest.mark.parametrize("name", OUTS)
 @pytest.mark.parametrize("where", ["under a file", "a device"])
 def test_an_out_that_cannot_be_a_directory_is_bad_input(name, where, tmp_path):
-    """--out under a regular file, or /dev/null: one line, exit 2 (campaign, rerun and
-    reproduce were internal errors, exit 3, from mkdir)."""
+    """--out under a regular file, or /dev/null: one line, exit 2 (campaign and reproduce
+    were internal errors, exit 3, from mkdir; rerun: tests/test_campaign.py)."""
     (tmp_path / "afile").write_text("")
     out = str(tmp_path / "afile" / "sub") if where == "under a file" else "/dev/null"
-    args = [a.replace("{tmp}", str(tmp_path)) for a in OUTS[name]]
-    res = invoke(*args, "--out", out)
+    res = invoke(*OUTS[name], "--out", out)
     assert res.exit_code == 2, res.output
     assert f"error: {out}: cannot write the results: " in res.output, res.output
     assert "internal error" not in res.output

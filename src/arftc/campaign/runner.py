@@ -68,6 +68,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.files import check_writable
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario, run_scenarios
 from ..simulate.cache import CACHE
@@ -860,6 +861,12 @@ def rerun(
     finally:
         store.close()
     dest_dir = Path(dest) if dest is not None else Path(out) / "reruns"
+    try:  # before the runs: a dest that cannot be a directory is reported at once
+        check_writable(dest_dir)
+    except OSError as exc:
+        raise CampaignError(
+            f"{dest_dir}: cannot write the results: {exc.strerror or exc}"
+        ) from None
     done = []
     for v in names:
         row = stored[v]

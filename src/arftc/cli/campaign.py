@@ -132,8 +132,6 @@ def rerun(directory: str, run_id: int, variants: tuple[str, ...], out: str | Non
     from ..campaign.runner import rerun as run_again
     from ..campaign.spec import CampaignError
 
-    if out is not None:
-        writable_dir_or_exit(out)
     try:
         done = run_again(directory, run_id, variants or None, dest=out)
     except (CampaignError, StoreError, FileNotFoundError) as exc:

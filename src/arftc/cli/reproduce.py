@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import main, parse_sets, user_errors, writable_dir_or_exit
+from ._common import main, parse_sets, user_errors
 
 
 @main.command()
@@ -58,7 +58,6 @@ def reproduce(
     from ..report.reproduce import PROTOCOLS
 
     overrides = parse_sets(sets)
-    writable_dir_or_exit(out)
     with user_errors():
         rep = run_reproduction(
             out,

@@ -23,12 +23,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._validation import ConfigError
 from .._version import __version__
 from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
 from ..config.errors import split_key_path, walk
 from ..controllers.kfilter_backstepping import KFilterBackstepping
 from ..controllers.rac import RACParameters
-from ..core.files import atomic_path, write_json_atomic, write_text_atomic
+from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
 from ..metrics import fault_metrics
 from ..scenarios.paper import PRESET_LABELS, paper_scenario, step1
 from ..scenarios.scenario import Scenario
@@ -259,8 +260,13 @@ def reproduce(
     rep.scenarios = scenarios(  # validates the overrides: nothing is written before
         rep.protocols, SimulationOptions(t_final=t_final, dt=0.01), ov, rep.tuned
     )
-    (out / "results").mkdir(parents=True, exist_ok=True)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
+    for sub in ("results", "figures"):  # before the runs: an unwritable out is bad input
+        try:
+            check_writable(out / sub)
+        except OSError as exc:
+            raise ConfigError(
+                str(out), f"cannot write the results: {exc.strerror or exc}"
+            ) from None
     done: dict[str, Result] = {}
     for key, sc in rep.scenarios.items():
         rk = _run_key(sc)
