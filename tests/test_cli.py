@@ -151,3 +151,18 @@ def test_an_out_that_cannot_be_a_directory_is_bad_input(name, where, tmp_path):
     assert res.exit_code == 2, res.output
     assert f"error: {out}: cannot write the results: " in res.output, res.output
     assert "internal error" not in res.output
+
+
+def test_a_run_that_logs_neither_z_nor_y_is_summarised_and_checked(tmp_path):
+    """simulation.signals = ["u"] is valid: run's summary and check of the result were
+    internal errors (KeyError 'z', then 'y')."""
+    out = tmp_path / "out"
+    res = invoke(
+        "run", "paper-case2-v1", "--t-final", "0.2", "--out", str(out),
+        "--set", 'simulation.signals=["u"]', "--set", "outputs.figure=false",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert '"max|z1| (t>=5)": null' in res.output
+    checked = invoke("check", str(out / "paper-case2-v1.npz"))
+    assert checked.exit_code in (0, 1), checked.output
+    assert "the run did not log y (see simulation.signals)" in checked.output

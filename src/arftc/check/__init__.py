@@ -31,7 +31,10 @@ def _y_range(scenario: Any, result: Any | None, y_range: tuple[float, float] | N
     if result is not None:
         import numpy as np
 
-        y = np.asarray(result["y"]).ravel()
+        try:
+            y = np.asarray(result["y"]).ravel()
+        except KeyError:  # simulation.signals may leave y out
+            y = np.empty(0)
         y = y[np.isfinite(y)]
         if y.size:
             return (float(y.min()), float(y.max())), "the range the run visited"

@@ -52,9 +52,17 @@ def check_rbf_domain(controller: Any, result: Any | None) -> Finding:
             (),
             {"domain": [lo, hi]},
         )
-    t, y = np.asarray(result.t), np.asarray(result["y"]).ravel()
+    try:
+        y = np.asarray(result["y"]).ravel()
+    except KeyError:  # logged without y (simulation.signals): nothing to judge
+        return Finding(
+            "rbf_domain", title, "UNKNOWN", "the run did not log y (see simulation.signals)"
+        )
+    t = np.asarray(result.t)
     ok_pts = np.isfinite(y)
     t, y = t[ok_pts], y[ok_pts]
+    if not y.size:
+        return Finding("rbf_domain", title, "UNKNOWN", "the run has no finite sample of y")
     frac = time_outside(t, y, lo, hi)
     ymin, ymax = float(np.min(y)), float(np.max(y))
     out = (y < lo) | (y > hi)

@@ -235,9 +235,11 @@ def _record_check(sc: Scenario, result: Result, findings: list[Finding]) -> None
 
 
 def _summary(name: str, result: Result) -> None:
-    t, z1 = result.t, result.z1
-    m = t >= 5.0
-    u = result["u"]
+    # simulation.signals may leave z or u out of the log: their numbers are then None
+    t, sig = result.t, result.signals
+    z1 = result.z1 if "z" in sig else np.empty(0)
+    m = (t >= 5.0) if z1.size else np.zeros(0, bool)
+    u = sig.get("u", np.empty(0))
     info = {
         "scenario": name,
         "status": result.status.value,
