@@ -94,6 +94,10 @@ def _doc(**tables):
         ({"tune": {"name": "t", "base": "no-such-scenario"}}, "tune.base"),
         ({"train": {"seed": 1, "runs": 0}}, "train.runs"),
         ({"space": {}}, "space"),
+        # were internal errors (exit 3) or refused only after the trials
+        ({"space": {"controller.c": {"values": [[1.0, 12.0]]}}}, 'space."controller.c"'),
+        ({"space": {"controller.k0": {"values": [1.0, "a"]}}}, 'space."controller.k0".values[1]'),
+        ({"space": {"controller.k0": {"low": -1e308, "high": 1e308}}}, 'space."controller.k0"'),
     ],
 )
 def test_bad_tuning_files_name_the_key(change, path):
@@ -101,6 +105,16 @@ def test_bad_tuning_files_name_the_key(change, path):
         tune_spec_from_dict(_doc(**change), source="t.toml")
     text = "\n".join(info.value.lines())
     assert f"t.toml: {path}" in text, text
+
+
+def test_a_long_name_and_a_large_seed_are_accepted_to_the_end():
+    """A 64-character name was refused as 'campaign.name' (its draw sets' names are longer);
+    a seed >= 2**32 passed validation and then failed in Optuna's sampler (exit 3)."""
+    spec = tune_spec_from_dict(
+        _doc(tune={"name": "a" * 64, "base": "paper-case2-v1", "seed": 2**40}), source="t.toml"
+    )
+    assert len(spec.train.name) <= 64 and spec.train.name.endswith("-train")
+    assert study_mod._sampler(spec, 3) is not None
 
 
 def test_spec_builds_train_and_test_campaigns(tmp_path):

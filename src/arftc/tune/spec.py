@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -86,11 +87,20 @@ class SpaceEntry(BaseModel):
         if self.values is not None:
             if self.low is not None or self.high is not None:
                 raise ValueError("give either values (a choice) or low and high (a range)")
+            # Optuna stores a choice's values as its categories: only these kinds
+            bad = [v for v in self.values if not isinstance(v, bool | int | float | str)]
+            if bad:
+                raise ValueError(
+                    f"values: a choice takes numbers, strings or booleans, got {bad[0]!r} "
+                    "(tune an array's or a table's entries one by one, e.g. controller.c[0])"
+                )
             return self
         if self.low is None or self.high is None:
             raise ValueError("a range needs low and high (or give values for a choice)")
         if not self.low < self.high:
             raise ValueError(f"high must be greater than low = {self.low:g}, got {self.high:g}")
+        if not math.isfinite(self.high - self.low):  # the sampler draws low + u * (high - low)
+            raise ValueError(f"the width high - low of [{self.low:g}, {self.high:g}] overflows")
         if self.log and self.low <= 0:
             raise ValueError(f"low must be > 0 on a log scale, got {self.low:g}")
         return self
@@ -235,7 +245,7 @@ def tune_spec_from_dict(
     def campaign(ds: dict[str, Any], which: str) -> CampaignSpec:
         cdoc = {
             "campaign": {
-                "name": f"{t.name}-{which}",
+                "name": f"{t.name[: 63 - len(which)]}-{which}",  # within Name's 64 characters
                 "base": t.base,
                 "seed": ds["seed"],
                 "runs": ds["runs"],
@@ -264,23 +274,26 @@ def tune_spec_from_dict(
 def _probe_ends(
     spec: CampaignSpec, space: dict[str, Any], centre: dict[str, Any], src: str
 ) -> None:
-    """Build the scenario at both ends of every range (the others at their centres), so a
-    range that reaches an invalid value is refused before any trial runs."""
+    """Build the scenario at both ends of every range and at every value of a choice (the
+    others at their centres), so a space that reaches an invalid value is refused before
+    any trial runs (the first value of a choice is its centre, built already)."""
     from dataclasses import replace
 
     problems: list[tuple[str, str]] = []
     for key, e in space.items():
         if e["values"] is not None:
-            continue
-        for end in ("low", "high"):
-            variant = {**centre, key: e[end]}
+            probes = [(f"values[{i}]", v) for i, v in enumerate(e["values"])][1:]
+        else:
+            probes = [(end, e[end]) for end in ("low", "high")]
+        for where, value in probes:
+            variant = {**centre, key: value}
             trial = replace(spec, doc={**spec.doc, "variants": {"trial": variant}})
             try:
                 trial.scenario(0, "trial")
             except ScenarioError as exc:
                 for p, r in exc.problems:
                     if under(p, key):
-                        problems.append((f"space.{join('', key)}.{end}", r.split(" (run ")[0]))
+                        problems.append((f"space.{join('', key)}.{where}", r.split(" (run ")[0]))
     if problems:
         raise ScenarioError(src, problems)
 

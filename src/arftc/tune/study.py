@@ -97,7 +97,8 @@ def _storage(out: Path) -> Any:
 def _sampler(spec: TuneSpec, worker: int) -> Any:
     import optuna
 
-    kind, seed = spec.doc["tune"]["sampler"], spec.doc["tune"]["seed"] + 1000 * worker
+    # Optuna's samplers take 32-bit seeds; tune.seed is any integer >= 0 like a campaign's
+    kind, seed = spec.doc["tune"]["sampler"], (spec.doc["tune"]["seed"] + 1000 * worker) % 2**32
     if kind == "cmaes":
         return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
     if kind == "random":
