@@ -619,3 +619,19 @@ def test_report_says_when_the_theorem_does_not_cover_a_run(tmp_path):
     text = _class_text(rep)
     assert "the theorem does not cover 1 of 3 runs** (Case 2 RAC (`default`))" in text
     assert "faults[0] (drift): a drift (rate = 0.2)" in text
+
+
+def test_a_run_that_fails_at_its_first_step_gets_a_row_of_nans():
+    """--set controller.l=1e308 makes RAC's right-hand side NaN at t = 0: its result has one
+    sample, and fault_metrics' ValueError (at least 2 samples) was an internal error."""
+    from arftc.report.reproduce import _row
+    from arftc.simulate.result import Result, Status
+
+    one = {"z": np.zeros((1, 2)), "u": np.zeros((1, 2)), "theta_hat": np.zeros((1, 3))}
+    r = Result(
+        t=np.zeros(1), signals={**one, "l": np.ones(1)}, status=Status("diverged"),
+        meta={"wall_time": 0.1},
+    )  # fmt: skip
+    row = _row("printed", 2, "RAC", r, "paper-case2-rac-printed-v1")
+    assert row["status"] == "diverged"
+    assert math.isnan(row["max_z1_settled"]) and math.isnan(row["max_abs_u2"])

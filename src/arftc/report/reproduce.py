@@ -30,7 +30,7 @@ from ..config.errors import split_key_path, walk
 from ..controllers.kfilter_backstepping import KFilterBackstepping
 from ..controllers.rac import RACParameters
 from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
-from ..metrics import fault_metrics
+from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.paper import PRESET_LABELS, paper_scenario, step1
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
@@ -189,6 +189,11 @@ class Reproduction:
 
 def _row(protocol: str, case: int, ctrl: str, r: Result, scenario_id: str) -> dict[str, Any]:
     onset = ONSET if case in (2, 3) else None
+    if r.t.size < 2:  # failed at its first step (e.g. a NaN right-hand side): no metrics
+        nan = {f.name: math.nan for f in fields(FaultMetrics) if f.name != "max_abs_u"}
+        u = r["u"]
+        none = FaultMetrics(**nan, max_abs_u=(math.nan,) * (u.shape[1] if u.ndim == 2 else 1))
+        return _row_dict(protocol, case, ctrl, r, scenario_id, none.as_dict())
     fm = fault_metrics(
         r.t,
         r.z1,
@@ -201,6 +206,12 @@ def _row(protocol: str, case: int, ctrl: str, r: Result, scenario_id: str) -> di
         l=r["l"],
         k=r.signals.get("k"),
     ).as_dict()
+    return _row_dict(protocol, case, ctrl, r, scenario_id, fm)
+
+
+def _row_dict(
+    protocol: str, case: int, ctrl: str, r: Result, scenario_id: str, fm: dict[str, float]
+) -> dict[str, Any]:
     return {
         "protocol": protocol,
         "case": case,
