@@ -250,3 +250,16 @@ def test_toml_is_parsed_with_the_collector_paused(tmp_path):
         gc.enable()
         gc.set_threshold(*old)
         gc.callbacks.remove(record)
+
+
+@pytest.mark.parametrize("device", ["/dev/null", "/dev/zero"])
+def test_a_device_is_not_read_as_a_file(device: str) -> None:
+    """/dev/zero never ends: read_bytes grew without bound (a hang, then gigabytes); any
+    device is refused before reading, naming it."""
+    from arftc.config import read_toml
+
+    if not Path(device).exists():
+        pytest.skip(f"no {device} here")
+    with pytest.raises(ScenarioError) as info:
+        read_toml(device, "scenario file")
+    assert info.value.lines() == [f"{device}: is a device, not a scenario file"]

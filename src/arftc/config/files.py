@@ -54,6 +54,8 @@ def loads(text: str) -> dict[str, Any]:
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     """A TOML document; every way of failing is a :class:`ScenarioError` naming the file."""
     src, p = str(path), Path(path)
+    if p.is_char_device() or p.is_block_device():  # /dev/zero, /dev/urandom: never end
+        raise ScenarioError(src, [("", f"is a device, not a {what}")])
     try:
         doc = loads(p.read_bytes().decode("utf-8-sig"))  # -sig: a BOM (Windows editors)
     except (RecursionError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
