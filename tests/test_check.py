@@ -220,6 +220,14 @@ def test_cli_check_json_and_exit_codes():
     assert cli("check", "paper-case2-v1", "--mu", "0").exit_code == 2
 
 
+@pytest.mark.parametrize("y_range", ["0,inf", "-inf,0", "-1e308,1e308"])
+def test_a_y_range_without_a_finite_width_exits_2(y_range):
+    """Sampled by the checks: inf or an overflowing width was a LinAlgError (exit 3)."""
+    r = cli("check", "paper-case2-v1", f"--y-range={y_range}")
+    assert r.exit_code == 2, r.output
+    assert "--y-range: needs finite numbers A < B with a finite width" in r.output
+
+
 def test_cli_run_records_the_findings(tmp_path):
     r = CliRunner().invoke(
         main, ["run", "paper-case1-v1", "--out", str(tmp_path), "--t-final", "1"]

@@ -6,6 +6,7 @@ Exit codes: 0 every finding PASS or UNKNOWN, 1 at least one FAIL, 2 bad input.
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -52,6 +53,8 @@ def _parse_range(text: str | None) -> tuple[float, float] | None:
         raise AssertionError from None  # pragma: no cover
     if not a < b:
         _fail(f"--y-range: needs A < B, got {a:g},{b:g}")
+    if not math.isfinite(b - a):  # inf, or a width that overflows: the checks sample it
+        _fail(f"--y-range: needs finite numbers A < B with a finite width, got {a:g},{b:g}")
     return a, b
 
 
