@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 from click.testing import CliRunner
 
 from arftc.campaign.draws import Distribution, Draw, draw_run, run_seed
@@ -222,6 +223,26 @@ high = 10.0
     assert "k0" in text  # an ARFTC-only constant given to RAC
 
 
+def test_an_oversized_grid_is_refused_before_any_scenario_is_built(tmp_path, monkeypatch):
+    """Two grids of 1001 values: over the runs limit. The limit is checked before the probe
+    builds a scenario per grid value (that took 36 s for 2 x 2000 values)."""
+    from arftc.campaign.spec import CampaignSpec
+
+    def built(*a, **kw):
+        raise AssertionError("a scenario was built before the size check")
+
+    monkeypatch.setattr(CampaignSpec, "scenario", built)
+    grid = {"dist": "grid", "values": list(range(1001))}
+    text = tomli_w.dumps(
+        {
+            "campaign": {"base": "paper-case2-v1", "seed": 1, "runs": 1},
+            "draws": {"faults[0].value": grid, "faults[0].onset": grid},
+        }
+    )
+    probs = _problems(tmp_path, text)
+    assert probs[0][0] == "campaign.runs" and "above the limit" in probs[0][1]
+
+
 def test_spec_cli_exit_code_2(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text('[campaign]\nbase = "no-such-scenario"\nseed = 1\n')
@@ -314,12 +335,20 @@ def test_distributions_stay_in_range():
         (lambda: Distribution("choice", values=(1, 2), weights=(1.0,)), "expected 2 numbers"),
         (lambda: Distribution("choice", values=(1, 2), weights=(2.0, -1.0)), "numbers >= 0"),
         (lambda: Distribution("gauss", mean=0.0, std=1.0), "unknown distribution 'gauss'"),
+        (
+            lambda: Distribution("choice", values=(1, 2), weights=(1e308, 1e308)),
+            "weights: their sum overflows",
+        ),
         (lambda: Draw("x0[0]"), "needs exactly one of dist, template"),
         (lambda: Draw("x0[0]", template="{a}"), "placeholder {a} is not in vars"),
         (lambda: Draw("x0[0]", expr="a +", vars={}), "expr: invalid expression 'a +'"),
         (
             lambda: Draw("x0[0]", expr="a", vars={"a": Distribution("grid", values=(1,))}),
             "a grid cannot be a template variable",
+        ),
+        (  # was an internal error (exit 3) when the first run was built
+            lambda: Draw("x0[0]", expr="s", vars={"s": Distribution("choice", values=(1, "a"))}),
+            "vars.s: an expr variable takes numbers, got 'a'",
         ),
     ],
 )
@@ -582,6 +611,15 @@ def test_summarize_and_rerun_cli(reference, tmp_path):
     assert res.exit_code == 2 and "not in this campaign" in res.output
     res = runner.invoke(main, ["summarize", str(tmp_path / "nothing")])
     assert res.exit_code == 2
+
+
+def test_rerun_into_an_out_that_cannot_be_a_directory_exits_2(reference, tmp_path):
+    _, out = reference
+    (tmp_path / "afile").write_text("")
+    for dest in (tmp_path / "afile" / "sub", Path("/dev/null")):
+        res = CliRunner().invoke(main, ["rerun", str(out), "0", "--out", str(dest)])
+        assert res.exit_code == 2, res.output  # was an internal error (exit 3) from mkdir
+        assert f"error: {dest}: cannot write the results: " in res.output
 
 
 def test_robustness_family_end_to_end(tmp_path):

@@ -130,3 +130,39 @@ def test_an_unknown_scenario_id_suggests_built_in_ones(given, suggested):
 def test_an_unknown_file_suggests_nothing():
     res = invoke("show", "galaxy-far-away.toml")
     assert res.exit_code == 2 and "did you mean" not in res.output
+
+
+# every command that writes into an --out directory, before its work
+OUTS = {
+    "run": ["run", "paper-case2-v1", "--t-final", "0.1"],
+    "campaign": ["campaign", str(EXAMPLES / "campaign_case2.toml"), "--no-progress"],
+    "reproduce": ["reproduce", "--protocol", "printed", "--t-final", "0.1"],
+}
+
+
+@pytest.mark.parametrize("name", OUTS)
+@pytest.mark.parametrize("where", ["under a file", "a device"])
+def test_an_out_that_cannot_be_a_directory_is_bad_input(name, where, tmp_path):
+    """--out under a regular file, or /dev/null: one line, exit 2 (campaign and reproduce
+    were internal errors, exit 3, from mkdir; rerun: tests/test_campaign.py)."""
+    (tmp_path / "afile").write_text("")
+    out = str(tmp_path / "afile" / "sub") if where == "under a file" else "/dev/null"
+    res = invoke(*OUTS[name], "--out", out)
+    assert res.exit_code == 2, res.output
+    assert f"error: {out}: cannot write the results: " in res.output, res.output
+    assert "internal error" not in res.output
+
+
+def test_a_run_that_logs_neither_z_nor_y_is_summarised_and_checked(tmp_path):
+    """simulation.signals = ["u"] is valid: run's summary and check of the result were
+    internal errors (KeyError 'z', then 'y')."""
+    out = tmp_path / "out"
+    res = invoke(
+        "run", "paper-case2-v1", "--t-final", "0.2", "--out", str(out),
+        "--set", 'simulation.signals=["u"]', "--set", "outputs.figure=false",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert '"max|z1| (t>=5)": null' in res.output
+    checked = invoke("check", str(out / "paper-case2-v1.npz"))
+    assert checked.exit_code in (0, 1), checked.output
+    assert "the run did not log y (see simulation.signals)" in checked.output

@@ -279,3 +279,16 @@ def test_schemas_state_every_constraint_in_json_schema_terms(kind: str) -> None:
     walk(schema(kind), "")
     assert not found, found
     jsonschema.Draft202012Validator.check_schema(schema(kind))
+
+
+@pytest.mark.parametrize("device", ["/dev/null", "/dev/zero"])
+def test_a_device_is_not_read_as_a_file(device: str) -> None:
+    """/dev/zero never ends: read_bytes grew without bound (a hang, then gigabytes); any
+    device is refused before reading, naming it."""
+    from arftc.config import read_toml
+
+    if not Path(device).exists():
+        pytest.skip(f"no {device} here")
+    with pytest.raises(ScenarioError) as info:
+        read_toml(device, "scenario file")
+    assert info.value.lines() == [f"{device}: is a device, not a scenario file"]

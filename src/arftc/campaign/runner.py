@@ -68,15 +68,19 @@ from typing import Any
 
 import numpy as np
 
-from .._limits import check_limit, memory_mib
-from .._validation import ConfigError
-from ..config import ScenarioError
+from ..core.files import check_writable
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario, run_scenarios
 from ..simulate.cache import CACHE
 from ..simulate.integrate import SimulationOptions
 from ..simulate.result import Result
-from .spec import CampaignError, CampaignSpec, spec_from_payload, spec_payload
+from .spec import (  # check_campaign_size: also this module's, as callers import it
+    CampaignError,
+    CampaignSpec,
+    check_campaign_size,
+    spec_from_payload,
+    spec_payload,
+)
 from .store import METRIC_COLUMNS, Store
 
 __all__ = [
@@ -660,25 +664,6 @@ def _maxrss_mib(who: int) -> float:
     return kb / 1024.0 if sys.platform != "darwin" else kb / 2**20
 
 
-def check_campaign_size(spec: CampaignSpec) -> None:
-    """Refuse a campaign over the ``runs`` or memory limit before anything is allocated.
-
-    Raises
-    ------
-    ScenarioError
-        On ``campaign.runs``, naming the limit and how to raise it.
-    """
-    n_var = len(spec.variant_names)
-    total = spec.total_runs * n_var
-    what = f"the campaign's runs ({spec.runs} draws x {spec.n_cells} grid cells x {n_var} variants)"
-    try:
-        check_limit("campaign.runs", "runs", total, what)
-        # the run list, the store's rows and the summary's copies: about 4 KiB a run
-        memory_mib("campaign.runs", 4096.0 * total, f"the campaign's {total} runs")
-    except ConfigError as exc:
-        raise ScenarioError(spec.source, [(exc.field, exc.reason)]) from None
-
-
 def run_campaign(
     spec: CampaignSpec,
     out: str | Path,
@@ -876,6 +861,12 @@ def rerun(
     finally:
         store.close()
     dest_dir = Path(dest) if dest is not None else Path(out) / "reruns"
+    try:  # before the runs: a dest that cannot be a directory is reported at once
+        check_writable(dest_dir)
+    except OSError as exc:
+        raise CampaignError(
+            f"{dest_dir}: cannot write the results: {exc.strerror or exc}"
+        ) from None
     done = []
     for v in names:
         row = stored[v]

@@ -23,13 +23,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._validation import ConfigError
 from .._version import __version__
 from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
 from ..config.errors import split_key_path, walk
 from ..controllers.kfilter_backstepping import KFilterBackstepping
 from ..controllers.rac import RACParameters
-from ..core.files import atomic_path, write_json_atomic, write_text_atomic
-from ..metrics import fault_metrics
+from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
+from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.paper import PRESET_LABELS, paper_scenario, step1
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
@@ -188,6 +189,11 @@ class Reproduction:
 
 def _row(protocol: str, case: int, ctrl: str, r: Result, scenario_id: str) -> dict[str, Any]:
     onset = ONSET if case in (2, 3) else None
+    if r.t.size < 2:  # failed at its first step (e.g. a NaN right-hand side): no metrics
+        nan = {f.name: math.nan for f in fields(FaultMetrics) if f.name != "max_abs_u"}
+        u = r["u"]
+        none = FaultMetrics(**nan, max_abs_u=(math.nan,) * (u.shape[1] if u.ndim == 2 else 1))
+        return _row_dict(protocol, case, ctrl, r, scenario_id, none.as_dict())
     fm = fault_metrics(
         r.t,
         r.z1,
@@ -200,6 +206,12 @@ def _row(protocol: str, case: int, ctrl: str, r: Result, scenario_id: str) -> di
         l=r["l"],
         k=r.signals.get("k"),
     ).as_dict()
+    return _row_dict(protocol, case, ctrl, r, scenario_id, fm)
+
+
+def _row_dict(
+    protocol: str, case: int, ctrl: str, r: Result, scenario_id: str, fm: dict[str, float]
+) -> dict[str, Any]:
     return {
         "protocol": protocol,
         "case": case,
@@ -259,8 +271,13 @@ def reproduce(
     rep.scenarios = scenarios(  # validates the overrides: nothing is written before
         rep.protocols, SimulationOptions(t_final=t_final, dt=0.01), ov, rep.tuned
     )
-    (out / "results").mkdir(parents=True, exist_ok=True)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
+    for sub in ("results", "figures"):  # before the runs: an unwritable out is bad input
+        try:
+            check_writable(out / sub)
+        except OSError as exc:
+            raise ConfigError(
+                str(out), f"cannot write the results: {exc.strerror or exc}"
+            ) from None
     done: dict[str, Result] = {}
     for key, sc in rep.scenarios.items():
         rk = _run_key(sc)
