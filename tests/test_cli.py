@@ -166,3 +166,18 @@ def test_a_run_that_logs_neither_z_nor_y_is_summarised_and_checked(tmp_path):
     checked = invoke("check", str(out / "paper-case2-v1.npz"))
     assert checked.exit_code in (0, 1), checked.output
     assert "the run did not log y (see simulation.signals)" in checked.output
+
+
+def test_python_dash_m_arftc_is_the_command():
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        [sys.executable, "-m", "arftc", "validate", "paper-case2-v1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0 and res.stdout.strip() == "ok: paper-case2-v1"
+    res = subprocess.run([sys.executable, "-m", "arftc", "--help"], capture_output=True, text=True)
+    assert res.returncode == 0 and res.stdout.startswith("Usage: arftc ")
