@@ -48,3 +48,15 @@ def test_validate_reports_it_as_a_warning_and_still_accepts_the_file():
     res = CliRunner().invoke(main, ["validate", "paper-case2-v1", "--set", "simulation.t_final=20"])
     assert res.exit_code == 0
     assert "warning: faults[0].onset = 30 s is not before" in res.stderr
+
+
+def test_a_signal_the_loop_does_not_have_is_refused_when_the_scenario_is_built():
+    res = CliRunner().invoke(
+        main, ["validate", "paper-case2-v1", "--set", 'simulation.signals=["z", "nope"]']
+    )
+    assert res.exit_code == 2
+    assert "simulation.signals: unknown signal 'nope'; this loop has default, all," in res.output
+    ok = CliRunner().invoke(
+        main, ["validate", "paper-case2-v1", "--set", 'simulation.signals=["z"]']
+    )
+    assert ok.exit_code == 0, ok.output

@@ -18,7 +18,13 @@ from ..reference import Reference
 from ..simulate.batch import Job, simulate_batch
 from ..simulate.closed_loop import ClosedLoop
 from ..simulate.implementation import Implementation
-from ..simulate.integrate import SimulationOptions, check_run_memory, default_config, simulate
+from ..simulate.integrate import (
+    SimulationOptions,
+    check_run_memory,
+    default_config,
+    logged_signals,
+    simulate,
+)
 from ..simulate.result import Result
 from ..simulate.sampled import simulate_sampled
 
@@ -80,6 +86,7 @@ class Scenario:
         """The closed loop; its size is checked against the memory limit before any run."""
         loop = ClosedLoop(self.plant, self.controller, self.reference, self.faults)
         check_run_memory(loop, self.options)
+        logged_signals(loop, self.options.signals)  # a name this loop has no signal of
         return loop
 
     def config(self) -> dict[str, Any]:

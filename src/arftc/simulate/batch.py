@@ -39,11 +39,11 @@ from .dopri5 import (
 from .integrate import (
     SimulationOptions,
     _explain,
-    _logged,
     assemble,
     budget_failure,
     diverged_failure,
     lean_rhs,
+    logged_signals,
     solver_failure,
     with_first_nonfinite,
 )
@@ -163,7 +163,7 @@ def _run_group(jobs: list[Job], lanes: int = LANES) -> list[Result]:
     wall0 = time.perf_counter()
     opts = jobs[0].options
     for job in jobs:
-        _logged(job.loop, job.options.signals)  # unknown signal names fail before the work
+        logged_signals(job.loop, job.options.signals)  # unknown signal names fail before the work
     built = [_lane(job) for job in jobs]
     rhs, key = lean_rhs(jobs[0].loop), jobs[0].loop.structure_key
     lib = lane_library(rhs, key, lanes)

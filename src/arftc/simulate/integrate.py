@@ -595,7 +595,7 @@ def _simulate(
         job = Job(loop, x0, opts, seed, config, keep_state, b, state0)
         return _run_group([job], lanes=1)[0]
     wall0 = time.perf_counter()
-    _logged(loop, opts.signals)  # unknown names fail before the integration
+    logged_signals(loop, opts.signals)  # unknown names fail before the integration
     schedule = loop.schedule
     X0 = loop.initial_state(x0, opts.t0) if state0 is None else np.array(state0, dtype=float)
     grid = opts.grid()
@@ -794,7 +794,9 @@ def logged_names(
     return tuple(n for n in names if n in outs), tuple(b for b in blocks if b in blks)
 
 
-def _logged(loop: ClosedLoop, requested: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
+def logged_signals(loop: ClosedLoop, requested: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
+    """:func:`logged_names` of ``loop``: its outputs and its state blocks (ConfigError for a
+    name it does not have)."""
     blocks = ("x", *loop.controller.logged_blocks(), "fault_mode")
     return logged_names(loop.outputs[1], blocks, requested)
 
@@ -810,7 +812,7 @@ def _signals(
 ) -> dict[str, np.ndarray]:
     fn, names = loop.outputs
     state_blocks = ("x", *loop.controller.logged_blocks())
-    want, want_blocks = _logged(loop, requested)
+    want, want_blocks = logged_signals(loop, requested)
     N = T.size
     Ps, flags = _phases(loop, T, b)
     if N and want:
