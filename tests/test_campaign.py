@@ -19,6 +19,7 @@ import pytest
 import tomli_w
 from click.testing import CliRunner
 
+from arftc import HorizonWarning
 from arftc.campaign.draws import Distribution, Draw, draw_run, run_seed
 from arftc.campaign.runner import run_campaign
 from arftc.campaign.spec import CampaignError, load_spec
@@ -694,3 +695,40 @@ def test_a_damaged_store_is_refused_by_name(reference, tmp_path, sql, why):
     con.close()
     r = CliRunner().invoke(main, ["summarize", str(out)])
     assert r.exit_code == 2 and why in r.output, r.output  # not an internal error (exit 3)
+
+
+def test_share_from_is_the_probability_of_a_draw_at_or_past_a_value():
+    rng = np.random.default_rng(5)
+    cases = [
+        Distribution("uniform", low=10.0, high=80.0),
+        Distribution("loguniform", low=1.0, high=100.0),
+        Distribution("normal", mean=50.0, std=10.0),
+        Distribution("truncnormal", mean=50.0, std=10.0, low=40.0, high=70.0),
+        Distribution("choice", values=(1.0, 70.0, "x"), weights=(1.0, 3.0, 1.0)),
+    ]
+    for d in cases:
+        draws = [d.sample(rng) for _ in range(20000)]
+        empirical = np.mean([isinstance(v, float) and v >= 60.0 for v in draws])
+        assert abs(d.share_from(60.0) - empirical) < 0.015, d
+    assert Distribution("grid", values=(10.0, 60.0, 70.0, 20.0)).share_from(60.0) == 0.5
+    assert Distribution("uniform", low=0.0, high=1.0).share_from(5.0) == 0.0
+
+
+def test_onset_draws_past_the_horizon_warn_with_their_share(tmp_path):
+    p = tmp_path / "late.toml"
+    text = """
+[campaign]
+base = "paper-case2-v1"
+seed = 1
+[draws."faults[0].onset"]
+dist = "uniform"
+low = 10.0
+high = {high}
+"""
+    p.write_text(text.format(high=80.0))
+    with pytest.warns(HorizonWarning, match=r'draws\."faults\[0\]\.onset": 28\.6% of the draws'):
+        load_spec(p)
+    p.write_text(text.format(high=50.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_spec(p)

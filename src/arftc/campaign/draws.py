@@ -135,6 +135,28 @@ class Distribution:
             return self.values[min(j, len(self.values) - 1)]
         raise ValueError(f"{k!r} values are not drawn at random")
 
+    def share_from(self, x: float) -> float:
+        """The probability that a draw is ``>= x`` (of a grid: the share of its values);
+        values that are no numbers count as below."""
+        k, lo, hi = self.kind, self.low, self.high
+        if k == "uniform":
+            assert lo is not None and hi is not None
+            return min(1.0, max(0.0, (hi - x) / (hi - lo)))
+        if k == "loguniform":
+            assert lo is not None and hi is not None
+            span = math.log(hi) - math.log(lo)
+            return 1.0 if x <= lo else 0.0 if x > hi else (math.log(hi) - math.log(x)) / span
+        if k in ("normal", "truncnormal"):
+            assert self.mean is not None and self.std is not None
+            m, sd = self.mean, self.std
+            a = 0.0 if lo is None else float(ndtr((lo - m) / sd))
+            b = 1.0 if hi is None else float(ndtr((hi - m) / sd))
+            c = min(max(float(ndtr((x - m) / sd)), a), b)
+            return (b - c) / (b - a)
+        w = self.weights or (1.0,) * len(self.values)
+        above = sum(wi for v, wi in zip(self.values, w, strict=True) if _at_least(v, x))
+        return above / sum(w)
+
     def _truncnormal(self, u: float) -> float:
         """Inverse-CDF draw from N(mean, std) restricted to [low, high]."""
         assert self.mean is not None and self.std is not None
@@ -168,6 +190,10 @@ class Distribution:
 
 
 PLACEHOLDER = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+
+
+def _at_least(v: Any, x: float) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v >= x
 
 
 def _text(v: Any) -> str:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .._limits import check_limit, memory_mib
-from .._validation import ConfigError
+from .._validation import ConfigError, HorizonWarning
 from ..config import (
     ScenarioError,
     read_scenario_dict,
@@ -265,7 +265,24 @@ def _probe(spec: CampaignSpec) -> float:
     problems = list(found.values())
     if problems:
         raise ScenarioError(spec.source, problems)
+    _warn_late_onsets(spec, horizon)
     return horizon
+
+
+def _warn_late_onsets(spec: CampaignSpec, horizon: float) -> None:
+    """Warn of onset draws that reach the horizon: in those runs the fault never acts, and a
+    success rate then counts runs that met no fault."""
+    for d in spec.draws:
+        if d.dist is None or not re.fullmatch(r"faults\[\d+\]\.onset", d.key):
+            continue
+        share = d.dist.share_from(horizon)
+        if share >= 1e-3:
+            warnings.warn(
+                f"{spec.source}: draws.{join('', d.key)}: {share:.1%} of the draws are not "
+                f"before the runs' t_final = {horizon:g} s: in those runs the fault never acts",
+                HorizonWarning,
+                stacklevel=3,
+            )
 
 
 def spec_payload(spec: CampaignSpec) -> dict[str, Any]:
