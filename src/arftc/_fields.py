@@ -38,9 +38,9 @@ __all__ = [
     "Sign",
     "ThetaInit",
     "check_fields",
-    "whole",
     "config_of",
     "describe",
+    "whole",
 ]
 
 CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False, arbitrary_types_allowed=True)
