@@ -138,24 +138,22 @@ def _problems(tmp_path: Path, text: str) -> list[tuple[str, str]]:
     return info.value.problems
 
 
-def test_a_horizon_that_ends_before_success_is_judged_warns(tmp_path):
-    p = tmp_path / "short.toml"
-    text = """
-[campaign]
-base = "paper-case2-v1"
-seed = 1
-[set]
-"simulation.t_final" = {t}
-"""
-    p.write_text(text.format(t=2.0))
-    with pytest.warns(
-        UserWarning, match=r"success.settle = 5 s is not before the runs' t_final = 2 s"
-    ):
-        load_spec(p)
-    p.write_text(text.format(t=40.0))  # after the fault (30 s) and settle: no warning
+def _warns_then_not(path: Path, tail: str, bad: str, good: str, warning: type, match: str):
+    """load_spec of a Case 2 campaign ending in ``tail`` warns with ``bad`` and not with ``good``."""
+    text = '[campaign]\nbase = "paper-case2-v1"\nseed = 1\n' + tail
+    path.write_text(text.format(bad))
+    with pytest.warns(warning, match=match):
+        load_spec(path)
+    path.write_text(text.format(good))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        load_spec(p)
+        load_spec(path)
+
+
+def test_a_horizon_that_ends_before_success_is_judged_warns(tmp_path):
+    tail = '[set]\n"simulation.t_final" = {}\n'  # 40 s: after the fault (30 s) and settle
+    why = r"success.settle = 5 s is not before the runs' t_final = 2 s"
+    _warns_then_not(tmp_path / "short.toml", tail, "2.0", "40.0", UserWarning, why)
 
 
 def test_a_bad_override_does_not_knock_on_to_later_layers(tmp_path):
@@ -715,20 +713,6 @@ def test_share_from_is_the_probability_of_a_draw_at_or_past_a_value():
 
 
 def test_onset_draws_past_the_horizon_warn_with_their_share(tmp_path):
-    p = tmp_path / "late.toml"
-    text = """
-[campaign]
-base = "paper-case2-v1"
-seed = 1
-[draws."faults[0].onset"]
-dist = "uniform"
-low = 10.0
-high = {high}
-"""
-    p.write_text(text.format(high=80.0))
-    with pytest.warns(HorizonWarning, match=r'draws\."faults\[0\]\.onset": 28\.6% of the draws'):
-        load_spec(p)
-    p.write_text(text.format(high=50.0))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        load_spec(p)
+    tail = '[draws."faults[0].onset"]\ndist = "uniform"\nlow = 10.0\nhigh = {}\n'
+    why = r'draws\."faults\[0\]\.onset": 28\.6% of the draws are not before'
+    _warns_then_not(tmp_path / "late.toml", tail, "80.0", "50.0", HorizonWarning, why)
