@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import abc
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Annotated, Any, ClassVar
 
 from pydantic import ConfigDict, Field
 
-from .._fields import Flag, Index, NonNegative, check_fields
+from .._fields import Flag, Index, NonNegative, check_fields, config_of
 from .._validation import ConfigError
 from ..core.registry import registrar
 
@@ -67,7 +67,6 @@ class ActuatorFault(abc.ABC):
     outside_class: Annotated[
         Flag,
         Field(
-            strict=True,
             description="accept a fault (or a schedule) outside the paper's class: "
             "the theorem does not cover the run",
         ),
@@ -121,12 +120,7 @@ class ActuatorFault(abc.ABC):
 
     def to_config(self) -> dict[str, Any]:
         """``{"type": kind, <every public field>}`` (actuator 0-based)."""
-        out: dict[str, Any] = {"type": self.kind}
-        for f in fields(self):
-            if f.init and not f.name.startswith("_"):
-                v = getattr(self, f.name)
-                out[f.name] = list(v) if isinstance(v, tuple) else v
-        return out
+        return {"type": self.kind, **config_of(self)}
 
 
 FAULT_TYPES: dict[str, type[ActuatorFault]] = {}
