@@ -68,7 +68,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.files import check_writable
+from ..core.files import cannot_write, check_writable
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario, run_scenarios
 from ..simulate.cache import CACHE
@@ -864,9 +864,7 @@ def rerun(
     try:  # before the runs: a dest that cannot be a directory is reported at once
         check_writable(dest_dir)
     except OSError as exc:
-        raise CampaignError(
-            f"{dest_dir}: cannot write the results: {exc.strerror or exc}"
-        ) from None
+        raise CampaignError(f"{dest_dir}: {cannot_write(exc)}") from None
     done = []
     for v in names:
         row = stored[v]

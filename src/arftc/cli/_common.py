@@ -241,12 +241,12 @@ def writable_dir_or_exit(out: str | Path) -> None:
     Checked before the work, so an ``--out`` that is a file, a device or under one is
     reported at once, as one line, rather than as an internal error after the work.
     """
-    from ..core.files import check_writable
+    from ..core.files import cannot_write, check_writable
 
     try:
         check_writable(out)
     except OSError as exc:
-        _fail(f"{clip(str(out))}: cannot write the results: {exc.strerror or exc}")
+        _fail(f"{clip(str(out))}: {cannot_write(exc)}")
 
 
 def load_result_or_exit(path: str | Path) -> Result:

@@ -12,7 +12,7 @@ import click
 import numpy as np
 
 from .._validation import ConfigError
-from ..core.files import strict_json, write_text_atomic
+from ..core.files import cannot_write, strict_json, write_text_atomic
 from ._common import (
     _fail,
     clip,
@@ -74,7 +74,7 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
     try:
         files = result.save(outdir / sc.id, tuple(outputs.get("formats", OUTPUT_FORMATS)))
     except OSError as exc:
-        _fail(f"{clip(out)}: cannot write the results: {exc.strerror or exc}")
+        _fail(f"{clip(out)}: {cannot_write(exc)}")
         return
     if outputs.get("figure", True):
         fig_base = outdir / f"{sc.id}_figure"

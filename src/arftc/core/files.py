@@ -24,6 +24,7 @@ import numpy as np
 __all__ = [
     "json_ready",
     "atomic_path",
+    "cannot_write",
     "check_writable",
     "collector_paused",
     "load_json",
@@ -120,6 +121,12 @@ def check_writable(directory: str | Path) -> None:
     with open(probe, "w") as fh:
         fh.write("")
     probe.unlink()
+
+
+def cannot_write(exc: OSError) -> str:
+    """The reason given for an output place that :func:`check_writable` (or a write)
+    refused: ``"cannot write the results: <the system's reason>"``."""
+    return f"cannot write the results: {exc.strerror or exc}"
 
 
 def strict_json(v: Any) -> Any:

@@ -29,7 +29,13 @@ from ..config import apply_overrides, scenario_from_dict, scenario_schema, scena
 from ..config.errors import split_key_path, walk
 from ..controllers.kfilter_backstepping import KFilterBackstepping
 from ..controllers.rac import RACParameters
-from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
+from ..core.files import (
+    atomic_path,
+    cannot_write,
+    check_writable,
+    write_json_atomic,
+    write_text_atomic,
+)
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.paper import PRESET_LABELS, paper_scenario, step1
 from ..scenarios.scenario import Scenario
@@ -275,9 +281,7 @@ def reproduce(
         try:
             check_writable(out / sub)
         except OSError as exc:
-            raise ConfigError(
-                str(out), f"cannot write the results: {exc.strerror or exc}"
-            ) from None
+            raise ConfigError(str(out), cannot_write(exc)) from None
     done: dict[str, Result] = {}
     for key, sc in rep.scenarios.items():
         rk = _run_key(sc)
