@@ -292,3 +292,26 @@ def test_a_device_is_not_read_as_a_file(device: str) -> None:
     with pytest.raises(ScenarioError) as info:
         read_toml(device, "scenario file")
     assert info.value.lines() == [f"{device}: is a device, not a scenario file"]
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "why"),
+    [
+        ("c", {"a": 1.0}, "expected a number or an array, got a table"),
+        ("theta_hat0", True, "expected an array or a table, got a boolean (True)"),
+        ("c", [1.0, True], "expected a number, got a boolean (True)"),
+        ("damping", "cubic", "unknown value 'cubic'; choose one of"),
+    ],
+)
+def test_a_file_and_a_constructor_give_the_same_reason(key: str, value, why: str) -> None:
+    """One wording of pydantic's errors: ``--set`` on a file and the Python constructor."""
+    from arftc._validation import ConfigError
+    from arftc.controllers import ARFTCParameters
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("paper-case1-v1", {f"controller.{key}": value})
+    [(path, file_reason)] = info.value.problems
+    with pytest.raises(ConfigError) as err:
+        ARFTCParameters(**{key: value})
+    assert path.split("[")[0] == f"controller.{key}" and file_reason.startswith(why)
+    assert err.value.reason == file_reason.removesuffix(" (set on the command line)")

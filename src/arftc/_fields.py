@@ -7,6 +7,8 @@ once, next to the parameter it constrains.
 """
 
 import datetime as dt
+import difflib
+import re
 from dataclasses import fields, is_dataclass
 from functools import cache
 from typing import Annotated, Any, Literal, Union, get_type_hints
@@ -21,6 +23,7 @@ from pydantic import (
     TypeAdapter,
     ValidationError,
 )
+from pydantic_core import ErrorDetails
 from typing_extensions import TypedDict
 
 from ._validation import ConfigError
@@ -36,10 +39,13 @@ __all__ = [
     "PerStep",
     "Positive",
     "Sign",
+    "SHAPES",
     "ThetaInit",
     "check_fields",
     "config_of",
     "describe",
+    "hint",
+    "reason",
     "whole",
 ]
 
@@ -157,8 +163,9 @@ MESSAGES = {  # formatted with the error's ctx, its input and ``seen`` (the inpu
     "too_short": "needs at least {min_length} entries, got {actual_length}",
     "string_pattern_mismatch": "{input!r} is not allowed: use letters, digits, '.', '_' and '-'",
 }
-_TAGS = {"number", "array", "table", "string"}
-"""The union tags above: segments of pydantic's error locations that are no keys."""
+SHAPES = {"number": "a number", "array": "an array", "table": "a table", "string": "a string"}
+"""The union tags above (what a value is): segments of pydantic's error locations that are
+no keys."""
 
 
 @cache
@@ -209,23 +216,40 @@ def _as_vector(v: Any) -> Any:
 
 def _refused(exc: ValidationError, path: str) -> ConfigError:
     e = exc.errors(include_url=False)[0]
-    ctx, got = e.get("ctx") or {}, e.get("input")
-    if isinstance(ctx.get("error"), ConfigError):  # a nested object's own refusal
-        return ctx["error"]
+    if isinstance(err := (e.get("ctx") or {}).get("error"), ConfigError):
+        return err  # a nested object's own refusal
     for seg in e["loc"]:
-        if isinstance(seg, int) or seg not in _TAGS:
+        if isinstance(seg, int) or seg not in SHAPES:
             path += f"[{seg}]" if isinstance(seg, int) else f".{seg}"
-    if e["type"] == "literal_error":
-        return ConfigError(path, f"must be {ctx.get('expected')}, got {got!r}")
-    if e["type"] == "value_error":
-        return ConfigError(path, str(ctx.get("error")))
-    if e["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
-        return ConfigError(path, "unknown key")
-    if e["type"] == "union_tag_invalid":  # the tags of the unions above: what a value is
-        return ConfigError(path, f"expected {ctx.get('expected_tags')}, got {describe(got)}")
-    if e["type"] in MESSAGES:
-        return ConfigError(path, MESSAGES[e["type"]].format(**ctx, input=got, seen=describe(got)))
-    return ConfigError(path, f"{e['msg']}, got {describe(got)}")
+    return ConfigError(path, reason(e))
+
+
+def hint(word: Any, choices: list[Any]) -> str:
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], 1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def reason(e: ErrorDetails, seen: str | None = None) -> str:
+    """Why pydantic refused a value (one of its errors), in the words of every message:
+    those of a file and of a constructor are the same. ``seen`` describes the input."""
+    t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
+    seen = seen or describe(got)
+    if t in MESSAGES:
+        return MESSAGES[t].format(**ctx, input=got, seen=seen)
+    if t == "union_tag_invalid" and ctx.get("tag") in SHAPES:  # the unions above: what it is
+        kinds = re.findall(r"'(\w+)'", str(ctx.get("expected_tags")))
+        return f"expected {' or '.join(SHAPES[k] for k in kinds)}, got {seen}"
+    if t in ("literal_error", "union_tag_invalid"):
+        got = ctx.get("tag", got)
+        text = str(ctx.get("expected") or ctx.get("expected_tags") or "")
+        opts = [a or int(b) for a, b in re.findall(r"'([^']*)'|(-?\d+)", text)]
+        listed = ", ".join(map(repr, opts))
+        return f"unknown value {got!r}; choose one of {listed}{hint(got, opts)}"
+    if t == "value_error":
+        return str(ctx.get("error"))
+    if t in ("extra_forbidden", "unexpected_keyword_argument"):
+        return "unknown key"
+    return f"{e['msg']}, got {seen}"
 
 
 def config_of(obj: Any) -> dict[str, Any]:

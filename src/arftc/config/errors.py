@@ -8,7 +8,6 @@ quote keys that are not bare (``draws."faults[0].onset".high``).
 from __future__ import annotations
 
 import datetime as dt
-import difflib
 import json
 import re
 from collections.abc import Iterator, Mapping
@@ -18,7 +17,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
 
-from .._fields import MESSAGES, describe
+from .._fields import SHAPES, describe, hint, reason
 from .._validation import ConfigError
 
 __all__ = [
@@ -74,11 +73,6 @@ def split_key_path(path: str) -> list[str | int] | None:
     if not re.fullmatch(r"[A-Za-z0-9_-]+(\[\d+\])*(\.[A-Za-z0-9_-]+(\[\d+\])*)*", path):
         return None
     return [int(i) if i else k for k, i in re.findall(r"([A-Za-z0-9_-]+)|\[(\d+)\]", path)]
-
-
-def hint(word: Any, choices: list[Any]) -> str:
-    close = difflib.get_close_matches(str(word), [str(c) for c in choices], 1)
-    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 # -- Walking the JSON Schema (for --set paths, the keys a type drops, and known keys) ---------
@@ -175,32 +169,21 @@ def remap(base: str, field: str) -> str:
 def _reason(
     e: ErrorDetails, segs: list[str | int], doc: Any, root: dict[str, Any]
 ) -> tuple[str, str]:
-    t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
+    t, ctx = e["type"], e.get("ctx") or {}
     path = reduce(join, segs, "")
-    if t in MESSAGES:  # (a TOML date reached pydantic as a string: described as itself)
-        orig = value_at(doc, segs)
-        seen = describe(orig if isinstance(orig, (dt.date, dt.time)) else got)
-        return path, MESSAGES[t].format(**ctx, input=got, seen=seen)
+    if isinstance(err := ctx.get("error"), ConfigError):
+        return remap(path, err.field), err.reason
     if t in ("extra_forbidden", "unexpected_keyword_argument"):
         node, table = walk(segs[:-1], doc, root)[0], value_at(doc, segs[:-1])
         ts = tables(node, root, table) if node else []
         refused = [t for t in ts if segs[-1] not in t.get("properties", {})]
         return path, unknown_key(segs[-1], refused)
-    if t in ("literal_error", "union_tag_invalid"):
-        if t == "union_tag_invalid":
-            path, got = join(path, _tag_key(ctx)), ctx.get("tag")
-        text = ctx.get("expected") or ctx.get("expected_tags") or ""
-        opts = [a or int(b) for a, b in re.findall(r"'([^']*)'|(-?\d+)", text)]
-        listed = ", ".join(map(repr, opts))
-        return path, f"unknown value {got!r}; choose one of {listed}{hint(got, opts)}"
     if t == "union_tag_not_found":
         return join(path, _tag_key(ctx)), "missing: this key is required"
-    err = ctx.get("error")
-    if isinstance(err, ConfigError):
-        return remap(path, err.field), err.reason
-    if t == "value_error":
-        return path, str(err)
-    return path, e["msg"]
+    if t == "union_tag_invalid" and ctx.get("tag") not in SHAPES:  # a table's type
+        path = join(path, _tag_key(ctx))
+    orig = value_at(doc, segs)  # a TOML date reached pydantic as a string: described as itself
+    return path, reason(e, describe(orig) if isinstance(orig, (dt.date, dt.time)) else None)
 
 
 def _tag_key(ctx: dict[str, Any]) -> str:
