@@ -18,6 +18,7 @@ from arftc.controllers.ablations import KnownSign
 from arftc.faults import FAULT_TYPES, Healthy
 from arftc.faults.intermittent import Intermittent
 from arftc.faults.sign_reversal import SignReversal
+from arftc.plant import Plant
 from arftc.reference import (
     REFERENCE_TYPES,
     ExpressionReference,
@@ -34,6 +35,7 @@ CHECKED = [
     Nussbaum,
     DynamicGain,
     KnownSign,
+    Plant,
 ]
 FAULTS = [c for c in FAULT_TYPES.values() if c is not Healthy]
 REFERENCES = [c for c in REFERENCE_TYPES.values() if c is not ExpressionReference]  # (a callable)
@@ -41,6 +43,7 @@ REQUIRED: dict[type, dict[str, Any]] = {
     c: {"actuator": 0, "onset": 1.0} for c in [*FAULTS, Healthy]
 }
 REQUIRED[Intermittent] |= {"end": 2.0}
+REQUIRED[Plant] = {"n": 2, "rho": 2, "q": 1, "b": [[1.0]]}
 REQUIRED[SignReversal] |= {"outside_class": True}
 REQUIRED |= {
     SumOfSinusoids: {"amplitudes": (1.0,), "omegas": (1.0,)},

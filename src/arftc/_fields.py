@@ -34,6 +34,7 @@ __all__ = [
     "Expr",
     "Finite",
     "Flag",
+    "INTEGER",
     "Index",
     "NonNegative",
     "PerStep",
@@ -46,7 +47,6 @@ __all__ = [
     "describe",
     "hint",
     "reason",
-    "whole",
 ]
 
 CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False, arbitrary_types_allowed=True)
@@ -74,13 +74,10 @@ def _integer(v: Any) -> Any:
     return v
 
 
-def whole(ge: int | None = None, le: int | None = None) -> Any:
-    """An integer in ``[ge, le]`` (numpy integers accepted). The bounds come before the
-    validator, so that the JSON Schema states them."""
-    return Annotated[int, Field(ge=ge, le=le), BeforeValidator(_integer)]
-
-
-Index = whole(ge=0)
+INTEGER = BeforeValidator(_integer)
+"""Refuses booleans and floats where an integer is due (numpy integers pass). Written after
+an integer's ``Field(ge=..., le=...)``, so that the JSON Schema states the bounds."""
+Index = Annotated[int, Field(ge=0), INTEGER]
 """A 0-based index, or a count."""
 Flag = Annotated[
     bool, BeforeValidator(lambda v: bool(v) if isinstance(v, np.bool_) else v), Field(strict=True)

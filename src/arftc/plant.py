@@ -5,12 +5,14 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, TypeAlias
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, TypeAlias
 
 import casadi as ca
 import numpy as np
 import numpy.typing as npt
+from pydantic import Field
 
+from ._fields import INTEGER, Finite, check_fields
 from ._functions import SymbolicFunction, check_parameter_names
 from ._limits import check_limit, memory_mib
 from ._validation import ConfigError, ExpressionWarning
@@ -122,10 +124,10 @@ class Plant:
     Eq. (1), eq. (11)-(12) (matrix form), Assumptions 1-3.
     """
 
-    n: int
-    rho: int
-    q: int
-    b: tuple[tuple[float, ...], ...]
+    n: Annotated[int, Field(ge=2, description="the order"), INTEGER]
+    rho: Annotated[int, Field(ge=2, description="the relative degree, 2 <= rho <= n"), INTEGER]
+    q: Annotated[int, Field(ge=1, description="the number of actuators"), INTEGER]
+    b: Annotated[tuple[tuple[Finite, ...], ...], Field(description="(m + 1) x q gains, row i: s^i")]
     f: SymbolicFunction = field(default=None)  # type: ignore[assignment]
     phi0: SymbolicFunction = field(default=None)  # type: ignore[assignment]
     F: SymbolicFunction = field(default=None)  # type: ignore[assignment]
@@ -133,6 +135,16 @@ class Plant:
     disturbance: SymbolicFunction = field(default=None)  # type: ignore[assignment]
     name: str = "plant"
     parameters: Mapping[str, float] = field(default_factory=dict)
+    unchecked: ClassVar[tuple[str, ...]] = (
+        "b",
+        "f",
+        "phi0",
+        "F",
+        "beta",
+        "disturbance",
+        "parameters",
+    )
+    """Fields Python may give as what no annotation says (arrays, callables), checked below."""
 
     if TYPE_CHECKING:  # what the constructor takes; the fields are what __post_init__ makes
 
@@ -163,17 +175,10 @@ class Plant:
                 raise ConfigError(f"parameters.{key}", "must be finite")
             params[key] = float(v)
         object.__setattr__(self, "parameters", params)
-        for key in ("n", "rho", "q"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                raise ConfigError(f"plant.{key}", f"must be an integer, got {v!r}")
-        n, rho, q = int(self.n), int(self.rho), int(self.q)
-        if n < 2:
-            raise ConfigError("plant.n", "must be >= 2 (the class needs rho >= 2)")
-        if not 2 <= rho <= n:
+        check_fields(self, "plant", skip=self.unchecked)
+        n, rho, q = self.n, self.rho, self.q
+        if rho > n:
             raise ConfigError("plant.rho", f"must satisfy 2 <= rho <= n = {n}, got {rho}")
-        if q < 1:
-            raise ConfigError("plant.q", "must be >= 1")
         # before anything of size n (the default n x n F) is allocated
         check_limit("plant.n", "n", n)
         check_limit("plant.q", "q", q)

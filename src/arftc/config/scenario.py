@@ -65,15 +65,25 @@ def _own_fields(cls: type) -> list[Any]:
     return [f for f in fields(cls) if f.init and not f.name.startswith("_")]
 
 
-def _tagged(tag: str, cls: type, required: bool = False, **extra: Any) -> type[BaseModel]:
-    """The model of ``cls``'s table: ``type`` (its tag) and the dataclass's own fields with
-    their annotations and defaults; ``extra`` fields replace or follow them."""
-    hints, own = get_type_hints(cls, include_extras=True), {}
+def _model(name: str, cls: type, skip: tuple[str, ...] = (), **extra: Any) -> type[BaseModel]:
+    """The model of ``cls``'s table: ``type`` (a registered type's tag) if given, then the
+    dataclass's own fields but ``skip``, with their annotations and defaults; ``extra``
+    replaces some in place, or follows them."""
+    hints = get_type_hints(cls, include_extras=True)
+    own = {"type": extra.pop("type")} if "type" in extra else {}
     for f in _own_fields(cls):
         factory = f.default_factory is not MISSING and Field(default_factory=f.default_factory)
-        own[f.name] = (hints[f.name], f.default if f.default is not MISSING else factory or ...)
+        default = f.default if f.default is not MISSING else factory or ...
+        own[f.name] = extra.pop(f.name, (hints[f.name], default))
+    own = {k: v for k, v in own.items() if k not in skip}
+    doc = extra.pop("__doc__", None)
+    return create_model(name, __config__=CONFIG, __doc__=doc, **own, **extra)
+
+
+def _tagged(tag: str, cls: type, required: bool = False, **extra: Any) -> type[BaseModel]:
+    """The model of a registered type's table: ``type``, its tag, then its fields."""
     kind: Any = (Literal[tag], ... if required else tag)
-    return create_model(f"{cls.__name__}_{tag}", __config__=CONFIG, type=kind, **(own | extra))
+    return _model(f"{cls.__name__}_{tag}", cls, type=kind, **extra)
 
 
 def _build(doc: BaseModel, cls: type, **kw: Any) -> Any:
@@ -228,23 +238,19 @@ ControllerDoc: Any = Annotated[
 ]
 
 
-class PlantDoc(BaseModel):
-    """Eq. (1): functions are lists of numbers and expression strings."""
-
-    model_config = CONFIG
-    n: Annotated[int, Field(ge=2, description="the order")]
-    rho: Annotated[int, Field(ge=2, description="the relative degree, 2 <= rho <= n")]
-    q: Annotated[int, Field(ge=1, description="the number of actuators")]
-    b: Annotated[list[list[Finite]], Field(description="(m + 1) x q gains, row i: s^i")]
-    f: list[Expr] | None = None
-    phi0: list[Expr] | None = None
-    F: list[list[Expr]] | None = None
-    beta: list[Expr] | None = None
-    disturbance: list[Expr] | None = None
-    name: str = "plant"
+_FUNCTION, _MATRIX = (list[Expr] | None, None), (list[list[Expr]] | None, None)
+PlantDoc: Any = _model(
+    "PlantDoc",
+    Plant,
+    ("parameters",),
+    __doc__="Eq. (1): functions are lists of numbers and expression strings.",
+    **dict.fromkeys(("f", "phi0", "beta", "disturbance"), _FUNCTION),
+    F=_MATRIX,
+)
+"""Eq. (1): functions are lists of numbers and expression strings."""
 
 
-def _plant(p: PlantDoc, info: ValidationInfo) -> Any:
+def _plant(p: Any, info: ValidationInfo) -> Any:
     if "parameters" not in info.data:
         return p  # their problems are reported
     kw = {k: v for k, v in p if v is not None}

@@ -10,11 +10,12 @@ no limit, no lag, no noise): TOML has no null, and the file writer takes every d
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import Field
 
-from .._fields import CONFIG, Index, NonNegative, Positive, check_fields, num_or_list, whole
+from .._fields import CONFIG, INTEGER, Index, NonNegative, Positive, check_fields, num_or_list
 from .._limits import check_limit
 from .._validation import ConfigError
 
@@ -72,14 +73,14 @@ class Implementation:
     __pydantic_config__ = CONFIG
     sample_rate: NonNegative = 0.0
     hold: Literal["linear", "zoh"] = "linear"
-    substeps: whole(ge=1, le=1000) = 1  # type: ignore[valid-type]
+    substeps: Annotated[int, Field(ge=1, le=1000), INTEGER] = 1
     limits: PerActuator = 0.0  # type: ignore[valid-type]
     rate_limits: PerActuator = 0.0  # type: ignore[valid-type]
     tau: PerActuator = 0.0  # type: ignore[valid-type]
     noise_std: NonNegative = 0.0
     noise_bandwidth: Positive = 50.0
     seed: Index = 0
-    delay: whole(ge=0, le=100000) = 0  # type: ignore[valid-type]
+    delay: Annotated[int, Field(ge=0, le=100000), INTEGER] = 0
 
     def __post_init__(self) -> None:
         check_fields(self, "implementation")

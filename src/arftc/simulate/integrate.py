@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, Finite, Flag, Index, NonNegative, Positive, check_fields, whole
+from .._fields import CONFIG, INTEGER, Finite, Flag, Index, NonNegative, Positive, check_fields
 from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from .._version import __version__
@@ -122,10 +122,10 @@ class SimulationOptions:
     multistep: Literal["adams", "bdf"] = "adams"
     rtol: Positive = 1e-6
     atol: Positive = 1e-8
-    rk_substeps: whole(ge=1, le=1000) = 4  # type: ignore[valid-type]
-    chunk: whole(ge=1) = 200  # type: ignore[valid-type]
+    rk_substeps: Annotated[int, Field(ge=1, le=1000), INTEGER] = 4
+    chunk: Annotated[int, Field(ge=1), INTEGER] = 200
     max_state: Positive = 1e8
-    max_num_steps: whole(ge=1) = 200000  # type: ignore[valid-type]
+    max_num_steps: Annotated[int, Field(ge=1), INTEGER] = 200000
     jit: Flag = False
     time_limit: NonNegative = 0.0
     max_steps: Index = 0
