@@ -315,3 +315,27 @@ def test_a_file_and_a_constructor_give_the_same_reason(key: str, value, why: str
         ARFTCParameters(**{key: value})
     assert path.split("[")[0] == f"controller.{key}" and file_reason.startswith(why)
     assert err.value.reason == file_reason.removesuffix(" (set on the command line)")
+
+
+def test_a_constant_two_controllers_share_is_declared_once() -> None:
+    """Where two K-filter controllers both have a constant (``c``, ``gamma_W``, ...), one
+    class declares it (their common base), so its range and default exist once."""
+    from arftc.controllers import CONTROLLER_TYPES, KFilterBackstepping
+
+    def declared_by(cls: type) -> dict[str, type]:
+        return {n: k for k in reversed(cls.__mro__) for n in vars(k).get("__annotations__", {})}
+
+    kf = [
+        c.__dataclass_fields__["params"].default_factory
+        for c in CONTROLLER_TYPES.values()
+        if issubclass(c, KFilterBackstepping)
+    ]
+    assert len(kf) >= 3
+    owners = [declared_by(p) for p in kf]
+    for a in owners:
+        for b in owners:
+            for name in {"c", "d", "q", "theta_hat0", "zero_initial_errors"} | (
+                a.keys() & b.keys()
+            ):
+                if name in a and name in b:
+                    assert a[name] is b[name], (name, a[name], b[name])

@@ -8,7 +8,7 @@ from typing import Any, ClassVar, Literal, final
 import casadi as ca
 import numpy as np
 
-from .._fields import CONFIG, Finite, NonNegative, PerStep, ThetaInit, check_fields, config_of
+from .._fields import Finite, NonNegative, PerStep, check_fields
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum
 from ..blocks.sigma import SwitchingSigma
@@ -17,21 +17,19 @@ from ._common import per_step
 from .ablations import ABLATIONS, Ablation, KnownSign, check_ablate
 from .backstepping import partial
 from .base import register_controller
-from .kfilter_backstepping import BuildContext, KFilterBackstepping
+from .kfilter_backstepping import AdaptiveParameters, BuildContext, KFilterBackstepping
 
 __all__ = ["ARFTC", "ARFTCParameters"]
 
 
 @dataclass(frozen=True)
-class ARFTCParameters:
+class ARFTCParameters(AdaptiveParameters):
     """Design constants of the ARFTC controller (sect. 3.3 and sect. 4).
 
     Parameters
     ----------
-    c : float or sequence
-        ``c_i > 0``, step gains (eqs. 35, 43, 48).
-    d : float or sequence
-        ``d_i > 0``, damping of the observer error (``d_1 z_1``; ``d_i (d alpha/dy)^2 z_i``).
+    c, d, q, theta_hat0, zero_initial_errors, gamma_W, gamma_kappa, gamma_mu, gamma_nu, Gamma
+        As in :class:`~arftc.controllers.kfilter_backstepping.AdaptiveParameters`.
     damping : {"constant", "observer_gain_weighted"}
         ``"constant"`` (default): the damping gains are ``d_i``. ``"observer_gain_weighted"``:
         they are ``d_i l^p`` (``p = damping_exponent``), the l-weighted term of eqs. (35), (39)
@@ -41,10 +39,6 @@ class ARFTCParameters:
         ``p`` of the weighted damping (``2 mu + 1`` with the mu of eq. 19; default 3, mu = 1).
     delta : float or sequence
         ``delta_i > 0``, widths of the robust ``tanh`` terms (eq. 36).
-    gamma_W, gamma_kappa, gamma_mu, gamma_nu : float
-        Diagonal adaptation gains ``Gamma`` for the blocks of theta (eq. 33).
-    Gamma : sequence of float, optional
-        Full diagonal of ``Gamma`` (overrides the block gains).
     r_psi : float
         Adaptation gain of ``psihat`` (>= 0; 0 freezes it).
     sigma_psi : float
@@ -55,16 +49,8 @@ class ARFTCParameters:
         ``N(k)`` (eq. 5); ``k^2 cos k`` by default.
     dynamic_gain : DynamicGain
         Observer-gain law (eq. 14).
-    q : sequence of float, optional
-        K-filter gain with ``A - q c^T`` Hurwitz; default: the coefficients of
-        ``(s + 1)^n`` (the paper's example sets ``q = (1, 1)``).
     k0, psi_hat0 : float
         Initial Nussbaum argument and robust-bound estimate.
-    theta_hat0 : dict or sequence, optional
-        Initial ``thetahat``: a full vector, or a dict of block values
-        (``{"kappa": [1.0]}``); zeros elsewhere.
-    zero_initial_errors : bool
-        Start the ``v_m`` filter so that ``z_2(0) = ... = z_rho(0) = 0``.
     robust : bool
         Keep the ``psihat tanh`` robust terms (False removes them; ``psihat`` keeps its
         leakage dynamics).
@@ -82,27 +68,16 @@ class ARFTCParameters:
     ``docs/ablations.md`` for the ablations.
     """
 
-    __pydantic_config__ = CONFIG
-    c: PerStep = (1.0, 12.0)
-    d: PerStep = 0.5
     damping: Literal["constant", "observer_gain_weighted"] = "constant"
     damping_exponent: NonNegative = 3.0
     delta: PerStep = 0.5
-    gamma_W: NonNegative = 0.5
-    gamma_kappa: NonNegative = 1.0
-    gamma_mu: NonNegative = 55.0
-    gamma_nu: NonNegative = 55.0
-    Gamma: tuple[NonNegative, ...] | None = None
     r_psi: NonNegative = 1.5
     sigma_psi: NonNegative = 0.05
     sigma: SwitchingSigma = field(default_factory=SwitchingSigma)
     nussbaum: Nussbaum = field(default_factory=Nussbaum)
     dynamic_gain: DynamicGain = field(default_factory=DynamicGain)
-    q: tuple[Finite, ...] | None = None
     k0: Finite = float(np.pi)
     psi_hat0: NonNegative = 0.0
-    theta_hat0: ThetaInit | None = None
-    zero_initial_errors: bool = True
     robust: bool = True
     ablate: tuple[Ablation, ...] = ()
     known_sign: KnownSign = field(default_factory=KnownSign)
@@ -110,9 +85,6 @@ class ARFTCParameters:
     def __post_init__(self) -> None:
         object.__setattr__(self, "ablate", check_ablate(self.ablate))  # (its messages name both)
         check_fields(self, "controller")
-
-    def to_config(self) -> dict[str, Any]:
-        return config_of(self)
 
 
 @final

@@ -12,57 +12,34 @@ baseline that shows what adaptation buys.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Any, ClassVar, final
+from typing import Any, ClassVar, final
 
 import casadi as ca
 import numpy as np
-from pydantic import Field
 
-from .._fields import CONFIG, Finite, PerStep, Positive, Sign, ThetaInit, check_fields, config_of
+from .._fields import Positive
 from ..core.parameters import RuntimeParameters
 from .base import register_controller
-from .kfilter_backstepping import BuildContext, KFilterBackstepping
+from .kfilter_backstepping import BuildContext, KFilterBackstepping, KnownSignParameters
 
 __all__ = ["FixedGainBackstepping", "FixedGainParameters"]
 
 
 @dataclass(frozen=True)
-class FixedGainParameters:
+class FixedGainParameters(KnownSignParameters):
     """Design constants of fixed-gain backstepping (every one a runtime parameter but ``q``).
 
     Parameters
     ----------
-    c, d : float or sequence
-        Step gains and nonlinear damping (as in ARFTC and RAC).
-    sign : {+1, -1}
-        The KNOWN sign of ``kappa_m`` (the high-frequency gain).
+    c, d, q, zero_initial_errors, sign, l
+        As in :class:`~arftc.controllers.kfilter_backstepping.KnownSignParameters`.
     rho_hat : float
         ``> 0``, the fixed estimate of ``|1/kappa_m|``; the law uses ``sign * rho_hat``.
-    l : float
-        Constant observer gain ``l >= 1`` (``L = diag(l, ..., l^n)``).
-    q : sequence, optional
-        K-filter gain (``A - q c^T`` Hurwitz), default coefficients of ``(s+1)^n``.
     theta_hat0 : dict or sequence, optional
         The nominal theta (constant), zeros where not given.
-    zero_initial_errors : bool
-        Start ``v_m`` so that ``z_2(0) = ... = z_rho(0) = 0``.
     """
 
-    __pydantic_config__ = CONFIG
-    c: PerStep = (1.0, 12.0)
-    d: PerStep = 0.5
-    sign: Sign = 1
     rho_hat: Positive = 0.77
-    l: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
-    q: tuple[Finite, ...] | None = None
-    theta_hat0: ThetaInit | None = None
-    zero_initial_errors: bool = True
-
-    def __post_init__(self) -> None:
-        check_fields(self, "controller")
-
-    def to_config(self) -> dict[str, Any]:
-        return config_of(self)
 
 
 @final

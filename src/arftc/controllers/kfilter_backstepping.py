@@ -15,11 +15,22 @@ import abc
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
+from .._fields import (
+    CONFIG,
+    Finite,
+    NonNegative,
+    PerStep,
+    Sign,
+    ThetaInit,
+    check_fields,
+    config_of,
+)
 from .._limits import memory_mib
 from ..blocks.kfilters import KFilters
 from ..blocks.rbf import RBFNetwork
@@ -38,7 +49,83 @@ from ._common import (
 from .backstepping import assert_independent, known_rate, partial
 from .base import Controller, ControllerExpressions
 
-__all__ = ["BuildContext", "KFilterBackstepping"]
+__all__ = [
+    "AdaptiveParameters",
+    "BuildContext",
+    "KFilterBackstepping",
+    "KFilterParameters",
+    "KnownSignParameters",
+]
+
+
+@dataclass(frozen=True)
+class KFilterParameters:
+    """Design constants of every controller on the skeleton below (each declared once here).
+
+    Parameters
+    ----------
+    c : float or sequence
+        ``c_i > 0``, step gains (eqs. 35, 43, 48), one value or ``rho``.
+    d : float or sequence
+        ``d_i > 0``, damping of the observer error (``d_1 z_1``; ``d_i (d alpha/dy)^2 z_i``).
+    q : sequence of float, optional
+        K-filter gain with ``A - q c^T`` Hurwitz; default: the coefficients of
+        ``(s + 1)^n`` (the paper's example sets ``q = (1, 1)``).
+    theta_hat0 : dict or sequence, optional
+        Initial ``thetahat``: a full vector, or a dict of block values
+        (``{"kappa": [1.0]}``); zeros elsewhere.
+    zero_initial_errors : bool
+        Start the ``v_m`` filter so that ``z_2(0) = ... = z_rho(0) = 0``.
+    """
+
+    __pydantic_config__ = CONFIG
+    c: PerStep = (1.0, 12.0)
+    d: PerStep = 0.5
+    q: tuple[Finite, ...] | None = None
+    theta_hat0: ThetaInit | None = None
+    zero_initial_errors: bool = True
+
+    def __post_init__(self) -> None:
+        check_fields(self, "controller")
+
+    def to_config(self) -> dict[str, Any]:
+        return config_of(self)
+
+
+@dataclass(frozen=True)
+class AdaptiveParameters(KFilterParameters):
+    """:class:`KFilterParameters` and the adaptation gains of ``thetahat``.
+
+    Parameters
+    ----------
+    gamma_W, gamma_kappa, gamma_mu, gamma_nu : float
+        Diagonal adaptation gains ``Gamma`` for the blocks of theta (eq. 33).
+    Gamma : sequence of float, optional
+        Full diagonal of ``Gamma`` (overrides the block gains).
+    """
+
+    gamma_W: NonNegative = 0.5
+    gamma_kappa: NonNegative = 1.0
+    gamma_mu: NonNegative = 55.0
+    gamma_nu: NonNegative = 55.0
+    Gamma: tuple[NonNegative, ...] | None = None
+
+
+@dataclass(frozen=True)
+class KnownSignParameters(KFilterParameters):
+    """:class:`KFilterParameters` of a law told the sign of ``kappa_m``, whose observer gain
+    is constant (the RAC and fixed-gain baselines).
+
+    Parameters
+    ----------
+    sign : {+1, -1}
+        The KNOWN sign of ``kappa_m`` (the high-frequency gain).
+    l : float
+        Constant observer gain ``l >= 1`` (``L = diag(l, ..., l^n)``).
+    """
+
+    sign: Sign = 1
+    l: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
 
 
 @dataclass(eq=False)
@@ -75,9 +162,8 @@ class KFilterBackstepping(Controller):
         The designer's knowledge of the plant (never the true f, b, d).
     rbf : sequence of RBFNetwork or None
         One network per ``f_i``.
-    params : dataclass
-        The subclass's design constants (``c``, ``d``, ``Gamma`` or block gains, ``q``,
-        ``theta_hat0``, ``zero_initial_errors`` at least).
+    params : KFilterParameters
+        The subclass's design constants (:class:`AdaptiveParameters` when ``adaptive``).
     stuck_basis : sequence
         Known signals of time-varying stuck failures (eq. 3), strings in ``t`` or callables.
 
@@ -99,7 +185,7 @@ class KFilterBackstepping(Controller):
 
     model: KnownModel
     rbf: Sequence[RBFNetwork | None]
-    params: Any
+    params: KFilterParameters
     stuck_basis: tuple[Any, ...] = ()
     filters: KFilters = field(init=False, repr=False)
 

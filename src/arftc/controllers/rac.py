@@ -11,66 +11,43 @@ K-filters and the same AD machinery as :class:`~arftc.controllers.ARFTC`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Any, ClassVar, final
+from typing import Any, ClassVar, final
 
 import casadi as ca
 import numpy as np
-from pydantic import Field
 
-from .._fields import CONFIG, Finite, NonNegative, PerStep, Sign, ThetaInit, check_fields, config_of
+from .._fields import Finite, NonNegative
 from ..core.parameters import RuntimeParameters
 from .base import register_controller
-from .kfilter_backstepping import BuildContext, KFilterBackstepping
+from .kfilter_backstepping import (
+    AdaptiveParameters,
+    BuildContext,
+    KFilterBackstepping,
+    KnownSignParameters,
+)
 
 __all__ = ["RAC", "RACParameters"]
 
 
 @dataclass(frozen=True)
-class RACParameters:
+class RACParameters(AdaptiveParameters, KnownSignParameters):
     """Design constants of the RAC baseline.
 
     Parameters
     ----------
-    c, d : float or sequence
-        Step gains and nonlinear damping (as in ARFTC).
-    gamma_W, gamma_kappa, gamma_mu, gamma_nu : float
-        Diagonal of ``Gamma`` per theta block. ``Gamma`` overrides with a full diagonal.
+    c, d, q, theta_hat0, zero_initial_errors, gamma_W, gamma_kappa, gamma_mu, gamma_nu, Gamma
+        As in :class:`~arftc.controllers.kfilter_backstepping.AdaptiveParameters` (the
+        same defaults as ARFTC).
+    sign, l
+        As in :class:`~arftc.controllers.kfilter_backstepping.KnownSignParameters`.
     gamma_rho : float
         Adaptation gain of ``rhohat``.
-    sign : {+1, -1}
-        The KNOWN sign of ``kappa_m`` (the high-frequency gain).
     rho_hat0 : float
         Initial estimate of ``1/kappa_m``.
-    l : float
-        Constant observer gain ``l >= 1`` (``L = diag(l, ..., l^n)``).
-    q : sequence, optional
-        K-filter gain (``A - q c^T`` Hurwitz), default coefficients of ``(s+1)^n``.
-    theta_hat0 : dict or sequence, optional
-    zero_initial_errors : bool
-        Start ``v_m`` so that ``z_2(0) = ... = z_rho(0) = 0``.
     """
 
-    __pydantic_config__ = CONFIG
-    c: PerStep = (1.0, 12.0)
-    d: PerStep = 0.5
-    gamma_W: NonNegative = 0.5
-    gamma_kappa: NonNegative = 1.0
-    gamma_mu: NonNegative = 55.0
-    gamma_nu: NonNegative = 55.0
-    Gamma: tuple[NonNegative, ...] | None = None
     gamma_rho: NonNegative = 1.0
-    sign: Sign = 1
     rho_hat0: Finite = 0.77
-    l: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
-    q: tuple[Finite, ...] | None = None
-    theta_hat0: ThetaInit | None = None
-    zero_initial_errors: bool = True
-
-    def __post_init__(self) -> None:
-        check_fields(self, "controller")
-
-    def to_config(self) -> dict[str, Any]:
-        return config_of(self)
 
 
 @final

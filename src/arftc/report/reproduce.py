@@ -27,7 +27,7 @@ from .._validation import ConfigError
 from .._version import __version__
 from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
 from ..config.errors import split_key_path, walk
-from ..controllers.kfilter_backstepping import KFilterBackstepping
+from ..controllers.kfilter_backstepping import AdaptiveParameters, KFilterBackstepping
 from ..controllers.rac import RACParameters
 from ..core.files import (
     atomic_path,
@@ -1032,7 +1032,9 @@ def _pval(v: Any) -> str:
 
 def _param_table(rep: Reproduction) -> str:
     ps = rep.protocols
-    P = {(p, c): _kf(rep.scenarios[(p, 1, c)]).params for p in ps for c in CONTROLLERS}
+    P: dict[tuple[str, str], Any] = {  # (each controller's own parameters class)
+        (p, c): _kf(rep.scenarios[(p, 1, c)]).params for p in ps for c in CONTROLLERS
+    }
     lines = [
         "| ARFTC constant | paper (eq. 64, as printed) | "
         + " | ".join(f"`{p}`" for p in ps)
@@ -1075,10 +1077,11 @@ def _param_table(rep: Reproduction) -> str:
 def _fairness(rep: Reproduction) -> str:
     """The shared-constants rule, checked and stated from the scenarios of every protocol."""
     lines = []
-    shared = ("c", "d", "gamma_W", "gamma_kappa", "gamma_mu", "gamma_nu", "q", "theta_hat0")
+    shared = [f.name for f in fields(AdaptiveParameters)]  # the constants both declare
     for p in rep.protocols:
         a = _kf(rep.scenarios[(p, 1, "ARFTC")]).params
         r = _kf(rep.scenarios[(p, 1, "RAC")]).params
+        assert isinstance(r, RACParameters)
         same = [k for k in shared if _pval(getattr(a, k)) == _pval(getattr(r, k))]
         diff = [
             f"{k} (ARFTC {_pval(getattr(a, k))}, RAC {_pval(getattr(r, k))})"
