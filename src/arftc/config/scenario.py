@@ -41,6 +41,7 @@ from ..controllers import CONTROLLER_TYPES
 from ..faults import FAULT_TYPES, FaultSchedule
 from ..plant import Plant
 from ..reference import REFERENCE_TYPES
+from ..scenarios.paper import PAPER_GRID
 from ..scenarios.scenario import Scenario
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
@@ -56,8 +57,6 @@ __all__ = [
 
 OutputFormat = Literal["npz", "mat", "csv", "json"]
 OUTPUT_FORMATS: tuple[OutputFormat, ...] = get_args(OutputFormat)
-PAPER_RBF = {"low": -4.0, "high": 4.0, "nodes": 25, "width": 1.0}
-"""The default RBF grid per ``f_i``: the paper's 25 nodes on [-4, 4], width 1 (sect. 4)."""
 
 
 def _own_fields(cls: type) -> list[Any]:
@@ -217,7 +216,7 @@ def _controller(c: Any, info: ValidationInfo) -> Any:
     if not isinstance(plant, Plant):
         return c  # the plant's problems are reported
     if _on_kfilters(cls):  # RBF networks (the paper's grid by default) and stuck signals
-        nets = c.rbf or [RBFNetwork.from_config(PAPER_RBF)] * plant.n
+        nets = c.rbf or [PAPER_GRID] * plant.n
         kw["rbf"] = [None if e == "none" else e for e in nets]
         faults = getattr(info.data.get("faults"), "faults", ())
         signals = (s for f in faults for s in getattr(f, "signals", ()))  # each once

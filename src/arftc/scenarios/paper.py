@@ -85,9 +85,14 @@ def paper_faults(case: int) -> FaultSchedule:
     return FaultSchedule(tuple(faults), 2)
 
 
+PAPER_GRID = RBFNetwork.grid(-4.0, 4.0, 25, 1.0)
+"""The paper's network per ``f_i``: 25 nodes evenly spaced on [-4, 4], width 1 (sect. 4);
+also the default of scenario files."""
+
+
 def paper_rbf() -> tuple[RBFNetwork, RBFNetwork]:
-    """25 nodes evenly spaced on [-4, 4], width 1, for each of f1 and f2 (sect. 4)."""
-    return (RBFNetwork.grid(-4.0, 4.0, 25, 1.0), RBFNetwork.grid(-4.0, 4.0, 25, 1.0))
+    """:data:`PAPER_GRID` for each of f1 and f2."""
+    return (PAPER_GRID, PAPER_GRID)
 
 
 def paper_arftc_parameters(preset: str = "default") -> ARFTCParameters:
