@@ -245,3 +245,24 @@ def test_the_switch_turns_the_memo_off_in_a_new_process():
         env = {**os.environ, "ARFTC_BUILD_MEMO": value}
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
         assert out.stdout.split() == shared.split(), out.stderr
+
+
+def test_signal_sizes_are_shared_by_loops_that_differ_in_runtime_values_only():
+    """A campaign's probe sizes each grid run from the memo; the sizes are the loop's own."""
+    from arftc.simulate.closed_loop import ClosedLoop
+
+    base = paper_scenario(2)
+    BUILDS.clear()
+    BUILDS.stats.clear()
+    sizes = base.loop.signal_sizes
+    fn, names = base.loop.outputs
+    assert sizes == tuple((k, fn.numel_out(i)) for i, k in enumerate(names))
+    late = replace(base.faults.faults[0], onset=35.0)  # a runtime parameter: same sizes
+    other = ClosedLoop(
+        base.plant, base.controller, base.reference, replace(base.faults, faults=(late,))
+    )
+    assert other.signal_sizes == sizes and "_symbolic" not in vars(other)
+    assert BUILDS.stats["signal sizes_reused"] == 1
+    rac = paper_scenario(2, controller="RAC")  # another controller: its own sizes
+    assert dict(rac.loop.signal_sizes).keys() != dict(sizes).keys()
+    assert BUILDS.stats["signal sizes_built"] == 2

@@ -16,7 +16,7 @@ Delta_2 = 0.3 sin 5t. y_r = sin(0.5 t), x(0) = (0, 1).
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any, TypeVar
 
 import numpy as np
@@ -26,7 +26,7 @@ from ..blocks.nussbaum import Nussbaum
 from ..blocks.rbf import RBFNetwork
 from ..blocks.sigma import SwitchingSigma
 from ..controllers.arftc import ARFTC, ARFTCParameters
-from ..controllers.kfilter_backstepping import KFilterBackstepping
+from ..controllers.kfilter_backstepping import AdaptiveParameters, KFilterBackstepping
 from ..controllers.rac import RAC, RACParameters
 from ..faults import FaultSchedule, StuckActuator
 from ..plant import Plant
@@ -151,27 +151,22 @@ def rac_step1_gain(p: RACParameters) -> float:
 
 
 def paper_rac_parameters(preset: str = "default") -> RACParameters:
-    """RAC constants by the fairness rule: every constant the two designs share equals ARFTC's.
+    """RAC constants by the fairness rule: the constants the two designs share
+    (:class:`~arftc.controllers.kfilter_backstepping.AdaptiveParameters`: c, d, q,
+    thetahat(0), the Gamma blocks) equal ARFTC's, but one.
 
-    Shared: c, d, the Gamma blocks, q, thetahat(0). RAC-only: the known sign (+1),
-    rhohat(0) = 1/(b1 + b2) = 0.77 (the healthy 1/kappa_0, a generous start),
-    gamma_rho = 1 and the constant observer gain l = 3 (l = 1 was poorly damped).
+    The exception: RAC always matches ``z_2(0) = ... = z_rho(0) = 0``
+    (``zero_initial_errors=True``), also in the ``printed`` protocol, where ARFTC does not
+    (the paper prints no filter start). That spares RAC the start-up transient of a zero
+    filter start: an advantage to the baseline, which the report's fairness line states.
+    RAC-only: the known sign (+1), rhohat(0) = 1/(b1 + b2) = 0.77 (the healthy 1/kappa_0,
+    a generous start), gamma_rho = 1 and the constant observer gain l = 3 (l = 1 was poorly
+    damped).
     """
     a = paper_arftc_parameters("default" if preset == "gain-matched" else preset)
+    shared = {f.name: getattr(a, f.name) for f in fields(AdaptiveParameters)}
     rac = RACParameters(
-        c=a.c,
-        d=a.d,
-        gamma_W=a.gamma_W,
-        gamma_kappa=a.gamma_kappa,
-        gamma_mu=a.gamma_mu,
-        gamma_nu=a.gamma_nu,
-        gamma_rho=1.0,
-        sign=1,
-        rho_hat0=0.77,
-        l=3.0,
-        q=a.q,
-        theta_hat0=a.theta_hat0,
-        zero_initial_errors=True,
+        **shared | {"zero_initial_errors": True}, gamma_rho=1.0, sign=1, rho_hat0=0.77, l=3.0
     )
     if preset == "gain-matched":
         c1 = arftc_step1_gain(a) / abs(rac.rho_hat0) - step1(rac.d)

@@ -12,6 +12,7 @@ import numpy as np
 from .._validation import ConfigError
 from ..controllers.base import Controller
 from ..core.layout import StateLayout
+from ..core.memo import BUILDS
 from ..core.parameters import RuntimeParameters
 from ..faults import FaultSchedule
 from ..plant import Plant
@@ -68,6 +69,21 @@ class ClosedLoop:
     def layout(self) -> StateLayout:
         """Blocks ``x`` (plant) followed by the controller's blocks."""
         return StateLayout((("x", (self.plant.n, 1)), *self.controller.layout().blocks))
+
+    @cached_property
+    def signal_sizes(self) -> tuple[tuple[str, int], ...]:
+        """``(name, size)`` of each signal of :attr:`outputs`, in order.
+
+        Memoised by the controller's value and the plant's ``n`` and ``q``, on which alone
+        the signals depend: a campaign's probe checks each run of a grid (which differ only
+        in runtime parameters) without building its loop's graph.
+        """
+        key = (self.controller, self.plant.n, self.plant.q)
+        return BUILDS.get("signal sizes", key, self._signal_sizes)
+
+    def _signal_sizes(self) -> tuple[tuple[str, int], ...]:
+        fn, names = self.outputs
+        return tuple((k, fn.numel_out(i)) for i, k in enumerate(names))
 
     @property
     def n_params(self) -> int:

@@ -187,8 +187,7 @@ def check_run_memory(loop: ClosedLoop, opts: SimulationOptions) -> None:
     eight bytes each, times six (the state list, its array, the mapped outputs, the result's
     arrays and the files' copies).
     """
-    fn, _ = loop.outputs
-    width = loop.layout.size + sum(fn.numel_out(i) for i in range(fn.n_out()))
+    width = loop.layout.size + sum(size for _, size in loop.signal_sizes)
     points = opts.n_points() + 2 * len(loop.schedule.faults)
     field = "simulation.dt" if opts.t_final - opts.t0 < 1e6 else "simulation.t_final"
     what = f"the run ({points} output points x {width} logged values)"
@@ -798,7 +797,7 @@ def logged_signals(loop: ClosedLoop, requested: tuple[str, ...]) -> tuple[tuple[
     """:func:`logged_names` of ``loop``: its outputs and its state blocks (ConfigError for a
     name it does not have)."""
     blocks = ("x", *loop.controller.logged_blocks(), "fault_mode")
-    return logged_names(loop.outputs[1], blocks, requested)
+    return logged_names(tuple(k for k, _ in loop.signal_sizes), blocks, requested)
 
 
 def _signals(
