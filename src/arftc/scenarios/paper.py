@@ -151,23 +151,17 @@ def rac_step1_gain(p: RACParameters) -> float:
 
 
 def paper_rac_parameters(preset: str = "default") -> RACParameters:
-    """RAC constants by the fairness rule: the constants the two designs share
-    (:class:`~arftc.controllers.kfilter_backstepping.AdaptiveParameters`: c, d, q,
-    thetahat(0), the Gamma blocks) equal ARFTC's, but one.
+    """RAC constants by the fairness rule: every constant the two designs share (the fields
+    of :class:`~arftc.controllers.kfilter_backstepping.AdaptiveParameters`: c, d, q,
+    thetahat(0), the Gamma blocks, ``zero_initial_errors``) equals ARFTC's.
 
-    The exception: RAC always matches ``z_2(0) = ... = z_rho(0) = 0``
-    (``zero_initial_errors=True``), also in the ``printed`` protocol, where ARFTC does not
-    (the paper prints no filter start). That spares RAC the start-up transient of a zero
-    filter start: an advantage to the baseline, which the report's fairness line states.
     RAC-only: the known sign (+1), rhohat(0) = 1/(b1 + b2) = 0.77 (the healthy 1/kappa_0,
     a generous start), gamma_rho = 1 and the constant observer gain l = 3 (l = 1 was poorly
     damped).
     """
     a = paper_arftc_parameters("default" if preset == "gain-matched" else preset)
     shared = {f.name: getattr(a, f.name) for f in fields(AdaptiveParameters)}
-    rac = RACParameters(
-        **shared | {"zero_initial_errors": True}, gamma_rho=1.0, sign=1, rho_hat0=0.77, l=3.0
-    )
+    rac = RACParameters(**shared, gamma_rho=1.0, sign=1, rho_hat0=0.77, l=3.0)
     if preset == "gain-matched":
         c1 = arftc_step1_gain(a) / abs(rac.rho_hat0) - step1(rac.d)
         return replace(rac, c=(c1, *tuple(rac.c)[1:]))
