@@ -45,6 +45,7 @@ Case 3 adds Delta = (0.5 sin 3t, 0.3 sin 5t). Cases 2-3: actuator 1 stuck at
 from __future__ import annotations
 
 import math
+from typing import TypedDict
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -102,7 +103,88 @@ for _name, _size in _sizes:
 N_STATE = _i  # 172
 
 
-def unpack(X: np.ndarray) -> dict[str, np.ndarray | float]:
+class State(TypedDict):
+    """The named blocks of a closed-loop state (:func:`unpack`)."""
+
+    x: np.ndarray
+    xi: np.ndarray
+    Xi: np.ndarray
+    v_kappa: np.ndarray
+    v_mu: np.ndarray
+    v_nu: np.ndarray
+    theta_hat: np.ndarray
+    psi_hat: float
+    k: float
+    l: float
+
+
+class FilterRates(TypedDict):
+    """Time derivatives of the K-filters with ``u* = 0`` (:func:`_filter_rates`)."""
+
+    xi: np.ndarray
+    Xi: np.ndarray
+    v_kappa: np.ndarray
+    v_mu: np.ndarray
+    v_nu: np.ndarray
+
+
+class Rates(FilterRates):
+    """Time derivatives of every controller block (``controller(...)["rates"]``)."""
+
+    theta_hat: np.ndarray
+    psi_hat: float
+    k: float
+    l: float
+
+
+class Step1(TypedDict):
+    """Regressor, ``taubar_1``, ``alpha_1`` and ``k'`` (:func:`_step1`)."""
+
+    phi: np.ndarray
+    dphi: np.ndarray
+    omega0: float
+    omega: np.ndarray
+    omegabar: np.ndarray
+    z1: float
+    th1: float
+    taubar1: float
+    N: float
+    dN: float
+    alpha1: float
+    k_dot: float
+
+
+class Partials(TypedDict):
+    """The partial derivatives of ``alpha_1`` (:func:`alpha1_partials`)."""
+
+    y: float
+    xi: np.ndarray
+    Xi: np.ndarray
+    v_kappa: np.ndarray
+    v_mu: np.ndarray
+    v_nu: np.ndarray
+    theta_hat: np.ndarray
+    psi_hat: float
+    k: float
+    l: float
+    yr: float
+    yr1: float
+
+
+class Controller(TypedDict):
+    """The ARFTC law and the controller-state derivatives (:func:`controller`)."""
+
+    u_star: float
+    z: np.ndarray
+    alpha: np.ndarray
+    dalpha_dy: float
+    sigma: float
+    N: float
+    taubar1: float
+    rates: Rates
+
+
+def unpack(X: np.ndarray) -> State:
     """Split a flat state into named blocks (matrices column-major, as the library stores them)."""
     X = np.asarray(X, dtype=float)
     s = SLICES
@@ -143,7 +225,7 @@ def _sigma(theta: np.ndarray) -> float:
     return SIGMA0 * (3.0 * r**2 - 2.0 * r**3)
 
 
-def _filter_rates(t: float, y: float, b: dict, phi: np.ndarray) -> dict[str, np.ndarray]:
+def _filter_rates(t: float, y: float, b: State, phi: np.ndarray) -> FilterRates:
     """Time derivatives of the K-filters with ``u* = 0`` (u* enters ``v_kappa``'s row 2 only)."""
     l = b["l"]
     M = np.array([[-Q1 * l, 1.0], [-Q2 * l**2, y]])
@@ -165,7 +247,7 @@ def _filter_rates(t: float, y: float, b: dict, phi: np.ndarray) -> dict[str, np.
     }
 
 
-def _step1(y: float, yr: float, yr1: float, b: dict) -> dict[str, float | np.ndarray]:
+def _step1(y: float, yr: float, yr1: float, b: State) -> Step1:
     """Regressor, ``taubar_1``, ``alpha_1`` and ``k'`` (``yr1`` is ``y_r'``)."""
     theta, psi, k = b["theta_hat"], b["psi_hat"], b["k"]
     Xi, vk, vmu, vnu = b["Xi"], b["v_kappa"], b["v_mu"], b["v_nu"]
@@ -194,7 +276,7 @@ def _step1(y: float, yr: float, yr1: float, b: dict) -> dict[str, float | np.nda
     }
 
 
-def _partials(b: dict, s1: dict) -> dict[str, float | np.ndarray]:
+def _partials(b: State, s1: Step1) -> Partials:
     theta, psi, Nk = b["theta_hat"], b["psi_hat"], s1["N"]
     sech2 = 1.0 - s1["th1"] ** 2
     # d taubar1 / dy: through z1, the RBF basis Phi_1(y) in omegabar's W_1 block, psi tanh
@@ -228,7 +310,7 @@ def alpha1(X: np.ndarray, yr: float, yr1: float) -> float:
     return float(_step1(float(b["x"][0]), yr, yr1, b)["alpha1"])
 
 
-def alpha1_partials(X: np.ndarray, yr: float, yr1: float) -> dict[str, float | np.ndarray]:
+def alpha1_partials(X: np.ndarray, yr: float, yr1: float) -> Partials:
     """The hand-derived partial derivatives of :func:`alpha1`.
 
     Keys: ``y``, ``xi`` (2), ``Xi`` (2 x 50), ``v_kappa`` (2), ``v_mu`` (2 x 2), ``v_nu``
@@ -238,7 +320,7 @@ def alpha1_partials(X: np.ndarray, yr: float, yr1: float) -> dict[str, float | n
     return _partials(b, _step1(float(b["x"][0]), yr, yr1, b))
 
 
-def controller(t: float, X: np.ndarray) -> dict[str, float | np.ndarray]:
+def controller(t: float, X: np.ndarray) -> Controller:
     """The ARFTC law and the controller-state derivatives at ``(t, X)``.
 
     Returns ``u_star``, ``z`` (2), ``alpha`` (2), ``dalpha_dy``, ``sigma``, ``N``,
@@ -271,13 +353,13 @@ def controller(t: float, X: np.ndarray) -> dict[str, float | np.ndarray]:
     l_dot = l * (KAPPA_L * (1.0 - l) + y**2)
 
     # B: the known part of alpha1', filter rates with u* = 0
-    rates = _filter_rates(t, y, b, s1["phi"])
+    filters = _filter_rates(t, y, b, s1["phi"])
     B = (
-        da["xi"] @ rates["xi"]
-        + np.vdot(da["Xi"], rates["Xi"])
-        + da["v_kappa"] @ rates["v_kappa"]
-        + np.vdot(da["v_mu"], rates["v_mu"])
-        + np.vdot(da["v_nu"], rates["v_nu"])
+        da["xi"] @ filters["xi"]
+        + np.vdot(da["Xi"], filters["Xi"])
+        + da["v_kappa"] @ filters["v_kappa"]
+        + np.vdot(da["v_mu"], filters["v_mu"])
+        + np.vdot(da["v_nu"], filters["v_nu"])
         + da["theta_hat"] @ theta_dot
         + da["psi_hat"] * psi_dot
         + da["k"] * s1["k_dot"]
@@ -295,8 +377,14 @@ def controller(t: float, X: np.ndarray) -> dict[str, float | np.ndarray]:
         - psi * a * th2
     )
     u_star = alpha2  # rho = n: no v_{m, rho+1}
-    rates["v_kappa"] = rates["v_kappa"] + np.array([0.0, u_star])  # e_2 u*
-    rates.update(theta_hat=theta_dot, psi_hat=psi_dot, k=s1["k_dot"], l=l_dot)
+    rates: Rates = {
+        **filters,
+        "v_kappa": filters["v_kappa"] + np.array([0.0, u_star]),  # e_2 u*
+        "theta_hat": theta_dot,
+        "psi_hat": psi_dot,
+        "k": s1["k_dot"],
+        "l": l_dot,
+    }
     return {
         "u_star": u_star,
         "z": np.array([z1, z2]),
