@@ -21,16 +21,61 @@ import sqlite3
 import sys
 import time
 from pathlib import Path
+from typing import Literal, TypedDict
 
 import numpy as np
 
-AXES = {
+Axis = Literal["rate", "limit", "noise", "delay"]
+# axis: (the campaign's parameter, the figure's label, logarithmic x axis)
+AXES: dict[Axis, tuple[str, str, bool]] = {
     "rate": ("implementation.sample_rate", "sample rate (Hz)", True),
     "limit": ("implementation.limits[1]", "limit $U_2$ of the healthy actuator", True),
     "noise": ("implementation.noise_std", "noise standard deviation", False),
     "delay": ("implementation.delay", "measurement delay (samples of 1 ms)", False),
 }
 TARGET = 0.9
+
+
+class Cell(TypedDict):
+    """The runs of one variant at one grid value of an axis (:func:`read_axis`)."""
+
+    n: int
+    success: int
+    status: dict[str, int]
+    sat: list[float]
+    wall: float
+
+
+class BaselineResult(TypedDict):
+    """One variant of the continuous baseline campaign (``results["baseline"]``)."""
+
+    success: int
+    n: int
+    status: dict[str, int]
+
+
+class AxisResult(TypedDict):
+    """One variant's curve along an axis (``results[axis][variant]``)."""
+
+    values: list[float]
+    n: list[int]
+    success_rate: list[float]
+    wilson95: list[tuple[float, float]]
+    status: list[dict[str, int]]
+    median_saturated_time: list[float]
+    wall_time: float
+    smallest_keeping_90: float | None
+
+
+class Results(TypedDict, total=False):
+    """What :func:`curves` writes to results.json: the baseline (when its store exists) and
+    the axes whose stores exist, in the order of :data:`AXES`."""
+
+    baseline: dict[str, BaselineResult]
+    rate: dict[str, AxisResult]
+    limit: dict[str, AxisResult]
+    noise: dict[str, AxisResult]
+    delay: dict[str, AxisResult]
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -43,12 +88,12 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (max(0.0, c - h), min(1.0, c + h))
 
 
-def read_axis(store: Path, key: str) -> dict[str, dict[float, dict[str, object]]]:
+def read_axis(store: Path, key: str) -> dict[str, dict[float, Cell]]:
     conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
     rows = conn.execute(
         "SELECT variant, params, success, status, saturated_time, wall_time FROM runs"
     ).fetchall()
-    out: dict[str, dict[float, dict[str, object]]] = {}
+    out: dict[str, dict[float, Cell]] = {}
     for variant, params, success, status, sat_t, wall in rows:
         x = float(json.loads(params)[key])
         cell = out.setdefault(variant, {}).setdefault(
@@ -62,7 +107,7 @@ def read_axis(store: Path, key: str) -> dict[str, dict[float, dict[str, object]]
     return out
 
 
-def smallest_keeping(cells: dict[float, dict[str, object]], target: float) -> float | None:
+def smallest_keeping(cells: dict[float, Cell], target: float) -> float | None:
     """The smallest grid value from which on (every larger value too) the success rate is
     at least ``target``; None when even the largest value misses it."""
     xs = sorted(cells)
@@ -92,14 +137,14 @@ def read_baseline(store: Path) -> dict[str, tuple[int, int]]:
 BASE_STATUS: dict[str, dict[str, int]] = {}
 
 
-def curves(root: Path, out: Path) -> dict[str, object]:
+def curves(root: Path, out: Path) -> Results:
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
     out.mkdir(parents=True, exist_ok=True)
-    results: dict[str, object] = {}
+    results: Results = {}
     base = read_baseline(root / "deploy_baseline" / "campaign.sqlite")
     if base:
         results["baseline"] = {
@@ -115,7 +160,7 @@ def curves(root: Path, out: Path) -> dict[str, object]:
             continue
         fig = Figure(figsize=(5.0, 3.0))
         ax = fig.subplots()
-        res_axis: dict[str, object] = {}
+        res_axis: dict[str, AxisResult] = {}
         for variant in sorted(data):
             cells = data[variant]
             xs = sorted(cells)
@@ -159,11 +204,11 @@ def curves(root: Path, out: Path) -> dict[str, object]:
     return results
 
 
-def markdown(results: dict[str, object]) -> str:
+def markdown(results: Results) -> str:
     lines = []
     base = results.get("baseline")
     if base:
-        cells = ", ".join(
+        summary = ", ".join(
             f"{v} {b['success'] / b['n']:.0%} ({b['n']}; "
             + ", ".join(f"{k} {c}" for k, c in sorted(b.get("status", {}).items()))
             + ")"
@@ -171,11 +216,12 @@ def markdown(results: dict[str, object]) -> str:
         )
         lines.append(
             f"**Baseline**, the continuous ideal loop on the same draws (dotted lines in the "
-            f"figures), success rate (runs): {cells}.\n"
+            f"figures), success rate (runs): {summary}.\n"
         )
-    for axis, res in results.items():
-        if axis == "baseline":
+    for axis in AXES:  # results holds the axes in this order, after the baseline
+        if axis not in results:
             continue
+        res = results[axis]
         key, label, _ = AXES[axis]
         variants = sorted(res)
         xs = res[variants[0]]["values"]
@@ -196,8 +242,12 @@ def markdown(results: dict[str, object]) -> str:
         lines.append("")
         if axis in ("rate", "limit"):
             for v in variants:
-                s = res[v]["smallest_keeping_90"]
-                txt = f"{s:g}" if s is not None else f"none of the values up to {xs[-1]:g}"
+                smallest = res[v]["smallest_keeping_90"]
+                txt = (
+                    f"{smallest:g}"
+                    if smallest is not None
+                    else f"none of the values up to {xs[-1]:g}"
+                )
                 lines.append(f"- {v}: smallest {label} keeping >= 90% success: **{txt}**")
             lines.append("")
         wall = sum(res[v]["wall_time"] for v in variants)
@@ -248,7 +298,7 @@ def limit(lo: float, hi: float, step: float, sets: dict[str, object], out: Path)
         log.append({"rate": rate, "ok": ok, "status": status, "t_end": t_end})
         print(json.dumps(log[-1]), flush=True)
     if log[0]["ok"] or not log[1]["ok"]:
-        res = {"error": "lo must be unstable and hi stable", "log": log}
+        res: dict[str, object] = {"error": "lo must be unstable and hi stable", "log": log}
     else:
         while hi - lo > step:
             mid = round((lo + hi) / 2 / step) * step

@@ -31,7 +31,8 @@ from arftc.scenarios.endurance import EVENTS, endurance_scenario
 from arftc.scenarios.paper import with_params
 from arftc.simulate.endurance import run_streaming
 
-VARIANTS = {
+# the ARFTC constants each variant changes (keyword arguments of with_params)
+VARIANTS: dict[str, dict[str, object]] = {
     "full": {},
     "no-switching-sigma": {"ablate": ("switching_sigma",)},
     "plain-integral": {"ablate": ("switching_sigma",), "sigma_psi": 0.0},
@@ -47,7 +48,8 @@ def run(variant: str, out: Path, t_final: float, window: float) -> dict:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rec = run_streaming(sc.loop, sc.x0, replace(sc.options, dt=0.01), window=window)
     out.mkdir(parents=True, exist_ok=True)
-    np.savez(out / f"{variant}.npz", t=rec.t, **rec.log)
+    # allow_pickle given (its default) so that no key of the log can be taken for it
+    np.savez(out / f"{variant}.npz", allow_pickle=True, t=rec.t, **rec.log)
     meta = {
         "variant": variant,
         "changes": {
@@ -105,8 +107,8 @@ def analyse(meta: dict, log: dict) -> dict:
         ends[name] = [float(v[np.searchsorted(t, (j + 1) * PERIOD, side="right") - 1])
                       for j in range(n_cycles)]  # fmt: skip
     drift = {}
-    for name, e in ends.items():
-        e = np.asarray(e)
+    for name, values in ends.items():
+        e = np.asarray(values)
         after = log[name][t >= PERIOD]
         slope = float(np.polyfit(np.arange(1, n_cycles) * PERIOD / 3600.0, e[1:], 1)[0])
         drift[name] = {
