@@ -66,12 +66,13 @@ def _items(n: int) -> list[tuple[int, str]]:
     return [(i // 2, ("ARFTC", "RAC")[i % 2]) for i in range(n)]
 
 
-def _metrics(sc: Any, r: Any) -> dict[str, float]:
-    row: dict[str, float] = {"ok": float(r.ok), "steps": float(r.meta.get("n_steps", 0))}
+def _metrics(sc: Any, r: Any) -> dict[str, float | str]:
+    """The run's metrics, its status (a string) among them."""
+    row: dict[str, float | str] = {"ok": float(r.ok), "steps": float(r.meta.get("n_steps", 0))}
     if r.t.size >= 2:
         m = dataclasses.asdict(fault_metrics(r.t, r.z1, r["u"], sc.faults.first_onset))
         row |= {k: float(m[k]) for k in METRICS}
-    row["status"] = r.status.value  # type: ignore[assignment]
+    row["status"] = r.status.value
     return row
 
 
@@ -83,7 +84,7 @@ def _lean(sc: Any, options: dict[str, Any]) -> Any:
     return dataclasses.replace(sc, options=opts)
 
 
-def run_batch(items: list[tuple[int, str]], **options: Any) -> list[dict[str, float]]:
+def run_batch(items: list[tuple[int, str]], **options: Any) -> list[dict[str, float | str]]:
     """Build the runs' scenarios and simulate them in one batch, logging what a campaign
     worker logs; their metrics."""
     spec = _spec()
@@ -92,7 +93,7 @@ def run_batch(items: list[tuple[int, str]], **options: Any) -> list[dict[str, fl
     return [_metrics(sc, r) for sc, r in zip(scs, simulate_batch(jobs), strict=True)]
 
 
-def run_single(items: list[tuple[int, str]], **options: Any) -> list[dict[str, float]]:
+def run_single(items: list[tuple[int, str]], **options: Any) -> list[dict[str, float | str]]:
     """The one-run path (``Scenario.run``), run by run."""
     spec = _spec()
     out = []
@@ -111,7 +112,7 @@ def throughput(n: int, workers: int, batch: int, budget: float | None) -> dict[s
     items = _items(n)
     chunks = _chunks(items, batch)
     t0 = time.perf_counter()
-    done: list[dict[str, float]] = []
+    done: list[dict[str, float | str]] = []
     if workers == 1:
         for c in chunks:
             done += run_batch(c, method="dopri5")
@@ -242,10 +243,23 @@ def lane_cost() -> dict[str, Any]:
     out: dict[str, Any] = {}
     for L in (1, LANES):
         lib = lane_library(lean_rhs(sc.loop), sc.loop.structure_key, L)
-        kw = dict(rtol=opts.rtol, atol=opts.atol, max_state=opts.max_state)
-        integrate_lanes(lib, [lane] * L, max_interval_steps=10**6, **kw)  # warm
+        integrate_lanes(
+            lib,
+            [lane] * L,
+            rtol=opts.rtol,
+            atol=opts.atol,
+            max_state=opts.max_state,
+            max_interval_steps=10**6,
+        )  # warm
         t0 = time.process_time()
-        res, nfev = integrate_lanes(lib, [lane] * L, max_interval_steps=10**6, **kw)
+        res, nfev = integrate_lanes(
+            lib,
+            [lane] * L,
+            rtol=opts.rtol,
+            atol=opts.atol,
+            max_state=opts.max_state,
+            max_interval_steps=10**6,
+        )
         cpu = time.process_time() - t0
         out[f"lanes_{L}"] = {
             "cpu_per_run": cpu / L,

@@ -32,7 +32,7 @@ import tempfile
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -41,7 +41,10 @@ from arftc.config.files import load_scenario
 from arftc.simulate.integrate import SimulationOptions, compiled_rhs, lean_rhs
 from arftc.simulate.lean import graph_stats, lean
 
-integ = importlib.import_module("arftc.simulate.integrate")  # arftc.simulate is the function
+if TYPE_CHECKING:
+    import arftc.simulate.integrate as integ
+else:  # `arftc.simulate` is the function, so the module is imported by its name
+    integ = importlib.import_module("arftc.simulate.integrate")
 
 __all__ = [
     "SENSITIVITY",
@@ -198,14 +201,19 @@ class _Recorder:
         finally:
             self.t_setup += time.process_time() - t0
 
-    def evaluate(self, fn: ca.Function, *a: Any, **k: Any) -> Any:
+    def evaluate(
+        self,
+        fn: ca.Function,
+        args: dict[int | str, Any],
+        outputs: Any = None,
+        stats: dict[str, Any] | None = None,
+    ) -> list[np.ndarray]:
         if fn.name() != "closed_loop":  # the signal map: timed by signals()
-            return self._evaluate(fn, *a, **k)
+            return self._evaluate(fn, args, outputs, stats)
         t1 = time.process_time()
-        st: dict[str, Any] | None = k.pop("stats", None)
-        st = {} if st is None else st  # the simulator's own dict, when it passes one
+        st = {} if stats is None else stats  # the simulator's own dict, when it passes one
         try:
-            return self._evaluate(fn, *a, stats=st, **k)
+            return self._evaluate(fn, args, outputs, stats=st)
         finally:
             self.t_int += time.process_time() - t1
             self.calls += 1
@@ -296,7 +304,7 @@ def step_count(
     P = ca.MX.sym("P", rhs.size1_in(2))
     t = ca.MX.sym("t")
     dae = {"x": X, "p": P, "t": t, "ode": rhs(t, X, P)}
-    io = {"abstol": atol, "reltol": rtol, "max_num_steps": 10**6, **ADAMS}
+    io: dict[str, float | str] = {"abstol": atol, "reltol": rtol, "max_num_steps": 10**6, **ADAMS}
     t_final = sc.options.t_final
     edges = [0.0, *sc.faults.breakpoints(t_final, 0.0), t_final]
     Xk = loop.initial_state(sc.x0)

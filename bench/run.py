@@ -87,7 +87,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -103,6 +104,7 @@ from arftc.simulate.integrate import SimulationOptions, cache_info  # noqa: E402
 from bench import batch, cost_model  # noqa: E402
 from bench import reference_numpy as ref  # noqa: E402
 
+cm: ModuleType | None
 try:
     from bench import control_models as cm
 except ImportError:  # python-control missing: its rows are skipped
@@ -110,7 +112,14 @@ except ImportError:  # python-control missing: its rows are skipped
 
 HAS_JIT = "jit" in {f.name for f in dataclasses.fields(SimulationOptions)}
 ACCURACY = 2e-5
-TIGHT = {"rtol": 1e-10, "atol": 1e-12}
+
+
+class Tolerances(TypedDict):
+    rtol: float
+    atol: float
+
+
+TIGHT: Tolerances = {"rtol": 1e-10, "atol": 1e-12}
 ONSET = 30.0
 CAMPAIGN_BUDGET = 20.0
 TARGETS = {
@@ -280,7 +289,7 @@ def bench_startup(repeats: int) -> dict[str, Any]:
     for name, code in (("python -c pass", "pass"), ('python -c "import arftc"', "import arftc")):
         out[name] = summary([_python(code)[0] for _ in range(repeats)])
         log(f"  {name:44s} median {out[name]['median']:.3f} s")
-    variants = [("default", "", None)]
+    variants: list[tuple[str, str, str | None]] = [("default", "", None)]
     if HAS_JIT:
         variants += [("jit cold cache", "jit=True", "cold"), ("jit warm cache", "jit=True", "warm")]
     for name, kw, cache in variants:
@@ -537,7 +546,11 @@ def bench_costmodel(quick: bool) -> dict[str, Any]:
 def _tuning_trial(gamma: float, t_final: float, method: str = "cvodes") -> dict[str, Any]:
     from arftc.config.files import load_scenario
 
-    over = {"controller.gamma_mu": gamma, "controller.gamma_nu": gamma, "simulation.jit": True}
+    over: dict[str, object] = {
+        "controller.gamma_mu": gamma,
+        "controller.gamma_nu": gamma,
+        "simulation.jit": True,
+    }
     over["simulation.method"] = method
     over["simulation.t_final"] = t_final
     t0 = time.perf_counter()
@@ -610,7 +623,7 @@ def bench_breakdown() -> dict[str, Any]:
             variants.append(("jit", compiled_rhs(loop), ca.MX))
         except (ImportError, RuntimeError) as exc:
             out["jit_error"] = str(exc)
-    io_ = {
+    io_: dict[str, float | str] = {
         "abstol": 1e-8,
         "reltol": 1e-6,
         "max_num_steps": 200000,
@@ -669,7 +682,7 @@ def bench_breakdown() -> dict[str, Any]:
         f"CasADi VM {out['rhs_us_casadi']:.1f} us (mapped), NumPy {out['rhs_us_numpy']:.1f} us"
     )
 
-    profiles = {"adams (default)": {}}
+    profiles: dict[str, dict[str, Any]] = {"adams (default)": {}}
     if HAS_JIT:
         profiles["adams jit chunk=6001"] = settings()["adams jit chunk=6001"]
     for name, kw in profiles.items():
@@ -787,9 +800,9 @@ def print_table(res: dict[str, Any]) -> None:
                 + ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["shares"].items())
             )
         st = cmod["steps"]
-        base = next(iter(st["constants"].values()))
+        first = next(iter(st["constants"].values()))  # the default constants
         log(
-            f"  steps: {base['nsteps']} (h = {1e3 * base['h_mean']:.2f} ms); h |lambda_max| = "
+            f"  steps: {first['nsteps']} (h = {1e3 * first['h_mean']:.2f} ms); h |lambda_max| = "
             f"{st['h_lambda_default']:.2f} (stability-limited: rtol 1e-5 .. 1e-8 changes the "
             "steps by a few %)"
         )
@@ -837,7 +850,7 @@ def environment() -> dict[str, Any]:
         "arftc": arftc.__version__,
         "numpy": np.__version__,
         "scipy": scipy.__version__,
-        "casadi": casadi.__version__,
+        "casadi": casadi.__version__,  # type: ignore[attr-defined]  # not in casadi's stubs
         "jit_option": HAS_JIT,
         "loadavg_start": os.getloadavg(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
