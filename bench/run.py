@@ -61,6 +61,11 @@ tuning
     A tuning study: Case 2 runs with a new Gamma_mu = Gamma_nu each (a fresh disk cache),
     with CVODES + JIT and with dopri5: trials per minute and the number of compiles (once
     per structure: the design constants are runtime parameters).
+probe
+    Reading a campaign file whose draws are a grid of onsets (200 values; quick: 50) x 2
+    variants (ARFTC, RAC): ``load_spec`` builds and checks each variant's scenario for
+    every grid value before any run. With the build memo (a fresh one) and without it
+    (``BUILDS.disabled()``); ms per grid cell and the ratio, in the same run.
 breakdown
     Where a library run spends its time: the integration alone (CVODES on ``loop.rhs``,
     with its step and RHS-evaluation counts), the signal logging, the cost of one RHS
@@ -603,6 +608,54 @@ def _bench_tuning(n: int, method: str) -> dict[str, Any]:
 # -- breakdown ------------------------------------------------------------------------------
 
 
+PROBE_TOML = """
+[campaign]
+name = "probe"
+base = "paper-case2-v1"
+seed = 1
+runs = 1
+
+[draws."faults[0].onset"]
+dist = "grid"
+values = [{values}]
+
+[variants.ARFTC]
+[variants.RAC]
+"controller.type" = "RAC"
+"""
+
+
+def bench_probe(values: int) -> dict[str, Any]:
+    """``load_spec`` of a ``values``-point grid x 2 variants, with and without the memo."""
+    from arftc.campaign.spec import load_spec
+    from arftc.core.memo import BUILDS
+
+    grid = ", ".join(f"{20.0 + 20.0 * i / values:.6g}" for i in range(values))
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "probe.toml"
+        path.write_text(PROBE_TOML.format(values=grid))
+        load_spec(path)  # imports and first builds out of the timings
+        BUILDS.clear()
+        memo, _ = timed(load_spec, path)
+        with BUILDS.disabled():
+            fresh, _ = timed(load_spec, path)
+    cells = 2 * values
+    out = {
+        "values": values,
+        "cells": cells,
+        "memo_s": memo,
+        "fresh_s": fresh,
+        "ms_per_cell_memo": 1e3 * memo / cells,
+        "ms_per_cell_fresh": 1e3 * fresh / cells,
+        "fresh_over_memo": fresh / memo,
+    }
+    log(
+        f"  {cells} cells: {out['ms_per_cell_memo']:.1f} ms each with the memo, "
+        f"{out['ms_per_cell_fresh']:.1f} ms without ({out['fresh_over_memo']:.2f}x)"
+    )
+    return out
+
+
 def bench_breakdown() -> dict[str, Any]:
     import casadi as ca
 
@@ -830,6 +883,13 @@ def print_table(res: dict[str, Any]) -> None:
                     f"{t['trials_per_min']:.1f} trials/min, {t['compiles']} compiles for "
                     f"{t['distinct_values']} distinct Gamma_mu values"
                 )
+    pro = res.get("probe")
+    if pro:
+        log(
+            f"\ncampaign probe ({pro['values']}-value grid x 2 variants): "
+            f"{pro['ms_per_cell_memo']:.1f} ms per cell with the build memo, "
+            f"{pro['ms_per_cell_fresh']:.1f} ms without ({pro['fresh_over_memo']:.2f}x)"
+        )
     if res.get("targets"):
         log("\ntargets")
         for k, r in res["targets"].items():
@@ -866,7 +926,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--full", action="store_true", help="no campaign cap, 10000-run memory loop")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     ap.add_argument(
-        "--only", default="single,startup,campaign,memory,costmodel,batch,tuning,breakdown"
+        "--only",
+        default="single,startup,campaign,memory,costmodel,batch,tuning,probe,breakdown",
     )
     ap.add_argument("--memory-child", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--memory-options", default="{}", help=argparse.SUPPRESS)
@@ -908,6 +969,9 @@ def main(argv: list[str] | None = None) -> int:
     if "tuning" in sections:
         log("tuning")
         res["tuning"] = bench_tuning(4 if a.quick else 12)
+    if "probe" in sections:
+        log("probe")
+        res["probe"] = bench_probe(50 if a.quick else 200)
     if "breakdown" in sections:
         log("breakdown")
         res["breakdown"] = bench_breakdown()
