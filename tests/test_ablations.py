@@ -78,6 +78,15 @@ def test_check_ablate_orders_and_refuses():
     assert e.value.field == "controller.ablate[1]" and "twice" in e.value.reason
     with pytest.raises(ConfigError, match="list of names"):
         check_ablate("nussbaum")
+    with pytest.raises(ConfigError, match="list of names"):
+        check_ablate(5)  # neither a string nor a list
+
+
+def test_parameters_keep_the_ablations_in_the_registry_order():
+    """Equal sets of ablations are equal parameters (one build, one config), in any order."""
+    a = ARFTCParameters(ablate=["switching_sigma", "rbf_learning"])
+    assert a.ablate == ("rbf_learning", "switching_sigma")
+    assert a == ARFTCParameters(ablate=("rbf_learning", "switching_sigma"))
 
 
 @pytest.mark.parametrize(

@@ -77,8 +77,14 @@ def test_it_is_rac_with_every_adaptation_gain_zero(rho):
         plant.known,
         rbf,
         FixedGainParameters(
-            c=(1.3, 2.0, 0.7)[:rho], d=0.4, sign=-1, rho_hat=0.6, l=1.7, q=q, theta_hat0=th0
-        ),  # fmt: skip
+            c=(1.3, 2.0, 0.7)[:rho],
+            d=(0.4, 0.9, 0.6)[:rho],
+            sign=-1,
+            rho_hat=0.6,
+            l=1.7,
+            q=q,
+            theta_hat0=th0,
+        ),  # fmt: skip (d per step: each step reads its own d_i)
         basis,
     )
     n = fg.filters.n_theta
@@ -87,7 +93,7 @@ def test_it_is_rac_with_every_adaptation_gain_zero(rho):
         rbf,
         RACParameters(
             c=(1.3, 2.0, 0.7)[:rho],
-            d=0.4,
+            d=(0.4, 0.9, 0.6)[:rho],
             Gamma=(0.0,) * n,
             gamma_rho=0.0,
             sign=-1,

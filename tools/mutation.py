@@ -11,6 +11,7 @@ Usage (from the repository root)::
     .venv/bin/python tools/mutation.py --scope all --fresh           # everything + report
     .venv/bin/python tools/mutation.py --sample 24                   # CI: deterministic sample, no report
     .venv/bin/python tools/mutation.py --report-only                 # rewrite the report from ./mutants
+    .venv/bin/python tools/mutation.py --rekey                       # renumbered mutants: move verdicts
 
 ``--sample N`` runs N mutants chosen deterministically (round robin over the mutated
 files, each file's mutants ordered by a hash of their names), skipping mutants with an
@@ -204,6 +205,43 @@ def verdict_state(name: str, verdicts: dict, changed: dict[str, list[str]]) -> s
     return v["verdict"]
 
 
+def rekey(results: dict[str, Mutant], verdicts: dict) -> dict[str, str]:
+    """Stale verdicts moved to the mutant of the same function that now makes their change.
+
+    mutmut numbers a function's mutants in order, so an edit elsewhere in the function shifts
+    the numbers and a verdict's name then points at another change; its ``match`` (the
+    mutated line) says which mutant it was about. Returns ``{old name: new name}`` for each
+    verdict moved to a mutant without a matching verdict of its own (names are rewritten in
+    the verdicts file as text, so its comments and notes stay).
+    """
+    funcs = {natural(n)[0] for n in verdicts}
+    pool = sorted(n for n in results if natural(n)[0] in funcs)
+    changed = diffs(pool)
+    plus = {n: [line[1:].strip() for line in d if line.startswith("+")] for n, d in changed.items()}
+    taken = {n for n in verdicts if verdict_state(n, verdicts, changed) not in (None, "stale")}
+    moves: dict[str, str] = {}
+    for old, v in sorted(verdicts.items()):
+        if verdict_state(old, verdicts, changed) != "stale" or v.get("match") is None:
+            continue
+        same = [
+            n
+            for n in pool
+            if natural(n)[0] == natural(old)[0]
+            and n not in taken
+            and v["match"].strip() in plus.get(n, [])
+        ]
+        if same:
+            moves[old] = same[0]
+            taken.add(same[0])
+    text = VERDICTS.read_text()
+    for i, old in enumerate(moves):  # via placeholders: a move may take another's old name
+        text = text.replace(f'[mutant."{old}"]', f"[mutant.__rekey_{i}__]")
+    for i, new in enumerate(moves.values()):
+        text = text.replace(f"[mutant.__rekey_{i}__]", f'[mutant."{new}"]')
+    VERDICTS.write_text(text)
+    return moves
+
+
 def write_report(results: dict[str, Mutant], verdicts: dict, runs: dict, path: Path) -> None:
     scopes = [
         s
@@ -357,6 +395,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--report-only", action="store_true", help="rewrite the report from ./mutants, run nothing"
     )
+    ap.add_argument(
+        "--rekey",
+        action="store_true",
+        help="move stale verdicts to the renumbered mutant making their change, then --report-only",
+    )
     args = ap.parse_args(argv)
     os.chdir(ROOT)
     if args.fresh and MUTANTS.exists():
@@ -364,7 +407,13 @@ def main(argv: list[str] | None = None) -> int:
     scopes = list(SCOPES) if args.scope == "all" else [args.scope]
     verdicts = load_verdicts()
     log = MUTANTS / "mutation-run.log"
-    if args.report_only:
+    if args.rekey:
+        moves = rekey(load_results(), verdicts)
+        for old, new in moves.items():
+            print(f"  {old} -> {new}")
+        print(f"{len(moves)} verdict(s) moved")
+        verdicts = load_verdicts()
+    if args.report_only or args.rekey:
         runs = json.loads(RUNS.read_text()) if RUNS.exists() else {}
         write_report(load_results(), verdicts, runs, args.report or REPORT)
         return 0
