@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import functools
 import time
 from typing import Any
 
@@ -243,16 +244,8 @@ def lane_cost() -> dict[str, Any]:
     out: dict[str, Any] = {}
     for L in (1, LANES):
         lib = lane_library(lean_rhs(sc.loop), sc.loop.structure_key, L)
-        integrate_lanes(
-            lib,
-            [lane] * L,
-            rtol=opts.rtol,
-            atol=opts.atol,
-            max_state=opts.max_state,
-            max_interval_steps=10**6,
-        )  # warm
-        t0 = time.process_time()
-        res, nfev = integrate_lanes(
+        run = functools.partial(
+            integrate_lanes,
             lib,
             [lane] * L,
             rtol=opts.rtol,
@@ -260,6 +253,9 @@ def lane_cost() -> dict[str, Any]:
             max_state=opts.max_state,
             max_interval_steps=10**6,
         )
+        run()  # warm
+        t0 = time.process_time()
+        res, nfev = run()
         cpu = time.process_time() - t0
         out[f"lanes_{L}"] = {
             "cpu_per_run": cpu / L,

@@ -334,8 +334,5 @@ def test_a_constant_two_controllers_share_is_declared_once() -> None:
     owners = [declared_by(p) for p in kf]
     for a in owners:
         for b in owners:
-            for name in {"c", "d", "q", "theta_hat0", "zero_initial_errors"} | (
-                a.keys() & b.keys()
-            ):
-                if name in a and name in b:
-                    assert a[name] is b[name], (name, a[name], b[name])
+            for name in a.keys() & b.keys():
+                assert a[name] is b[name], (name, a[name], b[name])

@@ -246,7 +246,6 @@ PlantDoc: Any = _model(
     **dict.fromkeys(("f", "phi0", "beta", "disturbance"), _FUNCTION),
     F=_MATRIX,
 )
-"""Eq. (1): functions are lists of numbers and expression strings."""
 
 
 def _plant(p: Any, info: ValidationInfo) -> Any:

@@ -8,7 +8,7 @@ from typing import Any, ClassVar, Literal, final
 import casadi as ca
 import numpy as np
 
-from .._fields import Finite, NonNegative, PerStep, check_fields
+from .._fields import Finite, NonNegative, PerStep
 from ..blocks.dynamic_gain import DynamicGain
 from ..blocks.nussbaum import Nussbaum
 from ..blocks.sigma import SwitchingSigma
@@ -84,7 +84,7 @@ class ARFTCParameters(AdaptiveParameters):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "ablate", check_ablate(self.ablate))  # (its messages name both)
-        check_fields(self, "controller")
+        super().__post_init__()
 
 
 @final
