@@ -6,8 +6,7 @@ python-control rows: ``pip install "control>=0.10"``)::
     python bench/run.py --quick                   # fewer repeats, N = 20 campaign runs
     python bench/run.py                           # default: N = 200, memory 100 vs 1000 runs
     python bench/run.py --full                    # no campaign time cap, memory up to 10000
-    python bench/run.py --only single,startup     # some sections: single, startup,
-                                                  #   campaign, memory, breakdown
+    python bench/run.py --only single,startup     # some sections (listed below)
     python bench/run.py --out bench/results.json  # where the JSON goes (default)
 
 Run nothing else CPU-heavy meanwhile (the pool section uses both cores of the 2-core
@@ -127,6 +126,9 @@ class Tolerances(TypedDict):
 TIGHT: Tolerances = {"rtol": 1e-10, "atol": 1e-12}
 ONSET = 30.0
 CAMPAIGN_BUDGET = 20.0
+SECTIONS = (
+    "single", "startup", "campaign", "memory", "costmodel", "batch", "tuning", "probe", "breakdown"
+)  # fmt: skip
 TARGETS = {
     "library_vs_numpy": 50.0,
     "library_vs_python_control": 100.0,
@@ -925,10 +927,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, N = 20")
     ap.add_argument("--full", action="store_true", help="no campaign cap, 10000-run memory loop")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
-    ap.add_argument(
-        "--only",
-        default="single,startup,campaign,memory,costmodel,batch,tuning,probe,breakdown",
-    )
+    ap.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections")
     ap.add_argument("--memory-child", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--memory-options", default="{}", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -936,6 +935,10 @@ def main(argv: list[str] | None = None) -> int:
         memory_child(a.memory_child, json.loads(a.memory_options))
         return 0
     sections = {s.strip() for s in a.only.split(",") if s.strip()}
+    if unknown := sorted(sections - set(SECTIONS)):
+        ap.error(
+            f"--only: unknown section(s) {', '.join(unknown)}; choose from {', '.join(SECTIONS)}"
+        )
     mode = "quick" if a.quick else "full" if a.full else "default"
     repeats, slow = (3, 1) if a.quick else (5, 2)
     n_campaign = 20 if a.quick else 200

@@ -407,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     scopes = list(SCOPES) if args.scope == "all" else [args.scope]
     verdicts = load_verdicts()
     log = MUTANTS / "mutation-run.log"
+    if (args.rekey or args.report_only) and not any(MUTANTS.glob("src/**/*.py.meta")):
+        ap.error(f"no mutation results under {MUTANTS}: run a mutation run first")
     if args.rekey:
         moves = rekey(load_results(), verdicts)
         for old, new in moves.items():
