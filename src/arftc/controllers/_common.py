@@ -50,12 +50,17 @@ def build_filters(model: Any, rbf: Sequence[Any], stuck_basis: Sequence[Any], q:
 
 
 def gamma_diagonal(filters: KFilters, params: Any) -> np.ndarray:
-    """Diagonal of ``Gamma``: ``params.Gamma`` if given, else the per-block gains."""
+    """Diagonal of ``Gamma``: ``params.Gamma`` if given, else the per-block gains.
+
+    ``Gamma``'s entries are finite and >= 0 by their field's type; only the size, which
+    depends on the filters, is checked here."""
     p = filters.n_theta
     if params.Gamma is not None:
         G = np.asarray(params.Gamma, dtype=float).ravel()
-        if G.size != p or np.any(G < 0) or not np.all(np.isfinite(G)):
-            raise ConfigError("controller.Gamma", f"expected {p} finite entries >= 0")
+        if G.size != p:
+            raise ConfigError(
+                "controller.Gamma", f"expected {p} entries (one per theta entry), got {G.size}"
+            )
         return G
     tb = filters.theta_blocks
     return np.concatenate(
