@@ -12,7 +12,13 @@ from click.testing import CliRunner
 
 from arftc.campaign.file import CampaignDoc
 from arftc.cli import main
-from arftc.config import ScenarioError, load_scenario, scenario_to_dict
+from arftc.config import (
+    ScenarioError,
+    apply_overrides,
+    load_scenario,
+    read_scenario_dict,
+    scenario_to_dict,
+)
 from arftc.config.scenario import FAULT_TYPES, ScenarioDoc
 from arftc.report.reproduce import scenarios
 from arftc.scenarios.builtin import BUILTIN
@@ -336,3 +342,41 @@ def test_a_constant_two_controllers_share_is_declared_once() -> None:
         for b in owners:
             for name in a.keys() & b.keys():
                 assert a[name] is b[name], (name, a[name], b[name])
+
+
+@pytest.mark.parametrize(
+    ("key", "why"),
+    [
+        ("faults[5].eta", "index 5 is out of range: faults has 1 entry"),
+        ("plant.b[0][7]", "index 7 is out of range: plant.b[0] has 2 entries"),
+        ("plant.b.x", "plant.b is an array: use an index, e.g. [0]"),
+        ("simulation.t_final[0]", "simulation.t_final is not an array"),
+        ("simulation.t_final.x", "simulation.t_final is not a table"),
+        ("faults[0].actuator[1]", "faults[0].actuator is not an array"),
+        (
+            "controller.cc",
+            "unknown key 'cc' in controller; did you mean 'c'? (known keys: type, c,",
+        ),
+        ("plnt.n", "unknown key 'plnt' at the top level; did you mean 'plant'?"),
+        ("faults[0].etaa", "unknown key 'etaa' in faults[0] (known keys: type, actuator, onset,"),
+        ("faults..x", "not a key path (use e.g. plant.b, faults[0].eta)"),
+        ("a b", "not a key path"),
+    ],
+)
+def test_a_set_path_that_names_no_key_is_refused_by_name(key: str, why: str) -> None:
+    doc, _ = read_scenario_dict("paper-case2-v1")
+    with pytest.raises(ScenarioError) as info:
+        apply_overrides(doc, {key: 1.0})
+    assert info.value.source == "--set"
+    [(where, reason)] = info.value.problems
+    assert where == key and reason.startswith(why), reason
+
+
+def test_a_type_change_drops_the_keys_the_new_type_does_not_have() -> None:
+    doc, _ = read_scenario_dict("paper-case2-v1")
+    out = apply_overrides(doc, {"controller.type": "PID", "controller.kp": 3.0})
+    assert out["controller"] == {"type": "PID", "kp": 3.0}  # the ARFTC constants are gone
+    assert doc["controller"]["type"] == "ARFTC" and "sigma" in doc["controller"]  # a copy
+    fault = apply_overrides(doc, {"faults[0].type": "loss_of_effectiveness"})["faults"][0]
+    assert "value" not in fault and fault["actuator"] == doc["faults"][0]["actuator"]
+    assert load_scenario("paper-case2-v1", {"controller.type": "PID"}).controller.name == "PID"

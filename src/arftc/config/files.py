@@ -146,7 +146,8 @@ def _assign(doc: dict[str, Any], segs: list[str | int], value: Any) -> str:
         if isinstance(seg, int) != isinstance(node, list):
             return f"{where} is not {'an array' if isinstance(seg, int) else 'a table'} here"
         if isinstance(seg, int) and seg >= len(node):
-            return f"index {seg} is out of range: {where} has {len(node)} entries"
+            has = f"{len(node)} entr{'y' if len(node) == 1 else 'ies'}"
+            return f"index {seg} is out of range: {where} has {has}"
         if nxt is None:
             node[seg] = value
         elif isinstance(node, dict) and seg not in node:
