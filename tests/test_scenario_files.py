@@ -23,6 +23,7 @@ from arftc.config import (
     apply_overrides,
     load_scenario,
     scenario_from_dict,
+    scenario_schema,
     scenario_to_dict,
 )
 from arftc.plant import Plant
@@ -655,6 +656,30 @@ def test_bad_override_values_name_the_key(tmp_path: Path) -> None:
     res = invoke("validate", "paper-case2-v1", "--set", "novalue")
     assert res.exit_code == 2 and "--set" in res.output
     no_traceback(res)
+
+
+@pytest.mark.parametrize(
+    ("setting", "reason"),
+    [
+        ("plant.f=[{a=1}, 0]", "plant.f[0]: expected a number or a string, got a table"),
+        ("plant.f=[0, [1]]", "plant.f[1]: expected a number or a string, got an array of 1 entry"),
+        ("plant.f=[true, 0]", "plant.f[0]: expected a number, got a boolean (True)"),
+        ("faults[0].signals=[[1, 2]]", "faults[0].signals[0]: expected a number or a string"),
+    ],
+)
+def test_an_expression_entry_of_another_kind_says_what_it_may_be(setting: str, reason: str) -> None:
+    res = invoke("validate", "paper-case2-v1", "--set", setting)
+    assert res.exit_code == 2 and f"paper-case2-v1: {reason}" in res.output, res.output
+
+
+def test_the_schema_says_stuck_signals_are_expressions() -> None:
+    defs = scenario_schema()["$defs"]
+    [stuck] = [
+        d for d in defs.values() if d.get("properties", {}).get("type", {}).get("const") == "stuck"
+    ]
+    assert stuck["properties"]["signals"]["items"] == {
+        "oneOf": [{"type": "number"}, {"type": "string"}]
+    }
 
 
 def test_unknown_id_or_missing_file(tmp_path: Path) -> None:

@@ -104,7 +104,7 @@ PerStep = num_or_list(Positive)
 
 Expr = Annotated[
     Union[Annotated[Finite, Tag("number")], Annotated[str, Tag("string")]],  # noqa: UP007
-    Discriminator(lambda v: "string" if isinstance(v, str) else "number"),
+    Discriminator(lambda v: "string" if isinstance(v, str) else _shape(v)),
 ]
 """A number or an expression string (parsed by :mod:`arftc.expressions`, never evaluated)."""
 
@@ -131,7 +131,7 @@ ThetaInit = Annotated[
 
 def describe(v: Any) -> str:
     if isinstance(v, list):
-        return f"an array of {len(v)} entries"
+        return f"an array of {len(v)} entr{'y' if len(v) == 1 else 'ies'}"
     if isinstance(v, dict):
         return "a table"
     kinds = {bool: "a boolean", int: "an integer", float: "a float", str: "a string"}

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import Finite
+from .._fields import Expr, Finite
 from .._functions import SymbolicFunction
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault, register_fault
@@ -43,7 +43,7 @@ class StuckActuator(ActuatorFault):
 
     value: Annotated[Finite, Field(description="ubar")] = 0.0
     amplitudes: Annotated[tuple[float, ...], Field(description="dbar_l")] = ()
-    signals: Annotated[tuple[Any, ...], Field(description="f_l(t): expressions in t")] = ()
+    signals: Annotated[tuple[Expr, ...], Field(description="f_l(t): expressions in t")] = ()
     _signal_fn: SymbolicFunction | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
