@@ -175,6 +175,15 @@ seed = 1
     assert "did you mean 'c'" in probs[0][1]
 
 
+def test_a_missing_file_and_an_unknown_variant_are_refused_by_name(tmp_path):
+    with pytest.raises(ScenarioError) as info:
+        load_spec(tmp_path / "missing.toml", probe=False)
+    assert info.value.lines() == [f"{tmp_path / 'missing.toml'}: no such campaign file"]
+    spec = load_spec(write_spec(tmp_path / "c.toml"), probe=False)
+    with pytest.raises(CampaignError, match=r"no variant 'fast'; have ARFTC, RAC"):
+        spec.scenario_doc(0, "fast")
+
+
 def test_spec_refuses_unknown_keys_and_wrong_types(tmp_path):
     probs = _problems(
         tmp_path,

@@ -17,6 +17,8 @@ from arftc.config import (
     apply_overrides,
     load_scenario,
     read_scenario_dict,
+    read_toml,
+    scenario_from_dict,
     scenario_to_dict,
 )
 from arftc.config.scenario import FAULT_TYPES, ScenarioDoc
@@ -211,6 +213,9 @@ def test_campaign_schema_validates_the_robustness_example() -> None:
 
 
 DEEP = "[" * 5000 + "1" + "]" * 5000  # past the recursion limit of the TOML parser
+DEEP_DOC: list = [0.0]
+for _ in range(40):
+    DEEP_DOC = [DEEP_DOC]
 
 
 def test_a_set_value_nested_past_the_recursion_limit_is_refused_by_name():
@@ -380,3 +385,23 @@ def test_a_type_change_drops_the_keys_the_new_type_does_not_have() -> None:
     fault = apply_overrides(doc, {"faults[0].type": "loss_of_effectiveness"})["faults"][0]
     assert "value" not in fault and fault["actuator"] == doc["faults"][0]["actuator"]
     assert load_scenario("paper-case2-v1", {"controller.type": "PID"}).controller.name == "PID"
+
+
+def test_a_set_path_through_a_value_of_another_kind_in_the_file_is_refused() -> None:
+    doc = read_toml(Path(__file__).parent / "invalid_scenarios" / "faults_as_table.toml")
+    with pytest.raises(ScenarioError) as info:
+        apply_overrides(doc, {"faults[0].onset": 1.0})  # [faults] is a table in this file
+    assert info.value.problems == [("faults[0].onset", "faults is not an array here")]
+
+
+@pytest.mark.parametrize(
+    ("doc", "line"),
+    [
+        ([1], "<file>: (document): expected a table, got an array of 1 entry"),
+        ({"x0": DEEP_DOC}, "<file>: x0" + "[0]" * 32 + ": tables and arrays nest deeper than 32"),
+    ],
+)
+def test_a_python_document_that_is_no_table_or_nests_too_deep_is_refused(doc, line) -> None:
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(doc)
+    assert info.value.lines()[0].startswith(line), info.value.lines()
