@@ -101,26 +101,24 @@ def parse_sets(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
     return out
 
 
-def apply_overrides(
-    doc: dict[str, Any], overrides: Mapping[str, object], schema: dict[str, Any] | None = None
-) -> dict[str, Any]:
+def apply_overrides(doc: dict[str, Any], overrides: Mapping[str, object]) -> dict[str, Any]:
     """A copy of ``doc`` with ``overrides`` (key path -> value) applied.
 
     Missing tables on the way are created. A ``type`` change comes first and drops the keys
     the new type does not have. A path that names no key of the schema, or an index past
     the end of an array, raises :class:`ScenarioError` (source ``--set``).
     """
-    out, problems = overridden(doc, overrides, schema)
+    out, problems = overridden(doc, overrides)
     if problems:
         raise ScenarioError("--set", problems)
     return out
 
 
 def overridden(
-    doc: dict[str, Any], overrides: Mapping[str, object], schema: dict[str, Any] | None = None
+    doc: dict[str, Any], overrides: Mapping[str, object]
 ) -> tuple[dict[str, Any], list[tuple[str, str]]]:
     """:func:`apply_overrides` that applies what it can: ``(copy, problems of the others)``."""
-    root = schema or scenario_schema()
+    root = scenario_schema()
     out = copy.deepcopy(doc)
     problems: list[tuple[str, str]] = []
     for key, value in sorted(overrides.items(), key=lambda kv: kv[0].split(".")[-1] != "type"):
