@@ -171,6 +171,15 @@ def test_python_callables_cannot_be_written() -> None:
         scenario_to_dict(replace(sc, plant=plant))
 
 
+def test_a_scenario_a_file_could_not_hold_is_refused_by_key() -> None:
+    sc = replace(get_builtin("paper-case1-v1"), id="../etc/x")  # Python accepts any ID
+    with pytest.raises(ScenarioError) as info:
+        scenario_to_dict(sc)
+    assert info.value.lines() == [
+        "../etc/x: id: '../etc/x' is not allowed: use letters, digits, '.', '_' and '-'"
+    ]
+
+
 # ---------------------------------------------------------------------------------------------
 # TOML writing (tomli-w): what scenario_toml relies on
 # ---------------------------------------------------------------------------------------------
