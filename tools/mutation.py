@@ -158,6 +158,20 @@ def diffs(names: list[str]) -> dict[str, list[str]]:
     return json.loads(res.stdout)
 
 
+def source_revision() -> str:
+    """The commit of the working tree, and whether ``src/arftc`` differs from it."""
+    head = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+    ).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--", "src/arftc"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    return f"{head}{' + uncommitted changes in src/arftc' if dirty else ''}"
+
+
 def sample(names: list[str], n: int, seed: str) -> list[str]:
     """Round robin over modules, each module's mutants in the order of a seeded hash."""
     by_module: dict[str, list[str]] = {}
@@ -446,22 +460,13 @@ def main(argv: list[str] | None = None) -> int:
 
     MUTANTS.mkdir(exist_ok=True)
     patterns = [SCOPES[s] + "*" for s in scopes]
+    source = source_revision()  # before the run: a commit made meanwhile is not what was mutated
     wall = run_mutmut(patterns, log)
     results = load_results()
     runs = json.loads(RUNS.read_text()) if RUNS.exists() else {}
     with open(ROOT / "pyproject.toml", "rb") as fh:
         selection = tomllib.load(fh)["tool"]["mutmut"]["pytest_add_cli_args_test_selection"]
     n_run = sum(1 for m in results.values() if m.scope in scopes)
-    head = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
-    ).stdout.strip()
-    dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--", "src/arftc"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
-    source = f"{head}{' + uncommitted changes in src/arftc' if dirty else ''}"
     command = "python tools/mutation.py " + " ".join(argv if argv is not None else sys.argv[1:])
     for s in scopes:
         runs[s] = {
