@@ -405,3 +405,24 @@ def test_a_python_document_that_is_no_table_or_nests_too_deep_is_refused(doc, li
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(doc)
     assert info.value.lines()[0].startswith(line), info.value.lines()
+
+
+@pytest.mark.parametrize(
+    ("setting", "suggested"),
+    [
+        ("reference.type=step", "smooth_steps"),  # no close match: the choice containing it
+        ("controller.type=arftc", "ARFTC"),  # in any case
+        ("controller.nussbaum.kind=exp", "exp_cos"),
+        ("controller.gama_W=1", "gamma_W"),  # a close match first
+    ],
+)
+def test_an_unknown_value_or_key_suggests_the_closest_or_one_containing_it(
+    setting: str, suggested: str
+) -> None:
+    res = CliRunner().invoke(main, ["validate", "paper-case2-v1", "--set", setting])
+    assert res.exit_code == 2 and f"did you mean {suggested!r}?" in res.output, res.output
+
+
+def test_a_short_word_is_suggested_only_by_closeness() -> None:
+    res = CliRunner().invoke(main, ["validate", "paper-case2-v1", "--set", "controller.type=x"])
+    assert res.exit_code == 2 and "did you mean" not in res.output, res.output

@@ -222,7 +222,12 @@ def _refused(exc: ValidationError, path: str) -> ConfigError:
 
 
 def hint(word: Any, choices: list[Any]) -> str:
-    close = difflib.get_close_matches(str(word), [str(c) for c in choices], 1)
+    """``; did you mean 'X'?``: the closest choice, else one containing ``word`` (``step`` ->
+    ``smooth_steps``), else nothing."""
+    words = [str(c) for c in choices]
+    close = difflib.get_close_matches(str(word), words, 1) or [
+        c for c in words if len(str(word)) >= 3 and str(word).lower() in c.lower()
+    ]
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
