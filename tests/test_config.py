@@ -10,7 +10,7 @@ import jsonschema
 import pytest
 from click.testing import CliRunner
 
-from arftc.campaign.file import CampaignDoc
+from arftc.campaign.file import campaign_schema
 from arftc.cli import main
 from arftc.config import (
     ScenarioError,
@@ -55,7 +55,7 @@ def test_campaign_schema_validates_the_example(tmp_path: Path) -> None:
     jsonschema.validate(doc, schema("campaign"))
     out = tmp_path / "c.json"
     assert CliRunner().invoke(main, ["schema", "campaign", "--out", str(out)]).exit_code == 0
-    assert json.loads(out.read_text()) == CampaignDoc.model_json_schema()
+    assert json.loads(out.read_text()) == campaign_schema()
 
 
 def test_tune_schema_validates_the_example_and_refuses_a_misspelt_key() -> None:
@@ -426,3 +426,31 @@ def test_an_unknown_value_or_key_suggests_the_closest_or_one_containing_it(
 def test_a_short_word_is_suggested_only_by_closeness() -> None:
     res = CliRunner().invoke(main, ["validate", "paper-case2-v1", "--set", "controller.type=x"])
     assert res.exit_code == 2 and "did you mean" not in res.output, res.output
+
+
+@pytest.mark.parametrize("kind", ["scenario", "campaign", "tune", "compare"])
+def test_every_table_and_key_of_a_file_is_described_for_editors(kind: str) -> None:
+    """What an editor shows on hover: each key's entry in its class's numpydoc docstring."""
+    s = schema(kind)
+    tables = {"(file)": s, **s["$defs"]}
+    bare = [
+        f"{name}.{key}"
+        for name, table in tables.items()
+        for key, prop in table.get("properties", {}).items()
+        if not prop.get("description")
+    ]
+    bare += [n for n, t in tables.items() if t.get("type") == "object" and not t.get("description")]
+    assert not bare, bare
+    text = json.dumps(s)
+    assert "``" not in text and ":class:`" not in text and "----------" not in text  # plain text
+
+
+def test_a_key_is_described_by_the_docstring_of_the_class_that_declares_it() -> None:
+    from arftc.controllers import KFilterParameters
+
+    props = schema("scenario")["$defs"]["ARFTCParameters_ARFTC"]["properties"]
+    c = "c_i > 0, step gains (eqs. 35, 43, 48), one value or rho values."
+    assert props["c"]["description"] == c  # c is declared (and documented) by the base:
+    assert "    c : float or sequence" in (KFilterParameters.__doc__ or "")
+    assert props["r_psi"]["description"] == "Adaptation gain of psihat (>= 0; 0 freezes it)."
+    assert props["type"]["description"].startswith("'ARFTC': Design constants of the ARFTC")

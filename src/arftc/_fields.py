@@ -110,7 +110,14 @@ Expr = Annotated[
 
 
 class ThetaBlocks(TypedDict, total=False):
-    """Initial values of the blocks of theta, each a number or a list."""
+    """Initial values of the blocks of theta, each a number (every entry) or a list.
+
+    Attributes
+    ----------
+    W, kappa, mu, nu : float or sequence of float
+        The blocks of ``theta = [W; kappa_m..kappa_0; mu; nu]`` (eq. 33): the RBF weights,
+        the control-gain coefficients and the fault-dependent blocks.
+    """
 
     __pydantic_config__ = CONFIG  # type: ignore[misc]
     W: num_or_list(Finite)  # type: ignore[valid-type]

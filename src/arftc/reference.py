@@ -66,7 +66,13 @@ class Reference:
 
 @dataclass(frozen=True)
 class Sinusoid(Reference):
-    """``y_r = offset + amplitude sin(omega t + phase)``; the paper's is ``sin(0.5 t)``."""
+    """``y_r = offset + amplitude sin(omega t + phase)``; the paper's is ``sin(0.5 t)``.
+
+    Parameters
+    ----------
+    amplitude, omega, phase, offset : float
+        Amplitude, angular frequency (rad/s), phase (rad) and offset of ``y_r``.
+    """
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "sinusoid"
@@ -82,7 +88,17 @@ class Sinusoid(Reference):
 
 @dataclass(frozen=True)
 class SumOfSinusoids(Reference):
-    """``y_r = offset + sum_j a_j sin(omega_j t + phase_j)``."""
+    """``y_r = offset + sum_j a_j sin(omega_j t + phase_j)``.
+
+    Parameters
+    ----------
+    amplitudes, omegas : sequence of float
+        ``a_j`` and ``omega_j`` (rad/s), one per term.
+    phases : sequence of float
+        ``phase_j`` (rad), one per term; zeros by default.
+    offset : float
+        Constant added to the sum.
+    """
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "sum_of_sinusoids"
@@ -112,7 +128,17 @@ class SumOfSinusoids(Reference):
 
 @dataclass(frozen=True)
 class SmoothSteps(Reference):
-    """Steps smoothed by ``tanh``: ``y_r = offset + sum_j h_j (1 + tanh((t - T_j)/tau))/2``."""
+    """Steps smoothed by ``tanh``: ``y_r = offset + sum_j h_j (1 + tanh((t - T_j)/tau))/2``.
+
+    Parameters
+    ----------
+    times, heights : sequence of float
+        Step times ``T_j`` (s) and heights ``h_j``, as many of each.
+    tau : float
+        Rise time scale of every step (s, > 0).
+    offset : float
+        Value before the first step.
+    """
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "smooth_steps"
@@ -137,7 +163,13 @@ class SmoothSteps(Reference):
 
 @dataclass(frozen=True)
 class Polynomial(Reference):
-    """``y_r = sum_j c_j t^j`` (coefficients lowest order first)."""
+    """``y_r = sum_j c_j t^j``.
+
+    Parameters
+    ----------
+    coefficients : sequence of float
+        ``c_0, c_1, ...``, lowest order first.
+    """
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "polynomial"
@@ -150,11 +182,17 @@ class Polynomial(Reference):
 
 @dataclass(frozen=True)
 class ExpressionReference(Reference):
-    """A reference written as an expression in ``t`` (string, parsed safely) or a callable."""
+    """A reference written as an expression in ``t`` (string, parsed safely) or a callable.
+
+    Parameters
+    ----------
+    spec : str, number or callable
+        ``y_r(t)``, e.g. ``"sin(0.5*t) + 0.2*tanh(t - 10)"`` (the key ``expression`` in files).
+    """
 
     __pydantic_config__ = CONFIG
     kind: ClassVar[str] = "expression"
-    spec: Annotated[Expr, Field(alias="expression")]
+    spec: Annotated[Expr, Field(alias="expression", description="y_r(t), an expression in t")]
 
     def __post_init__(self) -> None:  # (spec may be a callable: checked by its parse)
         fn = SymbolicFunction([self.spec], (1, 1), ("t",), "reference.expression")

@@ -33,7 +33,8 @@ class DynamicGain:
 
     Parameters
     ----------
-    law : str
+    law : {"bounded", "literal", "constant"}
+        One of the laws above.
     kappa : float
         ``kappa`` (> 0).
     gamma : expression string, callable or number

@@ -61,7 +61,22 @@ def _plain(v: Any) -> Any:
 
 @dataclass(frozen=True)
 class Distribution:
-    """One distribution: ``kind`` (a key of :data:`DISTRIBUTIONS`) and its parameters."""
+    """One distribution: ``kind`` (a key of :data:`DISTRIBUTIONS`) and its parameters.
+
+    Parameters
+    ----------
+    kind : str
+        The distribution (the key ``dist`` of files): uniform, loguniform, normal,
+        truncnormal, choice or grid (a full-factorial sweep, not random).
+    low, high : float
+        The bounds (uniform, loguniform with ``low > 0``, truncnormal: either or both).
+    mean, std : float
+        Mean and standard deviation (> 0) of a normal or truncated normal.
+    values : sequence
+        The values of a choice or a grid (any TOML values, tables too).
+    weights : sequence of float
+        Relative weights (>= 0) of a choice's values; equal by default.
+    """
 
     kind: str
     low: float | None = None
@@ -214,6 +229,19 @@ class Draw:
     ``{name}`` placeholders, filled with the values of ``vars``; the scenario loader parses
     it) or ``expr`` (a numeric expression in the names of ``vars``, evaluated to a float,
     e.g. ``"s*m"`` for a sign times a size).
+
+    Parameters
+    ----------
+    key : str
+        The scenario key path drawn.
+    dist : Distribution
+        A plain distribution of the value.
+    template : str
+        An expression string with ``{name}`` placeholders, one per entry of ``vars``.
+    expr : str
+        A numeric expression in the names of ``vars``.
+    vars : table of distributions
+        The named variables of ``template`` or ``expr``, each drawn from its distribution.
     """
 
     key: str

@@ -25,7 +25,7 @@ from pydantic import (
 )
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
-from ..config.errors import schema_of
+from ..config.errors import DOC_SOURCE, schema_of
 from ..metrics import FaultMetrics, fault_metrics
 from ..simulate.integrate import Method
 from . import draws
@@ -42,6 +42,28 @@ VarName = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
 
 
 class Campaign(BaseModel):
+    """The campaign: its base scenario, how many runs, and how each one runs.
+
+    Attributes
+    ----------
+    name : str
+        Names the default output directory, ``campaigns/<name>``.
+    seed : int
+        Fixes every draw (each run's seed derives from it and the run's index).
+    runs : int
+        Draws (``--runs`` overrides); each grid value multiplies them.
+    chunk_size : int
+        Runs per task; 0 = automatic (up to 16 batched, 8 otherwise).
+    time_limit : float
+        Wall-clock seconds per run, 0 = none (status "timeout").
+    jit : bool
+        Compile the closed loop's right-hand side.
+    trajectories : bool
+        Store downsampled t, z1 and u of every run (for the envelopes).
+    trajectory_dt : float
+        Spacing of the stored trajectories (s).
+    """
+
     model_config = CONFIG
     name: Name = "campaign"
     base: str = Field(
@@ -78,7 +100,11 @@ def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[B
     own |= {k: (types.get(k, Finite), ...) for k in req}
     own |= {k: (types.get(k, Finite) | None, None) for k in opt}
     checks = _built(draws.Distribution.from_dict)
-    return create_model(kind, __config__=CONFIG, __validators__=checks, **own)
+    also = f" (optional: {', '.join(opt)})" if opt else ""
+    doc = f"A {kind} distribution: {', '.join(req)}{also}."
+    model = create_model(kind, __config__=CONFIG, __doc__=doc, __validators__=checks, **own)
+    setattr(model, DOC_SOURCE, draws.Distribution)
+    return model
 
 
 Dist: Any = Annotated[
@@ -92,7 +118,9 @@ def _formula(form: str, doc: str) -> type[BaseModel]:
     ``vars`` drawn."""
     validators = _built(lambda d: draws.Draw.from_dict("", d))
     own: dict[str, Any] = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
-    return create_model(form, __config__=CONFIG, __validators__=validators, **own)
+    model = create_model(form, __config__=CONFIG, __validators__=validators, **own)
+    setattr(model, DOC_SOURCE, draws.Draw)
+    return model
 
 
 Template: Any = _formula("template", "a string with {name} placeholders")
@@ -124,14 +152,26 @@ def _arguments(fn: Callable[..., Any], *names: str) -> type[BaseModel]:
     hints, sig = get_type_hints(fn, include_extras=True), inspect.signature(fn).parameters
     own: dict[str, Any] = {k: (hints[k], sig[k].default) for k in names}
     doc = f"Arguments of :func:`{fn.__module__}.{fn.__name__}`."
-    return create_model("Metrics", __config__=CONFIG, __doc__=doc, **own)
+    model = create_model("Metrics", __config__=CONFIG, __doc__=doc, **own)
+    setattr(model, DOC_SOURCE, fn)
+    return model
 
 
 Metrics: Any = _arguments(fault_metrics, "settle", "peak_window", "recovery_threshold")
 
 
 class Success(BaseModel):
-    """ok AND max|z1| <= bound on t >= settle, not counting [onset, onset + recovery)."""
+    """ok AND max|z1| <= bound on t >= settle, not counting [onset, onset + recovery).
+
+    Attributes
+    ----------
+    bound : float
+        The largest ``|z1|`` of a successful run.
+    settle : float
+        Start of the judged window (s).
+    recovery : float
+        Seconds after the first fault's onset left out (the recovery transient).
+    """
 
     model_config = CONFIG
     bound: Positive = 0.1
@@ -140,6 +180,16 @@ class Success(BaseModel):
 
 
 class Summary(BaseModel):
+    """What ``summary.md`` and its plots show.
+
+    Attributes
+    ----------
+    worst : int
+        Worst runs listed per variant.
+    scatter_metric : str
+        The metric plotted against each drawn parameter.
+    """
+
     model_config = CONFIG
     worst: Annotated[int, Field(ge=0)] = 10
     scatter_metric: Literal[METRIC_NAMES] = "post_fault_peak"  # type: ignore[valid-type]
@@ -149,7 +199,15 @@ class Summary(BaseModel):
 
 
 class Debug(BaseModel):
-    """Test hooks: kill a worker on these runs."""
+    """Test hooks: kill a worker on these runs.
+
+    Attributes
+    ----------
+    kill_worker_on_run : int or list of int
+        Run IDs whose worker is killed.
+    kill_worker_attempts : {"first", "always"}
+        Kill on the first attempt only (the retry succeeds) or on every attempt.
+    """
 
     model_config = CONFIG
     kill_worker_on_run: Annotated[
@@ -163,6 +221,24 @@ Overrides = dict[str, Any]
 
 
 class CampaignDoc(BaseModel):
+    """An arftc campaign file (docs/campaigns.md).
+
+    Attributes
+    ----------
+    campaign : table
+        The base scenario, the seed, the runs and how they run.
+    variants : table of tables
+        Named sets of scenario overrides, compared on the same draws.
+    metrics : table
+        Arguments of the fault metrics of every run.
+    success : table
+        What counts as a successful run.
+    summary : table
+        What the summary shows.
+    debug : table
+        Test hooks.
+    """
+
     model_config = ConfigDict(**CONFIG, title="CampaignFile")
     campaign: Campaign
     set: Overrides = Field({}, description="scenario key path -> value")

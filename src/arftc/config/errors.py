@@ -14,7 +14,9 @@ from collections.abc import Iterator, Mapping
 from functools import cache, reduce
 from typing import Any, TypeVar
 
+import docstring_parser as dp
 from pydantic import BaseModel, ValidationError
+from pydantic.json_schema import GenerateJsonSchema
 from pydantic_core import ErrorDetails
 
 from .._fields import SHAPES, describe, hint, reason
@@ -246,10 +248,61 @@ def nesting_problem(doc: Any) -> tuple[str, str] | None:
     )
 
 
+DOC_SOURCE = "__doc_source__"
+"""Attribute of a generated model: the class whose docstring documents its keys."""
+
+
+def _plain(text: str) -> str:
+    """reST as plain text for editors' hovers (``x`` -> x, :class:`~a.B` -> B)."""
+    text = re.sub(r":\w+:`~?(?:[\w.]*\.)?([^`]+)`", r"\1", text)
+    return re.sub(r"``([^`]*)``", r"\1", " ".join(text.split()))
+
+
+@cache
+def documented(cls: type) -> tuple[str, str, dict[str, str]]:
+    """A table's summary and description, its class's numpydoc docstring without the
+    sections, and its keys' descriptions, the entries of its Parameters section (and of its
+    bases')."""
+    src: Any = getattr(cls, DOC_SOURCE, cls)  # (or a function, whose arguments they are)
+    keys: dict[str, str] = {}
+    for c in reversed(getattr(src, "__mro__", (src,))):
+        for p in dp.parse(c.__doc__ or "", style=dp.DocstringStyle.NUMPYDOC).params:
+            if p.description and not p.description.startswith("As in"):
+                keys |= dict.fromkeys(map(str.strip, p.arg_name.split(",")), _plain(p.description))
+    doc = cls.__doc__ or src.__doc__ or ""
+    d = dp.parse("" if doc.startswith(f"{src.__name__}(") else doc)  # (a dataclass's signature)
+    summary = _plain(d.short_description or "")
+    return summary, _plain(f"{summary}\n\n{d.long_description or ''}"), keys
+
+
+class _Documented(GenerateJsonSchema):
+    """Each table described by its class's docstring, each key by its entry there."""
+
+    def _described(self, cls: type, js: dict[str, Any]) -> dict[str, Any]:
+        summary, text, keys = documented(cls)
+        js["description"] = text or js.get("description", "")
+        for k, prop in js.get("properties", {}).items():
+            if k in ("type", "dist") and "const" in prop:  # a registered type's tag
+                keys = {**keys, k: f"{prop['const']!r}: {summary}"}
+            if k in keys:
+                prop.setdefault("description", keys[k])
+        return js
+
+    def model_schema(self, schema: Any) -> Any:
+        return self._described(schema["cls"], super().model_schema(schema))
+
+    def dataclass_schema(self, schema: Any) -> Any:
+        return self._described(schema["cls"], super().dataclass_schema(schema))
+
+    def typed_dict_schema(self, schema: Any) -> Any:
+        return self._described(schema["cls"], super().typed_dict_schema(schema))
+
+
 @cache
 def schema_of(model: type[BaseModel]) -> dict[str, Any]:
-    """The JSON Schema of a document model (built once per model)."""
-    return model.model_json_schema()
+    """The JSON Schema of a document model (built once per model), every table and key
+    described by its docstring (what editors show on hover)."""
+    return model.model_json_schema(schema_generator=_Documented)
 
 
 def validate(

@@ -45,7 +45,7 @@ from ..scenarios.paper import PAPER_GRID
 from ..scenarios.scenario import Scenario
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
-from .errors import ScenarioError, nodes, problems_of, remap, schema_of, validate
+from .errors import DOC_SOURCE, ScenarioError, nodes, problems_of, remap, schema_of, validate
 
 __all__ = [
     "OUTPUT_FORMATS",
@@ -76,7 +76,9 @@ def _model(name: str, cls: type, skip: tuple[str, ...] = (), **extra: Any) -> ty
         own[f.name] = extra.pop(f.name, (hints[f.name], default))
     own = {k: v for k, v in own.items() if k not in skip}
     doc = extra.pop("__doc__", None)
-    return create_model(name, __config__=CONFIG, __doc__=doc, **own, **extra)
+    model = create_model(name, __config__=CONFIG, __doc__=doc, **own, **extra)
+    setattr(model, DOC_SOURCE, cls)  # its keys are described by cls's docstring
+    return model
 
 
 def _tagged(tag: str, cls: type, required: bool = False, **extra: Any) -> type[BaseModel]:
@@ -159,7 +161,17 @@ ReferenceDoc: Any = Annotated[
 
 
 class RBFGrid(BaseModel):
-    """``nodes`` centres evenly spaced on ``[low, high]``, one ``width``."""
+    """Centres evenly spaced on an interval, one width.
+
+    Attributes
+    ----------
+    low, high : float
+        The interval of ``y`` the centres cover.
+    nodes : int
+        How many centres.
+    width : float
+        The Gaussians' width (> 0).
+    """
 
     model_config = CONFIG
     low: Finite
@@ -169,7 +181,15 @@ class RBFGrid(BaseModel):
 
 
 class RBFCenters(BaseModel):
-    """Given centres and widths (one, or one per centre)."""
+    """Given centres and widths.
+
+    Attributes
+    ----------
+    centers : sequence of float
+        The centres.
+    widths : float or sequence of float
+        One width (> 0) for all, or one per centre.
+    """
 
     model_config = CONFIG
     centers: Annotated[list[Finite], Field(min_length=1)]
@@ -280,13 +300,45 @@ def _parameter_names(v: dict[str, float], _: ValidationInfo) -> dict[str, float]
 
 
 class Outputs(BaseModel):
+    """What ``arftc run`` writes.
+
+    Attributes
+    ----------
+    formats : list of {"npz", "mat", "csv", "json"}
+        The result files.
+    figure : bool
+        A figure of the run as well.
+    """
+
     model_config = CONFIG
     formats: Annotated[list[OutputFormat], AfterValidator(_distinct)] = list(OUTPUT_FORMATS)
     figure: bool = True
 
 
 class ScenarioDoc(BaseModel):
-    """An arftc scenario file (docs/scenarios.md); its tables are read in this order."""
+    """An arftc scenario file (docs/scenarios.md); its tables are read in this order.
+
+    Attributes
+    ----------
+    id : str
+        The scenario's ID (letters, digits, '.', '_', '-'); the file's name by default.
+    description : str
+        Free text, kept with the results.
+    plant : table
+        The plant of eq. (1).
+    faults : array of tables
+        The actuator faults, ``[[faults]]`` tables (actuators numbered 1..q).
+    reference : table
+        The reference ``y_r(t)``.
+    controller : table
+        The controller and its design constants (``type`` picks it).
+    simulation : table
+        Horizon, output grid, integrator and its limits.
+    implementation : table
+        The digital loop: sampling, actuator limits and lags, sensor noise and delay.
+    outputs : table
+        What ``arftc run`` writes.
+    """
 
     model_config = ConfigDict(**CONFIG, title="Scenario")
     id: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None = None

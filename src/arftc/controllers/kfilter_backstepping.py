@@ -65,7 +65,7 @@ class KFilterParameters:
     Parameters
     ----------
     c : float or sequence
-        ``c_i > 0``, step gains (eqs. 35, 43, 48), one value or ``rho``.
+        ``c_i > 0``, step gains (eqs. 35, 43, 48), one value or ``rho`` values.
     d : float or sequence
         ``d_i > 0``, damping of the observer error (``d_1 z_1``; ``d_i (d alpha/dy)^2 z_i``).
     q : sequence of float, optional

@@ -63,7 +63,16 @@ def load_compare_spec(
 
 
 class ControllerStudy(BaseModel):
-    """``[controllers.NAME]``: one controller's overrides and search space."""
+    """``[controllers.NAME]``: one controller's overrides and search space.
+
+    Attributes
+    ----------
+    sign_neutral : bool
+        Score every draw with b and with -b, the worse counting (the controller is not told
+        the sign of the control direction).
+    space : table of tables
+        Scenario key path -> the range or the choice of the tuned constant.
+    """
 
     model_config = CONFIG
     sign_neutral: bool = True
@@ -72,6 +81,16 @@ class ControllerStudy(BaseModel):
 
 
 class CompareDoc(StudyTables):
+    """An arftc comparison file (docs/tuning.md): every controller tuned with equal effort.
+
+    Attributes
+    ----------
+    compare : table
+        The study every controller gets: base scenario, budget, sampler.
+    controllers : table of tables
+        Per controller: its overrides, its search space and its sign protocol.
+    """
+
     model_config = ConfigDict(**CONFIG, title="CompareFile")
     compare: StudyHead  # each controller's [tune] table, its sign protocol its own
     controllers: dict[str, ControllerStudy] = Field(..., min_length=1)

@@ -50,7 +50,23 @@ Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
 
 
 class StudyHead(BaseModel):
-    """``[tune]`` without the sign protocol: also the ``[compare]`` table of a comparison."""
+    """``[tune]`` without the sign protocol: also the ``[compare]`` table of a comparison.
+
+    Attributes
+    ----------
+    name : str
+        The study's name.
+    trials : int
+        Trials of the study (``--trials`` overrides).
+    seed : int
+        Seed of the sampler.
+    sampler : {"tpe", "cmaes", "random"}
+        Optuna's sampler.
+    jit : bool
+        Compile the closed loop's right-hand side.
+    time_limit : float
+        Wall-clock seconds per run, 0 = none (a run over it scores the penalty).
+    """
 
     model_config = CONFIG
     name: Name = "tune"
@@ -66,6 +82,8 @@ class StudyHead(BaseModel):
 
 
 class Tune(StudyHead):
+    """The study: its base scenario, budget, sampler and sign protocol."""
+
     sign_neutral: bool = Field(
         False,
         description="evaluate every draw with b and with -b; the worse of the two counts "
@@ -74,7 +92,17 @@ class Tune(StudyHead):
 
 
 class SpaceEntry(BaseModel):
-    """One tuned constant: a float range (``log`` for a log scale) or a choice of values."""
+    """One tuned constant: a float range (``log`` for a log scale) or a choice of values.
+
+    Attributes
+    ----------
+    low, high : float
+        The range.
+    log : bool
+        Sample the range on a log scale (``low > 0``).
+    values : list
+        A choice of numbers, strings or booleans instead of a range.
+    """
 
     model_config = CONFIG
     low: Finite | None = None
@@ -107,7 +135,15 @@ class SpaceEntry(BaseModel):
 
 
 class DrawSet(BaseModel):
-    """A set of draws: its own seed, the number of runs, and the distributions."""
+    """A set of draws: its own seed, the number of runs, and the distributions.
+
+    Attributes
+    ----------
+    seed : int
+        Seed of these draws (the held-out set's must differ from the training set's).
+    runs : int
+        Draws in the set.
+    """
 
     model_config = CONFIG
     seed: Annotated[int, Field(ge=0)]
@@ -118,6 +154,17 @@ class DrawSet(BaseModel):
 
 
 class Objective(BaseModel):
+    """What a trial minimises: ``aggregate`` over the draws of ``metric + control_weight *
+    control_energy``.
+
+    Attributes
+    ----------
+    metric : str
+        A field of ``arftc.metrics.FaultMetrics`` (rms_z1_after, post_fault_peak, ...).
+    aggregate : {"mean", "worst"}
+        The mean or the worst score over the draws.
+    """
+
     model_config = CONFIG
     metric: Literal[OBJECTIVE_METRICS] = "rms_z1_after"  # type: ignore[valid-type]
     aggregate: Literal["mean", "worst"] = "mean"
@@ -127,13 +174,29 @@ class Objective(BaseModel):
 
 
 class Constraints(BaseModel):
+    """A run that fails or breaks a constraint scores the penalty (docs/tuning.md)."""
+
     model_config = CONFIG
     max_abs_u: Positive | None = Field(None, description="budget on max |u_k| over the run")
     penalty: Positive = Field(1e3, description="a run's score when it fails or breaks a constraint")
 
 
 class StudyTables(BaseModel):
-    """The tables a tuning file shares with a comparison file."""
+    """The tables a tuning file shares with a comparison file.
+
+    Attributes
+    ----------
+    train : table
+        The training draws: a seed, the runs and their distributions.
+    test : table
+        The held-out draws: another seed; the training distributions unless given.
+    objective : table
+        What a trial minimises.
+    constraints : table
+        The control budget and the penalty.
+    metrics : table
+        Arguments of the fault metrics of every run.
+    """
 
     model_config = CONFIG
     set: dict[str, Any] = Field({}, description="scenario key path -> value")
@@ -145,6 +208,16 @@ class StudyTables(BaseModel):
 
 
 class TuneDoc(StudyTables):
+    """An arftc tuning file (docs/tuning.md).
+
+    Attributes
+    ----------
+    tune : table
+        The study: its base scenario, budget, sampler and sign protocol.
+    space : table of tables
+        Scenario key path -> the range or the choice of the tuned constant.
+    """
+
     model_config = ConfigDict(**CONFIG, title="TuneFile")
     tune: Tune
     space: dict[str, SpaceEntry] = Field(..., min_length=1)
