@@ -158,3 +158,29 @@ def test_check_of_a_result_with_a_damaged_config_exits_2(saved, config, why, tmp
     res = CliRunner().invoke(main, ["check", str(bad)])
     assert res.exit_code == 2, res.output  # were internal errors (exit 3)
     assert why in res.output
+
+
+def test_every_result_format_is_offered_by_export_and_by_scenario_files():
+    from arftc.config import scenario_schema
+    from arftc.simulate.result import FORMATS
+
+    export = next(p for p in main.commands["export"].params if p.name == "formats")
+    assert tuple(export.type.choices) == FORMATS
+    outputs = scenario_schema()["$defs"]["Outputs"]["properties"]["formats"]
+    assert tuple(outputs["items"]["enum"]) == FORMATS
+
+
+def test_run_export_and_plot_of_a_scenario_whose_id_holds_a_dot(tmp_path):
+    out = tmp_path / "out"
+    run = ["run", "paper-case1-v1", "--set", "id=case.2", "--t-final", "1", "--out", str(out)]
+    res = CliRunner().invoke(main, [*run, "--set", 'outputs.formats=["npz", "hdf5"]'])
+    assert res.exit_code == 0, res.output
+    names = ["case.2.npz", "case.2.h5", "case.2_figure.png", "case.2_figure.pdf"]
+    assert res.output.strip().endswith("wrote " + ", ".join(str(out / n) for n in names))
+    assert sorted(p.name for p in out.iterdir()) == sorted(names)
+    res = CliRunner().invoke(main, ["export", str(out / "case.2"), "--format", "csv"])
+    assert res.exit_code == 0 and (out / "case.2.csv").exists(), res.output
+    res = CliRunner().invoke(main, ["plot", str(out / "case.2"), "--signals", "y"])
+    assert res.exit_code == 0, res.output
+    assert res.output.strip() == f"wrote {out / 'case.2_plot.png'}, {out / 'case.2_plot.pdf'}"
+    assert (out / "case.2_plot.png").exists() and (out / "case.2_plot.pdf").exists()

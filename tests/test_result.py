@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,15 @@ from scipy.io import loadmat
 
 from arftc.scenarios.paper import paper_scenario
 from arftc.simulate.integrate import SimulationOptions
-from arftc.simulate.result import Result, Status
+from arftc.simulate.result import (
+    DEFAULT_FORMATS,
+    FORMATS,
+    SUFFIXES,
+    Result,
+    Status,
+    result_base,
+    result_path,
+)
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +76,20 @@ def test_roundtrip_all_formats(result, tmp_path):
     assert len(rows) == result.t.size + 1
     j = header.index("u_2")
     assert float(rows[-1][j]) == pytest.approx(result["u"][-1, 1])
+
+
+def test_a_name_with_a_dot_keeps_it_in_every_file(result, tmp_path):
+    """Scenario IDs may hold dots (case.2): its files are case.2.npz, ..., not case.npz."""
+    files = result.save(tmp_path / "case.2", FORMATS)
+    assert sorted(f.name for f in files) == sorted(f"case.2{SUFFIXES[f]}" for f in FORMATS)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)
+    for given in ("case.2", "case.2.npz", "case.2.mat", "case.2.h5"):
+        assert np.array_equal(Result.load(tmp_path / given).t, result.t), given
+    assert result_base("a/case.2.json") == result_base("a/case.2") == Path("a/case.2")
+    assert result_path("case.2", "hdf5") == Path("case.2.h5")
+    assert DEFAULT_FORMATS == tuple(f for f in FORMATS if f != "hdf5")
+    with pytest.raises(ValueError, match="unknown format 'xls'; use npz, mat, csv, json, hdf5"):
+        result.save(tmp_path / "x", ("xls",))
 
 
 def test_divergence_is_structured():

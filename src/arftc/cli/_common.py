@@ -251,13 +251,11 @@ def writable_dir_or_exit(out: str | Path) -> None:
 
 def load_result_or_exit(path: str | Path) -> Result:
     """A result saved by ``arftc run`` (its ``.npz``); a missing or unreadable one exits 2."""
-    from ..simulate.result import Result
+    from ..simulate.result import Result, result_path
 
-    p = Path(path)
-    if not p.with_suffix(".npz").exists():
-        _fail(
-            f"{clip(str(path))}: no result here (expected {p.with_suffix('.npz')}, written by `arftc run`)"
-        )
+    p = result_path(path)
+    if not p.exists():
+        _fail(f"{clip(str(path))}: no result here (expected {p}, written by `arftc run`)")
     try:
         return Result.load(p)
     except ConfigError as exc:  # over a resource limit: the reason names it

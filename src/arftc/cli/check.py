@@ -13,6 +13,7 @@ from pathlib import Path
 import click
 
 from ..core.files import strict_json
+from ..simulate.result import result_path
 from ._common import (
     _fail,
     clip,
@@ -38,8 +39,8 @@ def _result_path(target: str) -> Path | None:
         return found[0]
     if p.suffix in RESULT_SUFFIXES and p.exists():
         return p
-    if p.suffix in (".json", ".mat", ".csv") and p.with_suffix(".npz").exists():
-        return p.with_suffix(".npz")
+    if p.suffix in (".json", ".mat", ".csv", ".h5") and result_path(p).exists():
+        return result_path(p)
     return None
 
 

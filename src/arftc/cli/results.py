@@ -6,9 +6,8 @@ from pathlib import Path
 
 import click
 
+from ..simulate.result import FORMATS, result_base
 from ._common import _fail, clip, load_result_or_exit, main
-
-FORMATS = ("mat", "csv", "npz", "hdf5", "json")
 
 
 @main.command()
@@ -25,7 +24,7 @@ FORMATS = ("mat", "csv", "npz", "hdf5", "json")
 def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     """Convert a saved RESULT (path with or without .npz) to other formats."""
     r = load_result_or_exit(result)
-    base = Path(out) if out else Path(result).with_suffix("")
+    base = Path(out) if out else result_base(result)
     try:
         files = r.save(base, formats=formats)
     except OSError as exc:
@@ -48,15 +47,16 @@ def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
 )
 def plot(result: str, signals: str, out: str | None) -> None:
     """Plot signals of a saved RESULT."""
-    from ..plots import plot_run
+    from ..plots import plot_run, save_figure
 
     r = load_result_or_exit(result)
     names = tuple(s.strip() for s in signals.split(",") if s.strip())
-    path = Path(out) if out else Path(result).with_suffix("").with_name(Path(result).stem + "_plot")
+    base = result_base(result)
+    path = Path(out) if out else base.with_name(base.name + "_plot")
     try:
-        plot_run(r, path, signals=names)
+        files = save_figure(plot_run(r, signals=names), path)
     except ValueError as exc:
         _fail(str(exc))
     except OSError as exc:
         _fail(f"{clip(str(path))}: cannot write: {exc.strerror or exc}")
-    click.echo(f"wrote {path}{'' if path.suffix else '.png, .pdf'}")
+    click.echo(f"wrote {', '.join(map(str, files))}")

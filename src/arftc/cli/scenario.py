@@ -56,8 +56,8 @@ def list_cmd() -> None:
 @sets_option
 def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -> None:
     """Run SCENARIO (a built-in ID, see `arftc list`, or a .toml file) and write its results."""
-    from ..config import OUTPUT_FORMATS
-    from ..plots import plot_run
+    from ..plots import plot_run, save_figure
+    from ..simulate.result import DEFAULT_FORMATS
 
     extra = {} if t_final is None else {"simulation.t_final": t_final}
     sc = load_scenario_or_exit(scenario, sets, extra)
@@ -72,15 +72,14 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
         return
     _record_check(sc, result, findings)
     try:
-        files = result.save(outdir / sc.id, tuple(outputs.get("formats", OUTPUT_FORMATS)))
+        files = result.save(outdir / sc.id, tuple(outputs.get("formats", DEFAULT_FORMATS)))
     except OSError as exc:
         _fail(f"{clip(out)}: {cannot_write(exc)}")
         return
     if outputs.get("figure", True):
         fig_base = outdir / f"{sc.id}_figure"
         try:
-            plot_run(result, fig_base)
-            files += [fig_base.with_suffix(".png"), fig_base.with_suffix(".pdf")]
+            files += save_figure(plot_run(result), fig_base)
         except Exception as exc:  # noqa: BLE001  (the results are written; the figure is extra)
             click.echo(clip(f"warning: figure not written ({type(exc).__name__}: {exc})"), err=True)
     _summary(sc.id, result)

@@ -19,7 +19,7 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, fields
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union, get_args, get_type_hints
+from typing import Annotated, Any, Literal, Union, get_type_hints
 
 from pydantic import (
     AfterValidator,
@@ -45,6 +45,7 @@ from ..scenarios.paper import PAPER_GRID
 from ..scenarios.scenario import Scenario
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
+from ..simulate.result import DEFAULT_FORMATS, FORMATS, Format
 from .errors import DOC_SOURCE, ScenarioError, nodes, problems_of, remap, schema_of, validate
 
 __all__ = [
@@ -55,8 +56,7 @@ __all__ = [
     "scenario_to_dict",
 ]
 
-OutputFormat = Literal["npz", "mat", "csv", "json"]
-OUTPUT_FORMATS: tuple[OutputFormat, ...] = get_args(OutputFormat)
+OUTPUT_FORMATS = FORMATS
 
 
 def _own_fields(cls: type) -> list[Any]:
@@ -304,14 +304,14 @@ class Outputs(BaseModel):
 
     Attributes
     ----------
-    formats : list of {"npz", "mat", "csv", "json"}
-        The result files.
+    formats : list of {"npz", "mat", "csv", "json", "hdf5"}
+        The result files (all but HDF5 by default).
     figure : bool
         A figure of the run as well.
     """
 
     model_config = CONFIG
-    formats: Annotated[list[OutputFormat], AfterValidator(_distinct)] = list(OUTPUT_FORMATS)
+    formats: Annotated[list[Format], AfterValidator(_distinct)] = list(DEFAULT_FORMATS)
     figure: bool = True
 
 

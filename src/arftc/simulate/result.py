@@ -8,13 +8,42 @@ import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
 from ..core.files import atomic_path, json_ready, load_json
 
-__all__ = ["Failure", "Result", "Status"]
+__all__ = [
+    "DEFAULT_FORMATS",
+    "FORMATS",
+    "Failure",
+    "Format",
+    "Result",
+    "Status",
+    "result_base",
+    "result_path",
+]
+
+Format = Literal["npz", "mat", "csv", "json", "hdf5"]
+FORMATS: tuple[Format, ...] = get_args(Format)
+"""The formats a result is written in (``Result.save``, ``arftc export``, ``outputs.formats``)."""
+SUFFIXES: dict[str, str] = {f: ".h5" if f == "hdf5" else f".{f}" for f in FORMATS}
+DEFAULT_FORMATS: tuple[Format, ...] = ("npz", "mat", "csv", "json")
+"""What ``arftc run`` and :meth:`Result.save` write unless told: every format but HDF5."""
+
+
+def result_base(path: str | Path) -> Path:
+    """``path`` without a result file's suffix: ``case.2.npz`` -> ``case.2``, and ``case.2``
+    (a scenario ID with a dot) stays whole."""
+    p = Path(path)
+    return p.with_suffix("") if p.suffix in SUFFIXES.values() else p
+
+
+def result_path(path: str | Path, fmt: str = "npz") -> Path:
+    """The file of format ``fmt`` of the result at ``path`` (with or without its suffix)."""
+    base = result_base(path)
+    return base.with_name(base.name + SUFFIXES[fmt])
 
 
 class Status(enum.StrEnum):
@@ -134,25 +163,21 @@ class Result:
         )
 
     # -- files ------------------------------------------------------------------------
-    def save(
-        self, path: str | Path, formats: tuple[str, ...] = ("npz", "mat", "csv", "json")
-    ) -> list[Path]:
+    def save(self, path: str | Path, formats: tuple[str, ...] = DEFAULT_FORMATS) -> list[Path]:
         """Write the result as ``<path>.npz``, ``.mat``, ``.csv``, ``.json`` (``.h5`` for "hdf5").
 
         All four open without arftc: NumPy, MATLAB/Octave (or scipy.io), any CSV
         reader (one column per scalar component, ``z_1``, ``u_2``, ...), and JSON
         for the metadata (configuration, status, seed, version).
         """
-        base = Path(path)
-        if base.suffix in {".npz", ".mat", ".csv", ".json"}:
-            base = base.with_suffix("")
+        base = result_base(path)
         base.parent.mkdir(parents=True, exist_ok=True)
         written = []
         meta_json = json.dumps(self.metadata(), indent=2)
         for fmt in formats:
-            if fmt not in ("npz", "mat", "csv", "json", "hdf5"):
-                raise ValueError(f"unknown format {fmt!r}; use npz, mat, csv, json or hdf5")
-            out = base.with_suffix(".h5" if fmt == "hdf5" else f".{fmt}")
+            if fmt not in SUFFIXES:
+                raise ValueError(f"unknown format {fmt!r}; use {', '.join(FORMATS)}")
+            out = result_path(base, fmt)
             with atomic_path(out) as tmp:  # a killed run leaves no partial file under `out`
                 self._write(tmp, fmt, meta_json)
             written.append(out)
@@ -208,9 +233,7 @@ class Result:
     @classmethod
     def load(cls, path: str | Path) -> Result:
         """Read a result saved by :meth:`save` (from its ``.npz`` file)."""
-        p = Path(path)
-        if p.suffix != ".npz":
-            p = p.with_suffix(".npz") if p.suffix else Path(str(p) + ".npz")
+        p = result_path(path)
         if p.is_file() and not zipfile.is_zipfile(p):  # np.load would call it pickled data
             raise ValueError(f"{p} is not an .npz archive")
         _check_array_sizes(p)
