@@ -184,3 +184,24 @@ def test_run_export_and_plot_of_a_scenario_whose_id_holds_a_dot(tmp_path):
     assert res.exit_code == 0, res.output
     assert res.output.strip() == f"wrote {out / 'case.2_plot.png'}, {out / 'case.2_plot.pdf'}"
     assert (out / "case.2_plot.png").exists() and (out / "case.2_plot.pdf").exists()
+
+
+def test_out_may_be_a_directory(saved, tmp_path):
+    d, _ = saved
+    (tmp_path / "exp").mkdir()
+    for out, where in (
+        (tmp_path / "exp", tmp_path / "exp"),
+        (f"{tmp_path / 'new'}/", tmp_path / "new"),
+    ):
+        res = CliRunner().invoke(
+            main, ["export", str(d / "run"), "--format", "csv", "--out", str(out)]
+        )
+        assert res.exit_code == 0 and (where / "run.csv").exists(), res.output
+    res = CliRunner().invoke(
+        main, ["plot", str(d / "run"), "--signals", "y", "--out", str(tmp_path / "exp")]
+    )
+    assert res.exit_code == 0 and (tmp_path / "exp" / "run_plot.png").exists(), res.output
+    res = CliRunner().invoke(
+        main, ["export", str(d / "run"), "--format", "csv", "--out", str(tmp_path / "f")]
+    )
+    assert res.exit_code == 0 and (tmp_path / "f.csv").exists(), res.output  # a path: as before

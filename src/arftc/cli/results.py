@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
@@ -20,11 +21,16 @@ from ._common import _fail, clip, load_result_or_exit, main
     required=True,
     help="Target format(s): MATLAB .mat, CSV (one column per scalar), NPZ, HDF5, JSON.",
 )
-@click.option("--out", type=click.Path(), default=None, help="Output path without suffix.")
+@click.option(
+    "--out",
+    type=click.Path(),
+    default=None,
+    help="Output path without suffix, or a directory (the result's name in it).",
+)
 def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     """Convert a saved RESULT (path with or without .npz) to other formats."""
     r = load_result_or_exit(result)
-    base = Path(out) if out else result_base(result)
+    base = _in_dir(out, result_base(result).name) if out else result_base(result)
     try:
         files = r.save(base, formats=formats)
     except OSError as exc:
@@ -43,7 +49,10 @@ def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     help="Comma-separated signal names (y, z1, u, v, u_star, k, N, l, theta_hat, u_2, ...).",
 )
 @click.option(
-    "--out", type=click.Path(), default=None, help="Figure path (.png/.pdf; both if no suffix)."
+    "--out",
+    type=click.Path(),
+    default=None,
+    help="Figure path (.png/.pdf; both if no suffix), or a directory (NAME_plot in it).",
 )
 def plot(result: str, signals: str, out: str | None) -> None:
     """Plot signals of a saved RESULT."""
@@ -52,7 +61,8 @@ def plot(result: str, signals: str, out: str | None) -> None:
     r = load_result_or_exit(result)
     names = tuple(s.strip() for s in signals.split(",") if s.strip())
     base = result_base(result)
-    path = Path(out) if out else base.with_name(base.name + "_plot")
+    name = base.name + "_plot"
+    path = _in_dir(out, name) if out else base.with_name(name)
     try:
         files = save_figure(plot_run(r, signals=names), path)
     except ValueError as exc:
@@ -60,3 +70,9 @@ def plot(result: str, signals: str, out: str | None) -> None:
     except OSError as exc:
         _fail(f"{clip(str(path))}: cannot write: {exc.strerror or exc}")
     click.echo(f"wrote {', '.join(map(str, files))}")
+
+
+def _in_dir(out: str, name: str) -> Path:
+    """``--out``: a path, or a directory (an existing one, or one written with a trailing
+    separator) to put ``name`` in."""
+    return Path(out) / name if Path(out).is_dir() or out.endswith(("/", os.sep)) else Path(out)
