@@ -181,3 +181,39 @@ def test_python_dash_m_arftc_is_the_command():
     assert res.returncode == 0 and res.stdout.strip() == "ok: paper-case2-v1"
     res = subprocess.run([sys.executable, "-m", "arftc", "--help"], capture_output=True, text=True)
     assert res.returncode == 0 and res.stdout.startswith("Usage: arftc ")
+
+
+COMMAND_KINDS = {
+    "run": "scenario file",
+    "show": "scenario file",
+    "campaign": "campaign file",
+    "tune": "tuning file",
+    "compare": "comparison file",
+}
+
+
+@pytest.mark.parametrize(
+    ("command", "file", "kind", "reader"),
+    [
+        ("campaign", "scenario", "a scenario file", "run"),
+        ("tune", "scenario", "a scenario file", "run"),
+        ("run", "campaign_case2.toml", "a campaign file", "campaign"),
+        ("show", "tune_case2.toml", "a tuning file", "tune"),
+        ("compare", "tune_case2.toml", "a tuning file", "tune"),
+        ("tune", "compare_case2.toml", "a comparison file", "compare"),
+        ("campaign", "compare_case2.toml", "a comparison file", "compare"),
+    ],
+)
+def test_a_file_given_to_the_wrong_command_says_which_command_reads_it(
+    command: str, file: str, kind: str, reader: str, tmp_path: Path
+) -> None:
+    if file == "scenario":
+        path = tmp_path / "s.toml"
+        path.write_text(invoke("show", "paper-case2-v1").stdout)
+    else:
+        path = EXAMPLES / file
+    out = ["--out", str(tmp_path / "o")] if command != "show" else []
+    res = invoke(command, str(path), *out)
+    assert res.exit_code == 2
+    why = f"is {kind}, not a {COMMAND_KINDS[command]} (`arftc {reader}` reads it)"
+    assert res.output.strip().splitlines() == [f"{path}: {why}"], res.output  # one line

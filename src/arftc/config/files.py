@@ -51,8 +51,25 @@ def loads(text: str) -> dict[str, Any]:
         return tomllib.loads(text)
 
 
+#: The kinds of file, by the command that reads them and the top-level table that tells them
+#: (a scenario file has none of those tables, and a plant).
+COMMANDS = {
+    "scenario file": ("run", "plant"),
+    "campaign file": ("campaign", "campaign"),
+    "tuning file": ("tune", "tune"),
+    "comparison file": ("compare", "compare"),
+}
+
+
+def file_kind(doc: dict[str, Any]) -> str | None:
+    """Which kind of file ``doc`` is (a key of :data:`COMMANDS`), or None."""
+    kinds = [what for what, (_, table) in COMMANDS.items() if table in doc]
+    return kinds[-1] if kinds else None  # (a campaign or tuning file may name a plant too)
+
+
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
-    """A TOML document; every way of failing is a :class:`ScenarioError` naming the file."""
+    """A TOML document; every way of failing is a :class:`ScenarioError` naming the file,
+    and so is a file of another kind than ``what`` (a key of :data:`COMMANDS`)."""
     src, p = str(path), Path(path)
     if p.is_char_device() or p.is_block_device():  # /dev/zero, /dev/urandom: never end
         raise ScenarioError(src, [("", f"is a device, not a {what}")])
@@ -68,6 +85,9 @@ def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
         raise ScenarioError(src, [("", why)]) from None
     if deep := nesting_problem(doc):
         raise ScenarioError(src, [deep])
+    if what in COMMANDS and (kind := file_kind(doc)) not in (what, None):
+        why = f"is a {kind}, not a {what} (`arftc {COMMANDS[kind][0]}` reads it)"
+        raise ScenarioError(src, [("", why)])
     return doc
 
 
