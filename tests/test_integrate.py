@@ -211,3 +211,25 @@ def test_evaluate_raises_the_solvers_error():
     assert st["nsteps"] > 5 and st["nfevals"] >= st["nsteps"]
     with pytest.raises(RuntimeError, match="CV_"):  # blows up at t = 0.2
         evaluate(F, {"x0": 1.0, "p": 5.0}, ["xf"])
+
+
+@pytest.mark.parametrize(
+    ("kw", "field", "reason"),
+    [
+        (
+            {"t0": 70.0, "t_final": 60.0},
+            "simulation.t_final",
+            "must be greater than t0 = 70, got 60",
+        ),
+        ({"t0": 5.0, "t_final": 5.0}, "simulation.t_final", "must be greater than t0 = 5, got 5"),
+        (
+            {"t_final": 2.0, "dt": 3.0},
+            "simulation.dt",
+            "is longer than the horizon t_final - t0 = 2, got 3",
+        ),
+    ],
+)
+def test_a_horizon_that_holds_no_step_says_by_how_much(kw, field, reason):
+    with pytest.raises(ConfigError) as info:
+        SimulationOptions(**kw)
+    assert (info.value.field, info.value.reason) == (field, reason)

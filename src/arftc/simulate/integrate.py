@@ -135,10 +135,12 @@ class SimulationOptions:
     def __post_init__(self) -> None:
         check_fields(self, "simulation")
         if self.t_final <= self.t0:
-            raise ConfigError("simulation.t_final", "must be greater than t0")
+            why = f"must be greater than t0 = {self.t0:g}, got {self.t_final:g}"
+            raise ConfigError("simulation.t_final", why)
         self._check_grid()
         if self.dt > self.t_final - self.t0:
-            raise ConfigError("simulation.dt", "is longer than the horizon")
+            why = f"is longer than the horizon t_final - t0 = {self.t_final - self.t0:g}, got {self.dt:g}"
+            raise ConfigError("simulation.dt", why)
 
     def _check_grid(self) -> None:
         """Refuse a grid that overflows, cannot resolve its times or is too long (no allocation)."""
