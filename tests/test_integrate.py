@@ -23,6 +23,7 @@ from arftc.simulate.integrate import (
     flag_sets,
     flags_tag,
     logged_names,
+    simulate,
 )
 
 # -- logged signals ---------------------------------------------------------------------------
@@ -233,3 +234,16 @@ def test_a_horizon_that_holds_no_step_says_by_how_much(kw, field, reason):
     with pytest.raises(ConfigError) as info:
         SimulationOptions(**kw)
     assert (info.value.field, info.value.reason) == (field, reason)
+
+
+def test_options_may_be_a_dict_of_the_fields_to_change():
+    sc = paper_scenario(1)
+    r = sc.run(options={"t_final": 0.5, "dt": 0.05})
+    assert r.t[-1] == pytest.approx(0.5) and r.config["simulation"]["dt"] == 0.05
+    assert r.config["simulation"]["rtol"] == sc.options.rtol  # the others: the scenario's
+    r = simulate(sc.loop, sc.x0, {"t_final": 0.5})
+    assert r.t[-1] == pytest.approx(0.5)
+    with pytest.raises(ConfigError, match="simulation.t_final"):
+        sc.run(options={"t_final": -1.0})
+    with pytest.raises(TypeError, match="options: expected SimulationOptions or a dict"):
+        simulate(sc.loop, sc.x0, 0.5)  # type: ignore[arg-type]

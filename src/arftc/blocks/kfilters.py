@@ -70,7 +70,8 @@ class KFilters:
         object.__setattr__(self, "rbf", rbf)
         qg = np.asarray(self.q_gain, dtype=float).ravel()
         if qg.shape != (n,) or not np.all(np.isfinite(qg)):
-            raise ConfigError("controller.q", f"expected {n} finite gains")
+            got = np.asarray(self.q_gain, dtype=float).tolist()
+            raise ConfigError("controller.q", f"expected {n} finite gains (n = {n}), got {got}")
         A = np.diag(np.ones(n - 1), 1)
         c = np.zeros((1, n))
         c[0, 0] = 1

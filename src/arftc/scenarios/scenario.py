@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -23,6 +23,7 @@ from ..simulate.integrate import (
     check_run_memory,
     default_config,
     logged_signals,
+    options_of,
     simulate,
 )
 from ..simulate.result import Result
@@ -100,10 +101,11 @@ class Scenario:
         *,
         keep_state: bool = False,
         seed: int | None = None,
-        options: SimulationOptions | None = None,
+        options: SimulationOptions | Mapping[str, Any] | None = None,
     ) -> Result:
-        """Simulate and return the typed result (with this scenario's configuration)."""
-        opts = options or self.options
+        """Simulate and return the typed result (with this scenario's configuration);
+        ``options`` (or a dict of some of their fields) replace the scenario's."""
+        opts = options_of(options, self.options)
         cfg = self.config()
         cfg["simulation"] = opts.to_config()
         if self.implementation.active:

@@ -16,6 +16,7 @@ import shlex
 import subprocess
 import tempfile
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, cast, get_args
@@ -463,10 +464,28 @@ def _worst_block(loop: ClosedLoop, X: np.ndarray) -> str:
     return max(mags, key=mags.__getitem__)
 
 
+def options_of(
+    options: SimulationOptions | Mapping[str, Any] | None, default: SimulationOptions | None = None
+) -> SimulationOptions:
+    """``options`` as :class:`SimulationOptions`: as given; a dict of some of its fields
+    (``{"t_final": 10}``), which change those of ``default``; or ``default`` if None (the
+    defaults if no ``default``)."""
+    base = default or SimulationOptions()
+    if options is None:
+        return base
+    if isinstance(options, Mapping):
+        return replace(base, **options)
+    if not isinstance(options, SimulationOptions):
+        raise TypeError(
+            f"options: expected SimulationOptions or a dict of its fields, got {type(options).__name__}"
+        )
+    return options
+
+
 def simulate(
     loop: ClosedLoop,
     x0: Any,
-    options: SimulationOptions | None = None,
+    options: SimulationOptions | Mapping[str, Any] | None = None,
     *,
     seed: int | None = None,
     config: dict[str, Any] | None = None,
@@ -474,7 +493,7 @@ def simulate(
     b: np.ndarray | None = None,
     state0: np.ndarray | None = None,
 ) -> Result:
-    opts = options or SimulationOptions()
+    opts = options_of(options)
     with capped_output() as solver:
         r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b, state0=state0)
     X = r.signals["state"] if keep_state else r.signals.pop("state")
