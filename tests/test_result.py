@@ -131,3 +131,13 @@ def test_step_budget_stops_a_run_deterministically():
     np.testing.assert_allclose(a.z1, free.z1[:n], rtol=0, atol=1e-6)
     with pytest.raises(Exception, match="max_steps"):
         SimulationOptions(max_steps=-1)
+
+
+def test_the_repr_is_a_summary_and_a_missing_block_is_named(result):
+    text = repr(result)
+    assert text.startswith(
+        "Result('paper-case2-v1', status=ok, t in [0, 31], 621 samples, signals:"
+    )
+    assert "theta_hat[55]" in text and "u[2]" in text and len(text) < 1000
+    with pytest.raises(KeyError, match=r"no theta block 'X'; have \['W', 'kappa', 'mu', 'nu'\]"):
+        result.theta_block("X")

@@ -113,6 +113,18 @@ class Result:
     version: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:  # a summary: the arrays and the configuration would fill screens
+        span = f"t in [{self.t[0]:g}, {self.t[-1]:g}], " if self.t.size else ""
+        shapes = ", ".join(
+            k if v.ndim == 1 else f"{k}[{'x'.join(map(str, v.shape[1:]))}]"
+            for k, v in self.signals.items()
+        )
+        failure = f", failure={self.failure!r}" if self.failure else ""
+        return (
+            f"Result({self.config.get('id', '?')!r}, status={self.status.value}{failure}, "
+            f"{span}{self.t.size} samples, signals: {shapes})"
+        )
+
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":
             return self.t
@@ -131,7 +143,10 @@ class Result:
 
     def theta_block(self, name: str) -> np.ndarray:
         """A block of ``thetahat`` (``W``, ``kappa``, ``mu``, ``nu`` for ARFTC)."""
-        start, stop = self.meta["theta_blocks"][name]
+        blocks = self.meta.get("theta_blocks", {})
+        if name not in blocks:
+            raise KeyError(f"no theta block {name!r}; have {list(blocks)}")
+        start, stop = blocks[name]
         return self.signals["theta_hat"][:, start:stop]
 
     def window(self, start: float = -np.inf, stop: float = np.inf) -> Result:
