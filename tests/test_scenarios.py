@@ -60,3 +60,14 @@ def test_a_signal_the_loop_does_not_have_is_refused_when_the_scenario_is_built()
         main, ["validate", "paper-case2-v1", "--set", 'simulation.signals=["z"]']
     )
     assert ok.exit_code == 0, ok.output
+
+
+def test_the_repr_is_a_one_line_summary():
+    from arftc.scenarios.builtin import get_builtin
+
+    assert repr(get_builtin("paper-case2-v1")) == (
+        "Scenario('paper-case2-v1', plant n=2 rho=2 q=2, controller ARFTC, "
+        "faults [stuck u1 at 30 s], reference sinusoid, t in [0, 60])"
+    )
+    long = repr(get_builtin("endurance-cycles-v1"))
+    assert long.count(" at ") == 4 and "... (48 in all)" in long and len(long) < 300

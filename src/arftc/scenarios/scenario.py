@@ -82,6 +82,20 @@ class Scenario:
                     stacklevel=3,
                 )
 
+    def __repr__(self) -> str:  # a summary: the parts' own reprs run to kilobytes
+        p, o = self.plant, self.options
+        fs = self.faults.faults
+        faults = ", ".join(
+            f"{getattr(f, 'kind', type(f).__name__)} u{f.actuator + 1} at {f.onset:g} s"
+            for f in fs[:4]
+        ) + (f", ... ({len(fs)} in all)" if len(fs) > 4 else "")
+        ctrl = getattr(self.controller, "name", type(self.controller).__name__)
+        ref = getattr(self.reference, "kind", type(self.reference).__name__)
+        return (
+            f"Scenario({self.id!r}, plant n={p.n} rho={p.rho} q={p.q}, controller {ctrl}, "
+            f"faults [{faults}], reference {ref}, t in [{o.t0:g}, {o.t_final:g}])"
+        )
+
     @cached_property
     def loop(self) -> ClosedLoop:
         """The closed loop; its size is checked against the memory limit before any run."""
