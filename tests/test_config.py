@@ -98,6 +98,14 @@ def test_reproduce_overrides_use_scenario_key_paths() -> None:
             assert sc.controller.params.l == 2.0  # RAC only
     with pytest.raises(ScenarioError, match="controller.nope"):
         scenarios(("default",), opts, {"controller.nope": 1})
+    runs = scenarios(("default",), opts, {"faults[0].value": 4.0})  # Case 1 has no fault
+    assert {case: [f.value for f in sc.faults.faults] for (_, case, _), sc in runs.items()} == {
+        1: [],
+        2: [4.0],
+        3: [4.0],
+    }
+    with pytest.raises(ScenarioError, match=r"faults\[1\].value: index 1 is out of range"):
+        scenarios(("default",), opts, {"faults[1].value": 4.0})  # no run has it
 
 
 def test_same_grammar_for_show_and_run() -> None:

@@ -26,7 +26,7 @@ import numpy as np
 from .._validation import ConfigError
 from .._version import __version__
 from ..config import apply_overrides, scenario_from_dict, scenario_schema, scenario_to_dict
-from ..config.errors import split_key_path, walk
+from ..config.errors import split_key_path, value_at, walk
 from ..controllers.kfilter_backstepping import AdaptiveParameters, KFilterBackstepping
 from ..controllers.rac import RACParameters
 from ..core.files import (
@@ -131,7 +131,8 @@ def scenarios(
     tuned: TunedConstants | None = None,
 ) -> dict[tuple[str, int, str], Scenario]:
     """The runs' scenarios; each override (a scenario key path) applies to every run whose
-    scenario has that key (``controller.l`` only to RAC, ``controller.c`` to both). The
+    scenario has that key (``controller.l`` only to RAC, ``controller.c`` to both,
+    ``faults[0].value`` to Cases 2 and 3). The
     ``tuned`` protocol is the ``default`` scenarios with the record's constants applied as
     key-path overrides (before the ``overrides``)."""
     root, out, used = scenario_schema(), {}, set()
@@ -152,10 +153,17 @@ def scenarios(
 
 
 def _names_key(key: str, doc: dict[str, Any], root: dict[str, Any]) -> bool:
+    """Does the run's document have the key (an index, an entry it has: Case 1 has no
+    ``faults[0]``)?"""
     segs = split_key_path(key)
-    if not segs:
+    if not segs or walk(segs, doc, root)[0] is None:
         return False
-    return walk(segs, doc, root)[0] is not None
+    node: Any = doc
+    for seg in segs:
+        if isinstance(seg, int) and not (isinstance(node, list) and seg < len(node)):
+            return False
+        node = value_at(node, [seg])
+    return True
 
 
 def _run_key(sc: Scenario) -> str:
