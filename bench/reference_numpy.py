@@ -103,38 +103,35 @@ for _name, _size in _sizes:
 N_STATE = _i  # 172
 
 
-class State(TypedDict):
-    """The named blocks of a closed-loop state (:func:`unpack`)."""
+class FilterBlocks(TypedDict):
+    """One value per K-filter block."""
+
+    xi: np.ndarray
+    Xi: np.ndarray
+    v_kappa: np.ndarray
+    v_mu: np.ndarray
+    v_nu: np.ndarray
+
+
+class ControllerBlocks(FilterBlocks):
+    """One value per controller block (the K-filters, then the estimates and gains)."""
+
+    theta_hat: np.ndarray
+    psi_hat: float
+    k: float
+    l: float
+
+
+FilterRates = FilterBlocks
+"""Time derivatives of the K-filters with ``u* = 0`` (:func:`_filter_rates`)."""
+Rates = ControllerBlocks
+"""Time derivatives of every controller block (``controller(...)["rates"]``)."""
+
+
+class State(ControllerBlocks):
+    """The named blocks of a closed-loop state (:func:`unpack`): the plant's and the controller's."""
 
     x: np.ndarray
-    xi: np.ndarray
-    Xi: np.ndarray
-    v_kappa: np.ndarray
-    v_mu: np.ndarray
-    v_nu: np.ndarray
-    theta_hat: np.ndarray
-    psi_hat: float
-    k: float
-    l: float
-
-
-class FilterRates(TypedDict):
-    """Time derivatives of the K-filters with ``u* = 0`` (:func:`_filter_rates`)."""
-
-    xi: np.ndarray
-    Xi: np.ndarray
-    v_kappa: np.ndarray
-    v_mu: np.ndarray
-    v_nu: np.ndarray
-
-
-class Rates(FilterRates):
-    """Time derivatives of every controller block (``controller(...)["rates"]``)."""
-
-    theta_hat: np.ndarray
-    psi_hat: float
-    k: float
-    l: float
 
 
 class Step1(TypedDict):
@@ -154,19 +151,11 @@ class Step1(TypedDict):
     k_dot: float
 
 
-class Partials(TypedDict):
-    """The partial derivatives of ``alpha_1`` (:func:`alpha1_partials`)."""
+class Partials(ControllerBlocks):
+    """The partial derivatives of ``alpha_1`` (:func:`alpha1_partials`): one per controller
+    block, and those in ``y``, ``y_r`` and ``y_r'``."""
 
     y: float
-    xi: np.ndarray
-    Xi: np.ndarray
-    v_kappa: np.ndarray
-    v_mu: np.ndarray
-    v_nu: np.ndarray
-    theta_hat: np.ndarray
-    psi_hat: float
-    k: float
-    l: float
     yr: float
     yr1: float
 
