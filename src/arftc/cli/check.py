@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from ..core.files import strict_json
-from ..simulate.result import result_path
+from ..simulate.result import SUFFIXES, result_path
 from ._common import (
     _fail,
     clip,
@@ -22,8 +22,6 @@ from ._common import (
     main,
     sets_option,
 )
-
-RESULT_SUFFIXES = (".npz",)
 
 
 def _result_path(target: str) -> Path | None:
@@ -37,9 +35,7 @@ def _result_path(target: str) -> Path | None:
                 + (f": {', '.join(f.name for f in found[:5])}" if found else "")
             )
         return found[0]
-    if p.suffix in RESULT_SUFFIXES and p.exists():
-        return p
-    if p.suffix in (".json", ".mat", ".csv", ".h5") and result_path(p).exists():
+    if p.suffix in SUFFIXES.values() and result_path(p).exists():  # (x.mat: its x.npz)
         return result_path(p)
     return None
 

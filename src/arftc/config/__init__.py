@@ -17,14 +17,12 @@ from .files import (
     scenario_toml,
 )
 from .scenario import (
-    OUTPUT_FORMATS,
     scenario_from_dict,
     scenario_schema,
     scenario_to_dict,
 )
 
 __all__ = [
-    "OUTPUT_FORMATS",
     "ScenarioError",
     "apply_overrides",
     "load_scenario",

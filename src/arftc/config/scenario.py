@@ -45,18 +45,15 @@ from ..scenarios.paper import PAPER_GRID
 from ..scenarios.scenario import Scenario
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
-from ..simulate.result import DEFAULT_FORMATS, FORMATS, Format
+from ..simulate.result import DEFAULT_FORMATS, Format
 from .errors import DOC_SOURCE, ScenarioError, nodes, problems_of, remap, schema_of, validate
 
 __all__ = [
-    "OUTPUT_FORMATS",
     "ScenarioDoc",
     "scenario_from_dict",
     "scenario_schema",
     "scenario_to_dict",
 ]
-
-OUTPUT_FORMATS = FORMATS
 
 
 def _own_fields(cls: type) -> list[Any]:

@@ -20,6 +20,7 @@ __all__ = [
     "Failure",
     "Format",
     "Result",
+    "SUFFIXES",
     "Status",
     "result_base",
     "result_path",
