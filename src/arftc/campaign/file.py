@@ -20,12 +20,11 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
-    create_model,
     model_validator,
 )
 
 from .._fields import CONFIG, Finite, NonNegative, Positive
-from ..config.errors import DOC_SOURCE, schema_of
+from ..config.errors import model_of, schema_of
 from ..metrics import FaultMetrics, fault_metrics
 from ..simulate.integrate import Method
 from . import draws
@@ -102,9 +101,7 @@ def _dist_model(kind: str, req: tuple[str, ...], opt: tuple[str, ...]) -> type[B
     checks = _built(draws.Distribution.from_dict)
     also = f" (optional: {', '.join(opt)})" if opt else ""
     doc = f"A {kind} distribution: {', '.join(req)}{also}."
-    model = create_model(kind, __config__=CONFIG, __doc__=doc, __validators__=checks, **own)
-    setattr(model, DOC_SOURCE, draws.Distribution)
-    return model
+    return model_of(kind, draws.Distribution, __doc__=doc, __validators__=checks, **own)
 
 
 Dist: Any = Annotated[
@@ -118,9 +115,7 @@ def _formula(form: str, doc: str) -> type[BaseModel]:
     ``vars`` drawn."""
     validators = _built(lambda d: draws.Draw.from_dict("", d))
     own: dict[str, Any] = {form: (str, Field(description=doc)), "vars": (dict[VarName, Dist], ...)}
-    model = create_model(form, __config__=CONFIG, __validators__=validators, **own)
-    setattr(model, DOC_SOURCE, draws.Draw)
-    return model
+    return model_of(form, draws.Draw, __validators__=validators, **own)
 
 
 Template: Any = _formula("template", "a string with {name} placeholders")
@@ -152,9 +147,7 @@ def _arguments(fn: Callable[..., Any], *names: str) -> type[BaseModel]:
     hints, sig = get_type_hints(fn, include_extras=True), inspect.signature(fn).parameters
     own: dict[str, Any] = {k: (hints[k], sig[k].default) for k in names}
     doc = f"Arguments of :func:`{fn.__module__}.{fn.__name__}`."
-    model = create_model("Metrics", __config__=CONFIG, __doc__=doc, **own)
-    setattr(model, DOC_SOURCE, fn)
-    return model
+    return model_of("Metrics", fn, __doc__=doc, **own)
 
 
 Metrics: Any = _arguments(fault_metrics, "settle", "peak_window", "recovery_threshold")

@@ -15,11 +15,11 @@ from functools import cache, reduce
 from typing import Any, TypeVar
 
 import docstring_parser as dp
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ValidationError, create_model
 from pydantic.json_schema import GenerateJsonSchema
 from pydantic_core import ErrorDetails
 
-from .._fields import SHAPES, describe, hint, reason
+from .._fields import CONFIG, SHAPES, describe, hint, reason
 from .._validation import ConfigError
 
 __all__ = [
@@ -252,6 +252,16 @@ DOC_SOURCE = "__doc_source__"
 """Attribute of a generated model: the class whose docstring documents its keys."""
 
 
+def model_of(name: str, source: Any, /, **fields: Any) -> type[BaseModel]:
+    """``pydantic.create_model`` of a file's table (unknown keys and inf/nan refused), its
+    keys described by the docstring of ``source`` (a class, or a function of those
+    arguments) in the JSON Schema. Positional-only: a table may have keys ``name`` or
+    ``source``."""
+    model = create_model(name, __config__=CONFIG, **fields)
+    setattr(model, DOC_SOURCE, source)
+    return model
+
+
 def _plain(text: str) -> str:
     """reST as plain text for editors' hovers (``x`` -> x, :class:`~a.B` -> B)."""
     text = re.sub(r":\w+:`~?(?:[\w.]*\.)?([^`]+)`", r"\1", text)
@@ -282,10 +292,9 @@ class _Documented(GenerateJsonSchema):
         summary, text, keys = documented(cls)
         js["description"] = text or js.get("description", "")
         for k, prop in js.get("properties", {}).items():
-            if k in ("type", "dist") and "const" in prop:  # a registered type's tag
-                keys = {**keys, k: f"{prop['const']!r}: {summary}"}
-            if k in keys:
-                prop.setdefault("description", keys[k])
+            tag = k in ("type", "dist") and "const" in prop  # a registered type's tag
+            if why := f"{prop['const']!r}: {summary}" if tag else keys.get(k):
+                prop.setdefault("description", why)
         return js
 
     def model_schema(self, schema: Any) -> Any:

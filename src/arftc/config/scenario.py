@@ -30,7 +30,6 @@ from pydantic import (
     Tag,
     ValidationError,
     ValidationInfo,
-    create_model,
 )
 
 from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
@@ -46,7 +45,7 @@ from ..scenarios.scenario import Scenario
 from ..simulate.implementation import Implementation
 from ..simulate.integrate import SimulationOptions
 from ..simulate.result import DEFAULT_FORMATS, Format
-from .errors import DOC_SOURCE, ScenarioError, nodes, problems_of, remap, schema_of, validate
+from .errors import ScenarioError, model_of, nodes, problems_of, remap, schema_of, validate
 
 __all__ = [
     "ScenarioDoc",
@@ -73,9 +72,7 @@ def _model(name: str, cls: type, skip: tuple[str, ...] = (), **extra: Any) -> ty
         own[f.name] = extra.pop(f.name, (hints[f.name], default))
     own = {k: v for k, v in own.items() if k not in skip}
     doc = extra.pop("__doc__", None)
-    model = create_model(name, __config__=CONFIG, __doc__=doc, **own, **extra)
-    setattr(model, DOC_SOURCE, cls)  # its keys are described by cls's docstring
-    return model
+    return model_of(name, cls, __doc__=doc, **own, **extra)
 
 
 def _tagged(tag: str, cls: type, required: bool = False, **extra: Any) -> type[BaseModel]:
