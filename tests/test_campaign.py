@@ -175,6 +175,39 @@ seed = 1
     assert "did you mean 'c'" in probs[0][1]
 
 
+def test_every_layers_problems_at_once_each_named_by_the_key_that_set_it(tmp_path):
+    """A key path refused in [set] does not hide the values refused elsewhere; a refused
+    value is named by the campaign's key that set it last, the rest of its path kept."""
+    probs = _problems(
+        tmp_path,
+        """
+[campaign]
+base = "paper-case2-v1"
+seed = 1
+[set]
+"controller.cc" = 1.0
+"controller.d" = -3.0
+"controller.sigma" = { M = -1.0 }
+[draws."faults[0].onset"]
+dist = "uniform"
+low = -5.0
+high = -1.0
+[variants.A]
+"controller.c" = -1.0
+[variants.B]
+"controller.d" = -2.0
+""",
+    )
+    lines = [f"{p}: {r}" for p, r in probs]
+    assert [p for p, _ in probs][0] == 'set."controller.cc"', lines  # (the layers' first)
+    assert 'variants.A."controller.c": must be > 0, got -1 (run 0, A)' in lines, lines
+    assert 'set."controller.d": must be > 0, got -3 (run 0, A)' in lines, lines
+    assert 'variants.B."controller.d": must be > 0, got -2 (run 0, B)' in lines, lines
+    assert any(p == 'set."controller.sigma".M' for p, _ in probs), lines
+    assert any(p == 'draws."faults[0].onset"' and "must be >= 0" in r for p, r in probs), lines
+    assert not any(p.startswith(("controller", "faults")) for p, _ in probs), lines
+
+
 def test_a_missing_file_and_an_unknown_variant_are_refused_by_name(tmp_path):
     with pytest.raises(ScenarioError) as info:
         load_spec(tmp_path / "missing.toml", probe=False)

@@ -87,7 +87,7 @@ def _doc(**tables):
         (
             {"space": {"controller.c[0]": {"low": 1.0, "high": 3.0}}}
             | {"set": {"controller.d": -1}},
-            "controller.d",
+            'set."controller.d"',
         ),
         ({"test": {"seed": 1, "runs": 3}}, "test.seed"),
         ({"objective": {"metric": "nope"}}, "objective.metric"),

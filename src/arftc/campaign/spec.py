@@ -29,7 +29,7 @@ from ..config import (
     read_toml,
     scenario_from_dict,
 )
-from ..config.errors import join, validate
+from ..config.errors import join, under, validate
 from ..config.files import overridden
 from ..scenarios.scenario import Scenario
 from .draws import Draw, draw_run, grid_shape, n_cells, run_seed
@@ -105,9 +105,33 @@ class CampaignSpec:
     def scenario(
         self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
     ) -> Scenario:
-        """The validated, runnable scenario of one run (raises ScenarioError)."""
-        doc = self.scenario_doc(run_id, variant, params)
-        return scenario_from_dict(doc, source=f"{self.source} (run {run_id}, variant {variant})")
+        """The validated, runnable scenario of one run.
+
+        Raises
+        ------
+        ScenarioError
+            Every problem of the run's layers and of its scenario at once. A refused value
+            is named by the key of this file that set it (``variants.A."controller.c"``,
+            ``draws."faults[0].onset"``), else by the base scenario's key path, with the run
+            (``(run 3, A)``).
+        """
+        sc, layers, built = self._built(run_id, variant, params)
+        if sc is None:
+            run = f" (run {run_id}, {variant})"
+            raise ScenarioError(self.source, layers + [(p, r + run) for p, r in built])
+        return sc
+
+    def _built(
+        self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
+    ) -> tuple[Scenario | None, list[tuple[str, str]], list[tuple[str, str]]]:
+        """``(scenario or None, problems of the layers, problems of building it)``: the
+        scenario is built from what the layers could apply, so both are found in one pass."""
+        doc, problems, origin = self._layered(run_id, variant, params)
+        try:
+            sc = scenario_from_dict(doc, source=self.source)
+        except ScenarioError as exc:
+            return None, problems, [(_origin(p, origin), r) for p, r in exc.problems]
+        return (None if problems else sc), problems, []
 
     def scenario_doc(
         self, run_id: int, variant: str, params: Mapping[str, Any] | None = None
@@ -116,6 +140,16 @@ class CampaignSpec:
         applied with :func:`~arftc.config.files.overridden` and named in messages: the
         campaign's ``jit``, ``method`` and ``time_limit``; ``[set]``; the run's draws; the
         variant's overrides (so a variant's value wins over a drawn one)."""
+        doc, problems, _ = self._layered(run_id, variant, params)
+        if problems:
+            raise ScenarioError(self.source, problems)
+        return doc
+
+    def _layered(
+        self, run_id: int, variant: str, params: Mapping[str, Any] | None
+    ) -> tuple[dict[str, Any], list[tuple[str, str]], dict[str, str]]:
+        """:meth:`scenario_doc` as far as it applies: ``(document, problems, origin)``, where
+        ``origin`` maps each scenario key path set to this file's key that set it last."""
         if variant not in self.variants:
             raise CampaignError(f"no variant {variant!r}; have {', '.join(self.variants)}")
         drawn = self.params(run_id) if params is None else params
@@ -132,19 +166,34 @@ class CampaignSpec:
             "draws": {d.key: drawn[d.key] for d in self.draws},
             f"variants.{join('', variant)}": self.variants[variant],
         }
-        doc, problems = self.base_doc, []
+        doc, problems, origin = self.base_doc, [], {}
         for where, layer in layers.items():  # every layer's problems, each layer applied
             doc, found = overridden(doc, layer)  # as far as it can be (no knock-on problems)
             problems += [(_layer_path(where, p), r) for p, r in found]
-        if problems:
-            raise ScenarioError(self.source, problems)
-        return doc
+            refused = {p for p, _ in found}
+            for key in [k for k in layer if k not in refused]:
+                origin.pop(key, None)  # (re-inserted: the last layer's key comes last)
+                origin[key] = _CAMPAIGN.get(key, "") if where == "campaign" else join(where, key)
+        return doc, problems, origin
 
 
 def _layer_path(where: str, path: str) -> str:
     if where == "campaign":
         return f"campaign ({path})" if path else "campaign"
     return f"{where}.{join('', path)}" if path else where
+
+
+def _origin(path: str, origin: dict[str, str]) -> str:
+    """A scenario's key path as the key of the campaign file that set its value last, the
+    rest of the path kept (``variants.A."controller.c"[1]``); unchanged if the base set it."""
+    for key, where in reversed(origin.items()):
+        if under(path, key) and where:
+            return where + path[len(key) :]
+    return path
+
+
+_CAMPAIGN = {f"simulation.{k}": f"campaign.{k}" for k in ("jit", "method", "time_limit")}
+"""The scenario keys set from the ``[campaign]`` table, and their keys there."""
 
 
 # -- Reading ----------------------------------------------------------------------------------
@@ -256,12 +305,13 @@ def _probe(spec: CampaignSpec) -> float:
     cells = {j * int(np.prod(shape[a + 1 :])) for a, size in enumerate(shape) for j in range(size)}
     for cell in sorted(cells | {0}):
         for variant in spec.variants:
-            try:
-                horizon = min(horizon, spec.scenario(cell, variant).options.t_final)
-            except ScenarioError as exc:
-                where = "" if exc.source == spec.source else f" (run {cell}, {variant})"
-                for p, r in exc.problems:
-                    found.setdefault((p, r), (p, r + where))
+            sc, layers, built = spec._built(cell, variant)
+            if sc is not None:
+                horizon = min(horizon, sc.options.t_final)
+            for p, r in layers:
+                found.setdefault((p, r), (p, r))
+            for p, r in built:
+                found.setdefault((p, r), (p, f"{r} (run {cell}, {variant})"))
     problems = list(found.values())
     if problems:
         raise ScenarioError(spec.source, problems)

@@ -24,6 +24,7 @@ import copy
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -365,7 +366,7 @@ def _probe_ends(
                 trial.scenario(0, "trial")
             except ScenarioError as exc:
                 for p, r in exc.problems:
-                    if under(p, key):
+                    if under(p, join("variants.trial", key)):  # (named by the key that set it)
                         problems.append((f"space.{join('', key)}.{where}", r.split(" (run ")[0]))
     if problems:
         raise ScenarioError(src, problems)
@@ -380,17 +381,15 @@ def _probe_value(e: dict[str, Any]) -> Any:
 
 
 def _tune_path(problem: tuple[str, str], which: str, probe: dict[str, Any]) -> tuple[str, str]:
-    path, reason = problem
+    """A problem of the trial campaign as one of the tuning file (its run is no run of it)."""
+    path, reason = problem[0], problem[1].split(" (run ")[0]
     for key, value in probe.items():
-        if under(path, key):
-            return (
-                f"space.{join('', key)}",
-                f"{reason.split(' (run ')[0]} (at the centre, {value!r})",
-            )
+        if under(path, join("variants.trial", key)):
+            return f"space.{join('', key)}", f"{reason} (at the centre, {value!r})"
     if path.startswith("variants.trial."):
         return "space." + path[len("variants.trial.") :], reason
     if path.startswith("draws."):
         return f"{which}.draws." + path[len("draws.") :], reason
-    if path.startswith("campaign.base"):
-        return "tune.base", reason
+    if re.match(r"campaign\.(base|method|jit|time_limit)\b", path):  # the [tune] table's
+        return "tune." + path[len("campaign.") :], reason
     return path, reason
