@@ -357,3 +357,13 @@ def test_exact_number_types_are_coerced_to_float():
     np.testing.assert_allclose(
         exact.fit(ys, targets), floats.fit(yf, [float(v) for v in targets]), rtol=1e-12
     )
+
+
+def test_the_repr_summarises_the_centres_and_widths():
+    assert (
+        repr(RBFNetwork.grid(-4.0, 4.0, 25)) == "RBFNetwork(25 centres evenly on [-4, 4], width 1)"
+    )
+    assert repr(RBFNetwork([0.0, 1.0, 5.0], [1.0, 2.0, 3.0])) == (
+        "RBFNetwork(3 centres in [0, 5], widths 1 to 3)"
+    )
+    assert repr(RBFNetwork([2.0], 0.5)) == "RBFNetwork(1 centre at 2, width 0.5)"

@@ -71,3 +71,15 @@ def test_the_repr_is_a_one_line_summary():
     )
     long = repr(get_builtin("endurance-cycles-v1"))
     assert long.count(" at ") == 4 and "... (48 in all)" in long and len(long) < 300
+
+
+def test_the_parts_reprs_show_what_they_are_not_every_centre():
+    from arftc.scenarios.builtin import get_builtin
+
+    sc = get_builtin("paper-case2-v1")
+    assert "SymbolicFunction(plant.f: ['3*y^2 + 1.2*y - sin(y)', 'y^3 + y^2 - y'])" in repr(
+        sc.plant
+    )
+    ctrl = repr(sc.controller)
+    assert ctrl.count("RBFNetwork(25 centres evenly on [-4, 4], width 1)") == 2
+    assert "k0=3.14159" in ctrl and len(ctrl) < 1000  # (the 2 x 25 centres made it 2 KB)

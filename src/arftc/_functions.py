@@ -75,6 +75,10 @@ class SymbolicFunction:
                     if isinstance(row, str) or not isinstance(row, Sequence) or len(row) != cols:
                         raise ConfigError(f"{self.field}[{i}]", f"expected a row of {cols} entries")
 
+    def __repr__(self) -> str:  # what it is; shape, arguments and coefficients follow from it
+        named = f", parameters {sorted(self.parameters)}" if self.parameters else ""
+        return f"SymbolicFunction({self.field}: {self.spec!r}{named})"
+
     def bind(self, parameters: Mapping[str, Any]) -> SymbolicFunction:
         """The same function with its named coefficients taken from ``parameters``
         (numbers or CasADi symbols); only the names it already has are bound."""

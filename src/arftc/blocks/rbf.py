@@ -62,6 +62,15 @@ class RBFNetwork:
             raise ConfigError("rbf.high", "must be greater than rbf.low")
         return cls(np.linspace(low, high, nodes), width)
 
+    def __repr__(self) -> str:  # 25 centres and widths printed in full fill a screen
+        c, w = self.centers, sorted(set(self.widths))
+        evenly = len(c) > 2 and np.allclose(np.diff(c), (c[-1] - c[0]) / (len(c) - 1))
+        where = f"evenly on [{c[0]:g}, {c[-1]:g}]" if evenly else f"in [{min(c):g}, {max(c):g}]"
+        if len(c) == 1:
+            return f"RBFNetwork(1 centre at {c[0]:g}, width {w[0]:g})"
+        width = f"width {w[0]:g}" if len(w) == 1 else f"widths {w[0]:g} to {w[-1]:g}"
+        return f"RBFNetwork({len(c)} centres {where}, {width})"
+
     @property
     def size(self) -> int:
         """Number of nodes ``l_i``."""
