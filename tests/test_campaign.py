@@ -138,9 +138,13 @@ def _problems(tmp_path: Path, text: str) -> list[tuple[str, str]]:
     return info.value.problems
 
 
+_CASE2 = '[campaign]\nbase = "paper-case2-v1"\nseed = 1\n'
+"""The head of a campaign over Case 2."""
+
+
 def _warns_then_not(path: Path, tail: str, bad: str, good: str, warning: type, match: str):
     """load_spec of a Case 2 campaign ending in ``tail`` warns with ``bad`` and not with ``good``."""
-    text = '[campaign]\nbase = "paper-case2-v1"\nseed = 1\n' + tail
+    text = _CASE2 + tail
     path.write_text(text.format(bad))
     with pytest.warns(warning, match=match):
         load_spec(path)
@@ -160,11 +164,8 @@ def test_a_bad_override_does_not_knock_on_to_later_layers(tmp_path):
     # [set] switches to RAC and misspells a key; the variant's l is RAC's: only cc is wrong
     probs = _problems(
         tmp_path,
-        """
-[campaign]
-base = "paper-case2-v1"
-seed = 1
-[set]
+        _CASE2
+        + """[set]
 "controller.type" = "RAC"
 "controller.cc" = 1.0
 [variants.slow]
@@ -180,11 +181,8 @@ def test_every_layers_problems_at_once_each_named_by_the_key_that_set_it(tmp_pat
     value is named by the campaign's key that set it last, the rest of its path kept."""
     probs = _problems(
         tmp_path,
-        """
-[campaign]
-base = "paper-case2-v1"
-seed = 1
-[set]
+        _CASE2
+        + """[set]
 "controller.cc" = 1.0
 "controller.d" = -3.0
 "controller.sigma" = { M = -1.0 }
