@@ -83,3 +83,14 @@ def test_the_parts_reprs_show_what_they_are_not_every_centre():
     ctrl = repr(sc.controller)
     assert ctrl.count("RBFNetwork(25 centres evenly on [-4, 4], width 1)") == 2
     assert "k0=3.14159" in ctrl and len(ctrl) < 1000  # (the 2 x 25 centres made it 2 KB)
+
+
+def test_a_rac_scenario_describes_its_own_constants():
+    """RAC's description says its sign, rho_hat(0) and l (computed from its parameters),
+    and that the preset label is that of the ARFTC set whose shared constants it takes."""
+    from arftc.scenarios.paper import paper_rac_parameters, paper_scenario
+
+    text = paper_scenario(2, controller="RAC").description
+    p = paper_rac_parameters()
+    assert f"known sign +1, rho_hat(0) = {p.rho_hat0:g}, l = {p.l:g}" in text
+    assert "shared constants from the ARFTC set" in text

@@ -182,6 +182,7 @@ def paper_scenario(
         raise ValueError("case must be 1, 2 or 3")
     plant = paper_plant(case, negate_b=negate_b)
     ctrl: ARFTC | RAC
+    what = PRESET_LABELS[preset]
     if controller == "ARFTC":
         prm = params or paper_arftc_parameters(preset)
         assert isinstance(prm, ARFTCParameters)
@@ -190,6 +191,10 @@ def paper_scenario(
         rprm = params or paper_rac_parameters(preset)
         assert isinstance(rprm, RACParameters)
         ctrl = RAC(plant.known, paper_rbf(), rprm, stuck_basis=(STUCK_SIGNAL,))
+        what = (  # (the label names ARFTC's constants: k(0) is none of RAC's)
+            f"known sign {rprm.sign:+d}, rho_hat(0) = {rprm.rho_hat0:g}, l = {rprm.l:g}, "
+            f"the shared constants from the ARFTC set: {what}"
+        )
     else:
         raise ValueError(f"controller must be 'ARFTC' or 'RAC', got {controller!r}")
     suffix = "" if controller == "ARFTC" else "-rac"
@@ -203,7 +208,7 @@ def paper_scenario(
         faults=paper_faults(case),
         x0=(0.0, 1.0),
         options=options or SimulationOptions(t_final=60.0, dt=0.01),
-        description=f"Paper example, Case {case}, {controller}: {PRESET_LABELS[preset]}"
+        description=f"Paper example, Case {case}, {controller}: {what}"
         + (" with b negated" if negate_b else ""),
     )
 
