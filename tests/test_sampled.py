@@ -252,3 +252,34 @@ def test_lost_at_the_actuator_limit_is_reported_saturated():
     assert info["saturated_fraction_during_growth"] >= 0.25
     assert "saturated" in r.failure.message and "held at its limit" in r.failure.message
     assert np.all(np.abs(r["u_cmd"][:, 1]) <= 50.0)
+
+
+def test_a_loop_that_fails_in_its_first_sample_keeps_the_initial_state():
+    """Noise of 1e300 makes the first reading overflow the plant's integrator: a structured
+    failure at t0 with the initial state kept (it was an IndexError on an empty block)."""
+    r = _run(
+        {
+            "simulation.t_final": 1.0,
+            "implementation.sample_rate": 100.0,
+            "implementation.noise_std": 1e300,
+        }
+    )
+    assert r.status is Status.UNSTABLE and r.failure is not None
+    assert r.failure.time == 0.0 and "failed in its first sample" in r.failure.message
+    assert r.t.tolist() == [0.0] and r["x"].tolist() == [[0.0, 1.0]]
+    assert np.isnan(r["u"]).all()  # never computed, not zeros
+
+
+def test_a_sample_period_beyond_the_horizon_is_refused_and_a_cut_horizon_warned():
+    from arftc.config import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"implementation.sample_rate: its period .* = 2 s"):
+        load_scenario(
+            "paper-case2-v1", {"simulation.t_final": 1.0, "implementation.sample_rate": 0.5}
+        )
+    with pytest.warns(
+        UserWarning, match=r"ends at its last sample, t = 1 s, before t_final = 1.0005"
+    ):
+        load_scenario(
+            "paper-case2-v1", {"simulation.t_final": 1.0005, "implementation.sample_rate": 1000.0}
+        )

@@ -9,6 +9,7 @@ no limit, no lag, no noise): TOML has no null, and the file writer takes every d
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass
 from typing import Annotated, Any, Literal
 
@@ -17,7 +18,7 @@ from pydantic import Field
 
 from .._fields import CONFIG, INTEGER, Index, NonNegative, Positive, check_fields, num_or_list
 from .._limits import check_limit
-from .._validation import ConfigError
+from .._validation import ConfigError, HorizonWarning
 
 __all__ = ["Implementation", "band_limited_noise"]
 
@@ -102,11 +103,40 @@ class Implementation:
         return any(x > 0 for x in v) if isinstance(v, tuple) else bool(v)
 
     def check_samples(self, t0: float, t_final: float) -> None:
-        """Refuse a sampled loop over the ``samples`` limit before anything is allocated."""
-        if self.active:
-            n = (t_final - t0) * self.sample_rate
-            what = f"the samples (t_final - t0) x sample_rate = {t_final - t0:g} x {self.sample_rate:g}"
-            check_limit("implementation.sample_rate", "samples", n, what)
+        """Refuse a sampled loop over the ``samples`` limit before anything is allocated, or
+        one whose first sample period outlasts the horizon (it would hold nothing but
+        ``t0``); warn when the run must end at a last sample before ``t_final``.
+
+        Raises
+        ------
+        ConfigError
+            On ``implementation.sample_rate``.
+
+        Warns
+        -----
+        HorizonWarning
+            When ``t_final - t0`` is no whole number of sample periods.
+        """
+        if not self.active:
+            return
+        n = (t_final - t0) * self.sample_rate
+        what = f"the samples (t_final - t0) x sample_rate = {t_final - t0:g} x {self.sample_rate:g}"
+        check_limit("implementation.sample_rate", "samples", n, what)
+        if n < 1 - 1e-9:
+            why = (
+                f"its period 1/sample_rate = {self.period:g} s is longer than the horizon "
+                f"t_final - t0 = {t_final - t0:g} s, got {self.sample_rate:g}"
+            )
+            raise ConfigError("implementation.sample_rate", why)
+        last = t0 + np.floor(n + 1e-9) * self.period
+        if t_final - last > 1e-9 * max(1.0, abs(t_final)):
+            warnings.warn(
+                f"implementation.sample_rate: the sampled loop ends at its last sample, "
+                f"t = {last:.6g} s, before t_final = {t_final:g} s (the horizon is no whole "
+                f"number of periods of {self.period:g} s)",
+                HorizonWarning,
+                stacklevel=3,
+            )
 
     @property
     def active(self) -> bool:

@@ -575,7 +575,8 @@ def _simulate_sampled(
         log_t.extend(times[kk[pick]])
         if n_ok < cols.shape[1] or err is not None or nxt is None:
             t_bad = float(times[k + n_ok]) if k + n_ok <= K else float(times[-1])
-            last = good[:, -1] if n_ok else cols[:, 0]
+            # (none of this block's samples good: the block's start, x and s of Z)
+            last = good[:, -1] if n_ok else np.concatenate([Z[:n], Z[n + q : n + q + L.ns]])
             blk = _worst_block(loop, last[: n + L.ns])
             why = (
                 f"the plant integrator failed ({err.strip().splitlines()[-1][:300]})"
@@ -596,8 +597,11 @@ def _simulate_sampled(
             )
             break
 
+    if not log_t:  # the first sample failed: keep the initial state (its commands unknown)
+        first = np.concatenate([Z[:n], Z[n + q : n + q + L.ns], [Z[0], y0], np.full(3 * q, np.nan)])
+        logs, log_t = [first[:, None]], [float(times[0])]
     T = np.asarray(log_t)
-    C = np.concatenate(logs, axis=1) if logs else np.zeros((hy.n_log, 0))
+    C = np.concatenate(logs, axis=1)
     et, ev = np.concatenate(env_t), np.concatenate(env_v)
     sf, sa = np.concatenate(sat_flags), np.concatenate(sat_any)
     info: dict[str, Any] = {
@@ -632,6 +636,8 @@ def _simulate_sampled(
                 f"the commands began to grow at t = {onset:.4g} s ({how}; {rate_txt}); {why} "
                 f"after t = {t_last:.6g}"
             )
+        elif not et.size:  # no sample was completed: nothing grew
+            msg = f"the sampled loop ({rate_txt}) failed in its first sample: {why} after t = {t_last:.6g}"
         else:
             msg = (
                 f"the sampled loop ({rate_txt}) lost stability: the commands grew from "
