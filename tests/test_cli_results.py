@@ -137,7 +137,9 @@ def test_an_array_header_claiming_gigabytes_is_refused_before_loading(saved, tmp
     for cmd in (["export", str(bad), "--format", "csv"], ["check", str(bad)]):
         res = CliRunner().invoke(main, cmd)
         assert res.exit_code == 2, res.output
-        assert "the data of its arrays needs about 76294 MiB, above the memory limit" in res.output
+        assert (
+            "the data of its arrays needs about 76295 MiB, above the memory limit" in res.output
+        )  # 8e10 bytes and the others, rounded up
 
 
 @pytest.mark.parametrize(

@@ -66,6 +66,32 @@ def test_huge_rbf_network_is_refused_before_it_is_built():
     refused(res, "controller.rbf[0].nodes", "rbf_nodes")
 
 
+def _chain(rho: int, nodes: int) -> str:
+    """A scenario file: an integrator chain of order rho, one RBF network of ``nodes`` per
+    f_i (the backstepping law's graph grows about tenfold per step)."""
+    net = f"{{low = -4, high = 4, nodes = {nodes}}}"
+    zeros = ", ".join(["0"] * rho)
+    return (
+        f"x0 = [{', '.join(['0.1'] * rho)}]\n[plant]\nn = {rho}\nrho = {rho}\nq = 1\n"
+        f"b = [[1.0]]\nf = [{', '.join(['0.1'] * rho)}]\nF = [{', '.join([f'[{zeros}]'] * rho)}]\n"
+        f'beta = ["1"]\n[controller]\nc = [1.0]\nrbf = [{", ".join([net] * rho)}]\n'
+    )
+
+
+def test_a_relative_degree_whose_law_outgrows_memory_is_refused_while_it_is_built(tmp_path):
+    """rho = 6 took 1.9 GB to build its law and over 3 GB, still growing after 60 s, to
+    integrate; it is now refused from the first steps' growth, within the 2 GiB cap."""
+    f = tmp_path / "rho6.toml"
+    f.write_text(_chain(6, 5))
+    t0 = time.perf_counter()
+    res = arftc_capped("validate", str(f))
+    refused(res, "plant.rho", "memory_mib")
+    assert "rho = 6 backstepping steps" in res.stderr
+    assert time.perf_counter() - t0 < 30
+    f.write_text(_chain(4, 5))  # a law of 28k nodes (0.15 GB to run): accepted
+    assert CliRunner().invoke(main, ["validate", str(f)]).exit_code == 0
+
+
 def test_huge_campaign_is_refused_before_its_run_list_is_built(tmp_path):
     f = tmp_path / "huge.toml"
     f.write_text('[campaign]\nbase = "paper-case1-v1"\nseed = 1\nruns = 1000000000000\n')

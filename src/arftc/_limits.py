@@ -147,7 +147,7 @@ def memory_mib(field: str, estimate_bytes: float, what: str) -> None:
     mib = estimate_bytes / 2**20
     lim = limit("memory_mib")
     if mib > lim:
-        shown = f"{mib:.0f}" if mib < 1e12 else f"{mib:.3g}"
+        shown = f"{math.ceil(mib)}" if mib < 1e12 else f"{mib:.3g}"  # (as the hint says)
         raise ConfigError(
             field,
             f"{what} needs about {shown} MiB, above the memory limit "

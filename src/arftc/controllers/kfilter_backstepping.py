@@ -333,6 +333,7 @@ class KFilterBackstepping(Controller):
 
         ctx.z.append(y - yr[0])
         ctx.alpha.append(self._step1(ctx))
+        sizes = [ca.n_nodes(ctx.alpha[-1])]  # the graph of each alpha_i, for the memory check
         dtheta: list[ca.SX] = []  # d alpha_{i-1} / d thetahat, per earlier step
         for i in range(2, rho + 1):
             a_prev = ctx.alpha[-1]
@@ -366,6 +367,8 @@ class KFilterBackstepping(Controller):
             }
             ctx.z.append(zi)
             ctx.alpha.append(sum(T(f"alpha{i}.{k}", v) for k, v in terms.items()))
+            sizes.append(ca.n_nodes(ctx.alpha[-1]))
+            _check_graph(sizes, rho, layout.size)
         u_star = (
             ctx.alpha[-1]
             - T("u_star.next_filter", vm[rho] if rho < n else ca.SX(0.0))
@@ -420,3 +423,35 @@ class KFilterBackstepping(Controller):
         theta = {k: float(b[0]) if np.all(b == b[0]) else b.tolist() for k, b in blocks.items()}
         cfg = {**self.params.to_config(), "theta_hat0": theta, **self.filters.to_config()}
         return {"type": self.name, **cfg}
+
+
+GRAPH_BYTES = (330.0, 40.0)
+"""Bytes per node of the controller's expression graph: to build it, and per node and state
+for the integrator's derivatives (measured, rho = 3..6 with 1 to 25 centres: 19 to 36)."""
+
+
+def _check_graph(sizes: list[int], rho: int, states: int) -> None:
+    """Refuse a law whose graph will outgrow the memory limit, from the steps built so far.
+
+    Each step differentiates the last ``alpha`` along every state, so the graph grows about
+    4.6, 7.6, 11.2 and 13.4 times over steps 3 to 6 (measured): the next steps are projected
+    from the last step's growth ``g`` as ``g + 3``, ``g + 6``, ... (within 1.1x of the
+    measured sizes). ``rho = 6`` took 1.9 GB just to build and over 3 GB to integrate.
+
+    Raises
+    ------
+    ConfigError
+        On ``plant.rho``, before the steps that would exhaust memory are built.
+    """
+    if len(sizes) < min(3, rho):  # (the growth from step 1 to 2 follows no such pattern)
+        return
+    g = sizes[-1] / max(sizes[-2], 1)
+    nodes = float(sizes[-1])
+    for k in range(1, rho - len(sizes) + 1):
+        nodes *= g + 3.0 * k
+    built, per_state = GRAPH_BYTES
+    what = (
+        f"the controller's law (rho = {rho} backstepping steps: about {nodes:.3g} expression "
+        f"nodes, {states} states)"
+    )
+    memory_mib("plant.rho", nodes * (built + per_state * states), what)
