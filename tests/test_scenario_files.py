@@ -703,3 +703,19 @@ def test_every_builtin_id_is_versioned() -> None:
     assert all(re.fullmatch(r"[a-z0-9-]+-v\d+", sid) for sid in BUILTIN)
     for sid in BUILTIN:
         assert get_builtin(sid).id == sid
+
+
+def test_a_default_that_does_not_fit_the_plant_says_it_is_the_default() -> None:
+    """c defaults to the paper's (1, 12), for rho = 2: a rho = 3 file that does not set it
+    is told so, not blamed for a value it does not hold; a value it gives is named as usual."""
+    doc = scenario_to_dict(get_builtin("gallery-third-order-v1"))
+    del doc["controller"]["c"]
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(doc, source="f.toml")
+    assert info.value.lines() == [
+        "f.toml: controller.c: expected 1 or rho = 3 values, got 2: the default, [1.0, 12.0], "
+        "does not fit this plant; set controller.c"
+    ]
+    doc["controller"]["c"] = [1.0, 2.0]
+    with pytest.raises(ScenarioError, match=r"controller.c: expected 1 or rho = 3 values, got 2$"):
+        scenario_from_dict(doc, source="f.toml")
