@@ -241,7 +241,7 @@ def _controller(c: Any, info: ValidationInfo) -> Any:
         return cls(plant.known, **kw)
     except ConfigError as exc:  # a default that fits the paper's plant, not this one
         key = re.split(r"[.\[]", exc.field.removeprefix("controller."))[0]
-        if key in c.model_fields and key not in c.model_fields_set:
+        if key in type(c).model_fields and key not in c.model_fields_set:
             v = getattr(c, key)
             given = list(v) if isinstance(v, tuple) else v
             why = f"{exc.reason}: the default, {given}, does not fit this plant; set {exc.field}"
