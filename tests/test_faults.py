@@ -425,3 +425,24 @@ def test_a_fault_with_an_end_time_hands_back_to_the_one_it_covered():
     np.testing.assert_array_equal(s.parameters(13.0), [0.0, ETA, 1.0])
     np.testing.assert_array_equal(s.parameters(14.0), [1.0, ETA, 0.0])
     assert [e.gain for e in s.effects(13.0)] == [1.0, 0.0, 1.0]
+
+
+def test_stuck_signals_outside_the_controllers_basis_leave_the_paper_class():
+    """Eq. (3): the stuck signals are known shapes f_l(t). A signal the controller's
+    stuck_basis does not span is refused unless the fault is marked outside_class; then the
+    run's meta says the theorem does not cover it. A basis that spans it (a multiple) is in."""
+    from arftc.config import ScenarioError, load_scenario
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("paper-case2-v1", {"controller.stuck_basis": ["cos(t)"]})
+    assert [p for p, _ in info.value.problems] == ["faults[0].signals"]
+    assert "0.5*sin(t) is not in the span of controller.stuck_basis (cos(t))" in str(info.value)
+    sc = load_scenario(
+        "paper-case2-v1",
+        {"controller.stuck_basis": ["cos(t)"], "faults[0].outside_class": True},
+    )
+    assert [r.split(":")[0] for r in sc.loop.outside_class] == ["faults[0] (stuck)"]
+    r = sc.run(options={"t_final": 0.5})
+    assert r.meta["outside_class"] == list(sc.loop.outside_class)
+    spanned = load_scenario("paper-case2-v1", {"controller.stuck_basis": ["2*sin(t)", "cos(t)"]})
+    assert spanned.loop.outside_class == ()

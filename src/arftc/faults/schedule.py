@@ -82,6 +82,7 @@ class FaultSchedule:
                 )
             outside.append(what)
         object.__setattr__(self, "_outside", tuple(dict.fromkeys(outside)))
+        object.__setattr__(self, "_index", index)
 
     @property
     def outside_class(self) -> tuple[str, ...]:
@@ -91,6 +92,11 @@ class FaultSchedule:
         and per time Assumption 1 is broken; results and summaries repeat them.
         """
         return self._outside
+
+    def index_of(self, fault: ActuatorFault) -> int:
+        """The position of ``fault`` in the faults as given (``faults[j]`` of a file), which
+        the schedule keeps sorted by onset."""
+        return self._index[id(fault)]  # type: ignore[attr-defined]
 
     def breakpoints(self, t_final: float, t0: float = 0.0) -> list[float]:
         """Distinct fault times (onsets, ends, kinks) strictly inside ``(t0, t_final)``."""

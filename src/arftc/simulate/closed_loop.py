@@ -59,6 +59,51 @@ class ClosedLoop:
             raise ConfigError(
                 "faults", f"schedule is for q = {self.faults.q}, plant has q = {self.plant.q}"
             )
+        object.__setattr__(self, "_outside", self.schedule.outside_class + self._unknown_signals())
+
+    def _unknown_signals(self) -> tuple[str, ...]:
+        """Stuck signals outside the span of the controller's ``stuck_basis`` (eq. 3: the
+        paper's class has the stuck parts ``sum_l dbar_l f_l(t)`` of known ``f_l``): refused
+        unless the fault has ``outside_class``; else the reasons the theorem does not hold."""
+        flt = getattr(self.controller, "filters", None)
+        if flt is None or not hasattr(flt, "basis_signals"):
+            return ()  # a law that does not model stuck signals: no claim to check
+        t = ca.SX.sym("t")
+        fn = ca.Function("basis", [t], [flt.basis_signals(t)])
+        outside = []
+        for f in self.schedule.faults:
+            sig = getattr(f, "basis", None)
+            if sig is None or not getattr(f, "signals", ()):
+                continue
+            ts = np.linspace(float(f.onset), float(f.onset) + 100.0, 401)
+            B = np.asarray(fn.map(ts.size)(ts.reshape(1, -1))).T  # (K, L)
+            F = np.asarray(ca.Function("f", [t], [sig(t)]).map(ts.size)(ts.reshape(1, -1))).T
+            for k, name in enumerate(f.signals):
+                col = F[:, k]
+                fit = np.linalg.lstsq(B, col, rcond=None)[0] if B.shape[1] else np.zeros(0)
+                resid = col - (B @ fit if B.shape[1] else 0.0)
+                if np.linalg.norm(resid) <= 1e-6 * (1.0 + np.linalg.norm(col)):
+                    continue
+                j = self.schedule.index_of(f)
+                basis = ", ".join(map(str, flt.stuck_basis)) or "none"
+                why = (
+                    f"signal {name} is not in the span of controller.stuck_basis ({basis}); "
+                    "the paper's class knows the stuck signals' shapes (eq. 3)"
+                )
+                if not f.outside_class:
+                    raise ConfigError(
+                        f"faults[{j}].signals",
+                        f"{why}: set outside_class = true on faults[{j}] to run it anyway",
+                    )
+                outside.append(f"faults[{j}] ({f.kind}): {why}")
+        return tuple(outside)
+
+    @property
+    def outside_class(self) -> tuple[str, ...]:
+        """Why the paper's theorem does not cover this loop (empty: it does): the schedule's
+        reasons (:attr:`FaultSchedule.outside_class`) and stuck signals the controller's
+        ``stuck_basis`` does not span."""
+        return self._outside  # type: ignore[attr-defined]
 
     @property
     def schedule(self) -> FaultSchedule:

@@ -725,7 +725,7 @@ def assemble(
         "wall_time": time.perf_counter() - wall0,
         "n_states": int(XX.shape[1]) if XX.ndim == 2 else loop.layout.size,
         **meta,
-        "outside_class": list(loop.schedule.outside_class),  # empty: the theorem covers them
+        "outside_class": list(loop.outside_class),  # empty: the theorem covers them
         "state_blocks": {k: [s.start, s.stop] for k, s in loop.layout.slices().items()},
     }
     th = getattr(loop.controller, "theta_slices", None)
