@@ -136,3 +136,20 @@ def test_the_entry_and_the_nested_key_are_named():
 def test_a_skipped_field_may_hold_what_no_file_can():
     dg = DynamicGain(gamma=lambda y: y**2)
     assert float(dg.gamma_of(2.0)) == 4.0
+
+
+def test_bounds_and_values_in_messages_are_printed_as_numbers_read():
+    # :g printed an integer of 7 digits or more in exponent form (1e+06), and cut a float to
+    # six digits (1234567.5 as 1.23457e+06, which reads as an integer)
+    cases = {
+        (SimulationOptions, "rk_substeps", 1_000_000): "must be <= 1000, got 1000000",
+        (Implementation, "delay", 10_000_000_000): "must be <= 100000, got 10000000000",
+        (SimulationOptions, "max_num_steps", -10_000_000): "must be >= 1, got -10000000",
+        (SimulationOptions, "dt", -1234567.5): "must be > 0, got -1234567.5",
+        (SimulationOptions, "rtol", -1.0): "must be > 0, got -1",  # as before: :g where exact
+        (SimulationOptions, "atol", -1e-300): "must be > 0, got -1e-300",
+    }
+    for (cls, name, value), why in cases.items():
+        with pytest.raises(ConfigError) as info:
+            cls(**{name: value})
+        assert info.value.reason == why

@@ -136,6 +136,33 @@ ThetaInit = Annotated[
 # -- the reasons of pydantic's errors, and objects validated against their fields ------------
 
 
+def number(v: Any) -> str:
+    """A number as a message shows it: an integer in full (``1000000``, not ``1e+06``), a
+    float as ``:g`` does where that is exact and with the digits that tell it apart
+    otherwise (``1234567.5``, not ``1.23457e+06``, which reads as an integer); anything
+    else as ``str``.
+
+    Parameters
+    ----------
+    v : Any
+
+    Returns
+    -------
+    str
+    """
+    if isinstance(v, (bool, np.bool_)):
+        return str(v)
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        x = float(v)
+        if not np.isfinite(x):
+            return f"{x:g}"
+        # (17 significant digits always round-trip)
+        return next(s for p in range(6, 18) if float(s := f"{x:.{p}g}") == x or p == 17)
+    return str(v)
+
+
 def describe(v: Any) -> str:
     if isinstance(v, list):
         return f"an array of {len(v)} entr{'y' if len(v) == 1 else 'ies'}"
@@ -159,10 +186,10 @@ _EXPECTED = {
 MESSAGES = {  # formatted with the error's ctx, its input and ``seen`` (the input described)
     **{t: f"expected {kind}, got {{seen}}" for kind, ts in _EXPECTED.items() for t in ts.split()},
     "missing": "missing: this key is required",
-    "greater_than": "must be > {gt:g}, got {input:g}",
-    "greater_than_equal": "must be >= {ge:g}, got {input:g}",
-    "less_than": "must be < {lt:g}, got {input:g}",
-    "less_than_equal": "must be <= {le:g}, got {input:g}",
+    "greater_than": "must be > {gt}, got {input}",
+    "greater_than_equal": "must be >= {ge}, got {input}",
+    "less_than": "must be < {lt}, got {input}",
+    "less_than_equal": "must be <= {le}, got {input}",
     "finite_number": "must be finite, got {input}",
     "too_short": "needs at least {min_length} entries, got {actual_length}",
     "string_pattern_mismatch": "{input!r} is not allowed: use letters, digits, '.', '_' and '-'",
@@ -243,8 +270,9 @@ def reason(e: ErrorDetails, seen: str | None = None) -> str:
     those of a file and of a constructor are the same. ``seen`` describes the input."""
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
     seen = seen or describe(got)
-    if t in MESSAGES:
-        return MESSAGES[t].format(**ctx, input=got, seen=seen)
+    if t in MESSAGES:  # numbers (bounds and input) as numbers read, integers in full
+        shown = {k: number(v) for k, v in ctx.items()}
+        return MESSAGES[t].format(**shown, input=number(got), seen=seen)
     if t == "union_tag_invalid" and ctx.get("tag") in SHAPES:  # the unions above: what it is
         kinds = re.findall(r"'(\w+)'", str(ctx.get("expected_tags")))
         return f"expected {' or '.join(SHAPES[k] for k in kinds)}, got {seen}"
