@@ -21,6 +21,7 @@ from arftc.config import (
     scenario_from_dict,
     scenario_to_dict,
 )
+from arftc.config.errors import join
 from arftc.config.scenario import FAULT_TYPES, ScenarioDoc
 from arftc.report.reproduce import scenarios
 from arftc.scenarios.builtin import BUILTIN
@@ -204,6 +205,21 @@ def test_bad_parameters_name_the_key_path(sets: dict, where: str, why: str) -> N
     with pytest.raises(ScenarioError) as info:
         load_scenario(PARAMETERISED, sets)
     assert any(p == where and why in r for p, r in info.value.problems), info.value.problems
+
+
+def test_a_parameter_name_is_refused_with_the_identifier_rule_not_the_id_rule() -> None:
+    # every pattern has its own reason: these names use only an ID's characters, which the
+    # message of IDs ("use letters, digits, '.', '_' and '-'") said they should
+    rule = "must be an identifier (a letter, then letters, digits or _)"
+    doc = read_toml(PARAMETERISED)
+    for name in ("a-b", "a.b", "1a", "_a"):
+        with pytest.raises(ScenarioError) as info:
+            scenario_from_dict({**doc, "parameters": {**doc["parameters"], name: 1.0}})
+        ((where, why),) = info.value.problems
+        assert (where, why) == (join("parameters", name), f"{rule}, got {name!r}")
+    with pytest.raises(ScenarioError) as info:  # the ID's rule says what it breaks
+        scenario_from_dict({**doc, "id": "-x"})
+    assert info.value.problems == [("id", "'-x' is not allowed: start with a letter or a digit")]
 
 
 def test_unused_parameter_is_a_warning() -> None:

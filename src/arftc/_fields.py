@@ -9,6 +9,7 @@ once, next to the parameter it constrains.
 import datetime as dt
 import difflib
 import re
+from collections.abc import Callable
 from dataclasses import fields, is_dataclass
 from functools import cache
 from typing import Annotated, Any, Literal, Union, get_type_hints
@@ -31,9 +32,14 @@ from ._validation import ConfigError
 __all__ = [
     "CONFIG",
     "MESSAGES",
+    "NAME",
+    "PATTERNS",
     "Expr",
     "Finite",
     "Flag",
+    "ID",
+    "IDENTIFIER",
+    "IDENTIFIER_PATTERN",
     "INTEGER",
     "Index",
     "NonNegative",
@@ -41,9 +47,11 @@ __all__ = [
     "Positive",
     "Sign",
     "SHAPES",
+    "TEMPLATE_VARIABLE",
     "ThetaInit",
     "check_fields",
     "config_of",
+    "matching",
     "describe",
     "hint",
     "reason",
@@ -133,6 +141,70 @@ ThetaInit = Annotated[
 """``theta_hat0``: the full vector or a table of blocks ``{W, kappa, mu, nu}``."""
 
 
+# -- strings of a pattern, each refused with its own rule --------------------------------------
+
+PATTERNS: dict[str, Callable[[str], str]] = {}
+"""The reason a string of each pattern of :func:`matching` is refused, given the string."""
+
+
+def matching(pattern: str, rule: Callable[[str], str]) -> Any:
+    """``Field(pattern=pattern)`` of a string type, whose refusal is ``rule(value)``.
+
+    Pydantic's error names only the pattern: its reason is looked up by it, so each kind of
+    name says its own rule (an identifier is not told the rule of IDs).
+
+    Parameters
+    ----------
+    pattern : str
+        The regular expression (as the JSON Schema states it).
+    rule : callable
+        The reason, of the refused string.
+
+    Returns
+    -------
+    FieldInfo
+        For ``Annotated[str, matching(pattern, rule)]``.
+    """
+    PATTERNS[pattern] = rule
+    return Field(pattern=pattern)
+
+
+def _name_rule(most: int) -> Callable[[str], str]:
+    """The reason an ID or name (letters, digits, '.', '_', '-'; at most ``most``) is refused."""
+
+    def rule(v: str) -> str:
+        if re.search(r"[^A-Za-z0-9._-]", v) or not v:
+            return f"{v!r} is not allowed: use letters, digits, '.', '_' and '-'"
+        if len(v) > most:  # (only its characters were said before: a reason it satisfied)
+            return f"is {len(v)} characters long, at most {most} are allowed"
+        return f"{v!r} is not allowed: start with a letter or a digit"
+
+    return rule
+
+
+ID = Annotated[str, matching(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$", _name_rule(128))]
+"""A scenario's ID: letters, digits, '.', '_' and '-', a letter or digit first, up to 128."""
+NAME = Annotated[str, matching(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", _name_rule(64))]
+"""A campaign's, tuning's or variant's name: as an ID, up to 64 characters."""
+IDENTIFIER_PATTERN = r"^[A-Za-z][A-Za-z0-9_]*$"
+IDENTIFIER = Annotated[
+    str,
+    matching(
+        IDENTIFIER_PATTERN,
+        lambda v: f"must be an identifier (a letter, then letters, digits or _), got {v!r}",
+    ),
+]
+"""A name in expressions (a ``[parameters]`` key): an identifier of their grammar."""
+TEMPLATE_VARIABLE = Annotated[
+    str,
+    matching(
+        r"^[A-Za-z_][A-Za-z0-9_]*$",
+        lambda v: f"must be an identifier (a letter or _, then letters, digits or _), got {v!r}",
+    ),
+]
+"""A variable of a campaign's template: an identifier, which may start with '_'."""
+
+
 # -- the reasons of pydantic's errors, and objects validated against their fields ------------
 
 
@@ -192,7 +264,6 @@ MESSAGES = {  # formatted with the error's ctx, its input and ``seen`` (the inpu
     "less_than_equal": "must be <= {le}, got {input}",
     "finite_number": "must be finite, got {input}",
     "too_short": "needs at least {min_length} entries, got {actual_length}",
-    "string_pattern_mismatch": "{input!r} is not allowed: use letters, digits, '.', '_' and '-'",
 }
 SHAPES = {"number": "a number", "array": "an array", "table": "a table", "string": "a string"}
 """The union tags above (what a value is): segments of pydantic's error locations that are
@@ -270,6 +341,10 @@ def reason(e: ErrorDetails, seen: str | None = None) -> str:
     those of a file and of a constructor are the same. ``seen`` describes the input."""
     t, ctx, got = e["type"], e.get("ctx") or {}, e.get("input")
     seen = seen or describe(got)
+    if t == "string_pattern_mismatch":  # each pattern's own rule
+        pattern = str(ctx.get("pattern"))
+        rule = PATTERNS.get(pattern, lambda v: f"{v!r} does not match the pattern {pattern}")
+        return rule(str(got))
     if t in MESSAGES:  # numbers (bounds and input) as numbers read, integers in full
         shown = {k: number(v) for k, v in ctx.items()}
         return MESSAGES[t].format(**shown, input=number(got), seen=seen)

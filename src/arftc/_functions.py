@@ -206,14 +206,14 @@ def check_parameter_names(names: Sequence[str], n: int | None = None) -> None:
     """
     import re
 
+    from ._fields import IDENTIFIER_PATTERN, PATTERNS
     from .expressions import CONSTANTS, FUNCTIONS
 
     for name in names:
         key = f"parameters.{name}"
-        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
-            raise ConfigError(
-                key, "a name must be ASCII letters, digits and underscores, starting with a letter"
-            )
+        if not isinstance(name, str) or not re.fullmatch(IDENTIFIER_PATTERN, name):
+            # (in the words of a file's refusal)
+            raise ConfigError(key, PATTERNS[IDENTIFIER_PATTERN](str(name)))
         if name in FUNCTIONS:
             raise ConfigError(key, f"{name!r} is a function of the expression grammar")
         if name in CONSTANTS:

@@ -23,7 +23,7 @@ from pydantic import (
     model_validator,
 )
 
-from .._fields import CONFIG, Finite, NonNegative, Positive
+from .._fields import CONFIG, NAME, TEMPLATE_VARIABLE, Finite, NonNegative, Positive
 from ..config.errors import model_of, schema_of
 from ..metrics import FaultMetrics, fault_metrics
 from ..simulate.integrate import Method
@@ -36,8 +36,8 @@ __all__ = ["METRIC_NAMES", "CampaignDoc", "campaign_schema"]
 METRIC_NAMES: tuple[str, ...] = tuple(
     f for f in FaultMetrics.__dataclass_fields__ if f != "max_abs_u"
 ) + ("success_max_z1",)
-Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
-VarName = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+Name = NAME
+VarName = TEMPLATE_VARIABLE
 
 
 class Campaign(BaseModel):

@@ -32,7 +32,7 @@ from pydantic import (
     ValidationInfo,
 )
 
-from .._fields import CONFIG, Expr, Finite, Positive, num_or_list
+from .._fields import CONFIG, ID, IDENTIFIER, Expr, Finite, Positive, num_or_list
 from .._functions import PYTHON_CALLABLE, check_parameter_names
 from .._validation import ConfigError
 from ..blocks.rbf import RBFNetwork
@@ -283,11 +283,6 @@ def _distinct(v: list[str]) -> list[str]:
     return v
 
 
-_PARAMETER_NAME = r"^[A-Za-z][A-Za-z0-9_]*$"
-"""A ``[parameters]`` key: an identifier of the expression grammar (its own names are
-refused as well, :func:`arftc._functions.check_parameter_names`)."""
-
-
 def _parameter_names(v: dict[str, float], _: ValidationInfo) -> dict[str, float]:
     check_parameter_names(list(v))
     return v
@@ -335,10 +330,11 @@ class ScenarioDoc(BaseModel):
     """
 
     model_config = ConfigDict(**CONFIG, title="Scenario")
-    id: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")] | None = None
+    id: ID | None = None
     description: str = ""
     parameters: Annotated[
-        dict[Annotated[str, Field(pattern=_PARAMETER_NAME)], Finite],
+        # (an identifier of the expressions; their own names are refused when built)
+        dict[IDENTIFIER, Finite],
         _when_built(_parameter_names),
     ] = Field(
         default_factory=dict,

@@ -31,7 +31,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from .._fields import CONFIG, Finite, NonNegative, Positive
+from .._fields import CONFIG, NAME, Finite, NonNegative, Positive
 from ..campaign.file import Draw as DrawModel
 from ..campaign.file import Metrics
 from ..campaign.spec import CampaignSpec, spec_from_dict
@@ -47,7 +47,7 @@ OBJECTIVE_METRICS: tuple[str, ...] = tuple(
     f for f in FaultMetrics.__dataclass_fields__ if f not in ("max_abs_u", "recovery_time")
 )
 
-Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
+Name = NAME
 
 
 class StudyHead(BaseModel):
