@@ -538,6 +538,33 @@ def _assert_refused(path: Path, key: str, tmp_path: Path) -> None:
     assert not outdir.exists()  # refused before any simulation
 
 
+@pytest.mark.parametrize(
+    ("mutate", "key"),
+    [
+        (_set("reference", {"type": "expression", "expression": "y"}), "reference.expression"),
+        (_set("controller.dynamic_gain.gamma", "t"), "controller.dynamic_gain.gamma"),
+        (
+            _set(
+                "faults",
+                [{"type": "time_varying_effectiveness", "actuator": 1, "onset": 1.0, "eta": "y"}],
+            ),
+            "faults[0].eta",
+        ),
+    ],
+    ids=["reference", "gamma", "eta"],
+)
+def test_a_scalar_expression_is_named_without_an_index(
+    mutate: Any, key: str, base: dict[str, Any]
+) -> None:
+    # one expression string, not an array: its key path has no [0] (no such entry in files)
+    d = copy.deepcopy(base)
+    mutate(d)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(d)
+    ((where, why),) = info.value.problems
+    assert where == key and why.startswith("unknown identifier"), (where, why)
+
+
 def test_all_problems_are_reported_together(base: dict[str, Any], tmp_path: Path) -> None:
     d = copy.deepcopy(base)
     d["plant"]["F"] = [[0.0, "y"], [0.0, 0.0]]

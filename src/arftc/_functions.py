@@ -57,6 +57,9 @@ class SymbolicFunction:
     parameters: Mapping[str, Any] = dataclass_field(default_factory=dict)
     """Named coefficients the expression strings may use (``a1``): numbers, or CasADi
     symbols when the function is built as part of a compiled loop (see :meth:`bind`)."""
+    scalar: bool = False
+    """One value (``spec`` a list of one entry), which ``field`` itself names: messages say
+    ``reference.expression``, not ``reference.expression[0]`` (no such index in files)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "parameters", dict(self.parameters))
@@ -107,11 +110,15 @@ class SymbolicFunction:
         out = ca.SX.zeros(rows, cols)
         for i in range(rows):
             if cols == 1:
-                out[i, 0] = _scalar(self.spec[i], env, args, f"{self.field}[{i}]")
+                out[i, 0] = _scalar(self.spec[i], env, args, self._entry(i))
             else:
                 for j in range(cols):
                     out[i, j] = _scalar(self.spec[i][j], env, args, f"{self.field}[{i}][{j}]")
         return out
+
+    def _entry(self, i: int) -> str:
+        """The key path of row ``i`` (the field itself for a scalar)."""
+        return self.field if self.scalar else f"{self.field}[{i}]"
 
     def numeric(self, *args: Any) -> np.ndarray:
         """Evaluate at numbers (via CasADi)."""
@@ -121,9 +128,7 @@ class SymbolicFunction:
         fn = ca.Function("f", syms, [self(*syms)])
         return np.array(fn(*[np.atleast_1d(np.asarray(a, dtype=float)) for a in args]))
 
-    def check_finite(
-        self, samples: dict[str, np.ndarray], where: str, *, scalar: bool = False
-    ) -> None:
+    def check_finite(self, samples: dict[str, np.ndarray], where: str) -> None:
         """Evaluate every entry on sample points; refuse one non-finite at all of them.
 
         Parameters
@@ -133,8 +138,6 @@ class SymbolicFunction:
             (size, N) for a vector one (all of the same N).
         where : str
             The sampled domain, for messages (``"y in [-10, 10]"``).
-        scalar : bool
-            The function is one value named by ``field`` itself (no ``[0]`` in messages).
 
         Raises
         ------
@@ -158,7 +161,7 @@ class SymbolicFunction:
             vals = np.array(fn.map(npts)(*cols)).reshape(rows * ncols, npts)
         for e in range(rows * ncols):
             i, j = divmod(e, ncols)
-            field = self.field if scalar else f"{self.field}[{i}]"
+            field = self._entry(i)
             field += f"[{j}]" if ncols > 1 else ""
             bad = ~np.isfinite(vals[e])
             if not bad.any():

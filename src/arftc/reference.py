@@ -195,10 +195,10 @@ class ExpressionReference(Reference):
     spec: Annotated[Expr, Field(alias="expression", description="y_r(t), an expression in t")]
 
     def __post_init__(self) -> None:  # (spec may be a callable: checked by its parse)
-        fn = SymbolicFunction([self.spec], (1, 1), ("t",), "reference.expression")
+        fn = SymbolicFunction([self.spec], (1, 1), ("t",), "reference.expression", scalar=True)
         object.__setattr__(self, "_fn", fn)
         fn(ca.SX.sym("t"))
-        fn.check_finite({"t": np.linspace(0.0, 100.0, 401)}, "t in [0, 100]", scalar=True)
+        fn.check_finite({"t": np.linspace(0.0, 100.0, 401)}, "t in [0, 100]")
 
     def expression(self, t: ca.SX) -> ca.SX:
         return self._fn(t)[0]  # type: ignore[attr-defined]

@@ -55,7 +55,7 @@ class DynamicGain:
 
     def __post_init__(self) -> None:
         check_fields(self, "dynamic_gain", skip=("gamma",))  # (a callable from Python)
-        fn = SymbolicFunction([self.gamma], (1, 1), ("y",), "dynamic_gain.gamma")
+        fn = SymbolicFunction([self.gamma], (1, 1), ("y",), "dynamic_gain.gamma", scalar=True)
         object.__setattr__(self, "_gamma_fn", fn)
         y = ca.SX.sym("y")
         g = ca.Function("g", [y], [fn(y)])

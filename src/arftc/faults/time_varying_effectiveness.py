@@ -59,12 +59,9 @@ class TimeVaryingEffectiveness(ActuatorFault):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        spec = SymbolicFunction([self.eta], (1, 1), ("t",), "fault.eta")
+        spec = SymbolicFunction([self.eta], (1, 1), ("t",), "fault.eta", scalar=True)
         t = ca.SX.sym("t")
-        try:
-            expr = spec(t)[0]
-        except ConfigError as exc:
-            raise ConfigError("fault.eta", exc.reason) from None
+        expr = spec(t)[0]
         fn = ca.Function("eta", [t], [expr])
         grid = np.linspace(self.onset, self.onset + self.horizon, SAMPLES)
         with np.errstate(all="ignore"):
