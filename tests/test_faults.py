@@ -291,11 +291,14 @@ def test_stuck_then_repaired_does_not_count():
 def test_duplicate_onset_on_one_actuator():
     faults = (
         LossOfEffectiveness(actuator=1, onset=10.0, eta=0.5),
+        stuck(),  # (the schedule sorts by onset: the key paths are the order given)
         StuckActuator(actuator=1, onset=10.0, value=1.0),
     )
     with pytest.raises(ConfigError) as exc:
         FaultSchedule(faults, 3)
-    assert exc.value.field == "faults"
+    # both named, the actuator numbered as files do
+    assert exc.value.field == "faults[2]"
+    assert exc.value.reason.startswith("same actuator (u_2) and onset (10 s) as faults[0]")
 
 
 def test_same_onset_on_different_actuators_is_fine():

@@ -404,7 +404,11 @@ CASES: list[tuple[str, Any, str]] = [
         _fault(type="stuck", actuator=2, onset=40.0, value=1.0),
         "faults",
     ),
-    ("two faults at one onset", _fault(**{**LOE, "actuator": 1, "onset": 30.0}), "faults"),
+    (
+        "two faults at one onset",
+        _fault(**{**LOE, "actuator": 1, "onset": 30.0}),
+        "faults[1]: same actuator (u_1) and onset (30 s) as faults[0]",
+    ),
     ("negative onset", _set("faults[0].onset", -1.0), "faults[0].onset"),
     ("non-minimum-phase B(s)", _third_order([[-1.0, 1.0], [1.0, 0.3]]), "plant.b"),
     ("zero leading gain", _set("plant.b", [[0.0, 0.3]]), "plant.b[0][0]"),

@@ -8,6 +8,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._fields import number
 from .._limits import check_limit
 from .._validation import ConfigError
 from .base import ActuatorEffect, ActuatorFault
@@ -49,9 +50,15 @@ class FaultSchedule:
                     f"faults[{j}].actuator",
                     f"actuator {f.actuator} does not exist (q = {self.q}, 0-based)",
                 )
-        seen = {(f.actuator, f.onset) for f in faults}
-        if len(seen) != len(faults):
-            raise ConfigError("faults", "two faults on one actuator at the same onset")
+        first: dict[tuple[int, float], int] = {}
+        for j, f in enumerate(faults):  # name both faults (actuators 1..q, as files count)
+            i = first.setdefault((f.actuator, f.onset), j)
+            if i != j:
+                raise ConfigError(
+                    f"faults[{j}]",
+                    f"same actuator (u_{f.actuator + 1}) and onset ({number(f.onset)} s) as "
+                    f"faults[{i}]: which of them would be in force is not defined",
+                )
         outside = []
         for j, f in enumerate(faults):
             try:
