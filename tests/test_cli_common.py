@@ -70,6 +70,25 @@ def test_usage_errors_exit_2():
     assert invoke("validate", "no-such-file.toml").exit_code == 2
 
 
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+@pytest.mark.parametrize(
+    ("args", "option", "bound"),
+    [
+        (["check", "paper-case2-v1", "--sample-rate"], "--sample-rate", " and >= 0"),
+        (["check", "paper-case2-v1", "--mu"], "--mu", " and > 0"),
+        (["check", "paper-case2-v1", "--run", "--t-final"], "--t-final", ""),
+        (["run", "paper-case2-v1", "--t-final"], "--t-final", ""),
+        (["reproduce", "--t-final"], "--t-final", " and > 0"),
+    ],
+)
+def test_a_float_option_refuses_nan_and_inf_before_any_work(args, option, bound, value, tmp_path):
+    # click's float takes them: --sample-rate nan became a FAIL finding "nan Hz"
+    res = invoke(*args, value, *(["--out", str(tmp_path / "never")] if args[0] != "check" else []))
+    assert res.exit_code == 2, res.output
+    assert res.stderr == f"error: {option}: must be finite{bound}, got {value}\n"
+    assert res.stdout == "" and not (tmp_path / "never").exists()
+
+
 def test_failed_simulation_exits_1_with_its_status_in_strict_json(tmp_path):
     # t_final < 5 s: the t >= 5 metrics are null (not NaN, which is not JSON)
     res = invoke(

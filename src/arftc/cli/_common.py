@@ -8,18 +8,20 @@ reaches the user without ``--debug``.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import traceback
 import warnings
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import click
 
+from .._fields import number
 from .._limits import DEFAULT_LIMITS, LIMITS_DOC, set_limit
 from .._validation import ConfigError
 from .._version import __version__
@@ -157,6 +159,38 @@ def _set_limits(ctx: click.Context, param: click.Parameter, values: tuple[str, .
                 param_hint="--limit",
             )
         set_limit(key.strip(), value)
+
+
+def finite(
+    *, gt: float | None = None, ge: float | None = None
+) -> Callable[[click.Context, click.Parameter, float | None], float | None]:
+    """The callback of a float option: exit 2 unless its value is finite (and > ``gt``,
+    >= ``ge``). Click's ``float`` takes ``nan`` and ``inf``, which no option means.
+
+    Parameters
+    ----------
+    gt, ge : float, optional
+        The open or closed lower bound.
+
+    Returns
+    -------
+    callable
+        ``callback(ctx, param, value)`` giving the value back (None: not given).
+    """
+
+    def check(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+        if value is None:
+            return None
+        ok = math.isfinite(value) and (gt is None or value > gt) and (ge is None or value >= ge)
+        if not ok:
+            bound = (
+                f" and > {gt:g}" if gt is not None else f" and >= {ge:g}" if ge is not None else ""
+            )
+            name = param.opts[0] if param.opts else str(param.name)
+            _fail(f"{name}: must be finite{bound}, got {number(value)}")
+        return value
+
+    return check
 
 
 EPILOG = (

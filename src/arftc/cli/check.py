@@ -17,6 +17,7 @@ from ..simulate.result import SUFFIXES, result_path
 from ._common import (
     _fail,
     clip,
+    finite,
     load_result_or_exit,
     load_scenario_or_exit,
     main,
@@ -74,16 +75,28 @@ def _parse_range(text: str | None) -> tuple[float, float] | None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable findings on stdout.")
 @click.option("--y-range", default=None, metavar="A,B", help="y range of the sect. 3.1 check.")
 @click.option(
-    "--mu", type=float, default=1.0, show_default=True, help="The analysis constant mu of eq. (19)."
+    "--mu",
+    type=float,
+    default=1.0,
+    show_default=True,
+    callback=finite(gt=0),
+    help="The analysis constant mu of eq. (19).",
 )
 @click.option(
     "--sample-rate",
     type=float,
     default=1000.0,
     show_default=True,
+    callback=finite(ge=0),
     help="Target sample rate (Hz) of a sampled controller; 0 for none.",
 )
-@click.option("--t-final", type=float, default=None, help="Override the horizon of --run (s).")
+@click.option(
+    "--t-final",
+    type=float,
+    default=None,
+    callback=finite(),
+    help="Override the horizon of --run (s).",
+)
 @sets_option
 def check_cmd(
     target: str,
@@ -107,10 +120,6 @@ def check_cmd(
     """
     from ..check import check_scenario, exit_code, findings_json, format_findings
 
-    if not mu > 0:
-        _fail(f"--mu: must be > 0, got {mu:g}")
-    if sample_rate < 0:
-        _fail(f"--sample-rate: must be >= 0, got {sample_rate:g}")
     yr = _parse_range(y_range)
     result = None
     rpath = _result_path(target)

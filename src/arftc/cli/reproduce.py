@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import main, parse_sets, user_errors
+from ._common import finite, main, parse_sets, user_errors
 
 
 @main.command()
@@ -18,6 +18,7 @@ from ._common import main, parse_sets, user_errors
     type=float,
     default=60.0,
     show_default=True,
+    callback=finite(gt=0),
     help="Horizon (s); the fault is at 30 s.",
 )
 @click.option(

@@ -16,6 +16,7 @@ from ..core.files import cannot_write, strict_json, write_text_atomic
 from ._common import (
     _fail,
     clip,
+    finite,
     load_scenario_or_exit,
     main,
     parse_sets,
@@ -52,7 +53,9 @@ def list_cmd() -> None:
     show_default=True,
     help="Directory for the result files and figure.",
 )
-@click.option("--t-final", type=float, default=None, help="Override the horizon (s).")
+@click.option(
+    "--t-final", type=float, default=None, callback=finite(), help="Override the horizon (s)."
+)
 @sets_option
 def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -> None:
     """Run SCENARIO (a built-in ID, see `arftc list`, or a .toml file) and write its results."""
