@@ -168,6 +168,25 @@ def test_a_run_that_logs_neither_z_nor_y_is_summarised_and_checked(tmp_path):
     assert "the run did not log y (see simulation.signals)" in checked.output
 
 
+@pytest.mark.parametrize("figure", [True, False])
+def test_a_run_with_no_result_formats_says_so(figure, tmp_path):
+    """outputs.formats = [] is valid (a figure alone, or the summary only): run printed
+    'wrote ' and nothing after it."""
+    out = tmp_path / "out"
+    res = invoke(
+        "run", "paper-case2-v1", "--t-final", "0.2", "--out", str(out),
+        "--set", "outputs.formats=[]", "--set", f"outputs.figure={str(figure).lower()}",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    last = res.stdout.strip().splitlines()[-1]
+    if figure:
+        figs = ", ".join(str(out / f"paper-case2-v1_figure.{x}") for x in ("png", "pdf"))
+        assert last == f"wrote {figs} (no result files: outputs.formats is empty)"
+    else:
+        assert last == "wrote no files (outputs.formats is empty and outputs.figure is false)"
+    assert sorted(p.suffix for p in out.iterdir()) == ([".pdf", ".png"] if figure else [])
+
+
 def test_python_dash_m_arftc_is_the_command():
     import subprocess
     import sys

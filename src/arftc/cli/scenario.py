@@ -74,8 +74,9 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
         _fail(str(exc))
         return
     _record_check(sc, result, findings)
+    formats = tuple(outputs.get("formats", DEFAULT_FORMATS))
     try:
-        files = result.save(outdir / sc.id, tuple(outputs.get("formats", DEFAULT_FORMATS)))
+        files = result.save(outdir / sc.id, formats)
     except OSError as exc:
         _fail(f"{clip(out)}: {cannot_write(exc)}")
         return
@@ -86,9 +87,19 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
         except Exception as exc:  # noqa: BLE001  (the results are written; the figure is extra)
             click.echo(clip(f"warning: figure not written ({type(exc).__name__}: {exc})"), err=True)
     _summary(sc.id, result)
-    click.echo(f"wrote {', '.join(str(f) for f in files)}")
+    click.echo(_wrote(files, formats, outputs.get("figure", True)))
     if not result.ok:
         sys.exit(1)
+
+
+def _wrote(files: list[Path], formats: tuple[str, ...], figure: bool) -> str:
+    """The last line of ``run``: the files written, and why there are no result files
+    (``outputs.formats = []`` is allowed: a figure alone, or only the summary)."""
+    listed = ", ".join(map(str, files))
+    if formats:
+        return f"wrote {listed}"
+    why = "outputs.formats is empty" + ("" if figure else " and outputs.figure is false")
+    return f"wrote {listed} (no result files: {why})" if files else f"wrote no files ({why})"
 
 
 @main.command()

@@ -294,7 +294,8 @@ class Outputs(BaseModel):
     Attributes
     ----------
     formats : list of {"npz", "mat", "csv", "json", "hdf5"}
-        The result files (all but HDF5 by default).
+        The result files (all but HDF5 by default); ``[]`` for none (the figure alone, or
+        only the summary printed).
     figure : bool
         A figure of the run as well.
     """
