@@ -655,10 +655,13 @@ def test_summarize_and_rerun_cli(reference, tmp_path):
 def test_rerun_into_an_out_that_cannot_be_a_directory_exits_2(reference, tmp_path):
     _, out = reference
     (tmp_path / "afile").write_text("")
-    for dest in (tmp_path / "afile" / "sub", Path("/dev/null")):
-        res = CliRunner().invoke(main, ["rerun", str(out), "0", "--out", str(dest)])
-        assert res.exit_code == 2, res.output  # was an internal error (exit 3) from mkdir
-        assert f"error: {dest}: cannot write the results: " in res.output
+    dest = tmp_path / "afile" / "sub"
+    res = CliRunner().invoke(main, ["rerun", str(out), "0", "--out", str(dest)])
+    assert res.exit_code == 2, res.output  # was an internal error (exit 3) from mkdir
+    assert f"error: {dest}: cannot write the results: " in res.output
+    res = CliRunner().invoke(main, ["rerun", str(out), "0", "--out", "/dev/null"])
+    assert res.exit_code == 2, res.output  # refused as a device before anything is tried
+    assert res.output == "error: --out /dev/null: is a device, not a directory\n"
 
 
 def test_robustness_family_end_to_end(tmp_path):

@@ -144,12 +144,16 @@ OUTS = {
 @pytest.mark.parametrize("where", ["under a file", "a device"])
 def test_an_out_that_cannot_be_a_directory_is_bad_input(name, where, tmp_path):
     """--out under a regular file, or /dev/null: one line, exit 2 (campaign and reproduce
-    were internal errors, exit 3, from mkdir; rerun: tests/test_campaign.py)."""
+    were internal errors, exit 3, from mkdir; rerun: tests/test_campaign.py). A device is
+    refused as one before anything is tried (run said "File exists")."""
     (tmp_path / "afile").write_text("")
     out = str(tmp_path / "afile" / "sub") if where == "under a file" else "/dev/null"
     res = invoke(*OUTS[name], "--out", out)
     assert res.exit_code == 2, res.output
-    assert f"error: {out}: cannot write the results: " in res.output, res.output
+    if where == "a device":
+        assert res.output == "error: --out /dev/null: is a device, not a directory\n"
+    else:
+        assert f"error: {out}: cannot write the results: " in res.output, res.output
     assert "internal error" not in res.output
 
 

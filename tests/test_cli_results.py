@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import h5py
 import numpy as np
@@ -184,6 +185,25 @@ def test_run_export_and_plot_of_a_scenario_whose_id_holds_a_dot(tmp_path):
     assert res.exit_code == 0, res.output
     assert res.output.strip() == f"wrote {out / 'case.2_plot.png'}, {out / 'case.2_plot.pdf'}"
     assert (out / "case.2_plot.png").exists() and (out / "case.2_plot.pdf").exists()
+
+
+@pytest.mark.parametrize("command", ["export", "plot"])
+def test_an_out_that_is_a_device_or_a_pipe_is_refused(command, saved, tmp_path, monkeypatch):
+    """--out /dev/null was taken as a path stem: 'wrote /dev/null.csv'. A named pipe, and a
+    path the device check is told is a device, stand in for /dev (never written here)."""
+    import arftc.core.files as files
+
+    d, _ = saved
+    fake, fifo = tmp_path / "null", tmp_path / "fifo"
+    os.mkfifo(fifo)
+    real = files.special_kind
+    monkeypatch.setattr(files, "special_kind", lambda p: "a device" if p == str(fake) else real(p))
+    args = [command, str(d / "run"), *(["--format", "csv"] if command == "export" else [])]
+    for out, kind in ((fake, "a device"), (fifo, "a named pipe")):
+        res = CliRunner().invoke(main, [*args, "--out", str(out)])
+        assert res.exit_code == 2, res.output
+        assert res.stderr == f"error: --out {out}: is {kind}, not a directory or a path\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo"]
 
 
 def test_out_may_be_a_directory(saved, tmp_path):

@@ -104,6 +104,23 @@ def test_check_writable(tmp_path):
         check_writable(tmp_path / "file" / "sub")
 
 
+def test_a_pipe_or_file_is_no_output_directory_and_a_pipe_no_output_file(tmp_path):
+    # a file renamed over a device would replace it (as root: /dev/null for everyone);
+    # a named pipe stands in for one here
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(OSError) as info:
+        with atomic_path(fifo) as tmp:
+            tmp.write_text("x")
+    assert info.value.strerror == "is a named pipe, not a file" and fifo.is_fifo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo"]
+    (tmp_path / "file").write_text("")
+    for where, kind in ((fifo, "a named pipe"), (tmp_path / "file", "a file")):
+        with pytest.raises(NotADirectoryError) as info:
+            check_writable(where)
+        assert info.value.strerror == f"is {kind}, not a directory"  # (mkdir: "File exists")
+
+
 def test_kill_9_during_run_leaves_no_partial_result_and_a_rerun_completes(tmp_path):
     out = tmp_path / "out"
     args = ("run", "paper-case1-v1", "--t-final", "1", "--out", str(out))

@@ -269,6 +269,34 @@ def load_scenario_or_exit(
         return load_scenario(target, overrides)
 
 
+def usable_out(what: str) -> Callable[[click.Context, click.Parameter, Any], Any]:
+    """The callback of an ``--out`` option: exit 2 if it names a device, a named pipe or a
+    socket (``--out /dev/null``), before any work. A file renamed over one would replace
+    it, a path stem next to it would write ``/dev/null.csv``, and ``mkdir`` says "File
+    exists" of it.
+
+    Parameters
+    ----------
+    what : str
+        What ``--out`` should be (``"a directory"``, ``"a file"``), for the message.
+
+    Returns
+    -------
+    callable
+        ``callback(ctx, param, value)`` giving the value back.
+    """
+
+    def check(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+        from ..core.files import special_kind
+
+        if value is not None and (kind := special_kind(value)):
+            name = param.opts[0] if param.opts else str(param.name)
+            _fail(f"{name} {clip(str(value))}: is {kind}, not {what}")
+        return value
+
+    return check
+
+
 def writable_dir_or_exit(out: str | Path) -> None:
     """Exit 2 unless files can be written in the directory ``out`` (created if missing).
 

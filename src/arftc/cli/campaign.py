@@ -8,7 +8,15 @@ from pathlib import Path
 import click
 
 from ..campaign.store import StoreError
-from ._common import _fail, main, parse_sets, sets_option, user_errors, writable_dir_or_exit
+from ._common import (
+    _fail,
+    main,
+    parse_sets,
+    sets_option,
+    usable_out,
+    user_errors,
+    writable_dir_or_exit,
+)
 
 # ---------------------------------------------------------------------------------------------
 # Campaigns (arftc.campaign): campaign, summarize, rerun
@@ -38,6 +46,7 @@ from ._common import _fail, main, parse_sets, sets_option, user_errors, writable
     "out",
     type=click.Path(file_okay=False),
     default=None,
+    callback=usable_out("a directory"),
     help="Campaign directory (store, plots, summary.md); default campaigns/<name>.",
 )
 @click.option(
@@ -125,6 +134,7 @@ def summarize(directory: str, no_plots: bool) -> None:
     "out",
     type=click.Path(file_okay=False),
     default=None,
+    callback=usable_out("a directory"),
     help="Directory for the result files (default DIRECTORY/reruns).",
 )
 def rerun(directory: str, run_id: int, variants: tuple[str, ...], out: str | None) -> None:

@@ -6,12 +6,17 @@ from pathlib import Path
 
 import click
 
-from ._common import finite, main, parse_sets, user_errors
+from ._common import finite, main, parse_sets, usable_out, user_errors
 
 
 @main.command()
 @click.option(
-    "--out", "out", type=click.Path(file_okay=False), default="results", show_default=True
+    "--out",
+    "out",
+    type=click.Path(file_okay=False),
+    default="results",
+    show_default=True,
+    callback=usable_out("a directory"),
 )
 @click.option(
     "--t-final",

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..simulate.result import FORMATS, result_base
-from ._common import _fail, clip, load_result_or_exit, main
+from ._common import _fail, clip, load_result_or_exit, main, usable_out
 
 
 @main.command()
@@ -25,6 +25,7 @@ from ._common import _fail, clip, load_result_or_exit, main
     "--out",
     type=click.Path(),
     default=None,
+    callback=usable_out("a directory or a path"),
     help="Output path without suffix, or a directory (the result's name in it).",
 )
 def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
@@ -52,6 +53,7 @@ def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     "--out",
     type=click.Path(),
     default=None,
+    callback=usable_out("a directory or a path"),
     help="Figure path (.png/.pdf; both if no suffix), or a directory (NAME_plot in it).",
 )
 def plot(result: str, signals: str, out: str | None) -> None:

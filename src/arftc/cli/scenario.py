@@ -21,6 +21,7 @@ from ._common import (
     main,
     parse_sets,
     sets_option,
+    usable_out,
     user_errors,
     writable_dir_or_exit,
 )
@@ -51,6 +52,7 @@ def list_cmd() -> None:
     type=click.Path(file_okay=False),
     default="results",
     show_default=True,
+    callback=usable_out("a directory"),
     help="Directory for the result files and figure.",
 )
 @click.option(
@@ -109,6 +111,7 @@ def _wrote(files: list[Path], formats: tuple[str, ...], figure: bool) -> str:
     "out",
     type=click.Path(dir_okay=False),
     default=None,
+    callback=usable_out("a file"),
     help="Write the TOML to this file instead of stdout.",
 )
 @sets_option
@@ -186,7 +189,13 @@ _LOADERS: dict[str, tuple[str, Callable[[str, dict[str, Any]], Any]]] = {
 @click.argument(
     "kind", type=click.Choice(["scenario", "campaign", "tune", "compare"]), default="scenario"
 )
-@click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write to this file.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    callback=usable_out("a file"),
+    help="Write to this file.",
+)
 def schema(kind: str, out: str | None) -> None:
     """Print the JSON Schema of scenario (default), campaign, tuning or comparison files, for
     editors (see docs/scenarios.md)."""

@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-from ._common import _fail, main, parse_sets, sets_option, user_errors
+from ._common import _fail, main, parse_sets, sets_option, usable_out, user_errors
 
 
 def study_options(table: str) -> Callable[[Any], Any]:
@@ -20,6 +20,7 @@ def study_options(table: str) -> Callable[[Any], Any]:
             (
                 click.argument("spec_file", type=click.Path(dir_okay=False)),
                 click.option("--out", required=True, type=click.Path(file_okay=False),
+                             callback=usable_out("a directory"),
                              help="Output directory (the studies, resumable)."),
                 click.option("--workers", type=click.IntRange(1, 256), default=1,
                              show_default=True),

@@ -11,9 +11,11 @@ later ``tune``) goes through :func:`atomic_path` or :func:`write_text_atomic`.
 from __future__ import annotations
 
 import enum
+import errno
 import gc
 import json
 import os
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,6 +31,7 @@ __all__ = [
     "collector_paused",
     "load_json",
     "partial_files",
+    "special_kind",
     "strict_json",
     "write_json_atomic",
     "write_text_atomic",
@@ -54,6 +57,35 @@ def partial_files(final: str | Path) -> list[Path]:
     return sorted(p.parent.glob(f".{p.stem}{_PART}*{p.suffix}"))
 
 
+def special_kind(path: str | Path) -> str | None:
+    """What ``path`` is if it exists and is neither a directory nor a regular file (``"a
+    device"``, ``"a named pipe"``, ``"a socket"``), else None. Links are followed.
+
+    An output path of that kind is refused: a file renamed over it would replace the
+    device (``/dev/null``) for every process, and a path stem next to it would write
+    ``/dev/null.csv``.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    str or None
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):  # absent, unreachable, or no path (a NUL byte)
+        return None
+    if stat.S_ISDIR(mode) or stat.S_ISREG(mode):
+        return None
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISFIFO(mode):
+        return "a named pipe"
+    return "a socket" if stat.S_ISSOCK(mode) else "a special file"
+
+
 @contextmanager
 def atomic_path(final: str | Path) -> Iterator[Path]:
     """A temporary path to write ``final`` to; renamed onto ``final`` if the block succeeds.
@@ -74,6 +106,8 @@ def atomic_path(final: str | Path) -> Iterator[Path]:
         Where to write.
     """
     p = Path(final)
+    if kind := special_kind(p):  # (renamed over, a device would be gone for everyone)
+        raise FileExistsError(errno.EEXIST, f"is {kind}, not a file", str(p))
     for old in partial_files(p):  # a killed writer's leftovers
         old.unlink(missing_ok=True)
     tmp = p.with_name(f".{p.stem}{_PART}{os.getpid()}{p.suffix}")
@@ -116,6 +150,9 @@ def check_writable(directory: str | Path) -> None:
     directory : str or Path
     """
     d = Path(directory)
+    kind = special_kind(d) or ("a file" if d.is_file() else None)
+    if kind:  # (mkdir's reason for these is "File exists")
+        raise NotADirectoryError(errno.ENOTDIR, f"is {kind}, not a directory", str(d))
     d.mkdir(parents=True, exist_ok=True)
     probe = d / f".arftc-write-test-{os.getpid()}"
     with open(probe, "w") as fh:
