@@ -220,6 +220,53 @@ def test_cli_check_json_and_exit_codes():
     assert cli("check", "paper-case2-v1", "--mu", "0").exit_code == 2
 
 
+@pytest.fixture(scope="module")
+def case2_run(tmp_path_factory):
+    """A saved run of paper-case2-v1 (n = 2, rho = 2, q = 2)."""
+    d = tmp_path_factory.mktemp("case2")
+    get_builtin("paper-case2-v1").run(options={"t_final": 0.5}).save(d / "run", ("npz",))
+    return str(d / "run.npz")
+
+
+def test_a_result_of_another_loop_is_refused_and_another_id_warned_of(case2_run):
+    """A run of an n = 2 scenario was checked as one of an n = 3 scenario: PASS findings
+    about numbers of another loop."""
+    where = f"--result {case2_run}"
+    r = cli("check", "gallery-third-order-v1", "--result", case2_run)
+    assert r.exit_code == 2 and r.stdout == "", r.output
+    assert r.stderr.splitlines() == [
+        f"error: {where}: a run of paper-case2-v1, not a run of gallery-third-order-v1's loop",
+        f"error: {where}: plant.n: 2 in the run, 3 in the scenario",
+        f"error: {where}: plant.rho: 2 in the run, 3 in the scenario",
+    ]
+    grid = "{low = -4.0, high = 4.0, nodes = 5}"  # the same plant, fewer RBF weights
+    r = cli(
+        "check",
+        "paper-case2-v1",
+        "--set",
+        f"controller.rbf=[{grid}, {grid}]",
+        "--result",
+        case2_run,
+    )
+    assert r.exit_code == 2, r.output
+    assert f"error: {where}: state.theta_hat: 55 entries in the run's state, 15 entries" in r.stderr
+    with pytest.raises(ValueError, match="no run of scenario gallery-third-order-v1: plant.n"):
+        from arftc.simulate.result import Result
+
+        check_scenario(get_builtin("gallery-third-order-v1"), Result.load(case2_run))
+    # the same loop under another ID and faults: checked, with warnings (documented in --help)
+    r = cli("check", "paper-case1-v1", "--result", case2_run)
+    assert r.exit_code in (0, 1) and "PASS" in r.stdout, r.output
+    assert r.stderr.splitlines() == [
+        f"warning: {where}: a run of paper-case2-v1, checked as one of paper-case1-v1",
+        f"warning: {where}: its faults differ from paper-case1-v1's "
+        "(the findings of the run describe the run)",
+    ]
+    assert cli("check", "paper-case2-v1", "--result", case2_run).stderr == ""
+    told = "a run under another scenario ID or with other constants is checked, with a warning"
+    assert told in " ".join(cli("check", "--help").output.split())
+
+
 @pytest.mark.parametrize("y_range", ["0,inf", "-inf,0", "-1e308,1e308"])
 def test_a_y_range_without_a_finite_width_exits_2(y_range):
     """Sampled by the checks: inf or an overflowing width was a LinAlgError (exit 3)."""

@@ -21,6 +21,7 @@ __all__ = [
     "exit_code",
     "findings_json",
     "format_findings",
+    "result_mismatches",
     "static_findings",
 ]
 
@@ -85,6 +86,65 @@ def static_findings(
     return out
 
 
+def result_mismatches(scenario: Any, result: Any) -> list[tuple[str, str]]:
+    """Why ``result`` is no run of ``scenario``'s loop, as ``(key, reason)`` pairs (empty:
+    it may be): the plant's ``n``, ``rho`` and ``q``, the controller's type, the state's
+    blocks and each logged signal's size, the run's against the scenario's.
+
+    The checks of a run read its signals with the scenario's loop: a run of another loop
+    gives findings about numbers that mean something else (a PASS of its y range), or
+    none at all. Constants (and the scenario's ID) may differ: a run of the same loop.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    result : Result
+
+    Returns
+    -------
+    list of (str, str)
+    """
+    import numpy as np
+
+    def table(v: Any) -> dict[str, Any]:  # (a damaged or foreign result: no table)
+        return v if isinstance(v, dict) else {}
+
+    cfg = table(result.config)
+    out: list[tuple[str, str]] = []
+    run_plant, run_ctrl = table(cfg.get("plant")), table(cfg.get("controller"))
+    for k in ("n", "rho", "q"):
+        have, want = run_plant.get(k), getattr(scenario.plant, k)
+        if have != want:
+            out.append((f"plant.{k}", f"{have} in the run, {want} in the scenario"))
+    ctrl = table(scenario.config().get("controller")).get("type")
+    if run_ctrl.get("type") != ctrl:
+        out.append(
+            ("controller.type", f"{run_ctrl.get('type')} in the run, {ctrl} in the scenario")
+        )
+    if out:  # (the loop's signals then differ as well: these say why)
+        return out
+    loop, q = scenario.loop, scenario.plant.q
+    blocks = {k: s.stop - s.start for k, s in loop.layout.slices().items()}
+    ran = table(result.meta.get("state_blocks"))  # (absent from old results: not compared)
+    ran = {
+        k: v[1] - v[0]
+        for k, v in ran.items()
+        if isinstance(v, list) and len(v) == 2 and all(type(i) is int for i in v)
+    }
+    for k in dict.fromkeys([*ran, *blocks]) if ran else ():
+        if ran.get(k) != blocks.get(k):
+            have, want = (f"{v} entries" if v else "none" for v in (ran.get(k), blocks.get(k)))
+            out.append((f"state.{k}", f"{have} in the run's state, {want} in the scenario's loop"))
+    sizes = dict(loop.signal_sizes) | {k: r * c for k, (r, c) in loop.layout.blocks}
+    sizes |= {"fault_mode": q, "y_meas": 1, "u_cmd": q, "saturated": q}  # (sampled runs)
+    for name, v in result.signals.items():
+        got = int(np.prod(np.shape(v)[1:], dtype=int))
+        if name in sizes and got != sizes[name] and f"state.{name}" not in dict(out):
+            why = f"{got} entries in the run, {sizes[name]} in the scenario's loop"
+            out.append((f"signals.{name}", why))
+    return out
+
+
 def check_scenario(
     scenario: Any,
     result: Any | None = None,
@@ -94,7 +154,18 @@ def check_scenario(
     confirm: bool = False,
     sample_rate: float | None = 1000.0,
 ) -> list[Finding]:
-    """Every check: the static ones, and those of a run when ``result`` is given."""
+    """Every check: the static ones, and those of a run when ``result`` is given.
+
+    Raises
+    ------
+    ValueError
+        If ``result`` is no run of ``scenario``'s loop (:func:`result_mismatches`).
+    """
+    if result is not None and (bad := result_mismatches(scenario, result)):
+        raise ValueError(
+            f"the result is no run of scenario {scenario.id}: "
+            + "; ".join(f"{k}: {why}" for k, why in bad)
+        )
     out = static_findings(scenario, y_range=y_range, mu=mu, result=result)
     out.append(check_rbf_domain(scenario.controller, result))
     out += check_sampled(scenario, result, confirm=confirm, sample_rate=sample_rate)

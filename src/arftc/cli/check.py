@@ -9,6 +9,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -23,6 +24,10 @@ from ._common import (
     main,
     sets_option,
 )
+
+if TYPE_CHECKING:
+    from ..scenarios.scenario import Scenario
+    from ..simulate.result import Result
 
 
 def _result_path(target: str) -> Path | None:
@@ -56,6 +61,42 @@ def _parse_range(text: str | None) -> tuple[float, float] | None:
     return a, b
 
 
+_PARTS = ("plant", "controller", "faults", "reference", "x0", "implementation")
+"""The parts of a scenario whose differences from a run's are warned of."""
+
+
+def _a_run_of_or_exit(sc: Scenario, result: Result, where: str) -> None:
+    """Exit 2 unless ``result`` is a run of ``sc``'s loop; warn of another ID or constants.
+
+    Another loop's run is checked as if it were one of ``sc`` (``arftc check`` of an n = 3
+    scenario reported PASS findings on an n = 2 run): an error. The same loop under another
+    ID (a renamed file, ``--set id=...``) or with other constants (checking a new design
+    against an old run) can be meant: a warning.
+    """
+    from ..check import result_mismatches
+    from ..core.files import json_ready
+
+    sid = result.config.get("id")
+    bad = result_mismatches(sc, result)
+    if bad:
+        lines = [f"{where}: a run of {sid}, not a run of {sc.id}'s loop"]
+        _fail("\n".join(lines + [f"{where}: {key}: {why}" for key, why in bad]))
+
+    def plain(v: object) -> str:
+        return json.dumps(json_ready(v), sort_keys=True, default=str)
+
+    cfg = sc.config()
+    differ = [k for k in _PARTS if plain(cfg.get(k)) != plain(result.config.get(k))]
+    if sid != sc.id:
+        click.echo(f"warning: {where}: a run of {sid}, checked as one of {sc.id}", err=True)
+    if differ:
+        click.echo(
+            f"warning: {where}: its {', '.join(differ)} differ from {sc.id}'s "
+            "(the findings of the run describe the run)",
+            err=True,
+        )
+
+
 @main.command("check")
 @click.argument("target")
 @click.option("--run", "do_run", is_flag=True, help="Simulate the scenario and check the run too.")
@@ -64,7 +105,10 @@ def _parse_range(text: str | None) -> tuple[float, float] | None:
     "result_path",
     type=click.Path(),
     default=None,
-    help="A saved result (.npz or its directory) of SCENARIO to check against.",
+    help="A saved result (.npz or its directory) of TARGET to check against. It must be a "
+    "run of TARGET's loop (the plant's n, rho and q, the controller's type, the state's "
+    "blocks and the signals' sizes the same), else exit 2; a run under another scenario ID "
+    "or with other constants is checked, with a warning naming the difference.",
 )
 @click.option(
     "--confirm",
@@ -116,7 +160,9 @@ def check_cmd(
     Prints PASS / FAIL / UNKNOWN with the numbers for the dynamic-gain condition of
     sect. 3.1, Assumptions 1-3, the RBF set against the run's y, and the linearised loop
     along the run with its largest stable sample period. Exit 0: every finding PASS or
-    UNKNOWN; 1: at least one FAIL; 2: bad input.
+    UNKNOWN; 1: at least one FAIL; 2: bad input, such as a --result that is no run of
+    TARGET's loop (a run of the same loop under another ID or with other constants is
+    checked, with a warning).
     """
     from ..check import check_scenario, exit_code, findings_json, format_findings
 
@@ -138,6 +184,7 @@ def check_cmd(
             _fail(f"{clip(target)}: the result's recorded overrides are not a table")
         extra = dict(overrides)
         sc = load_scenario_or_exit(sid, sets, extra)
+        _a_run_of_or_exit(sc, result, clip(target))  # (--set may have changed its loop)
     else:
         extra = {} if t_final is None else {"simulation.t_final": t_final}
         sc = load_scenario_or_exit(target, sets, extra)
@@ -146,6 +193,7 @@ def check_cmd(
             if rp is None:
                 _fail(f"--result: {clip(result_path)}: no result (.npz) there")
             result = load_result_or_exit(rp)
+            _a_run_of_or_exit(sc, result, f"--result {clip(result_path)}")
     if do_run:
         if not as_json:
             click.echo(f"running {sc.id} (t_final = {sc.options.t_final:g} s) ...", err=True)
