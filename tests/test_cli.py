@@ -144,12 +144,16 @@ OUTS = {
 @pytest.mark.parametrize("where", ["under a file", "a device"])
 def test_an_out_that_cannot_be_a_directory_is_bad_input(name, where, tmp_path):
     """--out under a regular file, or /dev/null: one line, exit 2 (campaign and reproduce
-    were internal errors, exit 3, from mkdir; rerun: tests/test_campaign.py)."""
+    were internal errors, exit 3, from mkdir; rerun: tests/test_campaign.py). A device is
+    refused as one before anything is tried (run said "File exists")."""
     (tmp_path / "afile").write_text("")
     out = str(tmp_path / "afile" / "sub") if where == "under a file" else "/dev/null"
     res = invoke(*OUTS[name], "--out", out)
     assert res.exit_code == 2, res.output
-    assert f"error: {out}: cannot write the results: " in res.output, res.output
+    if where == "a device":
+        assert res.output == "error: --out /dev/null: is a device, not a directory\n"
+    else:
+        assert f"error: {out}: cannot write the results: " in res.output, res.output
     assert "internal error" not in res.output
 
 
@@ -166,6 +170,25 @@ def test_a_run_that_logs_neither_z_nor_y_is_summarised_and_checked(tmp_path):
     checked = invoke("check", str(out / "paper-case2-v1.npz"))
     assert checked.exit_code in (0, 1), checked.output
     assert "the run did not log y (see simulation.signals)" in checked.output
+
+
+@pytest.mark.parametrize("figure", [True, False])
+def test_a_run_with_no_result_formats_says_so(figure, tmp_path):
+    """outputs.formats = [] is valid (a figure alone, or the summary only): run printed
+    'wrote ' and nothing after it."""
+    out = tmp_path / "out"
+    res = invoke(
+        "run", "paper-case2-v1", "--t-final", "0.2", "--out", str(out),
+        "--set", "outputs.formats=[]", "--set", f"outputs.figure={str(figure).lower()}",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    last = res.stdout.strip().splitlines()[-1]
+    if figure:
+        figs = ", ".join(str(out / f"paper-case2-v1_figure.{x}") for x in ("png", "pdf"))
+        assert last == f"wrote {figs} (no result files: outputs.formats is empty)"
+    else:
+        assert last == "wrote no files (outputs.formats is empty and outputs.figure is false)"
+    assert sorted(p.suffix for p in out.iterdir()) == ([".pdf", ".png"] if figure else [])
 
 
 def test_python_dash_m_arftc_is_the_command():

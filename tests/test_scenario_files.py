@@ -404,7 +404,11 @@ CASES: list[tuple[str, Any, str]] = [
         _fault(type="stuck", actuator=2, onset=40.0, value=1.0),
         "faults",
     ),
-    ("two faults at one onset", _fault(**{**LOE, "actuator": 1, "onset": 30.0}), "faults"),
+    (
+        "two faults at one onset",
+        _fault(**{**LOE, "actuator": 1, "onset": 30.0}),
+        "faults[1]: same actuator (u_1) and onset (30 s) as faults[0]",
+    ),
     ("negative onset", _set("faults[0].onset", -1.0), "faults[0].onset"),
     ("non-minimum-phase B(s)", _third_order([[-1.0, 1.0], [1.0, 0.3]]), "plant.b"),
     ("zero leading gain", _set("plant.b", [[0.0, 0.3]]), "plant.b[0][0]"),
@@ -536,6 +540,33 @@ def _assert_refused(path: Path, key: str, tmp_path: Path) -> None:
         assert f"{path}: {key}" in res.output, res.output
         assert "ok:" not in res.output
     assert not outdir.exists()  # refused before any simulation
+
+
+@pytest.mark.parametrize(
+    ("mutate", "key"),
+    [
+        (_set("reference", {"type": "expression", "expression": "y"}), "reference.expression"),
+        (_set("controller.dynamic_gain.gamma", "t"), "controller.dynamic_gain.gamma"),
+        (
+            _set(
+                "faults",
+                [{"type": "time_varying_effectiveness", "actuator": 1, "onset": 1.0, "eta": "y"}],
+            ),
+            "faults[0].eta",
+        ),
+    ],
+    ids=["reference", "gamma", "eta"],
+)
+def test_a_scalar_expression_is_named_without_an_index(
+    mutate: Any, key: str, base: dict[str, Any]
+) -> None:
+    # one expression string, not an array: its key path has no [0] (no such entry in files)
+    d = copy.deepcopy(base)
+    mutate(d)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(d)
+    ((where, why),) = info.value.problems
+    assert where == key and why.startswith("unknown identifier"), (where, why)
 
 
 def test_all_problems_are_reported_together(base: dict[str, Any], tmp_path: Path) -> None:

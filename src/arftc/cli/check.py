@@ -9,6 +9,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -17,11 +18,16 @@ from ..simulate.result import SUFFIXES, result_path
 from ._common import (
     _fail,
     clip,
+    finite,
     load_result_or_exit,
     load_scenario_or_exit,
     main,
     sets_option,
 )
+
+if TYPE_CHECKING:
+    from ..scenarios.scenario import Scenario
+    from ..simulate.result import Result
 
 
 def _result_path(target: str) -> Path | None:
@@ -55,6 +61,42 @@ def _parse_range(text: str | None) -> tuple[float, float] | None:
     return a, b
 
 
+_PARTS = ("plant", "controller", "faults", "reference", "x0", "implementation")
+"""The parts of a scenario whose differences from a run's are warned of."""
+
+
+def _a_run_of_or_exit(sc: Scenario, result: Result, where: str) -> None:
+    """Exit 2 unless ``result`` is a run of ``sc``'s loop; warn of another ID or constants.
+
+    Another loop's run is checked as if it were one of ``sc`` (``arftc check`` of an n = 3
+    scenario reported PASS findings on an n = 2 run): an error. The same loop under another
+    ID (a renamed file, ``--set id=...``) or with other constants (checking a new design
+    against an old run) can be meant: a warning.
+    """
+    from ..check import result_mismatches
+    from ..core.files import json_ready
+
+    sid = result.config.get("id")
+    bad = result_mismatches(sc, result)
+    if bad:
+        lines = [f"{where}: a run of {sid}, not a run of {sc.id}'s loop"]
+        _fail("\n".join(lines + [f"{where}: {key}: {why}" for key, why in bad]))
+
+    def plain(v: object) -> str:
+        return json.dumps(json_ready(v), sort_keys=True, default=str)
+
+    cfg = sc.config()
+    differ = [k for k in _PARTS if plain(cfg.get(k)) != plain(result.config.get(k))]
+    if sid != sc.id:
+        click.echo(f"warning: {where}: a run of {sid}, checked as one of {sc.id}", err=True)
+    if differ:
+        click.echo(
+            f"warning: {where}: its {', '.join(differ)} differ from {sc.id}'s "
+            "(the findings of the run describe the run)",
+            err=True,
+        )
+
+
 @main.command("check")
 @click.argument("target")
 @click.option("--run", "do_run", is_flag=True, help="Simulate the scenario and check the run too.")
@@ -63,7 +105,10 @@ def _parse_range(text: str | None) -> tuple[float, float] | None:
     "result_path",
     type=click.Path(),
     default=None,
-    help="A saved result (.npz or its directory) of SCENARIO to check against.",
+    help="A saved result (.npz or its directory) of TARGET to check against. It must be a "
+    "run of TARGET's loop (the plant's n, rho and q, the controller's type, the state's "
+    "blocks and the signals' sizes the same), else exit 2; a run under another scenario ID "
+    "or with other constants is checked, with a warning naming the difference.",
 )
 @click.option(
     "--confirm",
@@ -74,16 +119,28 @@ def _parse_range(text: str | None) -> tuple[float, float] | None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable findings on stdout.")
 @click.option("--y-range", default=None, metavar="A,B", help="y range of the sect. 3.1 check.")
 @click.option(
-    "--mu", type=float, default=1.0, show_default=True, help="The analysis constant mu of eq. (19)."
+    "--mu",
+    type=float,
+    default=1.0,
+    show_default=True,
+    callback=finite(gt=0),
+    help="The analysis constant mu of eq. (19).",
 )
 @click.option(
     "--sample-rate",
     type=float,
     default=1000.0,
     show_default=True,
+    callback=finite(ge=0),
     help="Target sample rate (Hz) of a sampled controller; 0 for none.",
 )
-@click.option("--t-final", type=float, default=None, help="Override the horizon of --run (s).")
+@click.option(
+    "--t-final",
+    type=float,
+    default=None,
+    callback=finite(),
+    help="Override the horizon of --run (s).",
+)
 @sets_option
 def check_cmd(
     target: str,
@@ -103,14 +160,12 @@ def check_cmd(
     Prints PASS / FAIL / UNKNOWN with the numbers for the dynamic-gain condition of
     sect. 3.1, Assumptions 1-3, the RBF set against the run's y, and the linearised loop
     along the run with its largest stable sample period. Exit 0: every finding PASS or
-    UNKNOWN; 1: at least one FAIL; 2: bad input.
+    UNKNOWN; 1: at least one FAIL; 2: bad input, such as a --result that is no run of
+    TARGET's loop (a run of the same loop under another ID or with other constants is
+    checked, with a warning).
     """
     from ..check import check_scenario, exit_code, findings_json, format_findings
 
-    if not mu > 0:
-        _fail(f"--mu: must be > 0, got {mu:g}")
-    if sample_rate < 0:
-        _fail(f"--sample-rate: must be >= 0, got {sample_rate:g}")
     yr = _parse_range(y_range)
     result = None
     rpath = _result_path(target)
@@ -129,6 +184,7 @@ def check_cmd(
             _fail(f"{clip(target)}: the result's recorded overrides are not a table")
         extra = dict(overrides)
         sc = load_scenario_or_exit(sid, sets, extra)
+        _a_run_of_or_exit(sc, result, clip(target))  # (--set may have changed its loop)
     else:
         extra = {} if t_final is None else {"simulation.t_final": t_final}
         sc = load_scenario_or_exit(target, sets, extra)
@@ -137,6 +193,7 @@ def check_cmd(
             if rp is None:
                 _fail(f"--result: {clip(result_path)}: no result (.npz) there")
             result = load_result_or_exit(rp)
+            _a_run_of_or_exit(sc, result, f"--result {clip(result_path)}")
     if do_run:
         if not as_json:
             click.echo(f"running {sc.id} (t_final = {sc.options.t_final:g} s) ...", err=True)

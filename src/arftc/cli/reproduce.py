@@ -6,18 +6,24 @@ from pathlib import Path
 
 import click
 
-from ._common import main, parse_sets, user_errors
+from ._common import finite, main, parse_sets, usable_out, user_errors
 
 
 @main.command()
 @click.option(
-    "--out", "out", type=click.Path(file_okay=False), default="results", show_default=True
+    "--out",
+    "out",
+    type=click.Path(file_okay=False),
+    default="results",
+    show_default=True,
+    callback=usable_out("a directory"),
 )
 @click.option(
     "--t-final",
     type=float,
     default=60.0,
     show_default=True,
+    callback=finite(gt=0),
     help="Horizon (s); the fault is at 30 s.",
 )
 @click.option(

@@ -16,10 +16,12 @@ from ..core.files import cannot_write, strict_json, write_text_atomic
 from ._common import (
     _fail,
     clip,
+    finite,
     load_scenario_or_exit,
     main,
     parse_sets,
     sets_option,
+    usable_out,
     user_errors,
     writable_dir_or_exit,
 )
@@ -50,9 +52,12 @@ def list_cmd() -> None:
     type=click.Path(file_okay=False),
     default="results",
     show_default=True,
+    callback=usable_out("a directory"),
     help="Directory for the result files and figure.",
 )
-@click.option("--t-final", type=float, default=None, help="Override the horizon (s).")
+@click.option(
+    "--t-final", type=float, default=None, callback=finite(), help="Override the horizon (s)."
+)
 @sets_option
 def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -> None:
     """Run SCENARIO (a built-in ID, see `arftc list`, or a .toml file) and write its results."""
@@ -71,8 +76,9 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
         _fail(str(exc))
         return
     _record_check(sc, result, findings)
+    formats = tuple(outputs.get("formats", DEFAULT_FORMATS))
     try:
-        files = result.save(outdir / sc.id, tuple(outputs.get("formats", DEFAULT_FORMATS)))
+        files = result.save(outdir / sc.id, formats)
     except OSError as exc:
         _fail(f"{clip(out)}: {cannot_write(exc)}")
         return
@@ -83,9 +89,19 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
         except Exception as exc:  # noqa: BLE001  (the results are written; the figure is extra)
             click.echo(clip(f"warning: figure not written ({type(exc).__name__}: {exc})"), err=True)
     _summary(sc.id, result)
-    click.echo(f"wrote {', '.join(str(f) for f in files)}")
+    click.echo(_wrote(files, formats, outputs.get("figure", True)))
     if not result.ok:
         sys.exit(1)
+
+
+def _wrote(files: list[Path], formats: tuple[str, ...], figure: bool) -> str:
+    """The last line of ``run``: the files written, and why there are no result files
+    (``outputs.formats = []`` is allowed: a figure alone, or only the summary)."""
+    listed = ", ".join(map(str, files))
+    if formats:
+        return f"wrote {listed}"
+    why = "outputs.formats is empty" + ("" if figure else " and outputs.figure is false")
+    return f"wrote {listed} (no result files: {why})" if files else f"wrote no files ({why})"
 
 
 @main.command()
@@ -95,6 +111,7 @@ def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -
     "out",
     type=click.Path(dir_okay=False),
     default=None,
+    callback=usable_out("a file"),
     help="Write the TOML to this file instead of stdout.",
 )
 @sets_option
@@ -172,7 +189,13 @@ _LOADERS: dict[str, tuple[str, Callable[[str, dict[str, Any]], Any]]] = {
 @click.argument(
     "kind", type=click.Choice(["scenario", "campaign", "tune", "compare"]), default="scenario"
 )
-@click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write to this file.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    callback=usable_out("a file"),
+    help="Write to this file.",
+)
 def schema(kind: str, out: str | None) -> None:
     """Print the JSON Schema of scenario (default), campaign, tuning or comparison files, for
     editors (see docs/scenarios.md)."""
