@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import re
 import stat
 from dataclasses import replace
 
@@ -247,3 +248,45 @@ def test_options_may_be_a_dict_of_the_fields_to_change():
         sc.run(options={"t_final": -1.0})
     with pytest.raises(TypeError, match="options: expected SimulationOptions or a dict"):
         simulate(sc.loop, sc.x0, 0.5)  # type: ignore[arg-type]
+
+
+def test_python_misuse_is_named_where_the_objects_are_built():
+    """Arguments of the wrong kind are refused by the constructor that takes them, naming
+    the argument (each was an AttributeError or TypeError from deep inside)."""
+    from arftc._validation import ConfigError
+    from arftc.blocks.rbf import RBFNetwork
+    from arftc.controllers import ARFTC
+    from arftc.faults import FaultSchedule, StuckActuator
+    from arftc.plant import Plant
+    from arftc.scenarios.builtin import get_builtin
+    from arftc.simulate.closed_loop import ClosedLoop
+    from arftc.simulate.integrate import simulate
+
+    sc = get_builtin("paper-case2-v1")
+    p, c, r, f = sc.plant, sc.controller, sc.reference, sc.faults
+    cases = [
+        (
+            lambda: Plant(n="2", rho=2, q=2, b=[[1.0, 0.3]]),
+            ConfigError,
+            "plant.n: expected an integer",
+        ),
+        (lambda: RBFNetwork.grid(-4.0, 4.0, 5.5), ConfigError, "rbf.nodes: expected an integer"),
+        (lambda: ARFTC(p.known, c.rbf, None), TypeError, "params must be ARFTCParameters"),
+        (lambda: ARFTC(p.known, None, c.params), TypeError, "rbf must be a sequence"),
+        (lambda: FaultSchedule(StuckActuator(0, 1.0), q=2), TypeError, "a sequence of faults"),
+        (lambda: FaultSchedule([], q=0), ConfigError, "plant.q: must be an integer >= 1"),
+        (lambda: ClosedLoop(c, p, r, f), TypeError, "plant must be a Plant, got ARFTC"),
+        (lambda: ClosedLoop(p, c, 1.0, f), TypeError, "reference must be a Reference"),
+        (lambda: ClosedLoop(p, c, r, {"a": 1}), TypeError, "faults must be a FaultSchedule"),
+        (lambda: simulate(p, (0.0, 1.0)), TypeError, "loop must be a ClosedLoop, got Plant"),
+        (
+            lambda: simulate(sc.loop, (0.0, 1.0), {"tfinal": 1}),
+            ConfigError,
+            "did you mean 't_final'",
+        ),
+    ]
+    for make, kind, match in cases:
+        with pytest.raises(kind, match=re.escape(match)):
+            make()
+    loop = ClosedLoop(p, c, r, list(f.faults))  # the faults themselves: their schedule
+    assert loop.schedule == f

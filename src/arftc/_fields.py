@@ -77,7 +77,7 @@ Sign = Annotated[Literal[1, -1], BeforeValidator(_no_boolean)]
 
 
 def _integer(v: Any) -> Any:
-    if isinstance(v, (bool, float)):  # 1.0 would pass as 1
+    if isinstance(v, (bool, float, str)):  # 1.0 or "1" would pass as 1 (from Python)
         raise ValueError(f"expected an integer, got {describe(v)}")
     return v
 

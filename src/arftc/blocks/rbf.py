@@ -55,6 +55,8 @@ class RBFNetwork:
     @classmethod
     def grid(cls, low: float, high: float, nodes: int, width: float = 1.0) -> RBFNetwork:
         """Evenly spaced centres on ``[low, high]`` with a common width."""
+        if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)):
+            raise ConfigError("rbf.nodes", f"expected an integer, got {nodes!r}")
         if nodes < 1:
             raise ConfigError("rbf.nodes", "must be >= 1")
         check_limit("rbf.nodes", "rbf_nodes", nodes)  # before the centres are allocated

@@ -190,6 +190,18 @@ class KFilterBackstepping(Controller):
     filters: KFilters = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        own = type(self).__dataclass_fields__["params"].default_factory
+        params = own if isinstance(own, type) else KFilterParameters
+        if not isinstance(self.params, params):  # (a wrong one fails deep inside the build)
+            raise TypeError(
+                f"{type(self).__name__}: params must be {params.__name__}, "
+                f"got {type(self.params).__name__}"
+            )
+        if isinstance(self.rbf, (str, RBFNetwork)) or not hasattr(self.rbf, "__iter__"):
+            raise TypeError(
+                f"{type(self).__name__}: rbf must be a sequence of RBFNetwork or None, one per "
+                f"f_i, got {type(self.rbf).__name__}"
+            )
         rho = self.model.rho
         flt = build_filters(self.model, self.rbf, self.stuck_basis, self.params.q)
         total = sum(r.size for r in flt.rbf if r is not None)  # the law's size, before its build

@@ -40,6 +40,11 @@ class FaultSchedule:
     _outside: tuple[str, ...] = field(default=(), init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if isinstance(self.faults, ActuatorFault) or not hasattr(self.faults, "__iter__"):
+            got = type(self.faults).__name__
+            raise TypeError(f"FaultSchedule: faults must be a sequence of faults, got {got}")
+        if isinstance(self.q, bool) or not isinstance(self.q, (int, np.integer)) or self.q < 1:
+            raise ConfigError("plant.q", f"must be an integer >= 1, got {self.q!r}")
         faults = tuple(self.faults)
         check_limit("faults", "faults", len(faults), "the number of faults")
         for j, f in enumerate(faults):

@@ -45,6 +45,17 @@ class ClosedLoop:
     faults: FaultSchedule | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.faults, (list, tuple)):  # the faults themselves: their schedule
+            object.__setattr__(self, "faults", FaultSchedule(tuple(self.faults), self.plant.q))
+        for name, kind in (("plant", Plant), ("controller", Controller), ("reference", Reference)):
+            if not isinstance(getattr(self, name), kind):
+                got = type(getattr(self, name)).__name__
+                raise TypeError(f"ClosedLoop: {name} must be a {kind.__name__}, got {got}")
+        if not isinstance(self.faults, (FaultSchedule, type(None))):
+            got = type(self.faults).__name__
+            raise TypeError(
+                f"ClosedLoop: faults must be a FaultSchedule or a list of faults, got {got}"
+            )
         if self.controller.q != self.plant.q:
             raise ConfigError(
                 "controller", f"drives {self.controller.q} actuators, plant has {self.plant.q}"

@@ -25,7 +25,17 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from .._fields import CONFIG, INTEGER, Finite, Flag, Index, NonNegative, Positive, check_fields
+from .._fields import (
+    CONFIG,
+    INTEGER,
+    Finite,
+    Flag,
+    Index,
+    NonNegative,
+    Positive,
+    check_fields,
+    hint,
+)
 from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
 from .._version import __version__
@@ -474,6 +484,10 @@ def options_of(
     if options is None:
         return base
     if isinstance(options, Mapping):
+        known = [f for f in SimulationOptions.__dataclass_fields__ if not f.startswith("_")]
+        for key in options:
+            if key not in known:
+                raise ConfigError(f"simulation.{key}", f"unknown key{hint(key, known)}")
         return replace(base, **options)
     if not isinstance(options, SimulationOptions):
         raise TypeError(
@@ -493,6 +507,8 @@ def simulate(
     b: np.ndarray | None = None,
     state0: np.ndarray | None = None,
 ) -> Result:
+    if not isinstance(loop, ClosedLoop):  # (a plant or a scenario: an AttributeError deep inside)
+        raise TypeError(f"simulate: loop must be a ClosedLoop, got {type(loop).__name__}")
     opts = options_of(options)
     with capped_output() as solver:
         r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b, state0=state0)
