@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import tomli_w
 from click.testing import CliRunner
+from scipy.stats import truncnorm
 
 from arftc import HorizonWarning
 from arftc.campaign.draws import Distribution, Draw, draw_run, run_seed
@@ -360,6 +361,40 @@ def test_distributions_stay_in_range():
     assert min(ys) >= 1e-3 and max(ys) <= 1e2
     ch = Distribution("choice", values=({"type": "stuck"}, 2), weights=(0.0, 1.0))
     assert all(ch.sample(rng) == 2 for _ in range(50))
+
+
+def test_truncnormal_far_in_a_tail_draws_its_density_not_a_bound():
+    # N(0, 1) on [50, 51] (and its mirror): both bounds' CDFs round to 1 (0) in floats; the
+    # density there is ~ exp(-50 d) at a distance d past 50, mean d = 0.01998
+    rng = np.random.default_rng(3)
+    for lo, hi, sign in [(50.0, 51.0, 1.0), (-51.0, -50.0, -1.0)]:
+        d = Distribution("truncnormal", mean=0.0, std=1.0, low=lo, high=hi)
+        xs = np.array([d.sample(rng) for _ in range(2000)])
+        past = sign * xs - 50.0
+        assert past.min() >= 0.0 and past.max() < 0.5, (lo, past.max())
+        assert abs(past.mean() - 0.02) < 0.002, (lo, past.mean())
+        at = sign * 50.02
+        share = d.share_from(at)  # was 0 / 0 (ZeroDivisionError)
+        assert abs(share - np.mean(xs >= at)) < 0.03, (lo, share)
+    # the quantiles of scipy's truncnorm (upper quantile 1 - u above the mean, as before)
+    for lo, hi in [
+        (50.0, 51.0),
+        (-51.0, -50.0),
+        (1e3, None),
+        (None, -1e3),
+        (2.5, 3.0),
+        (-1.0, 4.0),
+    ]:
+        d = Distribution("truncnormal", mean=0.0, std=1.0, low=lo, high=hi)
+        a, b = -np.inf if lo is None else lo, np.inf if hi is None else hi
+        for u in (0.01, 0.3, 0.7, 0.99):
+            want = truncnorm.isf(u, a, b) if a > 0 else truncnorm.ppf(u, a, b)
+            assert d._truncnormal(u) == pytest.approx(want, rel=1e-12), (lo, hi, u)
+    # an ordinary window keeps the draws of earlier versions (same seed, same value)
+    d = Distribution("truncnormal", mean=6.0, std=1.5, low=3.0, high=9.0)
+    assert d.sample(np.random.default_rng(0)) == pytest.approx(6.500680664363448, rel=1e-13)
+    up = Distribution("truncnormal", mean=0.0, std=1.0, low=2.5, high=3.0)
+    assert up.sample(np.random.default_rng(0)) == pytest.approx(2.616226065284855, rel=1e-13)
 
 
 @pytest.mark.parametrize(

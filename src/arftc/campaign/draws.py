@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.special import ndtr, ndtri
+from scipy.special import log_ndtr, ndtri_exp
+from scipy.stats import norm, truncnorm
 
 from ..expressions import ExpressionError, parse
 
@@ -163,29 +164,45 @@ class Distribution:
             return 1.0 if x <= lo else 0.0 if x > hi else (math.log(hi) - math.log(x)) / span
         if k in ("normal", "truncnormal"):
             assert self.mean is not None and self.std is not None
-            m, sd = self.mean, self.std
-            a = 0.0 if lo is None else float(ndtr((lo - m) / sd))
-            b = 1.0 if hi is None else float(ndtr((hi - m) / sd))
-            c = min(max(float(ndtr((x - m) / sd)), a), b)
-            return (b - c) / (b - a)
+            z = (x - self.mean) / self.std
+            if k == "normal":
+                return float(norm.sf(z))
+            # truncnorm's own survival function: a window far in a tail has no mass in
+            # ndtr's floats (both bounds' CDFs round to 0 or 1)
+            return float(truncnorm.sf(z, *self._standard_bounds()))
         w = self.weights or (1.0,) * len(self.values)
         above = sum(wi for v, wi in zip(self.values, w, strict=True) if _at_least(v, x))
         return above / sum(w)
 
-    def _truncnormal(self, u: float) -> float:
-        """Inverse-CDF draw from N(mean, std) restricted to [low, high]."""
+    def _standard_bounds(self) -> tuple[float, float]:
+        """A truncated normal's bounds in standard deviations from its mean."""
         assert self.mean is not None and self.std is not None
         lo = -math.inf if self.low is None else (self.low - self.mean) / self.std
         hi = math.inf if self.high is None else (self.high - self.mean) / self.std
-        flip = lo > 0  # work in the lower tail, where ndtr keeps its precision
+        return lo, hi
+
+    def _truncnormal(self, u: float) -> float:
+        """Inverse-CDF draw from N(mean, std) restricted to [low, high].
+
+        In log space, the method of :data:`scipy.stats.truncnorm` (its ``ppf``, here without
+        its per-call overhead of ~0.2 ms): far in a tail both bounds' CDFs underflow, their
+        logs do not, so such a window is drawn from its density, not pinned to a bound.
+        """
+        assert self.mean is not None and self.std is not None
+        lo, hi = self._standard_bounds()
+        flip = lo > 0  # work in the lower tail, where log_ndtr keeps its precision
         if flip:
             lo, hi = -hi, -lo
-        p0, p1 = float(ndtr(lo)), float(ndtr(hi))
-        z = float(ndtri(p0 + u * (p1 - p0)))
+        log_p0, log_p1 = float(log_ndtr(lo)), float(log_ndtr(hi))
+        # log 0 = -inf gives the lower bound: u = 0, or bounds equal once standardised
+        with np.errstate(divide="ignore"):
+            log_mass = log_p1 + np.log1p(-np.exp(log_p0 - log_p1))
+            log_p = np.logaddexp(log_p0, np.log(u) + log_mass)
+        z = float(ndtri_exp(log_p))
         if flip:
             z = -z
         x = self.mean + self.std * z
-        if self.low is not None:
+        if self.low is not None:  # mean + std * z may round just outside
             x = max(x, self.low)
         if self.high is not None:
             x = min(x, self.high)
