@@ -7,6 +7,7 @@ import math
 import os
 import re
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -623,6 +624,41 @@ def test_dask_gives_the_same_store(reference, tmp_path):
         )
     assert rep.backend == "dask"
     assert table(out) == table(ref)
+
+
+def test_a_dask_address_without_a_scheduler_exits_2_before_anything_is_made(tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr("arftc.core.scheduler.CONNECT_TIMEOUT", 1.0)
+    silent = socket.create_server(("127.0.0.1", 0))  # accepts, never answers the handshake
+    port = silent.getsockname()[1]
+    spec = write_spec(tmp_path / "spec.toml", runs=1)
+    cases = [  # (address, a pattern of the tail of "error: --dask: ...")
+        ("foo bar", r"'foo bar' is not a scheduler address \(missing port number\)"),
+        ("", r"'' is not a scheduler address \(missing port number\)"),
+        ("xyz://h:1", r"'xyz://h:1' is not a scheduler address \(unknown address scheme 'xyz'"),
+        # the last attempt's reason: refused, or (on a loaded machine) its own timeout
+        (
+            "tcp://127.0.0.1:1",
+            r"cannot connect to the scheduler tcp://127\.0\.0\.1:1 \(.+; gave up after 1 s\)",
+        ),
+        (
+            f"127.0.0.1:{port}",
+            rf"cannot connect to the scheduler 127\.0\.0\.1:{port} \(no answer within 2 s\)",
+        ),
+    ]
+    with silent:
+        for address, why in cases:
+            out = tmp_path / "out"
+            t0 = time.perf_counter()
+            args = ["campaign", str(spec), "--out", str(out), "--dask", address, "--no-progress"]
+            r = CliRunner().invoke(main, args)
+            assert r.exit_code == 2 and re.search(f"error: --dask: {why}", r.output), r.output
+            assert "Traceback" not in r.output
+            assert time.perf_counter() - t0 < 8.0 and not out.exists(), address
+            # and from Python: the same reason, before the store is made
+            with pytest.raises(CampaignError, match=f"--dask: {why}"):
+                run_campaign(load_spec(spec), out, dask=address, progress=False)
+            assert not out.exists()
 
 
 def test_diverging_variant_is_recorded_and_the_other_is_unaffected(reference, tmp_path):

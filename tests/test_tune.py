@@ -277,6 +277,15 @@ def test_cli_tune_unwritable_out_exits_2_before_any_trial(tmp_path):
     assert r.exit_code == 2 and "--out" in r.output
 
 
+def test_cli_tune_refuses_a_dask_address_before_making_out(tmp_path):
+    pytest.importorskip("distributed")
+    spec = _write(tmp_path)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["tune", str(spec), "--out", str(out), "--dask", "foo bar"])
+    why = "error: --dask: 'foo bar' is not a scheduler address (missing port number)"
+    assert r.exit_code == 2 and why in r.output and not out.exists(), r.output
+
+
 def test_trials_run_on_a_dask_cluster_to_the_exact_budget(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = load_tune_spec(_write(tmp_path, trials=3))

@@ -69,6 +69,7 @@ from typing import Any
 import numpy as np
 
 from ..core.files import cannot_write, check_writable
+from ..core.scheduler import scheduler_problem
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario, run_scenarios
 from ..simulate.cache import CACHE
@@ -678,10 +679,12 @@ def run_campaign(
     ``workers``: local processes (default: all cores); ``dask``: a scheduler address (or a
     ``distributed`` cluster object), instead of the local pool. Raises
     :class:`~arftc.campaign.spec.CampaignError` if ``out`` holds another campaign, or this
-    one without ``resume``.
+    one without ``resume``, or if no scheduler answers at ``dask`` (before ``out`` is made).
     """
     wall0 = time.perf_counter()
     check_campaign_size(spec)
+    if isinstance(dask, str) and (why := scheduler_problem(dask)) is not None:
+        raise CampaignError(f"--dask: {why}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     store = Store(out)

@@ -70,6 +70,11 @@ def campaign(
     overrides = parse_sets(sets)
     with user_errors():
         sp = load_spec(spec, runs=runs, sets=overrides)
+    if dask_address is not None:  # before --out is made (run_campaign checks it again)
+        from ..core.scheduler import scheduler_problem
+
+        if (why := scheduler_problem(dask_address)) is not None:
+            _fail(f"--dask: {why}")
     outdir = Path(out) if out is not None else Path("campaigns") / sp.name
     writable_dir_or_exit(outdir)
     # SIGTERM ends the campaign like Ctrl-C: workers stopped, the session recorded

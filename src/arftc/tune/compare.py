@@ -30,6 +30,7 @@ from .._fields import CONFIG
 from ..config import ScenarioError
 from ..config.errors import join, validate
 from ..core.files import write_json_atomic, write_text_atomic
+from ..core.scheduler import scheduler_problem
 from .spec import (
     SpaceEntry,
     StudyHead,
@@ -38,7 +39,7 @@ from .spec import (
     read_with_sets,
     tune_spec_from_dict,
 )
-from .study import TuneResult, run_tune
+from .study import TuneError, TuneResult, run_tune
 
 __all__ = ["CompareSpec", "compare_report", "load_compare_spec", "run_compare"]
 
@@ -149,6 +150,8 @@ def run_compare(
 ) -> dict[str, TuneResult]:
     """Tune every controller with the same budget (``OUT/NAME/``), evaluate each on the same
     held-out draws, and write ``OUT/comparison.md`` and ``comparison.json``."""
+    if dask is not None and (why := scheduler_problem(dask)) is not None:
+        raise TuneError(f"--dask: {why}")  # before OUT is made
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = {

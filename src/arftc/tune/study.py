@@ -34,6 +34,7 @@ import numpy as np
 from .._version import __version__
 from ..config import ScenarioError, scenario_from_dict, scenario_toml
 from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
+from ..core.scheduler import scheduler_problem
 from ..simulate.dopri5 import LANES
 from .objective import RunScore, aggregate, evaluate_runs
 from .spec import TuneSpec
@@ -308,8 +309,11 @@ def run_tune(
 
     ``workers`` local processes share the study; with ``dask`` (a scheduler address) the
     trials run on that cluster's workers instead (one study loop per worker thread), which
-    must see ``OUT`` (the SQLite store) on a shared file system.
+    must see ``OUT`` (the SQLite store) on a shared file system. An address where no
+    scheduler answers raises :class:`TuneError` before ``OUT`` is made.
     """
+    if dask is not None and (why := scheduler_problem(dask)) is not None:
+        raise TuneError(f"--dask: {why}")
     out = Path(out)
     check_writable(out)
     with _lock(out):
