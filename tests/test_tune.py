@@ -334,6 +334,18 @@ def test_plant_coefficients_in_the_space_and_the_draws(tmp_path):
     assert "function of the expression grammar" in "\n".join(info.value.lines())
 
 
+def test_cli_tune_prints_n_a_for_the_interval_of_one_held_out_draw(tmp_path):
+    spec = _write(tmp_path, trials=1)
+    spec.write_text(
+        spec.read_text().replace("[test]\nseed = 2\nruns = 2", "[test]\nseed = 2\nruns = 1")
+    )
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["tune", str(spec), "--out", str(out), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    assert "held out (1 draws): mean " in r.output and "[95% CI n/a, n/a]" in r.output, r.output
+    assert "nan" not in r.output and "| [n/a, n/a] |" in (out / "summary.md").read_text()
+
+
 def test_a_damaged_study_store_exits_2_naming_it(tmp_path):
     spec = _write(tmp_path, trials=1)
     out = tmp_path / "out"

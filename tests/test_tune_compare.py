@@ -175,3 +175,35 @@ def test_conclusions_compare_with_the_first_controller():
     assert "`no-x`: post-fault RMS z1 10x (higher, the 95% CIs do not overlap)" in out
     assert "success 3/4 against 4/4" in out
     assert "`no-y`: post-fault RMS z1 1.05x (the 95% CIs overlap" in out
+
+
+def test_verdicts_come_from_finite_confidence_intervals_only():
+    from arftc.tune.compare import conclusions, held_out_columns, lowest_mean
+
+    def row(name, values):
+        ev = {"draws": len(values), "feasible_runs": [True] * len(values)}
+        for k in ("rms_z1_after", "post_fault_peak", "control_energy", "max_abs_u"):
+            ev[k] = values
+        ev["recovery_time"] = values
+        c = held_out_columns(ev)["rms_z1_after"]
+        return {"controller": name, "mean": c["mean"], "ci95": c["ci95"],
+                "columns": held_out_columns(ev)}  # fmt: skip
+
+    # one held-out draw: no interval, so no claim (a NaN bound compared False: "lies below")
+    one = {"A": row("A", [0.01]), "B": row("B", [1510.0])}
+    assert lowest_mean(one, 1) == [
+        "",
+        "Lowest held-out mean after tuning: A (0.01); "
+        "not resolved: no 95% confidence interval from 1 held-out draw.",
+    ]
+    assert "`B`: post-fault RMS z1 1.51e+05x (not resolved: no 95% CI from 1 feasible draw)" in (
+        "\n".join(conclusions(one))
+    )
+    # finite intervals still give both verdicts
+    apart = {"A": row("A", [1.0, 1.1, 0.9]), "B": row("B", [10.0, 11.0, 9.0])}
+    assert "lies below every other controller's." in lowest_mean(apart, 3)[1]
+    close = {"A": row("A", [1.0, 1.5, 0.5]), "B": row("B", [1.2, 1.6, 0.8])}
+    assert "intervals overlap" in lowest_mean(close, 3)[1]
+    # one row without an interval among finite ones: not resolved, and named
+    mixed = {"A": row("A", [1.0, 1.1, 0.9]), "B": row("B", [10.0])}
+    assert lowest_mean(mixed, 3)[1].endswith("not resolved: no 95% confidence interval for B.")

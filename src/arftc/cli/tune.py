@@ -70,6 +70,7 @@ def tune(
     base scenario's constants) and history.png / importance.png.
     """
     from ..tune import load_tune_spec, run_tune
+    from ..tune.study import fmt_value
 
     with user_errors():
         spec = load_tune_spec(spec_file, trials=trials, sets=parse_sets(sets))
@@ -86,11 +87,11 @@ def tune(
     for k, v in res.best.items():
         click.echo(f"  {k} = {v!r}")
     if res.test:
-        lo, hi = res.test["ci95"]
+        lo, hi = res.test["ci95"]  # no interval from 1 draw: n/a, as summary.md says
         click.echo(
-            f"held out ({res.test['draws']} draws): mean {res.test['mean']:.4g} "
-            f"[95% CI {lo:.4g}, {hi:.4g}], worst {res.test['worst']:.4g}; base constants: "
-            f"mean {res.baseline['mean']:.4g}"
+            f"held out ({res.test['draws']} draws): mean {fmt_value(res.test['mean'])} "
+            f"[95% CI {fmt_value(lo)}, {fmt_value(hi)}], worst {fmt_value(res.test['worst'])}; "
+            f"base constants: mean {fmt_value(res.baseline['mean'])}"
         )
     from ..report.html import write_html_report
 

@@ -287,21 +287,39 @@ def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
     lines += metrics_table(table)
     tuned = {r["controller"]: r for r in table["rows"].values() if r["constants"] == "tuned"}
     lines += conclusions(tuned)
-    if len(tuned) >= 2:
-        best = min(tuned.values(), key=lambda r: r["mean"])
-        others = [r for r in tuned.values() if r is not best]
-        overlap = any(r["ci95"][0] <= best["ci95"][1] for r in others)
-        lines += [
-            "",
-            f"Lowest held-out mean after tuning: {best['controller']} ({_f(best['mean'])})"
-            + (
-                "; the 95% confidence intervals overlap, so the difference is not resolved "
-                "by this many draws."
-                if overlap
-                else "; its 95% confidence interval lies below every other controller's."
-            ),
-        ]
+    lines += lowest_mean(tuned, table["test"]["runs"])
     return "\n".join(lines) + "\n"
+
+
+def _has_ci(r: dict[str, Any]) -> bool:
+    return all(math.isfinite(b) for b in r["ci95"])
+
+
+def lowest_mean(tuned: dict[str, dict[str, Any]], draws: int) -> list[str]:
+    """The verdict on the lowest held-out mean after tuning, from finite 95% CIs only.
+
+    With fewer than 2 held-out draws (or a non-finite score) a row has no confidence
+    interval, and then nothing is resolved: a comparison with a missing bound is no evidence.
+    """
+    ranked = [r for r in tuned.values() if math.isfinite(r["mean"])]
+    if len(tuned) < 2 or not ranked:
+        return []
+    best = min(ranked, key=lambda r: r["mean"])
+    others = [r for r in tuned.values() if r is not best]
+    head = f"Lowest held-out mean after tuning: {best['controller']} ({_f(best['mean'])})"
+    missing = [r["controller"] for r in [best, *others] if not _has_ci(r)]
+    if missing and draws < 2:
+        why = f"not resolved: no 95% confidence interval from {draws} held-out draw"
+    elif missing:
+        why = f"not resolved: no 95% confidence interval for {', '.join(missing)}"
+    elif any(r["ci95"][0] <= best["ci95"][1] for r in others):
+        why = (
+            "the 95% confidence intervals overlap, so the difference is not resolved by "
+            "this many draws"
+        )
+    else:
+        why = "its 95% confidence interval lies below every other controller's"
+    return ["", f"{head}; {why}."]
 
 
 def _cell(c: dict[str, Any]) -> str:
@@ -346,9 +364,12 @@ def _versus(a: dict[str, Any], ref: dict[str, Any]) -> str:
         return "not comparable (no feasible draws)"
     ratio = a["mean"] / ref["mean"]
     (alo, ahi), (rlo, rhi) = a["ci95"], ref["ci95"]
-    if math.isfinite(alo) and math.isfinite(rhi) and alo > rhi:
+    if not (_has_ci(a) and _has_ci(ref)):  # a missing bound neither overlaps nor separates
+        n = min(x["n"] for x in (a, ref) if not _has_ci(x))
+        verdict = f"not resolved: no 95% CI from {n} feasible draw{'s' if n != 1 else ''}"
+    elif alo > rhi:
         verdict = "higher, the 95% CIs do not overlap"
-    elif math.isfinite(ahi) and math.isfinite(rlo) and ahi < rlo:
+    elif ahi < rlo:
         verdict = "lower, the 95% CIs do not overlap"
     else:
         verdict = "the 95% CIs overlap: not resolved by these draws"

@@ -633,7 +633,8 @@ def _plots(study: Any, out: Path) -> None:
             plt.close(fig)
 
 
-def _fmt(v: Any) -> str:
+def fmt_value(v: Any) -> str:
+    """A number of a report to 4 significant digits; ``n/a`` for a missing or non-finite one."""
     return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
 
 
@@ -648,13 +649,13 @@ def summary(spec: TuneSpec, res: TuneResult) -> str:
         f"- Objective: {o['aggregate']} over the draws of `{o['metric']}`"
         + (f" + {o['control_weight']:g} x control energy" if o["control_weight"] else "")
         + f", each draw run {signs}; a failed run or one over the |u| budget "
-        f"({_fmt(spec.constraints['max_abs_u'])}) scores a penalty graded by its violation, "
+        f"({fmt_value(spec.constraints['max_abs_u'])}) scores a penalty graded by its violation, "
         f"from {spec.constraints['penalty']:g} to {2 * spec.constraints['penalty']:g}.",
         f"- Trials: {c.get('complete', 0)} complete, {c.get('pruned', 0)} pruned, "
         f"{c.get('fail', 0)} failed (budget {spec.trials}; sampler "
         f"{spec.doc['tune']['sampler']}); training set: {spec.train.runs} draws, seed "
         f"{spec.train.seed}.",
-        f"- Best trial: {res.trial}, training value {_fmt(res.value)}"
+        f"- Best trial: {res.trial}, training value {fmt_value(res.value)}"
         + ("" if res.feasible else " (no trial was feasible on every run: best infeasible)")
         + ".",
         "",
@@ -669,8 +670,8 @@ def summary(spec: TuneSpec, res: TuneResult) -> str:
             if ev:
                 lo, hi = ev["ci95"]
                 lines.append(
-                    f"| {name} | {_fmt(ev['mean'])} | [{_fmt(lo)}, {_fmt(hi)}] | "
-                    f"{_fmt(ev['worst'])} | {ev['feasible']:.0%} |"
+                    f"| {name} | {fmt_value(ev['mean'])} | [{fmt_value(lo)}, {fmt_value(hi)}] | "
+                    f"{fmt_value(ev['worst'])} | {ev['feasible']:.0%} |"
                 )
     return "\n".join(lines) + "\n"
 
@@ -690,5 +691,5 @@ def _update(bar: Any, study: Any) -> None:
     done = c["complete"] + c["pruned"]
     bar.n = min(done, bar.total)
     bt = best_trial(study)
-    bar.set_postfix(best=_fmt(bt.value) if bt is not None else "-", pruned=c["pruned"])
+    bar.set_postfix(best=fmt_value(bt.value) if bt is not None else "-", pruned=c["pruned"])
     bar.refresh()
