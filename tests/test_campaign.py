@@ -790,6 +790,18 @@ PARAMETERISED_BASE = Path(__file__).parent.parent / "examples" / "paper_case2_pa
         ("UPDATE meta SET value = '[1]' WHERE key = 'schema_version'", "is not a number"),
         ("UPDATE runs SET params = '[1' WHERE run_id = 0", "run 0 (ARFTC): column params"),
         ("UPDATE runs SET max_abs_u = 'x' WHERE run_id = 1", "column max_abs_u is damaged"),
+        (  # was an internal error: "buffer size must be a multiple of element size"
+            "UPDATE trajectories SET t = X'0102' WHERE run_id = 0 AND variant = 'ARFTC'",
+            "run 0 (ARFTC): trajectory column t is damaged (2 bytes; its ",
+        ),
+        (
+            "UPDATE trajectories SET u = 'x' WHERE run_id = 1 AND variant = 'RAC'",
+            "run 1 (RAC): trajectory column u is damaged (a str, not float32 bytes)",
+        ),
+        (
+            "UPDATE trajectories SET n = -1 WHERE run_id = 2 AND variant = 'ARFTC'",
+            "run 2 (ARFTC): trajectory column n is damaged (not a count: -1)",
+        ),
     ],
 )
 def test_a_damaged_store_is_refused_by_name(reference, tmp_path, sql, why):

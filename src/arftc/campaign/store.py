@@ -325,18 +325,38 @@ class Store:
     def trajectories(
         self, variant: str
     ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
-        """``(run_id, t, z1, u)`` of each stored trajectory of ``variant``."""
+        """``(run_id, t, z1, u)`` of each stored trajectory of ``variant``.
+
+        A damaged row (a blob of the wrong type or length, a bad ``n`` or ``q``) is a
+        :class:`StoreError` naming the run and the column.
+        """
         cur = self.conn.execute(
             "SELECT run_id, n, q, t, z1, u FROM trajectories WHERE variant = ? ORDER BY run_id",
             (variant,),
         )
         for run_id, n, q, t, z1, u in cur:
+            where = f"{self.path}: run {run_id} ({variant}): trajectory column"
+            for name, v in (("n", n), ("q", q)):
+                if not (isinstance(v, int) and v >= 0):
+                    raise StoreError(f"{where} {name} is damaged (not a count: {v!r:.40})")
             yield (
                 int(run_id),
-                np.frombuffer(t, np.float32).astype(float),
-                np.frombuffer(z1, np.float32).astype(float),
-                np.frombuffer(u, np.float32).astype(float).reshape(n, q),
+                _floats(t, n, f"{where} t"),
+                _floats(z1, n, f"{where} z1"),
+                _floats(u, n * q, f"{where} u").reshape(n, q),
             )
+
+
+def _floats(blob: Any, size: int, what: str) -> np.ndarray:
+    """The ``size`` float32 values of a trajectory blob, as floats; a damaged blob names
+    ``what``."""
+    if not isinstance(blob, bytes):
+        why = f"a {type(blob).__name__}, not float32 bytes"
+    elif len(blob) != 4 * size:
+        why = f"{len(blob)} bytes; its {size} float32 values take {4 * size}"
+    else:
+        return np.frombuffer(blob, np.float32).astype(float)
+    raise StoreError(f"{what} is damaged ({why})")
 
 
 class _Transaction:
