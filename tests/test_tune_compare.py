@@ -207,3 +207,31 @@ def test_verdicts_come_from_finite_confidence_intervals_only():
     # one row without an interval among finite ones: not resolved, and named
     mixed = {"A": row("A", [1.0, 1.1, 0.9]), "B": row("B", [10.0])}
     assert lowest_mean(mixed, 3)[1].endswith("not resolved: no 95% confidence interval for B.")
+
+
+def _problems(controllers, shared=None):
+    """The problem lines of a comparison of ``controllers`` (and a shared ``[set]``)."""
+    doc = {
+        "compare": {"name": "probe", "base": "paper-case2-v1"},
+        "train": {"seed": 1},
+        "controllers": controllers,
+        **({"set": shared} if shared else {}),
+    }
+    with pytest.raises(ScenarioError) as info:
+        compare_spec_from_dict(doc, source="c.toml")
+    return "\n".join(info.value.lines())
+
+
+SPACE = {"controller.c[0]": {"low": 1.0, "high": 2.0}}
+
+
+def test_a_controllers_own_set_problems_are_named_under_its_table():
+    own = {"controller.type": "RACX", "controller.zz": 1}
+    text = _problems({"A": {"space": SPACE}, "R": {"set": own, "space": SPACE}})
+    assert "c.toml: controllers.R.set.\"controller.type\": unknown value 'RACX'" in text, text
+    assert "c.toml: controllers.R.set.\"controller.zz\": unknown key 'zz'" in text, text
+    assert 'c.toml: set."controller' not in text  # the file has no [set]
+    # a shared value stays the shared table's, even when it breaks one controller only
+    text = _problems({"R": {"set": {"controller.type": "RAC"}, "space": SPACE}},
+                     shared={"controller.l": -1})  # fmt: skip
+    assert 'c.toml: set."controller.l": must be >= 1, got -1' in text, text

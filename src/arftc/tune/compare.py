@@ -28,7 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from .._fields import CONFIG
 from ..config import ScenarioError
-from ..config.errors import join, validate
+from ..config.errors import join, under, validate
 from ..core.files import write_json_atomic, write_text_atomic
 from ..core.scheduler import scheduler_problem
 from .spec import (
@@ -116,19 +116,24 @@ def compare_spec_from_dict(
             "name": f"{name}-{cname}"[:64],
             "sign_neutral": c.sign_neutral,
         }
-        tdoc["set"] = {**tdoc.get("set", {}), **doc["controllers"][cname].get("set", {})}
+        own = doc["controllers"][cname].get("set", {})
+        tdoc["set"] = {**tdoc.get("set", {}), **own}
         tdoc["space"] = doc["controllers"][cname]["space"]
         try:
             spec = tune_spec_from_dict(tdoc, source=source, base_dir=base_dir)
             specs[cname] = spec.with_trials(trials)
         except ScenarioError as exc:
-            problems += [(_where(p, cname), r) for p, r in exc.problems]
+            problems += [(_where(p, cname, own), r) for p, r in exc.problems]
     if problems:
         raise ScenarioError(source, list(dict.fromkeys(problems)))
     return CompareSpec(name, specs, source)
 
 
-def _where(path: str, cname: str) -> str:
+def _where(path: str, cname: str, own: dict[str, Any]) -> str:
+    """A problem of controller ``cname``'s tuning document as a key path of the comparison
+    file (``own``: its ``[controllers.NAME.set]``, merged over the shared ``[set]``)."""
+    if any(under(path, join("set", key)) for key in own):  # its own value, not the shared
+        return f"controllers.{join('', cname)}.{path}"
     if path.startswith("space"):
         return f"controllers.{join('', cname)}.{path}"
     if path.startswith("tune."):
