@@ -235,3 +235,10 @@ def test_a_controllers_own_set_problems_are_named_under_its_table():
     text = _problems({"R": {"set": {"controller.type": "RAC"}, "space": SPACE}},
                      shared={"controller.l": -1})  # fmt: skip
     assert 'c.toml: set."controller.l": must be >= 1, got -1' in text, text
+
+
+def test_a_controller_name_that_is_not_allowed_is_named_by_its_key():
+    # it joins compare.name in each study's name: that was blamed, as 'probe-a/b'
+    assert _problems({"a/b": {"space": SPACE}}) == (
+        "c.toml: controllers.\"a/b\": 'a/b' is not allowed: use letters, digits, '.', '_' and '-'"
+    )

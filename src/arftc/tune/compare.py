@@ -32,6 +32,7 @@ from ..config.errors import join, under, validate
 from ..core.files import write_json_atomic, write_text_atomic
 from ..core.scheduler import scheduler_problem
 from .spec import (
+    Name,
     SpaceEntry,
     StudyHead,
     StudyTables,
@@ -89,12 +90,15 @@ class CompareDoc(StudyTables):
     compare : table
         The study every controller gets: base scenario, budget, sampler.
     controllers : table of tables
-        Per controller: its overrides, its search space and its sign protocol.
+        Per controller (its name as a study's: letters, digits, '.', '_' and '-'): its
+        overrides, its search space and its sign protocol.
     """
 
     model_config = ConfigDict(**CONFIG, title="CompareFile")
     compare: StudyHead  # each controller's [tune] table, its sign protocol its own
-    controllers: dict[str, ControllerStudy] = Field(..., min_length=1)
+    # a name of its own, checked here: it joins compare.name in each study's name (and
+    # names its directory), whose problem would otherwise be blamed on compare.name
+    controllers: dict[Name, ControllerStudy] = Field(..., min_length=1)
 
 
 def compare_spec_from_dict(
