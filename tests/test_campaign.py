@@ -7,6 +7,7 @@ import math
 import os
 import re
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -18,6 +19,7 @@ import numpy as np
 import pytest
 import tomli_w
 from click.testing import CliRunner
+from scipy.stats import truncnorm
 
 from arftc import HorizonWarning
 from arftc.campaign.draws import Distribution, Draw, draw_run, run_seed
@@ -362,6 +364,40 @@ def test_distributions_stay_in_range():
     assert all(ch.sample(rng) == 2 for _ in range(50))
 
 
+def test_truncnormal_far_in_a_tail_draws_its_density_not_a_bound():
+    # N(0, 1) on [50, 51] (and its mirror): both bounds' CDFs round to 1 (0) in floats; the
+    # density there is ~ exp(-50 d) at a distance d past 50, mean d = 0.01998
+    rng = np.random.default_rng(3)
+    for lo, hi, sign in [(50.0, 51.0, 1.0), (-51.0, -50.0, -1.0)]:
+        d = Distribution("truncnormal", mean=0.0, std=1.0, low=lo, high=hi)
+        xs = np.array([d.sample(rng) for _ in range(2000)])
+        past = sign * xs - 50.0
+        assert past.min() >= 0.0 and past.max() < 0.5, (lo, past.max())
+        assert abs(past.mean() - 0.02) < 0.002, (lo, past.mean())
+        at = sign * 50.02
+        share = d.share_from(at)  # was 0 / 0 (ZeroDivisionError)
+        assert abs(share - np.mean(xs >= at)) < 0.03, (lo, share)
+    # the quantiles of scipy's truncnorm (upper quantile 1 - u above the mean, as before)
+    for lo, hi in [
+        (50.0, 51.0),
+        (-51.0, -50.0),
+        (1e3, None),
+        (None, -1e3),
+        (2.5, 3.0),
+        (-1.0, 4.0),
+    ]:
+        d = Distribution("truncnormal", mean=0.0, std=1.0, low=lo, high=hi)
+        a, b = -np.inf if lo is None else lo, np.inf if hi is None else hi
+        for u in (0.01, 0.3, 0.7, 0.99):
+            want = truncnorm.isf(u, a, b) if a > 0 else truncnorm.ppf(u, a, b)
+            assert d._truncnormal(u) == pytest.approx(want, rel=1e-12), (lo, hi, u)
+    # an ordinary window keeps the draws of earlier versions (same seed, same value)
+    d = Distribution("truncnormal", mean=6.0, std=1.5, low=3.0, high=9.0)
+    assert d.sample(np.random.default_rng(0)) == pytest.approx(6.500680664363448, rel=1e-13)
+    up = Distribution("truncnormal", mean=0.0, std=1.0, low=2.5, high=3.0)
+    assert up.sample(np.random.default_rng(0)) == pytest.approx(2.616226065284855, rel=1e-13)
+
+
 @pytest.mark.parametrize(
     ("make", "reason"),
     [
@@ -590,6 +626,41 @@ def test_dask_gives_the_same_store(reference, tmp_path):
     assert table(out) == table(ref)
 
 
+def test_a_dask_address_without_a_scheduler_exits_2_before_anything_is_made(tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr("arftc.core.scheduler.CONNECT_TIMEOUT", 1.0)
+    silent = socket.create_server(("127.0.0.1", 0))  # accepts, never answers the handshake
+    port = silent.getsockname()[1]
+    spec = write_spec(tmp_path / "spec.toml", runs=1)
+    cases = [  # (address, a pattern of the tail of "error: --dask: ...")
+        ("foo bar", r"'foo bar' is not a scheduler address \(missing port number\)"),
+        ("", r"'' is not a scheduler address \(missing port number\)"),
+        ("xyz://h:1", r"'xyz://h:1' is not a scheduler address \(unknown address scheme 'xyz'"),
+        # the last attempt's reason: refused, or (on a loaded machine) its own timeout
+        (
+            "tcp://127.0.0.1:1",
+            r"cannot connect to the scheduler tcp://127\.0\.0\.1:1 \(.+; gave up after 1 s\)",
+        ),
+        (
+            f"127.0.0.1:{port}",
+            rf"cannot connect to the scheduler 127\.0\.0\.1:{port} \(no answer within 2 s\)",
+        ),
+    ]
+    with silent:
+        for address, why in cases:
+            out = tmp_path / "out"
+            t0 = time.perf_counter()
+            args = ["campaign", str(spec), "--out", str(out), "--dask", address, "--no-progress"]
+            r = CliRunner().invoke(main, args)
+            assert r.exit_code == 2 and re.search(f"error: --dask: {why}", r.output), r.output
+            assert "Traceback" not in r.output
+            assert time.perf_counter() - t0 < 8.0 and not out.exists(), address
+            # and from Python: the same reason, before the store is made
+            with pytest.raises(CampaignError, match=f"--dask: {why}"):
+                run_campaign(load_spec(spec), out, dask=address, progress=False)
+            assert not out.exists()
+
+
 def test_diverging_variant_is_recorded_and_the_other_is_unaffected(reference, tmp_path):
     spec_file, ref = reference
     variants = """
@@ -722,6 +793,18 @@ PARAMETERISED_BASE = Path(__file__).parent.parent / "examples" / "paper_case2_pa
         ("UPDATE meta SET value = '[1]' WHERE key = 'schema_version'", "is not a number"),
         ("UPDATE runs SET params = '[1' WHERE run_id = 0", "run 0 (ARFTC): column params"),
         ("UPDATE runs SET max_abs_u = 'x' WHERE run_id = 1", "column max_abs_u is damaged"),
+        (  # was an internal error: "buffer size must be a multiple of element size"
+            "UPDATE trajectories SET t = X'0102' WHERE run_id = 0 AND variant = 'ARFTC'",
+            "run 0 (ARFTC): trajectory column t is damaged (2 bytes; its ",
+        ),
+        (
+            "UPDATE trajectories SET u = 'x' WHERE run_id = 1 AND variant = 'RAC'",
+            "run 1 (RAC): trajectory column u is damaged (a str, not float32 bytes)",
+        ),
+        (
+            "UPDATE trajectories SET n = -1 WHERE run_id = 2 AND variant = 'ARFTC'",
+            "run 2 (ARFTC): trajectory column n is damaged (not a count: -1)",
+        ),
     ],
 )
 def test_a_damaged_store_is_refused_by_name(reference, tmp_path, sql, why):

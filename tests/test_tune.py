@@ -277,6 +277,15 @@ def test_cli_tune_unwritable_out_exits_2_before_any_trial(tmp_path):
     assert r.exit_code == 2 and "--out" in r.output
 
 
+def test_cli_tune_refuses_a_dask_address_before_making_out(tmp_path):
+    pytest.importorskip("distributed")
+    spec = _write(tmp_path)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["tune", str(spec), "--out", str(out), "--dask", "foo bar"])
+    why = "error: --dask: 'foo bar' is not a scheduler address (missing port number)"
+    assert r.exit_code == 2 and why in r.output and not out.exists(), r.output
+
+
 def test_trials_run_on_a_dask_cluster_to_the_exact_budget(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = load_tune_spec(_write(tmp_path, trials=3))
@@ -323,6 +332,18 @@ def test_plant_coefficients_in_the_space_and_the_draws(tmp_path):
     with pytest.raises(ScenarioError) as info:
         tune_spec_from_dict(bad, source="t.toml")
     assert "function of the expression grammar" in "\n".join(info.value.lines())
+
+
+def test_cli_tune_prints_n_a_for_the_interval_of_one_held_out_draw(tmp_path):
+    spec = _write(tmp_path, trials=1)
+    spec.write_text(
+        spec.read_text().replace("[test]\nseed = 2\nruns = 2", "[test]\nseed = 2\nruns = 1")
+    )
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["tune", str(spec), "--out", str(out), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    assert "held out (1 draws): mean " in r.output and "[95% CI n/a, n/a]" in r.output, r.output
+    assert "nan" not in r.output and "| [n/a, n/a] |" in (out / "summary.md").read_text()
 
 
 def test_a_damaged_study_store_exits_2_naming_it(tmp_path):

@@ -28,9 +28,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from .._fields import CONFIG
 from ..config import ScenarioError
-from ..config.errors import join, validate
+from ..config.errors import join, under, validate
 from ..core.files import write_json_atomic, write_text_atomic
+from ..core.scheduler import scheduler_problem
 from .spec import (
+    Name,
     SpaceEntry,
     StudyHead,
     StudyTables,
@@ -38,7 +40,7 @@ from .spec import (
     read_with_sets,
     tune_spec_from_dict,
 )
-from .study import TuneResult, run_tune
+from .study import TuneError, TuneResult, run_tune
 
 __all__ = ["CompareSpec", "compare_report", "load_compare_spec", "run_compare"]
 
@@ -88,12 +90,15 @@ class CompareDoc(StudyTables):
     compare : table
         The study every controller gets: base scenario, budget, sampler.
     controllers : table of tables
-        Per controller: its overrides, its search space and its sign protocol.
+        Per controller (its name as a study's: letters, digits, '.', '_' and '-'): its
+        overrides, its search space and its sign protocol.
     """
 
     model_config = ConfigDict(**CONFIG, title="CompareFile")
     compare: StudyHead  # each controller's [tune] table, its sign protocol its own
-    controllers: dict[str, ControllerStudy] = Field(..., min_length=1)
+    # a name of its own, checked here: it joins compare.name in each study's name (and
+    # names its directory), whose problem would otherwise be blamed on compare.name
+    controllers: dict[Name, ControllerStudy] = Field(..., min_length=1)
 
 
 def compare_spec_from_dict(
@@ -115,19 +120,24 @@ def compare_spec_from_dict(
             "name": f"{name}-{cname}"[:64],
             "sign_neutral": c.sign_neutral,
         }
-        tdoc["set"] = {**tdoc.get("set", {}), **doc["controllers"][cname].get("set", {})}
+        own = doc["controllers"][cname].get("set", {})
+        tdoc["set"] = {**tdoc.get("set", {}), **own}
         tdoc["space"] = doc["controllers"][cname]["space"]
         try:
             spec = tune_spec_from_dict(tdoc, source=source, base_dir=base_dir)
             specs[cname] = spec.with_trials(trials)
         except ScenarioError as exc:
-            problems += [(_where(p, cname), r) for p, r in exc.problems]
+            problems += [(_where(p, cname, own), r) for p, r in exc.problems]
     if problems:
         raise ScenarioError(source, list(dict.fromkeys(problems)))
     return CompareSpec(name, specs, source)
 
 
-def _where(path: str, cname: str) -> str:
+def _where(path: str, cname: str, own: dict[str, Any]) -> str:
+    """A problem of controller ``cname``'s tuning document as a key path of the comparison
+    file (``own``: its ``[controllers.NAME.set]``, merged over the shared ``[set]``)."""
+    if any(under(path, join("set", key)) for key in own):  # its own value, not the shared
+        return f"controllers.{join('', cname)}.{path}"
     if path.startswith("space"):
         return f"controllers.{join('', cname)}.{path}"
     if path.startswith("tune."):
@@ -149,6 +159,8 @@ def run_compare(
 ) -> dict[str, TuneResult]:
     """Tune every controller with the same budget (``OUT/NAME/``), evaluate each on the same
     held-out draws, and write ``OUT/comparison.md`` and ``comparison.json``."""
+    if dask is not None and (why := scheduler_problem(dask)) is not None:
+        raise TuneError(f"--dask: {why}")  # before OUT is made
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = {
@@ -284,21 +296,39 @@ def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
     lines += metrics_table(table)
     tuned = {r["controller"]: r for r in table["rows"].values() if r["constants"] == "tuned"}
     lines += conclusions(tuned)
-    if len(tuned) >= 2:
-        best = min(tuned.values(), key=lambda r: r["mean"])
-        others = [r for r in tuned.values() if r is not best]
-        overlap = any(r["ci95"][0] <= best["ci95"][1] for r in others)
-        lines += [
-            "",
-            f"Lowest held-out mean after tuning: {best['controller']} ({_f(best['mean'])})"
-            + (
-                "; the 95% confidence intervals overlap, so the difference is not resolved "
-                "by this many draws."
-                if overlap
-                else "; its 95% confidence interval lies below every other controller's."
-            ),
-        ]
+    lines += lowest_mean(tuned, table["test"]["runs"])
     return "\n".join(lines) + "\n"
+
+
+def _has_ci(r: dict[str, Any]) -> bool:
+    return all(math.isfinite(b) for b in r["ci95"])
+
+
+def lowest_mean(tuned: dict[str, dict[str, Any]], draws: int) -> list[str]:
+    """The verdict on the lowest held-out mean after tuning, from finite 95% CIs only.
+
+    With fewer than 2 held-out draws (or a non-finite score) a row has no confidence
+    interval, and then nothing is resolved: a comparison with a missing bound is no evidence.
+    """
+    ranked = [r for r in tuned.values() if math.isfinite(r["mean"])]
+    if len(tuned) < 2 or not ranked:
+        return []
+    best = min(ranked, key=lambda r: r["mean"])
+    others = [r for r in tuned.values() if r is not best]
+    head = f"Lowest held-out mean after tuning: {best['controller']} ({_f(best['mean'])})"
+    missing = [r["controller"] for r in [best, *others] if not _has_ci(r)]
+    if missing and draws < 2:
+        why = f"not resolved: no 95% confidence interval from {draws} held-out draw"
+    elif missing:
+        why = f"not resolved: no 95% confidence interval for {', '.join(missing)}"
+    elif any(r["ci95"][0] <= best["ci95"][1] for r in others):
+        why = (
+            "the 95% confidence intervals overlap, so the difference is not resolved by "
+            "this many draws"
+        )
+    else:
+        why = "its 95% confidence interval lies below every other controller's"
+    return ["", f"{head}; {why}."]
 
 
 def _cell(c: dict[str, Any]) -> str:
@@ -343,9 +373,12 @@ def _versus(a: dict[str, Any], ref: dict[str, Any]) -> str:
         return "not comparable (no feasible draws)"
     ratio = a["mean"] / ref["mean"]
     (alo, ahi), (rlo, rhi) = a["ci95"], ref["ci95"]
-    if math.isfinite(alo) and math.isfinite(rhi) and alo > rhi:
+    if not (_has_ci(a) and _has_ci(ref)):  # a missing bound neither overlaps nor separates
+        n = min(x["n"] for x in (a, ref) if not _has_ci(x))
+        verdict = f"not resolved: no 95% CI from {n} feasible draw{'s' if n != 1 else ''}"
+    elif alo > rhi:
         verdict = "higher, the 95% CIs do not overlap"
-    elif math.isfinite(ahi) and math.isfinite(rlo) and ahi < rlo:
+    elif ahi < rlo:
         verdict = "lower, the 95% CIs do not overlap"
     else:
         verdict = "the 95% CIs overlap: not resolved by these draws"

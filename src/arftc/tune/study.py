@@ -34,6 +34,7 @@ import numpy as np
 from .._version import __version__
 from ..config import ScenarioError, scenario_from_dict, scenario_toml
 from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
+from ..core.scheduler import scheduler_problem
 from ..simulate.dopri5 import LANES
 from .objective import RunScore, aggregate, evaluate_runs
 from .spec import TuneSpec
@@ -308,8 +309,11 @@ def run_tune(
 
     ``workers`` local processes share the study; with ``dask`` (a scheduler address) the
     trials run on that cluster's workers instead (one study loop per worker thread), which
-    must see ``OUT`` (the SQLite store) on a shared file system.
+    must see ``OUT`` (the SQLite store) on a shared file system. An address where no
+    scheduler answers raises :class:`TuneError` before ``OUT`` is made.
     """
+    if dask is not None and (why := scheduler_problem(dask)) is not None:
+        raise TuneError(f"--dask: {why}")
     out = Path(out)
     check_writable(out)
     with _lock(out):
@@ -629,7 +633,8 @@ def _plots(study: Any, out: Path) -> None:
             plt.close(fig)
 
 
-def _fmt(v: Any) -> str:
+def fmt_value(v: Any) -> str:
+    """A number of a report to 4 significant digits; ``n/a`` for a missing or non-finite one."""
     return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
 
 
@@ -644,13 +649,13 @@ def summary(spec: TuneSpec, res: TuneResult) -> str:
         f"- Objective: {o['aggregate']} over the draws of `{o['metric']}`"
         + (f" + {o['control_weight']:g} x control energy" if o["control_weight"] else "")
         + f", each draw run {signs}; a failed run or one over the |u| budget "
-        f"({_fmt(spec.constraints['max_abs_u'])}) scores a penalty graded by its violation, "
+        f"({fmt_value(spec.constraints['max_abs_u'])}) scores a penalty graded by its violation, "
         f"from {spec.constraints['penalty']:g} to {2 * spec.constraints['penalty']:g}.",
         f"- Trials: {c.get('complete', 0)} complete, {c.get('pruned', 0)} pruned, "
         f"{c.get('fail', 0)} failed (budget {spec.trials}; sampler "
         f"{spec.doc['tune']['sampler']}); training set: {spec.train.runs} draws, seed "
         f"{spec.train.seed}.",
-        f"- Best trial: {res.trial}, training value {_fmt(res.value)}"
+        f"- Best trial: {res.trial}, training value {fmt_value(res.value)}"
         + ("" if res.feasible else " (no trial was feasible on every run: best infeasible)")
         + ".",
         "",
@@ -665,8 +670,8 @@ def summary(spec: TuneSpec, res: TuneResult) -> str:
             if ev:
                 lo, hi = ev["ci95"]
                 lines.append(
-                    f"| {name} | {_fmt(ev['mean'])} | [{_fmt(lo)}, {_fmt(hi)}] | "
-                    f"{_fmt(ev['worst'])} | {ev['feasible']:.0%} |"
+                    f"| {name} | {fmt_value(ev['mean'])} | [{fmt_value(lo)}, {fmt_value(hi)}] | "
+                    f"{fmt_value(ev['worst'])} | {ev['feasible']:.0%} |"
                 )
     return "\n".join(lines) + "\n"
 
@@ -686,5 +691,5 @@ def _update(bar: Any, study: Any) -> None:
     done = c["complete"] + c["pruned"]
     bar.n = min(done, bar.total)
     bt = best_trial(study)
-    bar.set_postfix(best=_fmt(bt.value) if bt is not None else "-", pruned=c["pruned"])
+    bar.set_postfix(best=fmt_value(bt.value) if bt is not None else "-", pruned=c["pruned"])
     bar.refresh()
