@@ -166,7 +166,8 @@ class CampaignSpec:
             "draws": {d.key: drawn[d.key] for d in self.draws},
             f"variants.{join('', variant)}": self.variants[variant],
         }
-        doc, problems, origin = self.base_doc, [], {}
+        doc, problems = self.base_doc, []
+        origin: dict[str, str] = {}
         for where, layer in layers.items():  # every layer's problems, each layer applied
             doc, found = overridden(doc, layer)  # as far as it can be (no knock-on problems)
             problems += [(_layer_path(where, p), r) for p, r in found]

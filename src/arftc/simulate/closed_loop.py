@@ -83,13 +83,13 @@ class ClosedLoop:
         fn = ca.Function("basis", [t], [flt.basis_signals(t)])
         outside = []
         for f in self.schedule.faults:
-            sig = getattr(f, "basis", None)
-            if sig is None or not getattr(f, "signals", ()):
+            sig, names = getattr(f, "basis", None), tuple(getattr(f, "signals", ()))
+            if sig is None or not names:
                 continue
             ts = np.linspace(float(f.onset), float(f.onset) + 100.0, 401)
             B = np.asarray(fn.map(ts.size)(ts.reshape(1, -1))).T  # (K, L)
             F = np.asarray(ca.Function("f", [t], [sig(t)]).map(ts.size)(ts.reshape(1, -1))).T
-            for k, name in enumerate(f.signals):
+            for k, name in enumerate(names):
                 col = F[:, k]
                 fit = np.linalg.lstsq(B, col, rcond=None)[0] if B.shape[1] else np.zeros(0)
                 resid = col - (B @ fit if B.shape[1] else 0.0)
