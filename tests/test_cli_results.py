@@ -88,11 +88,12 @@ def test_a_file_that_is_no_result_exits_2_saying_so(command, tmp_path):
         ("{", "JSONDecodeError"),
         ('{"status": "ok", "meta": [1]}', "'meta' is not a JSON object"),  # were exit 3
         ('{"status": "ok", "config": "x"}', "'config' is not a JSON object"),
+        ('{"status": "weird"}', "'weird' is not a valid Status"),
     ],
 )
 def test_a_damaged_result_exits_2_saying_what_is_wrong(meta, why, tmp_path):
     bad = tmp_path / "run.npz"
-    np.savez(bad, __metadata__=np.array(meta), t=np.zeros(3))
+    np.savez(bad, __metadata__=np.array(meta), t=np.arange(3.0))
     res = CliRunner().invoke(main, ["plot", str(bad), "--out", str(tmp_path / "f.png")])
     assert res.exit_code == 2, res.output  # not an internal error (exit 3)
     assert "not a readable arftc result" in res.output and why in res.output
@@ -106,6 +107,8 @@ def test_a_damaged_result_exits_2_saying_what_is_wrong(meta, why, tmp_path):
         ({"y": "3d"}, "signal 'y' is not numbers on the"),
         ({"t": np.array(["x"])}, "t is not a 1-D array of times"),
         ({"t": np.zeros(0)}, "t is not a 1-D array of times"),  # no times: was exit 3 in check
+        ({"t": "reversed"}, "t is not increasing finite times (t[1] = "),  # were plotted as given
+        ({"t": "nan"}, "t is not increasing finite times (t[2] = nan)"),
     ],
 )
 def test_a_result_with_damaged_arrays_exits_2_naming_the_signal(saved, change, why, tmp_path):
@@ -113,7 +116,14 @@ def test_a_result_with_damaged_arrays_exits_2_naming_the_signal(saved, change, w
     with np.load(d / "run.npz", allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
     n = arrays["t"].size
-    arrays |= {k: np.zeros((n, 2, 2)) if isinstance(v, str) else v for k, v in change.items()}
+    damaged = {
+        "reversed": arrays["t"][::-1].copy(),
+        "nan": np.where(np.arange(n) == 2, np.nan, arrays["t"]),
+    }
+    arrays |= {
+        k: damaged.get(v, np.zeros((n, 2, 2))) if isinstance(v, str) else v
+        for k, v in change.items()
+    }
     bad = tmp_path / "run.npz"
     np.savez(bad, **arrays)
     for cmd in (["export", str(bad), "--format", "csv"], ["plot", str(bad), "--out", "x.png"]):
