@@ -37,7 +37,7 @@ EXIT_CODES = {
     EXIT_INPUT: "bad input or usage (one line per problem, naming the key path)",
     EXIT_INTERNAL: "internal error (one line; --debug shows the traceback)",
 }
-MAX_ECHO = 1000
+MAX_ECHO = 600
 """Longest message line echoed to the user (longer values are cut, the length is said)."""
 MAX_WARNINGS = 5
 """Repeats of one warning shown before the rest are only counted."""
