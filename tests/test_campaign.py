@@ -744,6 +744,7 @@ def test_robustness_family_end_to_end(tmp_path):
     text = text.replace("runs = 200", "runs = 3").replace('"simulation.t_final" = 60.0', "")
     text = text.replace("[set]", '[set]\n"simulation.t_final" = 2.0\n"faults[0].onset" = 1.0')
     text = text.replace("settle = 5.0", "settle = 0.5").replace("recovery = 10.0", "recovery = 1.0")
+    text = text.replace("jit = true", "jit = false")  # (compiling it is tests/test_jit.py's)
     spec = tmp_path / "family.toml"
     spec.write_text(text)
     out = tmp_path / "out"

@@ -844,3 +844,31 @@ def test_known_rate_is_the_total_derivative_but_the_y_term():
                 )
             )
             assert abs(diff) <= 1e-13 * max(1.0, abs(ref)), (nyr, diff)
+
+
+def test_the_law_graph_projection_is_the_last_growth_plus_three_per_step():
+    """From steps of 100, 1000 and 4600 nodes (growth g = 4.6), a rho = 6 law is projected
+    to 4600 (g + 3)(g + 6)(g + 9) nodes, each costing 330 + 40 x states bytes, and refused
+    exactly when that exceeds the memory limit; with fewer than 3 steps (rho > 2) nothing
+    is projected, and a finished law is its own size."""
+    from arftc._limits import set_limit
+    from arftc._validation import ConfigError
+    from arftc.controllers.kfilter_backstepping import GRAPH_BYTES, _check_graph
+
+    nodes = 4600 * 7.6 * 10.6 * 13.6
+    states = 10
+    mib = nodes * (GRAPH_BYTES[0] + GRAPH_BYTES[1] * states) / 2**20
+    assert GRAPH_BYTES == (330.0, 40.0)
+    try:
+        set_limit("memory_mib", int(mib) + 1)
+        _check_graph([100, 1000, 4600], 6, states)  # just under
+        set_limit("memory_mib", int(mib))
+        with pytest.raises(
+            ConfigError, match=re.escape(f"about {nodes:.3g} expression nodes, 10 st")
+        ):
+            _check_graph([100, 1000, 4600], 6, states)
+        _check_graph([100, 10**9], 6, states)  # two steps: no projection yet
+        with pytest.raises(ConfigError, match=r"rho = 2 backstepping steps: about 1e\+09"):
+            _check_graph([100, 10**9], 2, states)  # the whole law
+    finally:
+        set_limit("memory_mib", None)
