@@ -193,6 +193,21 @@ def finite(
     return check
 
 
+def float_option(
+    name: str, help: str, default: float | None = None, **bounds: float
+) -> Callable[[Any], Any]:
+    """A float option refusing nan, inf and values outside ``bounds`` (:func:`finite`'s
+    ``gt``, ``ge``) before any work; its default shown when it has one."""
+    return click.option(
+        name,
+        type=float,
+        default=default,
+        show_default=default is not None,
+        callback=finite(**bounds),
+        help=help,
+    )
+
+
 EPILOG = (
     "Exit codes: "
     + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
@@ -295,6 +310,27 @@ def usable_out(what: str) -> Callable[[click.Context, click.Parameter, Any], Any
         return value
 
     return check
+
+
+_OUT_PATHS: dict[str, click.Path] = {
+    "a directory": click.Path(file_okay=False),
+    "a file": click.Path(dir_okay=False),
+    "a directory or a path": click.Path(),
+}
+
+
+def out_option(what: str, help: str, **kw: Any) -> Callable[[Any], Any]:
+    """``--out``: a path of the kind ``what`` (``"a directory"``, ``"a file"`` or ``"a
+    directory or a path"``), refused before any work when unusable (:func:`usable_out`);
+    ``kw`` are more :func:`click.option` arguments (``default`` None unless given)."""
+    return click.option(
+        "--out",
+        "out",
+        type=_OUT_PATHS[what],
+        callback=usable_out(what),
+        help=help,
+        **{"default": None, **kw},
+    )
 
 
 def writable_dir_or_exit(out: str | Path) -> None:

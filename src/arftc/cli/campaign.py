@@ -11,9 +11,9 @@ from ..campaign.store import StoreError
 from ._common import (
     _fail,
     main,
+    out_option,
     parse_sets,
     sets_option,
-    usable_out,
     user_errors,
     writable_dir_or_exit,
 )
@@ -41,13 +41,8 @@ from ._common import (
     metavar="ADDRESS",
     help="Use this distributed scheduler instead.",
 )
-@click.option(
-    "--out",
-    "out",
-    type=click.Path(file_okay=False),
-    default=None,
-    callback=usable_out("a directory"),
-    help="Campaign directory (store, plots, summary.md); default campaigns/<name>.",
+@out_option(
+    "a directory", "Campaign directory (store, plots, summary.md); default campaigns/<name>."
 )
 @click.option(
     "--resume", is_flag=True, help="Finish a campaign in --out without repeating its runs."
@@ -134,14 +129,7 @@ def summarize(directory: str, no_plots: bool) -> None:
 @click.argument("directory", type=click.Path(file_okay=False))
 @click.argument("run_id", type=click.IntRange(min=0))
 @click.option("--variant", "variants", multiple=True, help="Variant(s) to re-run (default: all).")
-@click.option(
-    "--out",
-    "out",
-    type=click.Path(file_okay=False),
-    default=None,
-    callback=usable_out("a directory"),
-    help="Directory for the result files (default DIRECTORY/reruns).",
-)
+@out_option("a directory", "Directory for the result files (default DIRECTORY/reruns).")
 def rerun(directory: str, run_id: int, variants: tuple[str, ...], out: str | None) -> None:
     """Re-run RUN_ID of the campaign in DIRECTORY from its stored spec and draws; write its results."""
     from ..campaign.runner import rerun as run_again

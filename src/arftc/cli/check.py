@@ -18,7 +18,7 @@ from ..simulate.result import SUFFIXES, result_path
 from ._common import (
     _fail,
     clip,
-    finite,
+    float_option,
     load_result_or_exit,
     load_scenario_or_exit,
     main,
@@ -118,29 +118,11 @@ def _a_run_of_or_exit(sc: Scenario, result: Result, where: str) -> None:
 @click.option("--fix", is_flag=True, help="Print suggestions where a condition fails.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable findings on stdout.")
 @click.option("--y-range", default=None, metavar="A,B", help="y range of the sect. 3.1 check.")
-@click.option(
-    "--mu",
-    type=float,
-    default=1.0,
-    show_default=True,
-    callback=finite(gt=0),
-    help="The analysis constant mu of eq. (19).",
+@float_option("--mu", "The analysis constant mu of eq. (19).", 1.0, gt=0)
+@float_option(
+    "--sample-rate", "Target sample rate (Hz) of a sampled controller; 0 for none.", 1000.0, ge=0
 )
-@click.option(
-    "--sample-rate",
-    type=float,
-    default=1000.0,
-    show_default=True,
-    callback=finite(ge=0),
-    help="Target sample rate (Hz) of a sampled controller; 0 for none.",
-)
-@click.option(
-    "--t-final",
-    type=float,
-    default=None,
-    callback=finite(),
-    help="Override the horizon of --run (s).",
-)
+@float_option("--t-final", "Override the horizon of --run (s).")
 @sets_option
 def check_cmd(
     target: str,

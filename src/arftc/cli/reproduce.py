@@ -6,26 +6,17 @@ from pathlib import Path
 
 import click
 
-from ._common import finite, main, parse_sets, usable_out, user_errors
+from ._common import float_option, main, out_option, parse_sets, user_errors
 
 
 @main.command()
-@click.option(
-    "--out",
-    "out",
-    type=click.Path(file_okay=False),
+@out_option(
+    "a directory",
+    "Directory for the figures, results, tables, claims and report.",
     default="results",
     show_default=True,
-    callback=usable_out("a directory"),
 )
-@click.option(
-    "--t-final",
-    type=float,
-    default=60.0,
-    show_default=True,
-    callback=finite(gt=0),
-    help="Horizon (s); the fault is at 30 s.",
-)
+@float_option("--t-final", "Horizon (s); the fault is at 30 s.", 60.0, gt=0)
 @click.option(
     "--protocol",
     "--preset",

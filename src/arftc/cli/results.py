@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..simulate.result import FORMATS, result_base
-from ._common import _fail, clip, load_result_or_exit, main, usable_out
+from ._common import _fail, clip, load_result_or_exit, main, out_option
 
 
 @main.command()
@@ -21,12 +21,8 @@ from ._common import _fail, clip, load_result_or_exit, main, usable_out
     required=True,
     help="Target format(s): MATLAB .mat, CSV (one column per scalar), NPZ, HDF5, JSON.",
 )
-@click.option(
-    "--out",
-    type=click.Path(),
-    default=None,
-    callback=usable_out("a directory or a path"),
-    help="Output path without suffix, or a directory (the result's name in it).",
+@out_option(
+    "a directory or a path", "Output path without suffix, or a directory (the result's name in it)."
 )
 def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     """Convert a saved RESULT (path with or without .npz) to other formats."""
@@ -49,12 +45,9 @@ def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     show_default=True,
     help="Comma-separated signal names (y, z1, u, v, u_star, k, N, l, theta_hat, u_2, ...).",
 )
-@click.option(
-    "--out",
-    type=click.Path(),
-    default=None,
-    callback=usable_out("a directory or a path"),
-    help="Figure path (.png/.pdf; both if no suffix), or a directory (NAME_plot in it).",
+@out_option(
+    "a directory or a path",
+    "Figure path (.png/.pdf; both if no suffix), or a directory (NAME_plot in it).",
 )
 def plot(result: str, signals: str, out: str | None) -> None:
     """Plot signals of a saved RESULT."""

@@ -16,12 +16,12 @@ from ..core.files import cannot_write, strict_json, write_text_atomic
 from ._common import (
     _fail,
     clip,
-    finite,
+    float_option,
     load_scenario_or_exit,
     main,
+    out_option,
     parse_sets,
     sets_option,
-    usable_out,
     user_errors,
     writable_dir_or_exit,
 )
@@ -46,18 +46,13 @@ def list_cmd() -> None:
 
 @main.command()
 @click.argument("scenario")
-@click.option(
-    "--out",
-    "out",
-    type=click.Path(file_okay=False),
+@out_option(
+    "a directory",
+    "Directory for the result files and figure.",
     default="results",
     show_default=True,
-    callback=usable_out("a directory"),
-    help="Directory for the result files and figure.",
 )
-@click.option(
-    "--t-final", type=float, default=None, callback=finite(), help="Override the horizon (s)."
-)
+@float_option("--t-final", "Override the horizon (s).")
 @sets_option
 def run(scenario: str, out: str, t_final: float | None, sets: tuple[str, ...]) -> None:
     """Run SCENARIO (a built-in ID, see `arftc list`, or a .toml file) and write its results."""
@@ -106,14 +101,7 @@ def _wrote(files: list[Path], formats: tuple[str, ...], figure: bool) -> str:
 
 @main.command()
 @click.argument("scenario")
-@click.option(
-    "--out",
-    "out",
-    type=click.Path(dir_okay=False),
-    default=None,
-    callback=usable_out("a file"),
-    help="Write the TOML to this file instead of stdout.",
-)
+@out_option("a file", "Write the TOML to this file instead of stdout.")
 @sets_option
 def show(scenario: str, out: str | None, sets: tuple[str, ...]) -> None:
     """Print SCENARIO (a built-in ID or a .toml file) fully resolved, defaults filled in, as TOML."""
@@ -189,13 +177,7 @@ _LOADERS: dict[str, tuple[str, Callable[[str, dict[str, Any]], Any]]] = {
 @click.argument(
     "kind", type=click.Choice(["scenario", "campaign", "tune", "compare"]), default="scenario"
 )
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False),
-    default=None,
-    callback=usable_out("a file"),
-    help="Write to this file.",
-)
+@out_option("a file", "Write to this file.")
 def schema(kind: str, out: str | None) -> None:
     """Print the JSON Schema of scenario (default), campaign, tuning or comparison files, for
     editors (see docs/scenarios.md)."""

@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-from ._common import _fail, main, parse_sets, sets_option, usable_out, user_errors
+from ._common import _fail, main, out_option, parse_sets, sets_option, user_errors
 
 
 def study_options(table: str) -> Callable[[Any], Any]:
@@ -19,9 +19,8 @@ def study_options(table: str) -> Callable[[Any], Any]:
         for opt in reversed(
             (
                 click.argument("spec_file", type=click.Path(dir_okay=False)),
-                click.option("--out", required=True, type=click.Path(file_okay=False),
-                             callback=usable_out("a directory"),
-                             help="Output directory (the studies, resumable)."),
+                out_option("a directory", "Output directory (the studies, resumable).",
+                           required=True),
                 click.option("--workers", type=click.IntRange(1, 256), default=1,
                              show_default=True),
                 click.option("--trials", type=click.IntRange(1), default=None,
