@@ -794,6 +794,8 @@ PARAMETERISED_BASE = Path(__file__).parent.parent / "examples" / "paper_case2_pa
         ("UPDATE meta SET value = '[1]' WHERE key = 'schema_version'", "is not a number"),
         ("UPDATE runs SET params = '[1' WHERE run_id = 0", "run 0 (ARFTC): column params"),
         ("UPDATE runs SET max_abs_u = 'x' WHERE run_id = 1", "column max_abs_u is damaged"),
+        ("UPDATE runs SET status = 'weird' WHERE run_id = 1", "column status is damaged ('weird')"),
+        ("UPDATE runs SET success = 'yes' WHERE run_id = 0", "column success is damaged ('yes')"),
         (  # was an internal error: "buffer size must be a multiple of element size"
             "UPDATE trajectories SET t = X'0102' WHERE run_id = 0 AND variant = 'ARFTC'",
             "run 0 (ARFTC): trajectory column t is damaged (2 bytes; its ",

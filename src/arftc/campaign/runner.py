@@ -82,7 +82,7 @@ from .spec import (  # check_campaign_size: also this module's, as callers impor
     spec_from_payload,
     spec_payload,
 )
-from .store import METRIC_COLUMNS, Store
+from .store import ERROR, METRIC_COLUMNS, WORKER_DIED, Store
 
 __all__ = [
     "CampaignReport",
@@ -93,8 +93,6 @@ __all__ = [
     "run_chunk",
 ]
 
-WORKER_DIED = "worker_died"
-ERROR = "error"
 MARKER_DIR = ".workers"
 
 

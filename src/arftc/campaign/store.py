@@ -45,6 +45,7 @@ import numpy as np
 from .._version import __version__
 from ..core.files import load_json
 from ..metrics import FaultMetrics
+from ..simulate.result import Status
 
 __all__ = ["METRIC_COLUMNS", "RUN_COLUMNS", "SCHEMA_VERSION", "STORE_NAME", "Store", "StoreError"]
 
@@ -309,6 +310,10 @@ class Store:
             d["params"] = self._decode(d["params"], f"{where} params")
             for c in ("max_abs_u", "outside_class"):
                 d[c] = self._decode(d[c], f"{where} {c}") if d[c] else []
+            if d["status"] not in STATUSES:  # (summaries would count it as no status at all)
+                raise StoreError(f"{self.path}: {where} status is damaged ({d['status']!r:.40})")
+            if d["success"] not in (0, 1):
+                raise StoreError(f"{self.path}: {where} success is damaged ({d['success']!r:.40})")
             d["success"] = bool(d["success"])
             out.append(d)
         return out
@@ -345,6 +350,13 @@ class Store:
                 _floats(z1, n, f"{where} z1"),
                 _floats(u, n * q, f"{where} u").reshape(n, q),
             )
+
+
+WORKER_DIED = "worker_died"
+ERROR = "error"
+STATUSES = (*(s.value for s in Status), WORKER_DIED, ERROR)
+"""What a run's ``status`` may be: a result's :class:`Status`, or the run's own end (its
+worker died twice; it raised, e.g. a drawn value its scenario refuses)."""
 
 
 def _floats(blob: Any, size: int, what: str) -> np.ndarray:
