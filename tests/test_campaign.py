@@ -542,6 +542,7 @@ def test_existing_store_needs_resume_and_the_same_spec(reference, tmp_path):
     assert rep.done_now == 0  # nothing left to do, nothing repeated
 
 
+@pytest.mark.slow  # 5-10 s: processes killed and runs resumed (CI runs the slow set)
 def test_resume_after_sigkill_of_the_parent(reference, tmp_path):
     spec_file, ref = reference
     spec = tmp_path / "spec.toml"
@@ -584,6 +585,7 @@ def test_resume_after_sigkill_of_the_parent(reference, tmp_path):
     assert table(out) == table(ref)
 
 
+@pytest.mark.slow  # 5-10 s: processes killed and runs resumed (CI runs the slow set)
 def test_worker_killed_on_first_attempt_is_retried(reference, tmp_path):
     spec_file, ref = reference
     spec = write_spec(tmp_path / "spec.toml", extra="[debug]\nkill_worker_on_run = 1\n")
@@ -597,6 +599,7 @@ def test_worker_killed_on_first_attempt_is_retried(reference, tmp_path):
     assert table(out) == table(ref)  # the debug section does not change the results
 
 
+@pytest.mark.slow  # 5-10 s: processes killed and runs resumed (CI runs the slow set)
 def test_worker_killed_every_time_is_recorded(reference, tmp_path):
     spec_file, ref = reference
     extra = '[debug]\nkill_worker_on_run = 2\nkill_worker_attempts = "always"\n'

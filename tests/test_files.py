@@ -121,6 +121,7 @@ def test_a_pipe_or_file_is_no_output_directory_and_a_pipe_no_output_file(tmp_pat
         assert info.value.strerror == f"is {kind}, not a directory"  # (mkdir: "File exists")
 
 
+@pytest.mark.slow  # 5-10 s: processes killed and runs resumed (CI runs the slow set)
 def test_kill_9_during_run_leaves_no_partial_result_and_a_rerun_completes(tmp_path):
     out = tmp_path / "out"
     args = ("run", "paper-case1-v1", "--t-final", "1", "--out", str(out))
@@ -139,6 +140,7 @@ def test_kill_9_during_run_leaves_no_partial_result_and_a_rerun_completes(tmp_pa
     assert not [p for p in out.iterdir() if ".part-" in p.name]
 
 
+@pytest.mark.slow  # 5-10 s: processes killed and runs resumed (CI runs the slow set)
 def test_kill_9_while_a_campaign_writes_its_summary_then_resume_completes(tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text(

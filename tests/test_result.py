@@ -92,6 +92,7 @@ def test_a_name_with_a_dot_keeps_it_in_every_file(result, tmp_path):
         result.save(tmp_path / "x", ("xls",))
 
 
+@pytest.mark.slow  # ~7 s: a diverging 60 s run (CI runs the slow set)
 def test_divergence_is_structured():
     """A finite-escape plant stops with status, time and offending block, keeping its history."""
     from arftc.controllers.arftc import ARFTC, ARFTCParameters
