@@ -40,7 +40,7 @@ from .spec import (
     read_with_sets,
     tune_spec_from_dict,
 )
-from .study import TuneError, TuneResult, run_tune
+from .study import TuneError, TuneResult, fmt_value, run_tune
 
 __all__ = ["CompareSpec", "compare_report", "load_compare_spec", "run_compare"]
 
@@ -254,10 +254,6 @@ def comparison_table(spec: CompareSpec, results: dict[str, TuneResult]) -> dict[
     }
 
 
-def _f(v: Any) -> str:
-    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
-
-
 def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
     """The comparison's table and protocol, every number from ``table``."""
     any_spec = next(iter(spec.specs.values()))
@@ -267,7 +263,7 @@ def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
         f"Every controller was tuned with {', '.join(f'{n}: {t}' for n, t in table['trials'].items())} "
         f"trials on the same {table['train']['runs']} training draws (seed {table['train']['seed']}), "
         f"the same objective ({table['aggregate']} of `{table['metric']}`) and the same |u| budget "
-        f"({_f(any_spec.constraints['max_abs_u'])}), then evaluated on the same "
+        f"({fmt_value(any_spec.constraints['max_abs_u'])}), then evaluated on the same "
         f"{table['test']['runs']} held-out draws (seed {table['test']['seed']}).",
         "",
     ]
@@ -290,8 +286,8 @@ def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
     for r in table["rows"].values():
         lo, hi = r["ci95"]
         lines.append(
-            f"| {r['controller']} | {r['constants']} | {_f(r['mean'])} | [{_f(lo)}, {_f(hi)}] "
-            f"| {_f(r['worst'])} | {_f(r['max_abs_u'])} | {r['feasible']:.0%} |"
+            f"| {r['controller']} | {r['constants']} | {fmt_value(r['mean'])} | [{fmt_value(lo)}, {fmt_value(hi)}] "
+            f"| {fmt_value(r['worst'])} | {fmt_value(r['max_abs_u'])} | {r['feasible']:.0%} |"
         )
     lines += metrics_table(table)
     tuned = {r["controller"]: r for r in table["rows"].values() if r["constants"] == "tuned"}
@@ -315,7 +311,7 @@ def lowest_mean(tuned: dict[str, dict[str, Any]], draws: int) -> list[str]:
         return []
     best = min(ranked, key=lambda r: r["mean"])
     others = [r for r in tuned.values() if r is not best]
-    head = f"Lowest held-out mean after tuning: {best['controller']} ({_f(best['mean'])})"
+    head = f"Lowest held-out mean after tuning: {best['controller']} ({fmt_value(best['mean'])})"
     missing = [r["controller"] for r in [best, *others] if not _has_ci(r)]
     if missing and draws < 2:
         why = f"not resolved: no 95% confidence interval from {draws} held-out draw"
@@ -333,7 +329,7 @@ def lowest_mean(tuned: dict[str, dict[str, Any]], draws: int) -> list[str]:
 
 def _cell(c: dict[str, Any]) -> str:
     lo, hi = c["ci95"]
-    return f"{_f(c['mean'])} [{_f(lo)}, {_f(hi)}]"
+    return f"{fmt_value(c['mean'])} [{fmt_value(lo)}, {fmt_value(hi)}]"
 
 
 def metrics_table(table: dict[str, Any]) -> list[str]:
@@ -362,7 +358,7 @@ def metrics_table(table: dict[str, Any]) -> list[str]:
                 cell += f" ({c[key]['never']} never)"
             cells.append(cell)
         s = c["success"]
-        succ = f"{s['k']}/{s['n']} [{_f(s['ci95'][0])}, {_f(s['ci95'][1])}]"
+        succ = f"{s['k']}/{s['n']} [{fmt_value(s['ci95'][0])}, {fmt_value(s['ci95'][1])}]"
         out.append(f"| {r['controller']} | {r['constants']} | {' | '.join(cells)} | {succ} |")
     return out
 
