@@ -329,6 +329,19 @@ def test_a_device_is_not_read_as_a_file(device: str) -> None:
     assert info.value.lines() == [f"{device}: is a device, not a scenario file"]
 
 
+def test_a_named_pipe_is_not_read_as_a_file(tmp_path: Path) -> None:
+    """Reading a named pipe waits for a writer forever (`arftc validate` hung): refused."""
+    import os
+
+    from arftc.config import read_toml
+
+    fifo = tmp_path / "s.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ScenarioError) as info:
+        read_toml(fifo, "scenario file")
+    assert info.value.lines() == [f"{fifo}: is a named pipe, not a scenario file"]
+
+
 @pytest.mark.parametrize(
     ("key", "value", "why"),
     [

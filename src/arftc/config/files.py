@@ -18,7 +18,7 @@ from typing import Any
 import tomli_w
 
 from .._version import __version__
-from ..core.files import collector_paused
+from ..core.files import collector_paused, special_kind
 from ..scenarios.builtin import BUILTIN, get_builtin
 from ..scenarios.scenario import Scenario
 from .errors import (
@@ -71,8 +71,8 @@ def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     """A TOML document; every way of failing is a :class:`ScenarioError` naming the file,
     and so is a file of another kind than ``what`` (a key of :data:`COMMANDS`)."""
     src, p = str(path), Path(path)
-    if p.is_char_device() or p.is_block_device():  # /dev/zero, /dev/urandom: never end
-        raise ScenarioError(src, [("", f"is a device, not a {what}")])
+    if kind := special_kind(p):  # /dev/zero never ends; a named pipe's read waits forever
+        raise ScenarioError(src, [("", f"is {kind}, not a {what}")])
     try:
         doc = loads(p.read_bytes().decode("utf-8-sig"))  # -sig: a BOM (Windows editors)
     except (RecursionError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
