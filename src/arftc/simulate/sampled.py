@@ -481,6 +481,10 @@ def _simulate_sampled(
     Z = np.concatenate([x0, np.zeros(q), s0, np.zeros(q), np.full(L.d, y0), [y0]])
     del X0
 
+    def loop_state(Z: np.ndarray) -> np.ndarray:
+        """``[x; s]`` of a hybrid state ``Z = [x; u held; s; ...]`` (the first log rows)."""
+        return np.concatenate([Z[: L.n], Z[L.n + q : L.n + q + L.ns]])
+
     logs: list[np.ndarray] = []  # logged columns at output points
     log_t: list[float] = []
     sat = np.zeros(q, dtype=np.int64)
@@ -575,8 +579,7 @@ def _simulate_sampled(
         log_t.extend(times[kk[pick]])
         if n_ok < cols.shape[1] or err is not None or nxt is None:
             t_bad = float(times[k + n_ok]) if k + n_ok <= K else float(times[-1])
-            # (none of this block's samples good: the block's start, x and s of Z)
-            last = good[:, -1] if n_ok else np.concatenate([Z[:n], Z[n + q : n + q + L.ns]])
+            last = good[:, -1] if n_ok else loop_state(Z)  # (none good: the block's start)
             blk = _worst_block(loop, last[: n + L.ns])
             why = (
                 f"the plant integrator failed ({err.strip().splitlines()[-1][:300]})"
@@ -598,7 +601,7 @@ def _simulate_sampled(
             break
 
     if not log_t:  # the first sample failed: keep the initial state (its commands unknown)
-        first = np.concatenate([Z[:n], Z[n + q : n + q + L.ns], [Z[0], y0], np.full(3 * q, np.nan)])
+        first = np.concatenate([loop_state(Z), [Z[0], y0], np.full(3 * q, np.nan)])
         logs, log_t = [first[:, None]], [float(times[0])]
     T = np.asarray(log_t)
     C = np.concatenate(logs, axis=1)
