@@ -20,10 +20,16 @@ from .._fields import CONFIG, INTEGER, Index, NonNegative, Positive, check_field
 from .._limits import check_limit
 from .._validation import ConfigError, HorizonWarning
 
-__all__ = ["Implementation", "band_limited_noise"]
+__all__ = ["Implementation", "band_limited_noise", "sample_count"]
 
 PerActuator = num_or_list(NonNegative)
 """One number for every actuator, or q numbers."""
+
+
+def sample_count(t0: float, t_final: float, rate: float) -> int:
+    """The index ``K`` of the last sample ``t0 + K / rate`` not after ``t_final`` (within
+    rounding): a sampled run ends there."""
+    return int(np.floor((t_final - t0) * rate + 1e-9))
 
 
 @dataclass(frozen=True)
@@ -128,7 +134,7 @@ class Implementation:
                 f"t_final - t0 = {t_final - t0:g} s, got {self.sample_rate:g}"
             )
             raise ConfigError("implementation.sample_rate", why)
-        last = t0 + np.floor(n + 1e-9) * self.period
+        last = t0 + sample_count(t0, t_final, self.sample_rate) * self.period
         if t_final - last > 1e-9 * max(1.0, abs(t_final)):
             warnings.warn(
                 f"implementation.sample_rate: the sampled loop ends at its last sample, "

@@ -41,7 +41,7 @@ from ..metrics import saturated_samples
 from ..reference import Reference
 from .closed_loop import ClosedLoop
 from .diagnose import capped_output
-from .implementation import Implementation, band_limited_noise
+from .implementation import Implementation, band_limited_noise, sample_count
 from .result import Failure, Result, Status
 
 __all__ = ["ControllerStep", "simulate_sampled"]
@@ -332,8 +332,7 @@ def _hybrid(loop: ClosedLoop, impl: Implementation, opts: Any) -> _Hybrid:
 
 def sample_times(t0: float, t_final: float, rate: float) -> np.ndarray:
     """The sample instants ``t0 + k / rate`` up to ``t_final`` (within rounding)."""
-    K = int(np.floor((t_final - t0) * rate + 1e-9))
-    return t0 + np.arange(K + 1) / rate
+    return t0 + np.arange(sample_count(t0, t_final, rate) + 1) / rate
 
 
 def noise_at(impl: Implementation, times: np.ndarray, run_seed: int | None) -> np.ndarray:
