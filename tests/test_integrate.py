@@ -277,6 +277,7 @@ def test_python_misuse_is_named_where_the_objects_are_built():
         (lambda: FaultSchedule([], q=0), ConfigError, "plant.q: must be an integer >= 1"),
         (lambda: ClosedLoop(c, p, r, f), TypeError, "plant must be a Plant, got ARFTC"),
         (lambda: ClosedLoop(p, c, 1.0, f), TypeError, "reference must be a Reference"),
+        (lambda: ClosedLoop(None, c, r, list(f.faults)), TypeError, "plant must be a Plant"),
         (lambda: ClosedLoop(p, c, r, {"a": 1}), TypeError, "faults must be a FaultSchedule"),
         (lambda: simulate(p, (0.0, 1.0)), TypeError, "loop must be a ClosedLoop, got Plant"),
         (

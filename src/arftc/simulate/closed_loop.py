@@ -45,12 +45,12 @@ class ClosedLoop:
     faults: FaultSchedule | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.faults, (list, tuple)):  # the faults themselves: their schedule
-            object.__setattr__(self, "faults", FaultSchedule(tuple(self.faults), self.plant.q))
         for name, kind in (("plant", Plant), ("controller", Controller), ("reference", Reference)):
             if not isinstance(getattr(self, name), kind):
                 got = type(getattr(self, name)).__name__
                 raise TypeError(f"ClosedLoop: {name} must be a {kind.__name__}, got {got}")
+        if isinstance(self.faults, (list, tuple)):  # the faults themselves: their schedule
+            object.__setattr__(self, "faults", FaultSchedule(tuple(self.faults), self.plant.q))
         if not isinstance(self.faults, (FaultSchedule, type(None))):
             got = type(self.faults).__name__
             raise TypeError(
