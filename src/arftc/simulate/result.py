@@ -267,12 +267,9 @@ class Result:
                 raise ValueError(f"{p}: its metadata's {key!r} is not a JSON object")
         if t.ndim != 1 or t.dtype.kind != "f" or not t.size:
             raise ValueError(f"{p}: t is not a 1-D array of times (shape {t.shape}, {t.dtype})")
-        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):  # every result's grid rises
-            bad = (
-                int(np.argmax(~np.isfinite(t)))
-                if not np.all(np.isfinite(t))
-                else int(np.argmax(np.diff(t) <= 0)) + 1
-            )
+        finite, falls = np.isfinite(t), np.diff(t) <= 0
+        if not finite.all() or falls.any():  # every result's grid rises
+            bad = int(np.argmin(finite)) if not finite.all() else int(np.argmax(falls)) + 1
             raise ValueError(f"{p}: t is not increasing finite times (t[{bad}] = {t[bad]:g})")
         for k, v in signals.items():  # each (N,) or (N, k) numbers on the grid of t
             if v.dtype.kind not in "fiub" or v.ndim not in (1, 2) or v.shape[0] != t.size:
