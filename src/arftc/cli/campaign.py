@@ -74,7 +74,7 @@ def campaign(
     overrides = parse_sets(sets)
     with user_errors():
         sp = load_spec(spec, runs=runs, sets=overrides)
-    if dask_address is not None:  # before --out is made (run_campaign checks it again)
+    if dask_address is not None:  # before --out is made (run_campaign does not ask again)
         from ..core.scheduler import scheduler_problem
 
         if (why := scheduler_problem(dask_address)) is not None:

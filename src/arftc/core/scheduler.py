@@ -6,12 +6,17 @@ import asyncio
 import re
 from concurrent.futures import ThreadPoolExecutor
 
+from cachetools import TTLCache
+
 __all__ = ["CONNECT_TIMEOUT", "scheduler_problem"]
 
 #: Seconds a check waits for a scheduler's handshake (distributed's own connect default is
 #: 30 s, and a peer that accepts but never answers would hold it forever).
 CONNECT_TIMEOUT = 10.0
 _GRACE = 1.0  # seconds more for the handshake's reply
+#: Addresses whose scheduler answered in the last minute: the command line checks before it
+#: makes ``--out``, then the runner (which may be called alone) checks again; one handshake.
+_ANSWERED: TTLCache[str, bool] = TTLCache(maxsize=64, ttl=60.0)
 
 
 def scheduler_problem(address: str, timeout: float | None = None) -> str | None:
@@ -19,7 +24,8 @@ def scheduler_problem(address: str, timeout: float | None = None) -> str | None:
 
     The address is parsed by distributed's own :func:`distributed.comm.resolve_address`, then
     one comm is opened and closed (the handshake a client makes first), all within
-    ``timeout`` seconds. Nothing is created: no client, no files.
+    ``timeout`` seconds. Nothing is created: no client, no files. A scheduler that answered
+    in the last minute is not asked again.
 
     Parameters
     ----------
@@ -39,6 +45,8 @@ def scheduler_problem(address: str, timeout: float | None = None) -> str | None:
         from distributed.comm import resolve_address
     except ImportError:  # pragma: no cover - depends on the environment
         return "needs the 'distributed' package: pip install 'arftc[dask]'"
+    if address in _ANSWERED:
+        return None
     wait = CONNECT_TIMEOUT if timeout is None else float(timeout)
     try:
         # checked here: a malformed address fails inside Client(), whose half-built instance
@@ -56,6 +64,7 @@ def scheduler_problem(address: str, timeout: float | None = None) -> str | None:
             fut.result()
         except Exception as exc:  # OSError: no answer; others: a peer that is no scheduler
             return f"cannot connect to the scheduler {address} ({_reason(exc, wait)})"
+    _ANSWERED[address] = True
     return None
 
 
