@@ -402,6 +402,10 @@ def test_truncnormal_far_in_a_tail_draws_its_density_not_a_bound():
     ("make", "reason"),
     [
         (lambda: Distribution("uniform", low=2.0, high=1.0), "high must be greater than low = 2"),
+        (
+            lambda: Distribution("uniform", low=2.0000001, high=2.0),
+            "high must be greater than low = 2.0000001, got 2",
+        ),
         (lambda: Distribution("loguniform", low=0.0, high=1.0), "low must be > 0"),
         (lambda: Distribution("normal", mean=0.0, std=0.0), "std must be > 0, got 0"),
         (lambda: Distribution("truncnormal", mean=0.0, std=1.0), "needs low, high or both"),

@@ -224,6 +224,11 @@ def test_evaluate_raises_the_solvers_error():
             "must be greater than t0 = 70, got 60",
         ),
         ({"t0": 5.0, "t_final": 5.0}, "simulation.t_final", "must be greater than t0 = 5, got 5"),
+        (  # told apart: ":g" printed both as 1e+06
+            {"t0": 1000000.5, "t_final": 1000000.25},
+            "simulation.t_final",
+            "must be greater than t0 = 1000000.5, got 1000000.25",
+        ),
         (
             {"t_final": 2.0, "dt": 3.0},
             "simulation.dt",

@@ -52,6 +52,7 @@ __all__ = [
     "check_fields",
     "config_of",
     "matching",
+    "number",
     "describe",
     "hint",
     "reason",

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.special import log_ndtr, ndtri_exp
 from scipy.stats import norm, truncnorm
 
+from .._fields import number
 from ..expressions import ExpressionError, parse
 
 __all__ = [
@@ -99,11 +100,11 @@ class Distribution:
             raise ValueError(f"a {kind} distribution needs {' and '.join(missing)}")
         if kind in ("uniform", "loguniform", "truncnormal") and lo is not None and hi is not None:
             if not lo < hi:
-                raise ValueError(f"high must be greater than low = {lo:g}, got {hi:g}")
+                raise ValueError(f"high must be greater than low = {number(lo)}, got {number(hi)}")
         if kind == "loguniform" and not lo > 0:  # type: ignore[operator]
-            raise ValueError(f"low must be > 0 for a log-uniform distribution, got {lo:g}")
+            raise ValueError(f"low must be > 0 for a log-uniform distribution, got {number(lo)}")
         if kind in ("normal", "truncnormal") and not std > 0:  # type: ignore[operator]
-            raise ValueError(f"std must be > 0, got {std:g}")
+            raise ValueError(f"std must be > 0, got {number(std)}")
         if kind == "truncnormal" and lo is None and hi is None:
             raise ValueError("a truncated normal needs low, high or both")
         w = self.weights

@@ -9,7 +9,7 @@ from typing import Annotated, Any, ClassVar, cast
 
 from pydantic import Field, TypeAdapter, ValidationError
 
-from .._fields import Finite
+from .._fields import Finite, number
 from .._validation import ConfigError
 from .base import FAULT_TYPES, ActuatorEffect, ActuatorFault, register_fault
 
@@ -60,7 +60,8 @@ class Intermittent(ActuatorFault):
         super().__post_init__()
         if self.end <= self.onset:
             raise ConfigError(
-                "fault.end", f"must be finite and > onset = {self.onset:g}, got {self.end!r}"
+                "fault.end",
+                f"must be finite and > onset = {number(self.onset)}, got {number(self.end)}",
             )
         object.__setattr__(self, "fault", self._inner(self.fault))
         self.check_class()

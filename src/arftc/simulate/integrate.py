@@ -35,6 +35,7 @@ from .._fields import (
     Positive,
     check_fields,
     hint,
+    number,
 )
 from .._limits import check_limit, memory_mib
 from .._validation import ConfigError
@@ -146,11 +147,11 @@ class SimulationOptions:
     def __post_init__(self) -> None:
         check_fields(self, "simulation")
         if self.t_final <= self.t0:
-            why = f"must be greater than t0 = {self.t0:g}, got {self.t_final:g}"
+            why = f"must be greater than t0 = {number(self.t0)}, got {number(self.t_final)}"
             raise ConfigError("simulation.t_final", why)
         self._check_grid()
         if self.dt > self.t_final - self.t0:
-            why = f"is longer than the horizon t_final - t0 = {self.t_final - self.t0:g}, got {self.dt:g}"
+            why = f"is longer than the horizon t_final - t0 = {number(self.t_final - self.t0)}, got {number(self.dt)}"
             raise ConfigError("simulation.dt", why)
 
     def _check_grid(self) -> None:
@@ -159,7 +160,9 @@ class SimulationOptions:
         span = t1 - t0
         field = "simulation.t0" if abs(t0) > abs(t1) else "simulation.t_final"
         if not np.isfinite(span):
-            raise ConfigError(field, f"the horizon t_final - t0 = {t1:g} - {t0:g} overflows")
+            raise ConfigError(
+                field, f"the horizon t_final - t0 = {number(t1)} - {number(t0)} overflows"
+            )
         field = field if span > 1e6 or abs(t0) > abs(t1) else "simulation.dt"
         check_limit(
             field,

@@ -31,7 +31,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from .._fields import CONFIG, NAME, Finite, NonNegative, Positive
+from .._fields import CONFIG, NAME, Finite, NonNegative, Positive, number
 from ..campaign.file import Draw as DrawModel
 from ..campaign.file import Metrics
 from ..campaign.spec import CampaignSpec, spec_from_dict
@@ -127,11 +127,15 @@ class SpaceEntry(BaseModel):
         if self.low is None or self.high is None:
             raise ValueError("a range needs low and high (or give values for a choice)")
         if not self.low < self.high:
-            raise ValueError(f"high must be greater than low = {self.low:g}, got {self.high:g}")
+            raise ValueError(
+                f"high must be greater than low = {number(self.low)}, got {number(self.high)}"
+            )
         if not math.isfinite(self.high - self.low):  # the sampler draws low + u * (high - low)
-            raise ValueError(f"the width high - low of [{self.low:g}, {self.high:g}] overflows")
+            raise ValueError(
+                f"the width high - low of [{number(self.low)}, {number(self.high)}] overflows"
+            )
         if self.log and self.low <= 0:
-            raise ValueError(f"low must be > 0 on a log scale, got {self.low:g}")
+            raise ValueError(f"low must be > 0 on a log scale, got {number(self.low)}")
         return self
 
 
