@@ -206,6 +206,23 @@ def test_python_dash_m_arftc_is_the_command():
     assert res.returncode == 0 and res.stdout.startswith("Usage: arftc ")
 
 
+@pytest.mark.parametrize("args", [("list",), ("show", "paper-case2-v1"), ("schema",)])
+def test_output_to_a_reader_that_left_ends_quietly_as_sigpipe_would(args):
+    import subprocess
+    import sys
+
+    from arftc.cli._common import EXIT_PIPE
+
+    # the pipe's reader closes before the command writes (`arftc list | head -0`)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "arftc", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    assert p.stdout is not None and p.stderr is not None
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == EXIT_PIPE and err == "", err
+
+
 COMMAND_KINDS = {
     "run": "scenario file",
     "show": "scenario file",

@@ -2,7 +2,8 @@
 
 Exit codes (:data:`EXIT_CODES`): 0 the command ran and succeeded; 1 it ran and the simulation
 failed (the status is in its output); 2 bad input or usage (one line per problem, naming the
-key path); 3 an internal error (one line; ``--debug`` shows the traceback). No traceback
+key path); 3 an internal error (one line; ``--debug`` shows the traceback); 141 its output's
+reader left (``arftc list | head -1``: quietly, as a command ended by SIGPIPE). No traceback
 reaches the user without ``--debug``.
 """
 
@@ -31,11 +32,13 @@ if TYPE_CHECKING:  # imported where used: the CLI starts without the engine
     from ..simulate.result import Result
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_PIPE = 128 + 13  # the shell's status of a command ended by SIGPIPE
 EXIT_CODES = {
     EXIT_OK: "ran and succeeded",
     EXIT_FAILED: "ran and the simulation failed (its status is in the output)",
     EXIT_INPUT: "bad input or usage (one line per problem, naming the key path)",
     EXIT_INTERNAL: "internal error (one line; --debug shows the traceback)",
+    EXIT_PIPE: "the reader of its output left, e.g. | head (quietly, as SIGPIPE ends a command)",
 }
 MAX_ECHO = 600
 """Longest message line echoed to the user (longer values are cut, the length is said)."""
@@ -115,6 +118,8 @@ class ArftcGroup(click.Group):
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(130)
+        except BrokenPipeError:  # stdout's reader left (`| head`): nothing more to say
+            _pipe_closed()
         except ConfigError as exc:  # bad input found late: still exit 2, no traceback
             _fail(str(exc))
         except ValueError as exc:
@@ -129,6 +134,16 @@ class ArftcGroup(click.Group):
         finally:
             warnings.showwarning = old
             shown.summary()
+
+
+def _pipe_closed() -> NoReturn:
+    """Exit :data:`EXIT_PIPE` without a word: stdout now goes to the null device, so that
+    its flush at exit does not fail again (the recipe of Python's :mod:`signal` docs)."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor (a test's captured stdout)
+        pass
+    sys.exit(EXIT_PIPE)
 
 
 def _internal(ctx: click.Context, exc: BaseException) -> None:
