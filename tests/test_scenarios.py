@@ -19,21 +19,23 @@ from arftc.cli import main
 from arftc.scenarios.builtin import get_builtin
 
 
-def _with_horizon(t_final: float) -> Scenario:
+def _with_horizon(t_final: float, loss_first: bool = True) -> Scenario:
     sc = get_builtin("paper-case2-v1")  # u1 stuck from 30 s; a loss of u2 added at 5 s
     loe = LossOfEffectiveness(actuator=1, onset=5.0, eta=0.5)
-    faults = FaultSchedule((loe, *sc.faults.faults), sc.plant.q)
+    given = (loe, *sc.faults.faults) if loss_first else (*sc.faults.faults, loe)
+    faults = FaultSchedule(given, sc.plant.q)
     opts = SimulationOptions(**{**sc.options.to_config(), "t_final": t_final})
     return replace(sc, faults=faults, options=opts)
 
 
 @pytest.mark.parametrize("t_final", [20.0, 30.0])  # at t_final: it would act on no interval
-def test_a_fault_after_the_horizon_warns_naming_it(t_final):
+@pytest.mark.parametrize("loss_first", [True, False])  # named as given, not in onset order
+def test_a_fault_after_the_horizon_warns_naming_it(t_final, loss_first):
     with pytest.warns(HorizonWarning) as seen:
-        _with_horizon(t_final)
+        _with_horizon(t_final, loss_first)
     assert [str(w.message) for w in seen] == [
-        f"faults[1].onset = 30 s is not before simulation.t_final = {t_final:g} s: "
-        "this fault never acts"
+        f"faults[{int(loss_first)}].onset = 30 s is not before simulation.t_final = "
+        f"{t_final:g} s: this fault never acts"
     ]
 
 

@@ -421,7 +421,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         ("reference", sc.reference, REFERENCE_TYPES),
         ("controller", ctrl, CONTROLLER_TYPES),
     ]
-    parts += [(f"faults[{j}]", f, FAULT_TYPES) for j, f in enumerate(sc.faults.faults)]
+    parts += [(f"faults[{sc.faults.index_of(f)}]", f, FAULT_TYPES) for f in sc.faults.faults]
     code = [where for where, obj, types in parts if type(obj) not in types.values()]
     if not code:  # actuators are numbered 1..q in files
         cfg = sc.config()

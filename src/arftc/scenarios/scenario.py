@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .._fields import number
 from .._validation import ConfigError, HorizonWarning
 from ..controllers.base import Controller
 from ..faults import FaultSchedule
@@ -70,14 +71,15 @@ class Scenario:
             if not np.isfinite(v) or abs(v) > bound:
                 raise ConfigError(
                     f"x0[{i}]",
-                    f"{v:g} is beyond simulation.max_state = {bound:g} (the bound of divergence)",
+                    f"{number(v)} is beyond simulation.max_state = {number(bound)} (the bound of divergence)",
                 )
         t_final = self.options.t_final
-        for j, f in enumerate(self.faults.faults):  # a run cannot show what was meant to be tested
-            if f.onset >= t_final:
+        schedule = self.faults  # (kept sorted by onset: named by their place as given)
+        for f in sorted(schedule.faults, key=schedule.index_of):
+            if f.onset >= t_final:  # a run cannot show what was meant to be tested
                 warnings.warn(
-                    f"faults[{j}].onset = {f.onset:g} s is not before simulation.t_final = "
-                    f"{t_final:g} s: this fault never acts",
+                    f"faults[{schedule.index_of(f)}].onset = {number(f.onset)} s is not before "
+                    f"simulation.t_final = {number(t_final)} s: this fault never acts",
                     HorizonWarning,
                     stacklevel=3,
                 )
