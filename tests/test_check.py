@@ -300,3 +300,41 @@ def test_sampled_estimate_confirmed_by_the_stepwise_api():
     t_end = f.numbers["h_time"] + 1.0
     assert not stepwise_run(sc, h / 2, t_end)["diverged"]
     assert stepwise_run(sc, 2 * h, t_end)["diverged"]
+
+
+COMPLEX_ZEROS = """
+x0 = [0.1, 0.0, 0.0, 0.0]
+[plant]
+n = 4
+rho = 2
+q = 1
+b = [[1.0], [1.0], [1.0]]  # B(s) = s^2 + s + 1: zeros -0.5 +- 0.866j, Hurwitz
+f = ["0.1*sin(y)", "0", "0", "0"]
+beta = ["1"]
+[reference]
+amplitude = 0.3
+[controller]
+c = [1.0, 1.0]
+rbf = ["none", "none", "none", "none"]
+[simulation]
+t_final = 0.2
+dt = 0.05
+[outputs]
+formats = ["json"]
+figure = false
+"""
+
+
+def test_complex_zeros_are_recorded_as_pairs_by_run_and_by_check_json(tmp_path):
+    spec = tmp_path / "cz.toml"
+    spec.write_text(COMPLEX_ZEROS)
+    r = CliRunner().invoke(main, ["run", str(spec), "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output  # was an internal error: complex is no JSON
+    meta = json.loads((tmp_path / "cz.json").read_text())["meta"]["check"]
+    (zeros,) = {f["key"]: f for f in meta}["assumption2"]["numbers"]["zeros"]
+    np.testing.assert_allclose(sorted(zeros), [[-0.5, -(3**0.5) / 2], [-0.5, 3**0.5 / 2]])
+    c = CliRunner().invoke(main, ["check", str(spec), "--json"])
+    assert c.exit_code in (0, 1), c.output
+    found = {f["key"]: f for f in json.loads(c.stdout)["findings"]}
+    assert found["assumption2"]["verdict"] == "PASS"
+    assert "zeros: B_1: -0.5+0.866j, -0.5-0.866j" in found["assumption2"]["summary"]

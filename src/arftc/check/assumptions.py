@@ -149,7 +149,12 @@ def _assumption2(plant: Any, controller: Any) -> Finding:
         "PASS" if ok else "FAIL",
         f"controller built for rho = {controller.rho}, plant rho = {plant.rho}; zeros: {zs}",
         (),
-        {"rho": plant.rho, "controller_rho": controller.rho, "zeros": [z.tolist() for z in zeros]},
+        # each zero as [re, im]: complex zeros (m >= 2) are the rule, and JSON has no complex
+        {
+            "rho": plant.rho,
+            "controller_rho": controller.rho,
+            "zeros": [[[float(z.real), float(z.imag)] for z in r] for r in zeros],
+        },
     )
 
 
