@@ -189,6 +189,21 @@ def test_strict_json_and_its_atomic_writer(tmp_path):
     assert json.loads(text) == strict_json(doc)
 
 
+def test_json_ready_writes_complex_numbers_as_pairs():
+    import numpy as np
+
+    from arftc.core.files import json_ready
+
+    zeros = np.roots([1.0, 1.0, 1.0])  # -0.5 +- 0.866j
+    doc = json_ready({"zeros": zeros, "z": 1j, "w": np.complex64(2 - 1j), "e": complex(np.inf, 0)})
+    assert json.loads(json.dumps(doc)) == {
+        "zeros": [[-0.5, z.imag] for z in zeros],
+        "z": [0.0, 1.0],
+        "w": [2.0, -1.0],
+        "e": ["inf", 0.0],
+    }
+
+
 def test_json_is_parsed_with_the_collector_paused(monkeypatch):
     """As TOML (tests/test_config.py): a document nested past the recursion limit takes the
     parser there, and no collection may start while it parses; the collector's state is kept."""

@@ -191,9 +191,9 @@ def strict_json(v: Any) -> Any:
 
 def json_ready(v: Any) -> Any:
     """``v`` for ``json.dumps``: NumPy arrays and scalars as Python values, enums as their
-    values, mapping keys as strings, and non-finite floats as the strings ``"inf"``,
-    ``"-inf"``, ``"nan"`` (result metadata and reports keep them readable; compare
-    :func:`strict_json`)."""
+    values, complex numbers as ``[re, im]``, mapping keys as strings, and non-finite floats
+    as the strings ``"inf"``, ``"-inf"``, ``"nan"`` (result metadata and reports keep them
+    readable; compare :func:`strict_json`)."""
     if isinstance(v, dict):
         return {str(k): json_ready(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
@@ -206,6 +206,8 @@ def json_ready(v: Any) -> Any:
         return v.item()
     if isinstance(v, enum.Enum):
         return v.value
+    if isinstance(v, (complex, np.complexfloating)):  # (a plant's zeros, eigenvalues)
+        return [json_ready(v.real), json_ready(v.imag)]
     return v
 
 
