@@ -162,6 +162,36 @@ def test_a_horizon_that_ends_before_success_is_judged_warns(tmp_path):
     _warns_then_not(tmp_path / "short.toml", tail, "2.0", "40.0", UserWarning, why)
 
 
+def test_a_recovery_window_that_covers_what_settle_leaves_warns(tmp_path):
+    # fault at 1 s, settle 5 s, recovery 10 s: t_final 8 leaves nothing judged, 12 leaves 11-12
+    tail = '[success]\nrecovery = 10.0\n[set]\n"faults[0].onset" = 1.0\n"simulation.t_final" = {}\n'
+    why = (
+        r"success: in run 0 \(default\), t >= success.settle = 5 s up to t_final = 8 s lies "
+        r"inside \[onset, onset \+ success.recovery\) = \[1, 11\) s: nothing is left to judge"
+    )
+    _warns_then_not(tmp_path / "covered.toml", tail, "8.0", "12.0", HorizonWarning, why)
+
+
+def test_ok_runs_with_nothing_to_judge_are_counted_in_the_summary(tmp_path):
+    spec = tmp_path / "c.toml"
+    spec.write_text(
+        _CASE2
+        + "runs = 2\ntrajectories = false\n[success]\nrecovery = 10.0\n[set]\n"
+        + '"faults[0].onset" = 1.0\n"simulation.t_final" = 8.0\n'
+    )
+    with pytest.warns(HorizonWarning, match="nothing is left to judge"):
+        sp = load_spec(spec)
+    run_campaign(sp, tmp_path / "out", workers=1, progress=False)
+    summ = summarize(tmp_path / "out", plots=False)
+    (v,) = summ.variants.values()
+    assert v.statuses == {"ok": 2} and v.successes == 0 and v.unjudged == 2
+    assert (
+        "Not judged: 2 of the 2 ok runs of default had no output time in the success window"
+        in summ.table()
+    )
+    assert "Not judged: 2 of the 2 ok runs" in (tmp_path / "out" / "summary.md").read_text()
+
+
 def test_a_bad_override_does_not_knock_on_to_later_layers(tmp_path):
     # [set] switches to RAC and misspells a key; the variant's l is RAC's: only cc is wrong
     probs = _problems(

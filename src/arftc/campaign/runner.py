@@ -79,6 +79,7 @@ from .spec import (  # check_campaign_size: also this module's, as callers impor
     CampaignError,
     CampaignSpec,
     check_campaign_size,
+    judged,
     spec_from_payload,
     spec_payload,
 )
@@ -105,17 +106,9 @@ def _nan_metrics() -> dict[str, Any]:
     return {**{m: math.nan for m in METRIC_COLUMNS}, "max_abs_u": "[]"}
 
 
-def _first_onset(sc: Scenario) -> float | None:
-    onsets = [f.onset for f in sc.faults.faults if f.mode != 0]  # a repair is no onset
-    return float(min(onsets)) if onsets else None
-
-
 def _success_peak(spec: CampaignSpec, t: np.ndarray, z1: np.ndarray, onset: float | None) -> float:
-    """``max |z1|`` over ``t >= success.settle``, minus ``[onset, onset + recovery)``."""
-    s = spec.success
-    mask = t >= s["settle"]
-    if onset is not None and s["recovery"] > 0:
-        mask &= ~((t >= onset) & (t < onset + s["recovery"]))
+    """``max |z1|`` over the times judged for success (:func:`~.spec.judged`); NaN if none."""
+    mask = judged(spec.success, t, onset)
     return float(np.max(np.abs(z1[mask]))) if mask.any() else math.nan
 
 
@@ -260,7 +253,7 @@ def execute_runs(
 
 def _record(spec: CampaignSpec, rec: dict[str, Any], sc: Scenario, result: Result) -> dict:
     """Fill ``rec`` from a run's result: status, failure, metrics, success, trajectory."""
-    onset = _first_onset(sc)
+    onset = sc.faults.first_onset
     rec["status"] = result.status.value
     if result.failure is not None:
         rec["failure_time"] = result.failure.time

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .._fields import number
 from .._limits import check_limit, memory_mib
 from .._validation import ConfigError, HorizonWarning
 from ..config import (
@@ -301,7 +302,7 @@ def _probe(spec: CampaignSpec) -> float:
     thousands of values is refused by the runs limit at once, not after building each."""
     check_campaign_size(spec)
     found: dict[tuple[str, str], tuple[str, str]] = {}  # the first run of each problem
-    horizon = math.inf
+    horizon, unjudged = math.inf, False
     shape = grid_shape(spec.draws)  # every value of every grid entry, once (C order):
     cells = {j * int(np.prod(shape[a + 1 :])) for a, size in enumerate(shape) for j in range(size)}
     for cell in sorted(cells | {0}):
@@ -309,6 +310,7 @@ def _probe(spec: CampaignSpec) -> float:
             sc, layers, built = spec._built(cell, variant)
             if sc is not None:
                 horizon = min(horizon, sc.options.t_final)
+                unjudged = unjudged or _warn_unjudged(spec, sc, f"run {cell} ({variant})")
             for p, r in layers:
                 found.setdefault((p, r), (p, r))
             for p, r in built:
@@ -318,6 +320,50 @@ def _probe(spec: CampaignSpec) -> float:
         raise ScenarioError(spec.source, problems)
     _warn_late_onsets(spec, horizon)
     return horizon
+
+
+def judged(success: Mapping[str, Any], t: np.ndarray, onset: float | None) -> np.ndarray:
+    """The times judged for success: ``t >= success.settle``, without the recovery window
+    ``[onset, onset + success.recovery)`` after the first fault.
+
+    Parameters
+    ----------
+    success : mapping
+        The campaign's ``[success]`` table (``settle``, ``recovery``).
+    t : ndarray
+        Output times.
+    onset : float or None
+        The first fault's onset (None: no fault, nothing left out).
+
+    Returns
+    -------
+    ndarray of bool
+    """
+    mask = t >= success["settle"]
+    if onset is not None and success["recovery"] > 0:
+        mask &= ~((t >= onset) & (t < onset + success["recovery"]))
+    return np.asarray(mask, dtype=bool)
+
+
+def _warn_unjudged(spec: CampaignSpec, sc: Scenario, where: str) -> bool:
+    """Warn (and say True) if the success window of ``sc`` holds no output time, with a
+    ``settle`` before its ``t_final`` (that case has its own warning): an ``ok`` run is
+    then no success whatever it does."""
+    s, t_final, onset = spec.success, sc.options.t_final, sc.faults.first_onset
+    # (t_final is on every output grid: judged unless [onset, onset + recovery) covers it)
+    covered = onset is not None and onset <= s["settle"] and onset + s["recovery"] > t_final
+    if s["settle"] >= t_final or not covered:
+        return False
+    warnings.warn(
+        f"{spec.source}: success: in {where}, t >= success.settle = {number(s['settle'])} s "
+        f"up to t_final = {number(t_final)} s lies inside [onset, onset + "
+        f"success.recovery) = [{number(onset)}, {number(onset + s['recovery'])}) s: nothing "
+        "is left to judge, so such runs are counted as no success (lower success.recovery, "
+        "or lengthen simulation.t_final)",
+        HorizonWarning,
+        stacklevel=4,
+    )
+    return True
 
 
 def _warn_late_onsets(spec: CampaignSpec, horizon: float) -> None:

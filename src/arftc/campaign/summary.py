@@ -65,6 +65,8 @@ class VariantSummary:
     quantiles: dict[str, tuple[int, list[float]]]  # metric -> (values used, quantiles)
     worst: list[dict[str, Any]]
     outside_class: dict[str, int] = field(default_factory=dict)  # reason -> runs
+    unjudged: int = 0
+    """Runs that ended ``ok`` with no output time in the success window (no success)."""
 
     @property
     def success_rate(self) -> float:
@@ -110,6 +112,13 @@ class Summary:
                 + " | ".join(str(v.statuses.get(s, 0)) for s in STATUSES)
                 + " |"
             )
+        lines += [
+            f"\nNot judged: {v.unjudged} of the {v.statuses.get('ok', 0)} ok runs of {v.name} "
+            "had no output time in the success window (t_final came before settle, or within "
+            "the recovery after the onset): they are counted as no success."
+            for v in self.variants.values()
+            if v.unjudged
+        ]
         return "\n".join(lines)
 
 
@@ -182,6 +191,7 @@ def summarize(out: str | Path, *, plots: bool = True) -> Summary:
                 quant,
                 _worst(rows, int(spec.summary["worst"])),
                 _outside(rows),
+                sum(1 for r in ok if not _finite(r["success_max_z1"])),
             )
         summ = Summary(out, spec, variants, spec.total_runs, sessions)
         bins = int(spec.summary.get("bins", 5))
@@ -193,6 +203,10 @@ def summarize(out: str | Path, *, plots: bool = True) -> Summary:
     summ.markdown = _markdown(summ)
     write_text_atomic(out / "summary.md", summ.markdown)
     return summ
+
+
+def _finite(v: Any) -> bool:
+    return v is not None and math.isfinite(float(v))
 
 
 def _outside(rows: Sequence[Mapping[str, Any]]) -> dict[str, int]:
