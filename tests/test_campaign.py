@@ -574,6 +574,13 @@ def test_existing_store_needs_resume_and_the_same_spec(reference, tmp_path):
         run_campaign(load_spec(other), out, workers=1, resume=True, progress=False)
     rep = run_campaign(load_spec(spec), out, workers=1, resume=True, progress=False)
     assert rep.done_now == 0  # nothing left to do, nothing repeated
+    # fewer runs would rewrite the stored spec: the summary and rerun would lose the rest
+    sessions = Store(out, create=False).sessions()
+    with pytest.raises(CampaignError, match=rf"holds {RUNS} draws .* --runs {RUNS} or more"):
+        run_campaign(load_spec(spec, runs=RUNS - 2), out, workers=1, resume=True, progress=False)
+    store = Store(out, create=False)
+    assert store.payload["spec"]["campaign"]["runs"] == RUNS and store.sessions() == sessions
+    store.close()
 
 
 @pytest.mark.slow  # 5-10 s: processes killed and runs resumed (CI runs the slow set)

@@ -694,6 +694,14 @@ def run_campaign(
                 f"{store.path} already holds {n_before} runs of this campaign: "
                 "pass --resume to finish it, or use another --out"
             )
+        had = int(stored["spec"]["campaign"]["runs"]) if stored is not None else 0
+        if had > int(spec.campaign["runs"]):  # the summary and rerun would lose the rest
+            raise CampaignError(
+                f"{store.path} holds {had} draws of this campaign; campaign.runs = "
+                f"{spec.campaign['runs']} (the file's, or --runs) would shorten it, and a "
+                f"campaign is extended, never shortened: pass --runs {had} or more, or use "
+                "another --out"
+            )
         if stored is None:
             store.init(payload)
         else:  # same campaign: keep the latest runs / debug settings
