@@ -40,6 +40,26 @@ def test_docs_python_blocks_compile(doc):
         compile(code, str(doc), "exec")
 
 
+STATUS_CLAIM = re.compile(r'^(\w+) = .*\.run\([^)]*\)\s*# status "(\w+)"', flags=re.M)
+"""A docs line ``r = sc.run()  # status "x"``: the run's status, as the page tells it."""
+
+
+@pytest.mark.parametrize(
+    "doc",
+    [d for d in sorted((ROOT / "docs").rglob("*.md")) if STATUS_CLAIM.search(d.read_text())],
+    ids=lambda p: p.name,
+)
+def test_a_status_a_docs_example_names_is_the_status_it_gets(doc, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    for code in _python_blocks(doc):
+        if not (claims := STATUS_CLAIM.findall(code)):
+            continue
+        ns: dict = {"__name__": "__docs__", "print": lambda *a, **k: None}
+        exec(compile(code, str(doc), "exec"), ns)
+        for name, status in claims:
+            assert ns[name].status.value == status, (doc.name, name, ns[name].failure)
+
+
 PY_EXAMPLES = sorted(EXAMPLES.glob("*.py"))
 TOML_EXAMPLES = [
     # a comparison runs ARFTC with b and -b (a stiff start-up): one trial takes minutes; a
