@@ -296,3 +296,31 @@ def test_python_misuse_is_named_where_the_objects_are_built():
             make()
     loop = ClosedLoop(p, c, r, list(f.faults))  # the faults themselves: their schedule
     assert loop.schedule == f
+
+
+def test_chunks_of_a_run_with_a_time_limit_take_a_tenth_of_it_each():
+    from arftc.simulate.integrate import _chunk_within
+
+    opts = SimulationOptions(time_limit=10.0)  # (chunk = 200 output points at most)
+    assert _chunk_within(opts, 1, 0.01) == 64  # 100 points would take 1 s: a power of 2 below
+    assert _chunk_within(opts, 64, 0.5) == 128
+    assert _chunk_within(opts, 8, 4.0) == 2
+    assert _chunk_within(opts, 1, 5.0) == 1  # never less than one output interval
+    assert _chunk_within(opts, 200, 1e-6) == 200
+
+
+def test_a_time_limit_stops_a_run_inside_what_was_one_chunk(monkeypatch):
+    import types
+
+    from arftc.simulate.result import Status
+
+    integrate = importlib.import_module("arftc.simulate.integrate")  # (arftc.simulate: a function)
+    clock = iter(np.arange(0.0, 1e6, 0.5))  # every reading of the clock: 0.5 s later
+    fake = types.SimpleNamespace(perf_counter=lambda: float(next(clock)))
+    monkeypatch.setattr(integrate, "time", fake)
+    sc = paper_scenario(1)
+    opts = replace(sc.options, t_final=30.0, dt=0.1, time_limit=3.0)
+    r = simulate(sc.loop, sc.x0, opts)
+    assert r.status is Status.TIMEOUT and r.failure.signal == "wall_clock"
+    # one chunk of 200 output points (20 s) before: the limit was first checked at t = 20
+    assert r.t[-1] < 2.0 and r.failure.time == r.t[-1] and np.isfinite(r["z"]).all()

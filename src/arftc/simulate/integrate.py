@@ -103,9 +103,11 @@ class SimulationOptions:
         Measured 3.4x faster per CVODES call on the paper's loop; compiling takes
         about 0.7 s the first time.
     time_limit : float
-        Wall-clock budget of one run (s), checked between integration chunks;
-        when it is used up the run stops with status TIMEOUT and a failure of
-        signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
+        Wall-clock budget of one run (s), checked between integration chunks,
+        which are then sized at run time to take about a tenth of it each (one
+        output interval at the least: the limit is overrun by at most about one
+        interval's integration); when it is used up the run stops with status
+        TIMEOUT and a failure of signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
         limit. (A number rather than ``None`` for "no limit", because the
         scenario-file schema and its TOML writer take every field's default.)
     max_steps : int
@@ -357,6 +359,16 @@ def compile_cached(
     CACHE.stats["jit_loaded"] += 1
     CACHE.compiled[key] = lib
     return lib
+
+
+def _chunk_within(opts: SimulationOptions, points: int, took: float) -> int:
+    """The output points of the next chunk of a run with a ``time_limit``: as many as took a
+    tenth of the limit at the last chunk's pace, a power of 2 (so that few integrators are
+    built), at most ``opts.chunk``. The limit is checked between chunks, so one chunk that
+    took all of it would overrun it by as much again; a stiff loop may take seconds per
+    output point."""
+    fit = 0.1 * opts.time_limit * points / max(took, 1e-9)
+    return int(min(opts.chunk, 2 ** max(0, int(np.floor(np.log2(max(fit, 1.0)))))))
 
 
 def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ...]) -> ca.Function:
@@ -650,8 +662,11 @@ def _simulate(
         P = loop.parameters(0.5 * (a_seg + b_seg), b)
         pts = grid[(grid > a_seg) & (grid <= b_seg)]
         start = a_seg
-        for c0 in range(0, pts.size, opts.chunk):
-            chunk = pts[c0 : c0 + opts.chunk]
+        c0, size = 0, opts.chunk if not opts.time_limit else 1
+        while c0 < pts.size:
+            chunk = pts[c0 : c0 + size]
+            c0 += chunk.size
+            took = time.perf_counter()
             h = float(chunk[-1] - start)
             norm = tuple(np.round((chunk - start) / h, 12))
             try:
@@ -698,6 +713,8 @@ def _simulate(
                 break
             X = Xs[:, -1]
             start = float(chunk[-1])
+            if opts.time_limit:
+                size = _chunk_within(opts, chunk.size, time.perf_counter() - took)
             if opts.max_steps and n_steps > opts.max_steps and start < opts.t_final:
                 status = Status.TIMEOUT
                 failure = budget_failure(times[-1], opts, n_steps)
