@@ -111,6 +111,20 @@ def test_successful_short_run_exits_0_with_strict_json(tmp_path):
     assert info["status"] == "ok" and info["max|z1| (t>=5)"] is None
 
 
+def test_max_u_is_one_list_for_any_number_of_actuators(tmp_path):
+    one = tmp_path / "q1.toml"  # a single actuator: its u is logged as one column
+    one.write_text(
+        'x0 = [0.1, 0.0]\n[plant]\nn = 2\nrho = 2\nq = 1\nb = [[1.0]]\nf = ["0", "0"]\n'
+        'beta = ["1"]\n[controller]\nrbf = ["none", "none"]\n'
+        "[outputs]\nformats = []\nfigure = false\n"
+    )
+    for spec, q in ((str(one), 1), ("paper-case1-v1", 2)):
+        res = invoke("run", spec, "--t-final", "0.5", "--out", str(tmp_path))
+        assert res.exit_code == 0, res.output
+        info = json.loads(res.stdout[: res.stdout.rindex("}") + 1])
+        assert isinstance(info["max|u_k|"], list) and len(info["max|u_k|"]) == q, info
+
+
 def test_echoed_values_are_clipped(tmp_path):
     big = "x" * 1_000_000
     for args in (

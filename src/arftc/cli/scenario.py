@@ -249,7 +249,10 @@ def _summary(name: str, result: Result) -> None:
         "status": result.status.value,
         "max|z1| (t>=5)": float(np.max(np.abs(z1[m]))) if m.any() else None,
         "rms z1 (t>=5)": float(np.sqrt(np.mean(z1[m] ** 2))) if m.any() else None,
-        "max|u_k|": np.max(np.abs(u), axis=0).round(3).tolist() if len(u) else None,
+        # (one list for any q: a single actuator's u is logged as a column)
+        "max|u_k|": np.abs(u).reshape(len(u), -1).max(axis=0).round(3).tolist()
+        if len(u)
+        else None,
         "wall time (s)": round(result.meta["wall_time"], 3),
     }
     if result.failure:
