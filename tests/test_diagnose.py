@@ -1,16 +1,25 @@
 """Failures explained (arftc.simulate.diagnose): capped solver output, and a non-finite
-right-hand side blamed on the first non-finite signal in data-flow order by key path."""
+right-hand side blamed on the first non-finite signal in data-flow order by key path; the
+solver's times put on the simulation's time axis."""
 
 from __future__ import annotations
 
 import io
+import re
 import sys
 import warnings
 
 import numpy as np
+import pytest
 
 from arftc.config import load_scenario
-from arftc.simulate.diagnose import CappedOutput, capped_output, locate_nonfinite
+from arftc.simulate.diagnose import (
+    CappedOutput,
+    capped_output,
+    locate_nonfinite,
+    simulation_times,
+    solver_clock,
+)
 from arftc.simulate.result import Status
 
 
@@ -35,6 +44,39 @@ def test_capped_output_restores_the_streams():
     s.write("a\nb\n")
     s.write("c\n")
     assert buf.getvalue() == "a\nb\n" and s.suppressed == 1
+
+
+def test_solver_times_are_put_on_the_simulation_axis():
+    # the chunk [14, 16] integrated on normalised time: 0.284669 of it is 14.569338 s
+    at = simulation_times("At t = 0.284669, mxstep steps taken before reaching tout.", 14.0, 2.0)
+    assert at == "At t = 14.569338, mxstep steps taken before reaching tout."
+    # times at their real place, step sizes scaled; the words around them kept
+    msg = simulation_times(
+        "At t = 0.5 and h = 1e-08, the error test failed repeatedly or with |h| = hmin.", 10.0, 4.0
+    )
+    t, h = re.match(r"At t = (\S+) and h = (\S+), the error test .* \|h\| = hmin\.$", msg).groups()
+    assert float(t) == 12.0 and float(h) == pytest.approx(4e-8)
+    msg = simulation_times("t = 0.25 is not between tcur - hu = 0.2 and tcur = 0.3.", 1.0, 2.0)
+    assert [float(v) for v in re.findall(r"= ([0-9]+(?:\.[0-9]+)?)", msg)] == [1.5, 1.4, 1.6]
+    assert simulation_times("Internal t + h = t on the next step", 3.0, 2.0).endswith(
+        "t + h = t on the next step"
+    )
+    # the digits the solver gave are kept, on the longer number
+    fine = simulation_times("At t = 0.828793, mxstep", 14.01, 0.01)
+    assert float(fine.split()[3].rstrip(",")) == pytest.approx(14.01 + 0.828793 * 0.01, abs=1e-10)
+
+
+def test_solver_clock_rewrites_whole_lines_and_restores_the_streams(capsys):
+    old = sys.stderr, sys.stdout
+    with capped_output(), solver_clock(100.0, 10.0):
+        sys.stderr.write("At t = 0.1")  # CasADi writes the message, then its newline
+        sys.stderr.write(", mxstep steps taken before reaching tout.")
+        sys.stderr.write("\n")
+        print("tout = 0.5 unfinished", end="")
+    assert (sys.stderr, sys.stdout) == old
+    got = capsys.readouterr()
+    assert got.err == "At t = 101, mxstep steps taken before reaching tout.\n"
+    assert got.out == "tout = 105 unfinished"
 
 
 def _run(overrides):

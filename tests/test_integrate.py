@@ -26,6 +26,7 @@ from arftc.simulate.integrate import (
     logged_names,
     simulate,
 )
+from arftc.simulate.result import Status
 
 # -- logged signals ---------------------------------------------------------------------------
 
@@ -296,3 +297,32 @@ def test_python_misuse_is_named_where_the_objects_are_built():
             make()
     loop = ClosedLoop(p, c, r, list(f.faults))  # the faults themselves: their schedule
     assert loop.schedule == f
+
+
+# -- solver failures ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def gave_up():
+    """paper-case2-v1 on [10, 16] with a per-interval step budget CVODES uses up in [14, 16]."""
+    from arftc.scenarios.builtin import get_builtin
+
+    sc = get_builtin("paper-case2-v1")
+    return sc, {"t0": 10.0, "t_final": 16.0, "max_num_steps": 60}
+
+
+def _solver_times(text: str) -> list[float]:
+    return [float(v) for v in re.findall(r"At t = ([-+0-9.eE]+)", text)]
+
+
+def test_solver_messages_give_the_simulation_time(gave_up, capfd):
+    # each chunk is integrated on a normalised time in [0, 1]: CVODES said "At t = 0.28" for
+    # a run that never went below t = 10
+    sc, opts = gave_up
+    r = sc.run(options=opts)
+    assert r.status is Status.SOLVER_FAILURE
+    times = _solver_times(capfd.readouterr().err)
+    assert times, "the solver reported nothing"
+    span = sc.options.chunk * sc.options.dt  # a chunk's length
+    # after the last good point, inside the chunk the run failed in
+    assert all(r.failure.time <= t <= r.failure.time + span for t in times), times

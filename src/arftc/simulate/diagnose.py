@@ -3,6 +3,8 @@
 :class:`CappedOutput` stands in for ``sys.stderr`` and ``sys.stdout`` while a run integrates
 (CasADi and CVODES print through them): the first :data:`MAX_SOLVER_LINES` lines pass, the
 rest are counted and summarised in one line, so a diverging run cannot print megabytes.
+:func:`solver_clock` rewrites the times in the solver's messages (``At t = 0.28, ...``) from the
+integrator's normalised time axis to the simulation's (``At t = 14.57, ...``).
 
 :func:`locate_nonfinite` names the first non-finite signal at a state, in data-flow order:
 the plant's expressions (``plant.f[0]``, ``plant.F[1][1]``, ...), the reference, the actuators
@@ -11,6 +13,7 @@ and their faults (``faults[0]``), the K-filters, then the controller, each by it
 
 from __future__ import annotations
 
+import math
 import re
 import sys
 from collections.abc import Iterator
@@ -19,15 +22,128 @@ from typing import Any
 
 import numpy as np
 
+from .._fields import number
 from .closed_loop import ClosedLoop
 
-__all__ = ["MAX_SOLVER_LINES", "CappedOutput", "capped_output", "describe_row", "locate_nonfinite"]
+__all__ = [
+    "MAX_SOLVER_LINES",
+    "CappedOutput",
+    "SolverClock",
+    "capped_output",
+    "describe_row",
+    "locate_nonfinite",
+    "simulation_times",
+    "solver_clock",
+]
 
 MAX_SOLVER_LINES = 20
 """Solver message lines shown per run; the others are counted."""
 
 _NONFINITE_MARKS = ("NaN detected", "Inf detected", "RHSFUNC")
 _ROW = re.compile(r"detected for output ode, at \(row (\d+)")
+# the times and step sizes of CVODES's messages ("At t = %lg and h = %lg, ...", "tout = %lg",
+# "t = %lg is not between tcur - hu = %lg and tcur = %lg"); not "|h| = hmin" or "t + h = t"
+_SOLVER_VALUE = re.compile(
+    r"(?<![\w|])(?P<name>tcur - hu|tcur|tout|tstop|t|h)(?P<eq> ?= ?)"
+    r"(?P<num>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)(?!\w|\.\d)"
+)
+
+
+def _real(num: str, t0: float, scale: float, step: bool) -> str:
+    """The solver's ``num`` (normalised time, or step if ``step``) on the simulation's axis,
+    with the digits the solver's figure resolves (it prints 6 significant digits)."""
+    x = float(num)
+    if step:
+        return f"{x * scale:.6g}"
+    if x == 0.0 or not math.isfinite(x):
+        return number(t0 + x * scale)
+    value = t0 + x * scale
+    res = abs(scale) * 10.0 ** (math.floor(math.log10(abs(x))) - 5)
+    lead = math.floor(math.log10(abs(value))) if value else math.floor(math.log10(res))
+    return f"{value:.{min(17, max(6, lead - math.floor(math.log10(res)) + 1))}g}"
+
+
+def simulation_times(text: str, t0: float, scale: float) -> str:
+    """``text`` with the times of the solver's messages on the simulation's time axis.
+
+    The simulator integrates each chunk ``[t0, t0 + scale]`` on a normalised time in [0, 1]
+    (one integrator serves every chunk of the same shape), so CVODES reports its times as
+    fractions of the chunk: ``At t = 0.284669, mxstep steps taken before reaching tout.``
+    of the chunk [14, 16] is at 14.569338 s.
+
+    Parameters
+    ----------
+    text : str
+        Solver output.
+    t0, scale : float
+        The simulation time of normalised time 0, and the chunk's length (normalised time
+        ``s`` is ``t0 + s * scale``).
+
+    Returns
+    -------
+    str
+        ``text`` with each time (``t``, ``tout``, ``tcur``, ``tstop``, ``tcur - hu``) as
+        ``t0 + s * scale`` and each step size ``h`` as ``h * scale``; the rest as it was.
+    """
+    return _SOLVER_VALUE.sub(
+        lambda m: m["name"] + m["eq"] + _real(m["num"], t0, scale, m["name"] == "h"), text
+    )
+
+
+class SolverClock:
+    """A text stream that passes whole lines to ``target`` with :func:`simulation_times`.
+
+    Parameters
+    ----------
+    target : text stream
+    t0, scale : float
+        As for :func:`simulation_times`.
+    """
+
+    def __init__(self, target: Any, t0: float, scale: float) -> None:
+        self.target, self.t0, self.scale = target, t0, scale
+        self.pending = ""  # a line not ended yet (CasADi writes a message, then its newline)
+
+    def write(self, text: str) -> int:
+        head, sep, self.pending = (self.pending + text).rpartition("\n")
+        if sep:
+            self.target.write(simulation_times(head + sep, self.t0, self.scale))
+        return len(text)
+
+    def close_line(self) -> None:
+        """Pass on what is left of an unfinished line."""
+        if self.pending:
+            self.target.write(simulation_times(self.pending, self.t0, self.scale))
+            self.pending = ""
+
+    def flush(self) -> None:
+        self.target.flush()
+
+    def __getattr__(self, name: str) -> Any:  # isatty, encoding, ...
+        return getattr(self.target, name)
+
+
+@contextmanager
+def solver_clock(t0: float, scale: float) -> Iterator[None]:
+    """Put the solver's messages printed inside the block on the simulation's time axis.
+
+    Wraps ``sys.stderr`` and ``sys.stdout`` (whatever they are, e.g. the
+    :class:`CappedOutput` of :func:`capped_output`) in a :class:`SolverClock`.
+
+    Parameters
+    ----------
+    t0, scale : float
+        The integration's normalised time ``s`` is simulation time ``t0 + s * scale``.
+    """
+    old_err, old_out = sys.stderr, sys.stdout
+    err, out = SolverClock(old_err, t0, scale), SolverClock(old_out, t0, scale)
+    sys.stderr, sys.stdout = err, out
+    try:
+        yield
+    finally:
+        sys.stderr, sys.stdout = old_err, old_out
+        err.close_line()
+        out.close_line()
 
 
 class CappedOutput:

@@ -42,7 +42,13 @@ from .._validation import ConfigError
 from .._version import __version__
 from .cache import CACHE
 from .closed_loop import ClosedLoop
-from .diagnose import capped_output, describe_row, locate_nonfinite
+from .diagnose import (
+    capped_output,
+    describe_row,
+    locate_nonfinite,
+    simulation_times,
+    solver_clock,
+)
 from .lean import lean, select_outputs
 from .result import Failure, Result, Status
 
@@ -584,6 +590,12 @@ def _explain(
     return None
 
 
+def _solver_message(exc: RuntimeError, t0: float, scale: float) -> str:
+    """The last line of the solver's error, its times on the simulation's axis (an integration
+    of ``[t0, t0 + scale]`` on normalised time)."""
+    return simulation_times(str(exc).strip().splitlines()[-1][:500], t0, scale)
+
+
 def _simulate(
     loop: ClosedLoop,
     x0: Any,
@@ -658,11 +670,13 @@ def _simulate(
                 F = _integrator(loop, opts, norm)
                 st: dict[str, Any] = {}
                 args: dict[int | str, Any] = {"x0": X, "p": np.concatenate([[start, h], P])}
-                Xs = evaluate(F, args, ("xf",), stats=st)[0]
+                # CVODES's time is the fraction of the chunk: its messages give the real time
+                with solver_clock(start, h):
+                    Xs = evaluate(F, args, ("xf",), stats=st)[0]
                 n_steps += int(st.get("nsteps", 0))
                 fail_msg = None
             except RuntimeError as exc:
-                Xs, fail_msg = None, str(exc).strip().splitlines()[-1][:500]
+                Xs, fail_msg = None, _solver_message(exc, start, h)
             if Xs is None:
                 # localise the failure to one output interval, keeping the good points
                 Xs_list: list[np.ndarray] = []
@@ -674,9 +688,10 @@ def _simulate(
                             "x0": X if not Xs_list else Xs_list[-1],
                             "p": np.concatenate([[tprev, tj - tprev], P]),
                         }
-                        xj = evaluate(step, args, ("xf",))[0].ravel()
+                        with solver_clock(tprev, tj - tprev):  # this interval's own axis
+                            xj = evaluate(step, args, ("xf",))[0].ravel()
                     except RuntimeError as exc:
-                        fail_msg = str(exc).strip().splitlines()[-1][:500]
+                        fail_msg = _solver_message(exc, tprev, tj - tprev)
                         break
                     Xs_list.append(xj)
                     tprev = tj
