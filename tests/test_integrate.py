@@ -18,6 +18,7 @@ from arftc.simulate.cache import CACHE
 from arftc.simulate.integrate import (
     DIAGNOSTICS,
     FLAG_SETS,
+    EvaluationError,
     SimulationOptions,
     compile_function,
     evaluate,
@@ -214,6 +215,13 @@ def test_evaluate_raises_the_solvers_error():
     assert st["nsteps"] > 5 and st["nfevals"] >= st["nsteps"]
     with pytest.raises(RuntimeError, match="CV_"):  # blows up at t = 0.2
         evaluate(F, {"x0": 1.0, "p": 5.0}, ["xf"])
+    # the error has the states of the output times reached before the failure, NaN after
+    G = ca.integrator("G", "cvodes", {"x": x, "p": p, "ode": p * x**2}, 0.0, [0.1, 0.15, 0.3])
+    with pytest.raises(EvaluationError, match="CV_") as info:
+        evaluate(G, {"x0": 1.0, "p": 5.0}, ["xf"])
+    (xf,) = info.value.outputs
+    np.testing.assert_allclose(xf[0, :2], [2.0, 4.0], rtol=1e-4)  # 1 / (1 - 5 t)
+    assert np.isnan(xf[0, 2])
 
 
 @pytest.mark.parametrize(
@@ -326,3 +334,19 @@ def test_solver_messages_give_the_simulation_time(gave_up, capfd):
     span = sc.options.chunk * sc.options.dt  # a chunk's length
     # after the last good point, inside the chunk the run failed in
     assert all(r.failure.time <= t <= r.failure.time + span for t in times), times
+
+
+def test_a_run_the_solver_gives_up_keeps_what_it_computed(gave_up, capfd):
+    # the output times CVODES reached before it gave up are kept: integrating the chunk again,
+    # restarting CVODES on each output interval, gave up at 14.01 s when it had reached 14.57 s
+    sc, opts = gave_up
+    r = sc.run(options=opts, keep_state=True)
+    reached = max(_solver_times(capfd.readouterr().err))
+    assert r.failure.time <= reached < r.failure.time + sc.options.dt
+    # the kept states are the solver's: those of a run with the step budget it needs
+    enough = sc.run(
+        options={k: v for k, v in opts.items() if k != "max_num_steps"}, keep_state=True
+    )
+    assert enough.status is Status.OK and enough.t[-1] > r.t[-1]
+    X = enough.signals["state"][: r.t.size]
+    np.testing.assert_allclose(r.signals["state"], X, rtol=1e-6, atol=1e-9)

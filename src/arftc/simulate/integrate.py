@@ -404,6 +404,26 @@ def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ..
     return fn
 
 
+class EvaluationError(RuntimeError):
+    """An :func:`evaluate` through buffers that failed, with what it wrote of its outputs.
+
+    CasADi's integrators write each output time's column of ``xf`` into the caller's
+    memory when they reach that time, so after CVODES gives up the columns of the output
+    times before the failure hold the states it computed, and the others are NaN.
+
+    Parameters
+    ----------
+    message : str
+        The solver's error.
+    outputs : list of ndarray
+        As :func:`evaluate` returns them; entries not written are NaN.
+    """
+
+    def __init__(self, message: str, outputs: list[np.ndarray]) -> None:
+        super().__init__(message)
+        self.outputs = outputs
+
+
 def evaluate(
     fn: ca.Function,
     args: dict[int | str, Any],
@@ -415,7 +435,8 @@ def evaluate(
     The inputs are read from and the outputs written to NumPy memory directly, so no
     ``DM`` is built: converting a 172 x 6001 state history to and from ``DM`` took
     ~0.2 s, the same evaluation through buffers ~2 ms. Errors of the evaluation (e.g.
-    CVODES failures) raise ``RuntimeError`` as with an ordinary call.
+    CVODES failures) raise ``RuntimeError`` as with an ordinary call, through buffers an
+    :class:`EvaluationError` with the outputs as far as they were written.
 
     Parameters
     ----------
@@ -433,6 +454,11 @@ def evaluate(
     -------
     list of ndarray
         Each of the output's shape (a transposed view of column-major memory).
+
+    Raises
+    ------
+    EvaluationError
+        If the evaluation through buffers fails (a ``RuntimeError``).
     """
     idx = list(range(fn.n_out())) if outputs is None else list(outputs)
     ins = {fn.index_in(k) if isinstance(k, str) else int(k): v for k, v in args.items()}
@@ -457,11 +483,13 @@ def evaluate(
     res = []
     for i in outs:
         r, c = fn.size_out(i)
-        a = np.empty((c, r))
+        a = np.full((c, r), np.nan)  # NaN until written (what a failed evaluation left)
         buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         res.append(a)
     try:
         trigger()
+    except RuntimeError as exc:
+        raise EvaluationError(str(exc), [a.T for a in res]) from exc
     finally:
         if stats is not None:
             try:
@@ -632,12 +660,14 @@ def _simulate(
     -------
     Result
         Status OK, DIVERGED (non-finite or above ``max_state``; the offending
-        state block is named) or SOLVER_FAILURE (with the solver's message);
-        signals up to the last valid time either way. When the right-hand side
-        turned non-finite, the failure names the first non-finite signal in
-        data-flow order by its key path (``plant.f[0]``, ``faults[0]``, ...; see
+        state block is named) or SOLVER_FAILURE (with the solver's message, at
+        the last output time the solver reached); signals up to the last valid
+        time either way. When the right-hand side turned non-finite, the failure
+        names the first non-finite signal in data-flow order by its key path
+        (``plant.f[0]``, ``faults[0]``, ...; see
         :func:`~arftc.simulate.diagnose.locate_nonfinite`). Solver messages are
-        capped (:func:`~arftc.simulate.diagnose.capped_output`).
+        capped (:func:`~arftc.simulate.diagnose.capped_output`) and give
+        simulation times (:func:`~arftc.simulate.diagnose.solver_clock`).
     """
     opts = options or SimulationOptions()
     if opts.method == "dopri5":  # the compiled lane integrator, one lane used
@@ -674,31 +704,18 @@ def _simulate(
                 with solver_clock(start, h):
                     Xs = evaluate(F, args, ("xf",), stats=st)[0]
                 n_steps += int(st.get("nsteps", 0))
-                fail_msg = None
+                solver_failed, fail_msg = False, None
             except RuntimeError as exc:
-                Xs, fail_msg = None, _solver_message(exc, start, h)
-            if Xs is None:
-                # localise the failure to one output interval, keeping the good points
-                Xs_list: list[np.ndarray] = []
-                tprev = start
-                for tj in chunk:
-                    try:
-                        step = _integrator(loop, opts, (1.0,))
-                        args = {
-                            "x0": X if not Xs_list else Xs_list[-1],
-                            "p": np.concatenate([[tprev, tj - tprev], P]),
-                        }
-                        with solver_clock(tprev, tj - tprev):  # this interval's own axis
-                            xj = evaluate(step, args, ("xf",))[0].ravel()
-                    except RuntimeError as exc:
-                        fail_msg = _solver_message(exc, tprev, tj - tprev)
-                        break
-                    Xs_list.append(xj)
-                    tprev = tj
-                Xs = np.array(Xs_list).T.reshape(X.size, -1)
+                fail_msg = _solver_message(exc, start, h)
+                # keep the output times CVODES reached before it gave up (the columns it
+                # wrote): integrating again from the chunk's start, restarting the solver on
+                # each output interval (its step size and order from scratch each time), is
+                # another computation, which gave up elsewhere (at 14.01 s for a pass that
+                # had reached 14.57 s) or not at all
+                got = exc.outputs[0] if isinstance(exc, EvaluationError) else np.zeros((X.size, 0))
+                written = ~np.all(np.isnan(got), axis=0)
+                Xs = got[:, : int(np.argmin(written)) if not written.all() else written.size]
                 solver_failed = True
-            else:
-                solver_failed = False
             ok_cols = np.all(np.isfinite(Xs), axis=0) & np.all(np.abs(Xs) <= opts.max_state, axis=0)
             n_ok = int(np.argmin(ok_cols)) if not ok_cols.all() else Xs.shape[1]
             states.extend(Xs[:, :n_ok].T)
