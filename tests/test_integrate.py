@@ -18,6 +18,7 @@ from arftc.simulate.cache import CACHE
 from arftc.simulate.integrate import (
     DIAGNOSTICS,
     FLAG_SETS,
+    EvaluationError,
     SimulationOptions,
     compile_function,
     evaluate,
@@ -26,6 +27,7 @@ from arftc.simulate.integrate import (
     logged_names,
     simulate,
 )
+from arftc.simulate.result import Status
 
 # -- logged signals ---------------------------------------------------------------------------
 
@@ -213,6 +215,13 @@ def test_evaluate_raises_the_solvers_error():
     assert st["nsteps"] > 5 and st["nfevals"] >= st["nsteps"]
     with pytest.raises(RuntimeError, match="CV_"):  # blows up at t = 0.2
         evaluate(F, {"x0": 1.0, "p": 5.0}, ["xf"])
+    # the error has the states of the output times reached before the failure, NaN after
+    G = ca.integrator("G", "cvodes", {"x": x, "p": p, "ode": p * x**2}, 0.0, [0.1, 0.15, 0.3])
+    with pytest.raises(EvaluationError, match="CV_") as info:
+        evaluate(G, {"x0": 1.0, "p": 5.0}, ["xf"])
+    (xf,) = info.value.outputs
+    np.testing.assert_allclose(xf[0, :2], [2.0, 4.0], rtol=1e-4)  # 1 / (1 - 5 t)
+    assert np.isnan(xf[0, 2])
 
 
 @pytest.mark.parametrize(
@@ -324,3 +333,48 @@ def test_a_time_limit_stops_a_run_inside_what_was_one_chunk(monkeypatch):
     assert r.status is Status.TIMEOUT and r.failure.signal == "wall_clock"
     # one chunk of 200 output points (20 s) before: the limit was first checked at t = 20
     assert r.t[-1] < 2.0 and r.failure.time == r.t[-1] and np.isfinite(r["z"]).all()
+
+
+# -- solver failures ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def gave_up():
+    """paper-case2-v1 on [10, 16] with a per-interval step budget CVODES uses up in [14, 16]."""
+    from arftc.scenarios.builtin import get_builtin
+
+    sc = get_builtin("paper-case2-v1")
+    return sc, {"t0": 10.0, "t_final": 16.0, "max_num_steps": 60}
+
+
+def _solver_times(text: str) -> list[float]:
+    return [float(v) for v in re.findall(r"At t = ([-+0-9.eE]+)", text)]
+
+
+def test_solver_messages_give_the_simulation_time(gave_up, capfd):
+    # each chunk is integrated on a normalised time in [0, 1]: CVODES said "At t = 0.28" for
+    # a run that never went below t = 10
+    sc, opts = gave_up
+    r = sc.run(options=opts)
+    assert r.status is Status.SOLVER_FAILURE
+    times = _solver_times(capfd.readouterr().err)
+    assert times, "the solver reported nothing"
+    span = sc.options.chunk * sc.options.dt  # a chunk's length
+    # after the last good point, inside the chunk the run failed in
+    assert all(r.failure.time <= t <= r.failure.time + span for t in times), times
+
+
+def test_a_run_the_solver_gives_up_keeps_what_it_computed(gave_up, capfd):
+    # the output times CVODES reached before it gave up are kept: integrating the chunk again,
+    # restarting CVODES on each output interval, gave up at 14.01 s when it had reached 14.57 s
+    sc, opts = gave_up
+    r = sc.run(options=opts, keep_state=True)
+    reached = max(_solver_times(capfd.readouterr().err))
+    assert r.failure.time <= reached < r.failure.time + sc.options.dt
+    # the kept states are the solver's: those of a run with the step budget it needs
+    enough = sc.run(
+        options={k: v for k, v in opts.items() if k != "max_num_steps"}, keep_state=True
+    )
+    assert enough.status is Status.OK and enough.t[-1] > r.t[-1]
+    X = enough.signals["state"][: r.t.size]
+    np.testing.assert_allclose(r.signals["state"], X, rtol=1e-6, atol=1e-9)
