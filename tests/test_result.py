@@ -1,4 +1,4 @@
-"""Result files open without arftc: NPZ, MAT, CSV, JSON; and load back."""
+"""Result files open without arftc: NPZ, MAT, CSV, JSON, HDF5; and load back from NPZ, HDF5, MAT."""
 
 from __future__ import annotations
 
@@ -10,15 +10,20 @@ import numpy as np
 import pytest
 from scipy.io import loadmat
 
+from arftc._limits import set_limit
+from arftc._validation import ConfigError
 from arftc.scenarios.paper import paper_scenario
 from arftc.simulate.integrate import SimulationOptions
 from arftc.simulate.result import (
     DEFAULT_FORMATS,
     FORMATS,
+    READABLE,
     SUFFIXES,
+    Failure,
     Result,
     Status,
     result_base,
+    result_file,
     result_path,
 )
 
@@ -142,3 +147,206 @@ def test_the_repr_is_a_summary_and_a_missing_block_is_named(result):
     assert "theta_hat[55]" in text and "u[2]" in text and len(text) < 1000
     with pytest.raises(KeyError, match=r"no theta block 'X'; have \['W', 'kappa', 'mu', 'nu'\]"):
         result.theta_block("X")
+
+
+def assert_same(back: Result, result: Result) -> None:
+    """Everything a result holds is the same: signals (names, order, shapes, dtypes, values),
+    t, status, failure, configuration, seed, version and meta."""
+    assert np.array_equal(back.t, result.t) and back.t.dtype == result.t.dtype
+    assert list(back.signals) == list(result.signals)
+    for k, v in result.signals.items():
+        assert back.signals[k].shape == v.shape and back.signals[k].dtype == v.dtype, k
+        assert np.array_equal(back.signals[k], v), k
+    assert back.status is result.status and back.failure == result.failure
+    assert back.config == result.config and back.seed == result.seed
+    assert back.version == result.version and back.meta == result.meta
+
+
+@pytest.mark.parametrize("fmt", READABLE)
+def test_every_readable_format_rebuilds_the_result_of_the_npz(result, fmt, tmp_path):
+    """The .h5 and .mat hold the signals and the metadata: each loads to the .npz's result."""
+    result.save(tmp_path / "run", ("npz", fmt))
+    from_npz = Result.load(tmp_path / "run.npz")
+    back = Result.load(tmp_path / f"run{SUFFIXES[fmt]}")
+    assert_same(back, from_npz)
+    assert back.config["id"] == "paper-case2-v1" and back["z"].shape == result["z"].shape
+    assert np.array_equal(back.z1, result.z1) and np.array_equal(back["u"], result["u"])
+
+
+@pytest.mark.parametrize("fmt", READABLE)
+def test_a_failed_run_with_any_signals_round_trips_in_every_readable_format(fmt, tmp_path):
+    """A failure, a name with a dot (MATLAB has none), logical and integer signals (a .mat
+    loads logicals as uint8) and one sample (MATLAB has no 1-D arrays) come back as saved."""
+    r = Result(
+        np.array([0.5]),
+        {
+            "y": np.array([1.0]),
+            "hook.gain": np.ones((1, 3)),
+            "flag": np.array([True]),
+            "n": np.array([3], dtype=np.int64),
+            "w": np.zeros((1, 1)),
+        },
+        Status.DIVERGED,
+        Failure(0.5, "x", "boom"),
+        {"id": "some-id", "plant": {"n": 2}},
+        7,
+        "9.9",
+        {"theta_blocks": {"W": [0, 3]}},
+    )
+    r.save(tmp_path / "run", (fmt,))
+    assert_same(Result.load(tmp_path / "run"), r)
+
+
+def test_a_path_without_suffix_reads_the_npz_then_the_h5_then_the_mat(result, tmp_path):
+    result.save(tmp_path / "run", ("mat", "csv", "json"))
+    assert result_file(tmp_path / "run") == tmp_path / "run.mat"
+    result.save(tmp_path / "run", ("hdf5",))
+    assert result_file(tmp_path / "run") == tmp_path / "run.h5"
+    result.save(tmp_path / "run", ("npz",))
+    assert result_file(tmp_path / "run") == tmp_path / "run.npz"
+    for fmt in READABLE:  # a suffix names its own file
+        assert result_file(tmp_path / f"run{SUFFIXES[fmt]}") == tmp_path / f"run{SUFFIXES[fmt]}"
+
+
+def test_a_file_named_is_read_even_with_an_npz_beside_it(result, tmp_path):
+    """``Result.load("run.h5")`` read ``run.npz`` when there was one."""
+    result.window(0.0, 1.0).save(tmp_path / "run", ("npz",))
+    result.save(tmp_path / "run", ("hdf5", "mat"))
+    assert Result.load(tmp_path / "run").t[-1] == 1.0
+    for suffix in (".h5", ".mat"):
+        assert Result.load(tmp_path / f"run{suffix}").t[-1] == 31.0, suffix
+
+
+def test_a_csv_or_a_json_is_refused_saying_what_it_lacks(result, tmp_path):
+    result.save(tmp_path / "run", ("csv", "json"))
+    with pytest.raises(
+        ValueError,
+        match=r"a \.csv file cannot be read back as a result: it "
+        r"holds the signals as columns, not the run's status, configuration",
+    ):
+        Result.load(tmp_path / "run.csv")
+    with pytest.raises(
+        ValueError,
+        match=r"a \.json file cannot be read back as a result: it holds the run's metadata, "
+        r"not its signals or times; results are read from \.npz, \.h5 or \.mat files$",
+    ):
+        Result.load(tmp_path / "run.json")
+    with pytest.raises(FileNotFoundError) as info:
+        Result.load(tmp_path / "run")
+    assert str(info.value) == (
+        f"no result here (expected {tmp_path / 'run.npz'}, run.h5 or run.mat): "
+        "run.csv holds the signals as columns, not the run's status, configuration, seed, "
+        "version or the signals' shapes; run.json holds the run's metadata, not its signals "
+        'or times; run again with "npz", "hdf5" or "mat" in outputs.formats'
+    )
+    result.save(tmp_path / "run", ("mat",))  # named, not read instead of the file named
+    with pytest.raises(ValueError, match=r"files \(run\.mat is beside it\)$"):
+        Result.load(tmp_path / "run.csv")
+    with pytest.raises(FileNotFoundError, match=r"no result here \(no file .*run\.h5\) "):
+        Result.load(tmp_path / "run.h5")
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"no result here \(expected .*nothing\.npz, "
+        r"nothing\.h5 or nothing\.mat\)$",
+    ):
+        Result.load(tmp_path / "nothing")
+
+
+def _damage_h5(path: Path, what: str) -> None:
+    import h5py
+
+    with h5py.File(path, "r+") as h5:
+        t = h5["t"][()]
+        if what in ("reversed", "nan", "empty"):
+            del h5["t"]
+            h5["t"] = {"reversed": t[::-1], "nan": np.where(t > 0.1, np.nan, t), "empty": t[:0]}[
+                what
+            ]
+        elif what == "short":
+            del h5["signals/y"]
+            h5["signals/y"] = np.zeros(3)
+        elif what == "text":
+            del h5["signals/y"]
+            h5["signals/y"] = np.array([b"a"] * t.size)
+        elif what == "group":
+            del h5["signals/y"]
+            h5.create_group("signals/y")
+        elif what == "no t":
+            del h5["t"]
+        elif what == "no metadata":
+            del h5.attrs["metadata_json"]
+        else:
+            h5.attrs["metadata_json"] = what
+
+
+def _damage_mat(path: Path, what: str) -> None:
+    from scipy.io import savemat
+
+    data = {k: v for k, v in loadmat(path).items() if not k.startswith("__")}
+    t = data["t"][0]
+    if what in ("reversed", "nan", "empty"):
+        data["t"] = {"reversed": t[::-1], "nan": np.where(t > 0.1, np.nan, t), "empty": t[:0]}[what]
+    elif what == "short":
+        data["y"] = np.zeros(3)
+    elif what == "text":
+        data["y"] = "a" * t.size
+    elif what == "group":
+        data["y"] = {"a": 1.0}
+    elif what == "no t":
+        del data["t"]
+    elif what == "no metadata":
+        del data["metadata_json"]
+    else:
+        data["metadata_json"] = what
+    savemat(path, data)
+
+
+@pytest.mark.parametrize("fmt", ["hdf5", "mat"])
+@pytest.mark.parametrize(
+    ("what", "why"),
+    [
+        ("reversed", "t is not increasing finite times (t[1] = "),
+        ("nan", "t is not increasing finite times (t[3] = nan)"),
+        ("empty", "t is not a 1-D array of times"),
+        ("short", "signal 'y' is not numbers on the 21 times of t"),
+        ("text", "signal 'y' is not numbers on the 21 times of t"),
+        ("group", {"hdf5": "signals/y is not a dataset", "mat": "signal 'y' is not numbers"}),
+        ("no t", {"hdf5": "no dataset 't' (the times)", "mat": "no variable 't' (the times)"}),
+        ("no metadata", "no metadata (a text "),
+        ("[1]", "its metadata is not a JSON object"),
+        ('{"status": "ok", "meta": [1]}', "its metadata's 'meta' is not a JSON object"),
+        ('{"a": ' + "[" * 100_000 + "]" * 100_000 + "}", "its metadata is nested too deeply"),
+    ],
+)
+def test_a_damaged_h5_or_mat_is_refused_as_a_damaged_npz_is(result, fmt, what, why, tmp_path):
+    """The checks of an .npz (times rising, signals on their grid, metadata tables) hold for
+    the other formats read."""
+    short = result.window(0.0, 1.0)
+    path = short.save(tmp_path / "run", (fmt,))[0]
+    (_damage_h5 if fmt == "hdf5" else _damage_mat)(path, what)
+    with pytest.raises(ValueError) as info:
+        Result.load(path)
+    why = why[fmt] if isinstance(why, dict) else why
+    assert why in str(info.value) and str(path) in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("fmt", ["hdf5", "mat"])
+def test_a_file_of_another_kind_under_a_result_suffix_is_refused(fmt, tmp_path):
+    bad = tmp_path / f"notes{SUFFIXES[fmt]}"
+    bad.write_text("not a result\n")
+    kind = "an HDF5 file" if fmt == "hdf5" else "a MATLAB .mat file"
+    with pytest.raises(ValueError, match=f"is not {kind}"):
+        Result.load(bad)
+
+
+@pytest.mark.parametrize("fmt", READABLE)
+def test_arrays_above_the_memory_limit_are_refused_from_the_headers(fmt, tmp_path):
+    n = 100_000  # t and a 2-column signal: 2.3 MiB of zeros, a few kB compressed
+    r = Result(np.arange(n, dtype=float), {"y": np.zeros((n, 2))}, Status.OK)
+    path = r.save(tmp_path / "run", (fmt,))[0]
+    set_limit("memory_mib", 1)
+    try:
+        with pytest.raises(ConfigError, match="the data of its arrays needs about 3 MiB, above"):
+            Result.load(path)
+    finally:
+        set_limit("memory_mib", None)

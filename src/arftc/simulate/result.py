@@ -1,4 +1,5 @@
-"""Typed simulation results: named signals, status, provenance; NPZ / MAT / CSV / JSON files."""
+"""Typed simulation results: named signals, status, provenance; NPZ / MAT / CSV / JSON / HDF5
+files, read back from the NPZ, HDF5 or MAT file (:meth:`Result.load`)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import csv
 import enum
 import json
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -21,8 +23,11 @@ __all__ = [
     "Format",
     "Result",
     "SUFFIXES",
+    "LACKS",
+    "READABLE",
     "Status",
     "result_base",
+    "result_file",
     "result_path",
 ]
 
@@ -42,9 +47,76 @@ def result_base(path: str | Path) -> Path:
 
 
 def result_path(path: str | Path, fmt: str = "npz") -> Path:
-    """The file of format ``fmt`` of the result at ``path`` (with or without its suffix)."""
+    """The file of format ``fmt`` of the result at ``path`` (with or without its suffix);
+    the file a result is read from is :func:`result_file`'s."""
     base = result_base(path)
     return base.with_name(base.name + SUFFIXES[fmt])
+
+
+READABLE: tuple[Format, ...] = ("npz", "hdf5", "mat")
+"""The formats :meth:`Result.load` reads, in the order tried for a path without a suffix:
+each holds the signals (with their shapes) and the metadata. A ``.csv`` holds no metadata
+and a ``.json`` no signals (:data:`LACKS`)."""
+
+LACKS: dict[str, str] = {
+    "csv": "the signals as columns, not the run's status, configuration, seed, version or "
+    "the signals' shapes",
+    "json": "the run's metadata, not its signals or times",
+}
+"""What a file of a format :meth:`Result.load` cannot read holds, and what it lacks."""
+
+
+def _format_of(p: Path) -> str:
+    return next(f for f, s in SUFFIXES.items() if s == p.suffix)
+
+
+def _readable_names() -> str:
+    s = [SUFFIXES[f] for f in READABLE]
+    return f"{', '.join(s[:-1])} or {s[-1]}"
+
+
+def result_file(path: str | Path) -> Path:
+    """The file :meth:`Result.load` reads for ``path``.
+
+    A path ending in ``.npz``, ``.h5`` or ``.mat`` is that file. A path without a result
+    suffix (``run``, ``case.2``) is the first of ``run.npz``, ``run.h5``, ``run.mat`` that
+    exists (:data:`READABLE`). A ``.csv`` or ``.json`` cannot rebuild a result.
+
+    Raises
+    ------
+    FileNotFoundError
+        Nothing to read: the message names the files looked for, and any of the result's
+        files that are there but cannot be read.
+    ValueError
+        ``path`` is a ``.csv`` or ``.json``: the message says what it lacks and which
+        formats are read (and names a readable file of the result beside it, if any).
+    """
+    p, base = Path(path), result_base(path)
+    readable = [result_path(base, f) for f in READABLE]
+    here = [q for q in readable if q.is_file()]
+    beside = f" ({here[0].name} is beside it)" if here else ""
+    fmt = _format_of(p) if p.suffix in SUFFIXES.values() else None
+    if fmt in LACKS:
+        raise ValueError(
+            f"a {p.suffix} file cannot be read back as a result: it holds {LACKS[fmt]}; "
+            f"results are read from {_readable_names()} files{beside}"
+        )
+    if fmt is not None:
+        if not p.exists():
+            raise FileNotFoundError(f"no result here (no file {p}){beside}")
+        return p
+    if here:
+        return here[0]
+    expected = f"no result here (expected {readable[0]}, {readable[1].name} or {readable[2].name})"
+    partial = [result_path(base, f) for f in LACKS if result_path(base, f).is_file()]
+    if not partial:
+        raise FileNotFoundError(expected)
+    formats = [f'"{f}"' for f in READABLE]
+    raise FileNotFoundError(
+        f"{expected}: "
+        + "; ".join(f"{q.name} holds {LACKS[_format_of(q)]}" for q in partial)
+        + f"; run again with {', '.join(formats[:-1])} or {formats[-1]} in outputs.formats"
+    )
 
 
 class Status(enum.StrEnum):
@@ -248,35 +320,39 @@ class Result:
 
     @classmethod
     def load(cls, path: str | Path) -> Result:
-        """Read a result saved by :meth:`save` (from its ``.npz`` file)."""
-        p = result_path(path)
-        if p.is_file() and not zipfile.is_zipfile(p):  # np.load would call it pickled data
-            raise ValueError(f"{p} is not an .npz archive")
-        _check_array_sizes(p)
-        with np.load(p, allow_pickle=False) as data:
-            try:
-                meta = load_json(str(data["__metadata__"]))
-            except RecursionError:
-                raise ValueError(f"{p}: its metadata is nested too deeply") from None
-            t = data["t"]
-            signals = {k: data[k] for k in data.files if k not in ("t", "__metadata__")}
-        if not isinstance(meta, dict):
-            raise ValueError(f"{p}: its metadata is not a JSON object")
-        for key in ("config", "meta"):  # read as tables by every command
-            if not isinstance(meta.get(key, {}), dict):
-                raise ValueError(f"{p}: its metadata's {key!r} is not a JSON object")
-        if t.ndim != 1 or t.dtype.kind != "f" or not t.size:
-            raise ValueError(f"{p}: t is not a 1-D array of times (shape {t.shape}, {t.dtype})")
-        finite, falls = np.isfinite(t), np.diff(t) <= 0
-        if not finite.all() or falls.any():  # every result's grid rises
-            bad = int(np.argmin(finite)) if not finite.all() else int(np.argmax(falls)) + 1
-            raise ValueError(f"{p}: t is not increasing finite times (t[{bad}] = {t[bad]:g})")
-        for k, v in signals.items():  # each (N,) or (N, k) numbers on the grid of t
-            if v.dtype.kind not in "fiub" or v.ndim not in (1, 2) or v.shape[0] != t.size:
-                raise ValueError(
-                    f"{p}: signal {k!r} is not numbers on the {t.size} times of t "
-                    f"(shape {v.shape}, {v.dtype})"
-                )
+        """Read a result saved by :meth:`save` from a file that holds all of it.
+
+        The ``.npz``, ``.h5`` and ``.mat`` files each hold the signals and the metadata
+        (status, failure, configuration, seed, version, meta, the signals' shapes), and each
+        rebuilds the same result; the ``.csv`` (no metadata) and ``.json`` (no signals) do
+        not. A path with one of these suffixes reads that file; a path without one reads the
+        first of ``.npz``, ``.h5``, ``.mat`` that exists (:data:`READABLE`,
+        :func:`result_file`).
+
+        Raises
+        ------
+        FileNotFoundError
+            No file to read (the message names what is there instead).
+        ValueError
+            A ``.csv`` or ``.json`` named (the message says what it lacks), or a file that
+            is damaged or not one :meth:`save` writes (the message says what is wrong).
+        ConfigError
+            Its arrays would not fit the ``memory_mib`` limit (from their headers).
+        """
+        p = result_file(path)
+        fmt = _format_of(p)
+        if fmt == "npz":
+            text, t, signals = _read_npz(p)
+            meta = _parse_metadata(p, text)
+        elif fmt == "hdf5":
+            text, t, signals = _read_h5(p)
+            meta = _parse_metadata(p, text)
+            signals = _in_saved_order(signals, meta)
+        else:
+            text, t, arrays = _read_mat(p)
+            meta = _parse_metadata(p, text)
+            t, signals = _from_mat(p, t, arrays, meta)
+        _check_arrays(p, t, signals)
         fail = meta.get("failure")
         try:
             failure = Failure(**fail) if fail else None
@@ -292,6 +368,145 @@ class Result:
             version=meta.get("version", ""),
             meta=meta.get("meta", {}),
         )
+
+
+def _parse_metadata(p: Path, text: str) -> dict[str, Any]:
+    """The metadata JSON of a result file, checked to be tables where commands read tables."""
+    try:
+        meta = load_json(text)
+    except RecursionError:
+        raise ValueError(f"{p}: its metadata is nested too deeply") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{p}: its metadata is not a JSON object")
+    for key in ("config", "meta"):  # read as tables by every command
+        if not isinstance(meta.get(key, {}), dict):
+            raise ValueError(f"{p}: its metadata's {key!r} is not a JSON object")
+    return meta
+
+
+def _check_arrays(p: Path, t: np.ndarray, signals: dict[str, np.ndarray]) -> None:
+    """Refuse a grid that is not increasing finite times, and signals not on it."""
+    if t.ndim != 1 or t.dtype.kind != "f" or not t.size:
+        raise ValueError(f"{p}: t is not a 1-D array of times (shape {t.shape}, {t.dtype})")
+    finite, falls = np.isfinite(t), np.diff(t) <= 0
+    if not finite.all() or falls.any():  # every result's grid rises
+        bad = int(np.argmin(finite)) if not finite.all() else int(np.argmax(falls)) + 1
+        raise ValueError(f"{p}: t is not increasing finite times (t[{bad}] = {t[bad]:g})")
+    for k, v in signals.items():  # each (N,) or (N, k) numbers on the grid of t
+        if v.dtype.kind not in "fiub" or v.ndim not in (1, 2) or v.shape[0] != t.size:
+            raise ValueError(
+                f"{p}: signal {k!r} is not numbers on the {t.size} times of t "
+                f"(shape {v.shape}, {v.dtype})"
+            )
+
+
+def _in_saved_order(signals: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[str, np.ndarray]:
+    """``signals`` in the order the metadata lists them (the order of the run), when it
+    lists the same names (an HDF5 group lists its members by name)."""
+    listed = meta.get("signals")
+    if isinstance(listed, dict) and set(listed) == set(signals):
+        return {k: signals[k] for k in listed}
+    return signals
+
+
+def _read_npz(p: Path) -> tuple[str, np.ndarray, dict[str, np.ndarray]]:
+    if not zipfile.is_zipfile(p):  # np.load would call it pickled data
+        raise ValueError(f"{p} is not an .npz archive")
+    _check_array_sizes(p)
+    with np.load(p, allow_pickle=False) as data:
+        text = str(data["__metadata__"])
+        t = data["t"]
+        signals = {k: data[k] for k in data.files if k not in ("t", "__metadata__")}
+    return text, t, signals
+
+
+def _read_h5(p: Path) -> tuple[str, np.ndarray, dict[str, np.ndarray]]:
+    import h5py
+
+    from .._limits import memory_mib
+
+    if not h5py.is_hdf5(p):
+        raise ValueError(f"{p} is not an HDF5 file")
+    with h5py.File(p, "r") as h5:
+        text = h5.attrs.get("metadata_json")
+        if isinstance(text, bytes):
+            text = text.decode("utf-8", "replace")
+        if not isinstance(text, str):
+            raise ValueError(f"{p}: no metadata (a text attribute 'metadata_json')")
+        t_ds, grp = h5.get("t"), h5.get("signals")
+        if not isinstance(t_ds, h5py.Dataset):
+            raise ValueError(f"{p}: no dataset 't' (the times)")
+        if not isinstance(grp, h5py.Group):
+            raise ValueError(f"{p}: no group 'signals'")
+        datasets = {"t": t_ds}
+        for k, v in grp.items():
+            if not isinstance(v, h5py.Dataset):
+                raise ValueError(f"{p}: signals/{k} is not a dataset")
+            datasets[k] = v
+        # from the headers, before reading: compressed zeros can declare gigabytes
+        total = sum(float(ds.size or 0) * ds.dtype.itemsize for ds in datasets.values())
+        memory_mib(str(p), total, "the data of its arrays")
+        arrays = {k: np.asarray(ds[()]) for k, ds in datasets.items()}
+    t = arrays.pop("t")
+    return text, t, arrays
+
+
+_MAT_BYTES = {"logical": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "char": 4}
+"""Bytes per element of a MATLAB class as loaded (others: 8, as double, int64, single...)."""
+
+
+def _read_mat(p: Path) -> tuple[str, np.ndarray, dict[str, np.ndarray]]:
+    from scipy.io import loadmat, whosmat
+    from scipy.io.matlab import MatReadError
+
+    from .._limits import memory_mib
+
+    def read(fn: Any) -> Any:
+        try:
+            return fn(p)
+        except (MatReadError, NotImplementedError, OSError, EOFError, ValueError, zlib.error) as e:
+            # ("Unknown mat file type", "truncated", v7.3 files (HDF5), damaged compression)
+            raise ValueError(f"{p} is not a MATLAB .mat file arftc reads ({e})") from None
+
+    listed = read(whosmat)  # from the headers: compressed zeros can declare gigabytes
+    total = sum(float(np.prod(shape, dtype=float)) * _MAT_BYTES.get(c, 8) for _, shape, c in listed)
+    memory_mib(str(p), total, "the data of its arrays")
+    data = read(loadmat)
+    logical = {name for name, _, cls in listed if cls == "logical"}  # loaded as uint8
+    arrays = {
+        k: (v.astype(bool) if k in logical else v)
+        for k, v in data.items()
+        if not k.startswith("__")  # __header__, __version__, __globals__
+    }
+    text = arrays.pop("metadata_json", None)
+    if not (isinstance(text, np.ndarray) and text.dtype.kind == "U" and text.size == 1):
+        raise ValueError(f"{p}: no metadata (a text variable 'metadata_json')")
+    t = arrays.pop("t", None)
+    if not isinstance(t, np.ndarray):
+        raise ValueError(f"{p}: no variable 't' (the times)")
+    return str(text.item()), t, arrays
+
+
+def _from_mat(
+    p: Path, t: np.ndarray, arrays: dict[str, np.ndarray], meta: dict[str, Any]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The times and signals of a ``.mat`` file, named and shaped as the metadata lists
+    them: MATLAB has no 1-D arrays (an (N,) signal is saved as 1 x N) and no dots in names
+    (``a.b`` is saved as ``a_b``)."""
+    listed = meta.get("signals")
+    if not isinstance(listed, dict):  # needed to rebuild the names and shapes
+        raise ValueError(f"{p}: its metadata does not list the signals and their shapes")
+    if t.ndim == 2 and t.shape[0] == 1:
+        t = t[0]
+    signals: dict[str, np.ndarray] = {}
+    for name, shape in listed.items():
+        v = arrays.get(name.replace(".", "_"))
+        if v is None:
+            raise ValueError(f"{p}: signal {name!r} (listed in its metadata) is not in the file")
+        if shape == [] and v.shape == (1, t.size):
+            v = v[0]  # (else checked as it is: not on the grid of t)
+        signals[name] = v
+    return t, signals
 
 
 def _check_array_sizes(p: Path) -> None:
