@@ -287,6 +287,54 @@ def test_cli_run_records_the_findings(tmp_path):
     assert c.exit_code == 1 and "RBF approximation set" in c.output
 
 
+@pytest.fixture(scope="module")
+def run_without_npz(tmp_path_factory):
+    """``arftc run paper-case1-v1 --t-final 1`` saved as .mat and .h5 only (and as .npz in
+    another directory, to compare)."""
+    d = tmp_path_factory.mktemp("mat_h5")
+    base = ["run", "paper-case1-v1", "--t-final", "1", "--set", "outputs.figure=false"]
+    for out, formats in ((d / "run", '["mat", "hdf5"]'), (d / "npz", '["npz"]')):
+        res = cli(*base, "--set", f"outputs.formats={formats}", "--out", str(out))
+        assert res.exit_code == 0, res.output
+    return d
+
+
+@pytest.mark.parametrize("given", ["paper-case1-v1.h5", "paper-case1-v1.mat", "paper-case1-v1", ""])
+def test_check_reads_a_result_saved_without_its_npz(run_without_npz, given):
+    """``outputs.formats = ["mat", "hdf5"]``: ``check --result`` (and ``check RESULT``) said
+    "no result (.npz) there"; the findings are those of the .npz's run. A path without a
+    suffix reads the .h5."""
+    d = run_without_npz
+    path, npz = str(d / "run" / given), str(d / "npz")
+    as_target = [[]] if given != "paper-case1-v1" else []  # (TARGET: a file or a directory)
+    for args in [["paper-case1-v1", "--result"], *as_target]:
+        want = json.loads(cli("check", *args, npz, "--json").stdout)
+        assert want["run"] == {"status": "ok"}
+        r = cli("check", *args, path, "--json")
+        assert r.exit_code == want["exit_code"] and r.stderr == "", r.output
+        assert json.loads(r.stdout) == want, args
+
+
+def test_check_of_a_result_without_a_readable_file_says_what_is_missing(run_without_npz, tmp_path):
+    d = run_without_npz
+    r = cli("check", "paper-case1-v1", "--result", str(d / "run" / "paper-case1-v1.csv"))
+    assert r.exit_code == 2 and r.stdout == "", r.output
+    assert r.stderr == (
+        f"error: --result {d / 'run' / 'paper-case1-v1.csv'}: a .csv file cannot be read back "
+        "as a result: it holds the signals as columns, not the run's status, configuration, "
+        "seed, version or the signals' shapes; results are read from .npz, .h5 or .mat files "
+        "(paper-case1-v1.h5 is beside it)\n"
+    )
+    assert cli("check", "paper-case1-v1", "--result", str(tmp_path / "none")).stderr == (
+        f"error: --result {tmp_path / 'none'}: no result here (expected "
+        f"{tmp_path / 'none.npz'}, none.h5 or none.mat)\n"
+    )
+    (tmp_path / "run.json").write_text("{}")  # a directory of a run saved as JSON only
+    r = cli("check", str(tmp_path))
+    assert r.exit_code == 2 and "run.json holds the run's metadata, not its signals" in r.stderr
+    assert "written by" not in r.stderr, r.stderr
+
+
 @pytest.mark.slow
 def test_sampled_estimate_confirmed_by_the_stepwise_api():
     """Default constants, Case 2: the frozen-time estimate h_max along the first 3 s is

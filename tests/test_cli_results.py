@@ -237,3 +237,86 @@ def test_out_may_be_a_directory(saved, tmp_path):
         main, ["export", str(d / "run"), "--format", "csv", "--out", str(tmp_path / "f")]
     )
     assert res.exit_code == 0 and (tmp_path / "f.csv").exists(), res.output  # a path: as before
+
+
+@pytest.fixture(scope="module")
+def saved_without_npz(tmp_path_factory):
+    """``arftc run paper-case1-v1 --t-final 1`` with ``outputs.formats = ["mat", "hdf5"]``."""
+    d = tmp_path_factory.mktemp("mat_h5")
+    res = CliRunner().invoke(
+        main,
+        [
+            *("run", "paper-case1-v1", "--t-final", "1", "--out", str(d)),
+            *("--set", 'outputs.formats=["mat", "hdf5"]', "--set", "outputs.figure=false"),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in d.iterdir()) == ["paper-case1-v1.h5", "paper-case1-v1.mat"]
+    return d
+
+
+@pytest.mark.parametrize("given", ["paper-case1-v1", "paper-case1-v1.h5", "paper-case1-v1.mat"])
+def test_plot_and_export_of_a_run_saved_without_its_npz(saved_without_npz, given, tmp_path):
+    """Both said "no result here (expected ....npz, written by `arftc run`)"."""
+    from arftc.simulate.result import Result
+
+    src = saved_without_npz / given
+    res = CliRunner().invoke(
+        main, ["plot", str(src), "--signals", "y,u", "--out", str(tmp_path / "fig.png")]
+    )
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "fig.png").stat().st_size > 1000
+    out = str(tmp_path / "x")
+    res = CliRunner().invoke(main, ["export", str(src), "--format", "npz", "--out", out])
+    assert res.exit_code == 0 and res.output == f"wrote {out}.npz\n", res.output
+    back, h5 = Result.load(f"{out}.npz"), Result.load(saved_without_npz / "paper-case1-v1.h5")
+    assert list(back.signals) == list(h5.signals) and np.array_equal(back.t, h5.t)
+    assert all(np.array_equal(back[k], h5[k]) for k in h5.signals)
+    assert back.status is h5.status and back.config == h5.config and back.meta == h5.meta
+
+
+def test_export_reads_the_file_named_not_an_npz_beside_it(saved, tmp_path):
+    """``arftc export run.h5`` read ``run.npz`` when there was one."""
+    _, r = saved
+    r.window(0.0, 1.0).save(tmp_path / "run", ("npz",))
+    r.save(tmp_path / "run", ("hdf5",))
+    for given, rows in (("run.h5", r.t.size), ("run", 21)):
+        res = CliRunner().invoke(main, ["export", str(tmp_path / given), "--format", "csv"])
+        assert res.exit_code == 0, res.output
+        assert len((tmp_path / "run.csv").read_text().splitlines()) == rows + 1, given
+
+
+def test_a_run_saved_as_csv_and_json_only_is_refused_saying_what_they_lack(tmp_path):
+    res = CliRunner().invoke(
+        main,
+        [
+            *("run", "paper-case1-v1", "--t-final", "1", "--out", str(tmp_path)),
+            *("--set", 'outputs.formats=["csv", "json"]', "--set", "outputs.figure=false"),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    base = tmp_path / "paper-case1-v1"
+    expected = (
+        f"error: {base}: no result here (expected {base}.npz, paper-case1-v1.h5 or "
+        "paper-case1-v1.mat): paper-case1-v1.csv holds the signals as columns, not the run's "
+        "status, configuration, seed, version or the signals' shapes; paper-case1-v1.json "
+        'holds the run\'s metadata, not its signals or times; run again with "npz", "hdf5" '
+        'or "mat" in outputs.formats\n'
+    )
+    for cmd in (["plot", str(base)], ["export", str(base), "--format", "mat"]):
+        res = CliRunner().invoke(main, cmd)
+        assert res.exit_code == 2 and res.stderr == expected, res.output
+    for suffix, lacks in ((".csv", "not the run's status"), (".json", "not its signals")):
+        res = CliRunner().invoke(main, ["plot", f"{base}{suffix}"])
+        assert res.exit_code == 2, res.output
+        assert (
+            res.stderr.startswith(
+                f"error: {base}{suffix}: a {suffix} file cannot be read back as a result: "
+            )
+            and lacks in res.stderr
+        )
+        assert res.stderr.endswith("results are read from .npz, .h5 or .mat files\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "paper-case1-v1.csv",
+        "paper-case1-v1.json",
+    ]

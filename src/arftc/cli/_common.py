@@ -362,18 +362,22 @@ def writable_dir_or_exit(out: str | Path) -> None:
         _fail(f"{clip(str(out))}: {cannot_write(exc)}")
 
 
-def load_result_or_exit(path: str | Path) -> Result:
-    """A result saved by ``arftc run`` (its ``.npz``); a missing or unreadable one exits 2."""
-    from ..simulate.result import Result, result_path
+def load_result_or_exit(path: str | Path, where: str | None = None) -> Result:
+    """A result saved by ``arftc run`` or :meth:`Result.save`, from the file ``path`` names
+    (``.npz``, ``.h5`` or ``.mat``) or, without a suffix, the first of those that exists
+    (:func:`~arftc.simulate.result.result_file`); a missing, unreadable or damaged one (or a
+    ``.csv`` / ``.json``, which cannot rebuild a result) exits 2 saying why, after ``where``
+    (default: the path)."""
+    from ..simulate.result import Result, result_file
 
-    p = result_path(path)
-    if not p.exists():
-        _fail(f"{clip(str(path))}: no result here (expected {p}, written by `arftc run`)")
+    label = where or clip(str(path))
+    try:
+        p = result_file(path)
+    except (FileNotFoundError, ValueError) as exc:  # nothing, or nothing readable, there
+        _fail(f"{label}: {exc}")
     try:
         return Result.load(p)
     except ConfigError as exc:  # over a resource limit: the reason names it
-        _fail(f"{clip(str(path))}: {exc.reason}")
+        _fail(f"{label}: {exc.reason}")
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        _fail(
-            f"{clip(str(path))}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})"
-        )
+        _fail(f"{label}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})")

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import click
 
 from ..core.files import strict_json
-from ..simulate.result import SUFFIXES, result_path
+from ..simulate.result import READABLE, SUFFIXES, result_base, result_path
 from ._common import (
     _fail,
     clip,
@@ -31,18 +31,28 @@ if TYPE_CHECKING:
 
 
 def _result_path(target: str) -> Path | None:
-    """The result file ``target`` names (a .npz file, or a directory holding one), else None."""
+    """The result ``target`` names, else None (a scenario): a result's file (``.npz``,
+    ``.h5``, ``.mat``; a ``.csv`` or ``.json`` is refused by :func:`load_result_or_exit`,
+    saying why), or a directory holding the files of one result (its path without a suffix:
+    the file read is :func:`~arftc.simulate.result.result_file`'s)."""
     p = Path(target)
     if p.is_dir():
-        found = sorted(p.glob("*.npz"))
-        if len(found) != 1:
+        files = [f for f in p.iterdir() if f.suffix in SUFFIXES.values() and f.is_file()]
+        readable = {SUFFIXES[f] for f in READABLE}
+        # the results there; else the one whose .csv / .json are there (refused, saying why)
+        bases = sorted({result_base(f) for f in files if f.suffix in readable}) or sorted(
+            {result_base(f) for f in files}
+        )
+        if len(bases) != 1:
+            kinds = ", ".join(SUFFIXES[f] for f in READABLE)
             _fail(
-                f"{clip(target)}: expected one result (.npz) in this directory, found {len(found)}"
-                + (f": {', '.join(f.name for f in found[:5])}" if found else "")
+                f"{clip(target)}: expected one result ({kinds}) in this directory, "
+                f"found {len(bases)}"
+                + (f": {', '.join(b.name for b in bases[:5])}" if bases else "")
             )
-        return found[0]
-    if p.suffix in SUFFIXES.values() and result_path(p).exists():  # (x.mat: its x.npz)
-        return result_path(p)
+        return bases[0]
+    if p.suffix in SUFFIXES.values() and any(result_path(p, f).exists() for f in SUFFIXES):
+        return p
     return None
 
 
@@ -105,7 +115,8 @@ def _a_run_of_or_exit(sc: Scenario, result: Result, where: str) -> None:
     "result_path",
     type=click.Path(),
     default=None,
-    help="A saved result (.npz or its directory) of TARGET to check against. It must be a "
+    help="A saved result of TARGET to check against: its .npz, .h5 or .mat file, its path "
+    "without a suffix, or its directory. It must be a "
     "run of TARGET's loop (the plant's n, rho and q, the controller's type, the state's "
     "blocks and the signals' sizes the same), else exit 2; a run under another scenario ID "
     "or with other constants is checked, with a warning naming the difference.",
@@ -171,10 +182,8 @@ def check_cmd(
         extra = {} if t_final is None else {"simulation.t_final": t_final}
         sc = load_scenario_or_exit(target, sets, extra)
         if result_path is not None:
-            rp = _result_path(result_path)
-            if rp is None:
-                _fail(f"--result: {clip(result_path)}: no result (.npz) there")
-            result = load_result_or_exit(rp)
+            rp = _result_path(result_path) or Path(result_path)  # (or its path without suffix)
+            result = load_result_or_exit(rp, f"--result {clip(result_path)}")
             _a_run_of_or_exit(sc, result, f"--result {clip(result_path)}")
     if do_run:
         if not as_json:

@@ -25,7 +25,12 @@ from ._common import _fail, clip, load_result_or_exit, main, out_option
     "a directory or a path", "Output path without suffix, or a directory (the result's name in it)."
 )
 def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
-    """Convert a saved RESULT (path with or without .npz) to other formats."""
+    """Convert a saved RESULT to other formats.
+
+    RESULT is its .npz, .h5 or .mat file, or its path without a suffix (the .npz if there,
+    else the .h5, else the .mat); a .csv or .json cannot be read back (no metadata, no
+    signals).
+    """
     r = load_result_or_exit(result)
     base = _in_dir(out, result_base(result).name) if out else result_base(result)
     try:
@@ -50,7 +55,11 @@ def export(result: str, formats: tuple[str, ...], out: str | None) -> None:
     "Figure path (.png/.pdf; both if no suffix), or a directory (NAME_plot in it).",
 )
 def plot(result: str, signals: str, out: str | None) -> None:
-    """Plot signals of a saved RESULT."""
+    """Plot signals of a saved RESULT.
+
+    RESULT is its .npz, .h5 or .mat file, or its path without a suffix (the .npz if there,
+    else the .h5, else the .mat).
+    """
     from ..plots import plot_run, save_figure
 
     r = load_result_or_exit(result)
