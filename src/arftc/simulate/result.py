@@ -254,9 +254,11 @@ class Result:
     def save(self, path: str | Path, formats: tuple[str, ...] = DEFAULT_FORMATS) -> list[Path]:
         """Write the result as ``<path>.npz``, ``.mat``, ``.csv``, ``.json`` (``.h5`` for "hdf5").
 
-        All four open without arftc: NumPy, MATLAB/Octave (or scipy.io), any CSV
-        reader (one column per scalar component, ``z_1``, ``u_2``, ...), and JSON
-        for the metadata (configuration, status, seed, version).
+        All open without arftc: NumPy, MATLAB/Octave (or scipy.io), any CSV reader (one
+        column per scalar component, ``z_1``, ``u_2``, ...), JSON for the metadata
+        (configuration, status, seed, version), and HDF5 readers. The ``.npz``, ``.h5`` and
+        ``.mat`` hold the signals and the metadata, and :meth:`load` rebuilds the result
+        from any of them; the ``.csv`` and ``.json`` alone cannot rebuild it.
         """
         base = result_base(path)
         base.parent.mkdir(parents=True, exist_ok=True)
