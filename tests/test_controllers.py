@@ -526,6 +526,23 @@ def test_k_filter_gain_q(kind):
 
 
 @pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_a_controller_takes_its_own_parameters_and_a_sequence_of_networks(kind):
+    """Another K-filter law's parameters (a sibling class) and an RBF network or a string
+    where one per f_i is due are refused at construction, naming what is expected."""
+    plant = make_plant(*PLANTS["rho3_m1"])
+    cls, prm_cls, other = (
+        (ARFTC, ARFTCParameters, RACParameters)
+        if kind == "ARFTC"
+        else (RAC, RACParameters, ARFTCParameters)
+    )
+    with pytest.raises(TypeError, match=f"params must be {prm_cls.__name__}, got {other.__name__}"):
+        cls(plant.known, [RBF] * plant.n, other(c=1.0, d=1.0), ())
+    for rbf in ("none", RBF, 5):
+        with pytest.raises(TypeError, match="rbf must be a sequence of RBFNetwork or None"):
+            cls(plant.known, rbf, prm_cls(c=1.0, d=1.0), ())
+
+
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
 def test_theta_blocks_of_the_wrong_size_are_refused_by_name(kind):
     sizes = {k: sl.stop - sl.start for k, sl in _ctrl(kind, "rho3_m1").theta_slices().items()}
     assert sizes["kappa"] == 2
@@ -846,6 +863,20 @@ def test_known_rate_is_the_total_derivative_but_the_y_term():
             assert abs(diff) <= 1e-13 * max(1.0, abs(ref)), (nyr, diff)
 
 
+@pytest.mark.parametrize("kind", ["ARFTC", "RAC"])
+def test_the_memory_check_sees_each_new_alpha_as_it_is_built(kind, monkeypatch):
+    """The check is given the graph of every alpha_i once, as step i adds it: each step
+    differentiates the last one, so the sizes rise strictly, one per step."""
+    import arftc.controllers.kfilter_backstepping as kb
+
+    seen: list[list[int]] = []
+    monkeypatch.setattr(kb, "_check_graph", lambda sizes, rho, states: seen.append(list(sizes)))
+    ctrl = _ctrl(kind, "rho3_m1")
+    ctrl._build()  # (not the memo's shared build: this one is watched)
+    assert [len(s) for s in seen] == [2, 3] and seen[0] == seen[1][:2]
+    assert all(np.diff(seen[-1]) > 0), seen
+
+
 def test_the_law_graph_projection_is_the_last_growth_plus_three_per_step():
     """From steps of 100, 1000 and 4600 nodes (growth g = 4.6), a rho = 6 law is projected
     to 4600 (g + 3)(g + 6)(g + 9) nodes, each costing 330 + 40 x states bytes, and refused
@@ -865,8 +896,14 @@ def test_the_law_graph_projection_is_the_last_growth_plus_three_per_step():
         set_limit("memory_mib", int(mib))
         with pytest.raises(
             ConfigError, match=re.escape(f"about {nodes:.3g} expression nodes, 10 st")
-        ):
+        ) as info:
             _check_graph([100, 1000, 4600], 6, states)
+        assert info.value.field == "plant.rho"  # what makes the law large
+        # tiny graphs of a huge state (40 MB a node): the growth of the last step is 5 / 1,
+        # 40 nodes projected (1526 MiB); 5 / 2 would be 27.5 nodes (1049 MiB)
+        set_limit("memory_mib", 1300)
+        with pytest.raises(ConfigError, match="about 40 expression nodes"):
+            _check_graph([1, 1, 5], 4, 10**6)
         _check_graph([100, 10**9], 6, states)  # two steps: no projection yet
         with pytest.raises(ConfigError, match=r"rho = 2 backstepping steps: about 1e\+09"):
             _check_graph([100, 10**9], 2, states)  # the whole law
