@@ -307,15 +307,15 @@ def test_python_misuse_is_named_where_the_objects_are_built():
     assert loop.schedule == f
 
 
-def test_chunks_of_a_run_with_a_time_limit_take_a_tenth_of_it_each():
-    from arftc.simulate.integrate import _chunk_within
+def test_chunks_of_a_run_with_a_time_limit_double_from_one_point_whatever_the_clock():
+    from arftc.simulate.integrate import _next_chunk
 
     opts = SimulationOptions(time_limit=10.0)  # (chunk = 200 output points at most)
-    assert _chunk_within(opts, 1, 0.01) == 64  # 100 points would take 1 s: a power of 2 below
-    assert _chunk_within(opts, 64, 0.5) == 128
-    assert _chunk_within(opts, 8, 4.0) == 2
-    assert _chunk_within(opts, 1, 5.0) == 1  # never less than one output interval
-    assert _chunk_within(opts, 200, 1e-6) == 200
+    sizes = [1]
+    while sizes[-1] < opts.chunk:
+        sizes.append(_next_chunk(opts, sizes[-1]))
+    assert sizes == [1, 2, 4, 8, 16, 32, 64, 128, 200]
+    assert _next_chunk(SimulationOptions(), 7) == 200  # no limit: chunks of `chunk` points
 
 
 def test_a_time_limit_stops_a_run_inside_what_was_one_chunk(monkeypatch):
@@ -324,15 +324,23 @@ def test_a_time_limit_stops_a_run_inside_what_was_one_chunk(monkeypatch):
     from arftc.simulate.result import Status
 
     integrate = importlib.import_module("arftc.simulate.integrate")  # (arftc.simulate: a function)
-    clock = iter(np.arange(0.0, 1e6, 0.5))  # every reading of the clock: 0.5 s later
-    fake = types.SimpleNamespace(perf_counter=lambda: float(next(clock)))
-    monkeypatch.setattr(integrate, "time", fake)
+    now, evaluate = [0.0], integrate.evaluate
+
+    def stiff(F, args, names, **kw):  # half a second of wall time per output point
+        out = evaluate(F, args, names, **kw)
+        now[0] += 0.5 * out[0].shape[1]
+        return out
+
+    monkeypatch.setattr(integrate, "evaluate", stiff)
+    monkeypatch.setattr(integrate, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))
     sc = paper_scenario(1)
     opts = replace(sc.options, t_final=30.0, dt=0.1, time_limit=3.0)
     r = simulate(sc.loop, sc.x0, opts)
     assert r.status is Status.TIMEOUT and r.failure.signal == "wall_clock"
-    # one chunk of 200 output points (20 s) before: the limit was first checked at t = 20
-    assert r.t[-1] < 2.0 and r.failure.time == r.t[-1] and np.isfinite(r["z"]).all()
+    # chunks of 1, 2 and 4 points: 3.5 s at t = 0.7; before, the limit was first checked
+    # after one chunk of 200 points (100 s at t = 20)
+    assert r.t[-1] == pytest.approx(0.7) and r.failure.time == r.t[-1]
+    assert "(3.5 s of wall time)" in r.failure.message and np.isfinite(r["z"]).all()
 
 
 # -- solver failures ----------------------------------------------------------------------------

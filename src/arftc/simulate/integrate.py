@@ -110,9 +110,9 @@ class SimulationOptions:
         about 0.7 s the first time.
     time_limit : float
         Wall-clock budget of one run (s), checked between integration chunks,
-        which are then sized at run time to take about a tenth of it each (one
-        output interval at the least: the limit is overrun by at most about one
-        interval's integration); when it is used up the run stops with status
+        which then grow from one output point, doubling up to ``chunk`` (so the
+        limit is overrun by at most one chunk's integration; a smaller ``chunk``
+        checks it more often); when it is used up the run stops with status
         TIMEOUT and a failure of signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
         limit. (A number rather than ``None`` for "no limit", because the
         scenario-file schema and its TOML writer take every field's default.)
@@ -367,14 +367,14 @@ def compile_cached(
     return lib
 
 
-def _chunk_within(opts: SimulationOptions, points: int, took: float) -> int:
-    """The output points of the next chunk of a run with a ``time_limit``: as many as took a
-    tenth of the limit at the last chunk's pace, a power of 2 (so that few integrators are
-    built), at most ``opts.chunk``. The limit is checked between chunks, so one chunk that
-    took all of it would overrun it by as much again; a stiff loop may take seconds per
-    output point."""
-    fit = 0.1 * opts.time_limit * points / max(took, 1e-9)
-    return int(min(opts.chunk, 2 ** max(0, int(np.floor(np.log2(max(fit, 1.0)))))))
+def _next_chunk(opts: SimulationOptions, points: int) -> int:
+    """The output points of the chunk after one of ``points``: ``opts.chunk``, or with a
+    ``time_limit`` twice as many, from 1 up to ``opts.chunk``.
+
+    The limit is checked between chunks: a stiff loop may take seconds per output point, and
+    one chunk of 200 ran 53 s past a limit of 5 s. The sizes do not depend on the clock, so
+    a run (and its ``arftc rerun``) is integrated the same way on any machine."""
+    return min(opts.chunk, 2 * points) if opts.time_limit else opts.chunk
 
 
 def _integrator(loop: ClosedLoop, opts: SimulationOptions, norm: tuple[float, ...]) -> ca.Function:
@@ -704,11 +704,10 @@ def _simulate(
         P = loop.parameters(0.5 * (a_seg + b_seg), b)
         pts = grid[(grid > a_seg) & (grid <= b_seg)]
         start = a_seg
-        c0, size = 0, opts.chunk if not opts.time_limit else 1
+        c0, size = 0, 1 if opts.time_limit else opts.chunk
         while c0 < pts.size:
             chunk = pts[c0 : c0 + size]
             c0 += chunk.size
-            took = time.perf_counter()
             h = float(chunk[-1] - start)
             norm = tuple(np.round((chunk - start) / h, 12))
             try:
@@ -745,8 +744,7 @@ def _simulate(
                 break
             X = Xs[:, -1]
             start = float(chunk[-1])
-            if opts.time_limit:
-                size = _chunk_within(opts, chunk.size, time.perf_counter() - took)
+            size = _next_chunk(opts, chunk.size)
             if opts.max_steps and n_steps > opts.max_steps and start < opts.t_final:
                 status = Status.TIMEOUT
                 failure = budget_failure(times[-1], opts, n_steps)
