@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -386,3 +387,31 @@ def test_complex_zeros_are_recorded_as_pairs_by_run_and_by_check_json(tmp_path):
     found = {f["key"]: f for f in json.loads(c.stdout)["findings"]}
     assert found["assumption2"]["verdict"] == "PASS"
     assert "zeros: B_1: -0.5+0.866j, -0.5-0.866j" in found["assumption2"]["summary"]
+
+
+def test_a_suggested_gamma_applied_as_printed_passes_the_check():
+    """The coefficients of the fixes are rounded up: 2.41202 printed as 2.412 failed the
+    check it was suggested for (and the report said chosen 9.648, required 9.648)."""
+    r = CliRunner().invoke(main, ["check", "paper-case2-v1", "--json"])
+    found = {f["key"]: f for f in json.loads(r.stdout)["findings"]}
+    gamma = found["dynamic_gain.gamma"]
+    suggested = [m for fix in gamma["fix"] for m in re.findall(r'gamma = "([^"]+)"', fix)]
+    assert gamma["verdict"] == "FAIL" and len(suggested) == 2, gamma["fix"]
+    for g in suggested:
+        r = CliRunner().invoke(
+            main,
+            ["check", "paper-case2-v1", "--json", "--set", f'controller.dynamic_gain.gamma="{g}"'],
+        )
+        after = {f["key"]: f for f in json.loads(r.stdout)["findings"]}["dynamic_gain.gamma"]
+        assert after["verdict"] == "PASS", (g, after["summary"])
+
+
+def test_bounds_are_printed_rounded_up_and_close_numbers_apart():
+    from arftc.check.report import fmt_apart, fmt_up
+
+    assert fmt_up(2.412022659) == "2.413" and fmt_up(1.206011) == "1.207"
+    assert fmt_up(2.412) == "2.412" and fmt_up(0.00012344) == "0.0001235"
+    assert fmt_up(9.99995) == "10" and fmt_up(-2.41202) == "-2.412"  # (-2.412 >= -2.41202)
+    assert all(float(fmt_up(v)) >= v for v in np.random.default_rng(0).uniform(-1e3, 1e3, 500))
+    assert fmt_apart(9.648090, 9.648091) == ("9.64809", "9.648091")
+    assert fmt_apart(1.5, 2.5) == ("1.5", "2.5") and fmt_apart(3.0, 3.0) == ("3", "3")

@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from .report import Finding, fmt
+from .report import Finding, fmt, fmt_apart, fmt_up
 
 __all__ = [
     "DynamicGainAnalysis",
@@ -290,7 +290,7 @@ def check_dynamic_gain(
                 + ("" if ok else f"; fails on {_fmt_intervals(bad)}"),
                 (head, method),
                 {**common, "l": l_val, "l_required_max": float(np.max(l_req))},
-                () if ok else (f"l >= {fmt(float(np.max(l_req)))} on {where}",),
+                () if ok else (f"l >= {fmt_up(float(np.max(l_req)))} on {where}",),
             )
         )
         return findings
@@ -301,22 +301,27 @@ def check_dynamic_gain(
     coef_req = 2.0 * a.P_norm / a.sigma1  # gamma_required = coef_req * gamma_F
     assert dynamic_gain is not None  # a.gamma is computed from it
     summary = (
-        f"required gamma(y) >= {fmt(coef_req)} * gamma_F(y)"
-        + (f" = {fmt(coef_req)}*{a.gamma_F_expr}" if a.gamma_F_expr not in (None, "0") else "")
+        f"required gamma(y) >= {fmt_up(coef_req, 6)} * gamma_F(y)"
+        + (
+            f" = {fmt_up(coef_req, 6)}*{a.gamma_F_expr}"
+            if a.gamma_F_expr not in (None, "0")
+            else ""
+        )
         + f"; chosen gamma(y) = {dynamic_gain.to_config()['gamma']}: "
         + ("holds on the whole range" if ok else f"fails on {_fmt_intervals(bad)}")
     )
     details = [
         head,
         method,
-        f"worst point y = {fmt(float(a.ys[j]))}: gamma = {fmt(float(a.gamma[j]))}, "
-        f"required {fmt(float(req[j]))}",
+        "worst point y = {}: gamma = {}, required {}".format(
+            fmt(float(a.ys[j])), *fmt_apart(float(a.gamma[j]), float(req[j]))
+        ),
     ]
     fixes: list[str] = []
     if not ok:
         for name, template, c in gamma_coefficients(req_fn, a.ys):
             fixes.append(
-                f'gamma = "{template.format(c=fmt(c * (1 + 1e-9), 5))}" (smallest c of {name} on {where})'
+                f'gamma = "{template.format(c=fmt_up(c * (1 + 1e-9)))}" (smallest c of {name} on {where})'
                 if np.isfinite(c)
                 else f"no gamma of the form {name} satisfies it on {where} (the form vanishes faster than the bound)"
             )
@@ -363,7 +368,7 @@ def check_dynamic_gain(
         mu_fix = float(mus[usable][-1])
         s1f, _ = sigma_bounds(a.P, mu_fix)
         forms = ", ".join(
-            f"{name}: c = {fmt(c)}"
+            f"{name}: c = {fmt_up(c)}"
             for name, _, c in gamma_coefficients(
                 lambda ys: 2.0 * a.P_norm * gamma_F_values(model.F, model.n, ys) / s1f, a.ys
             )
@@ -372,7 +377,7 @@ def check_dynamic_gain(
         fixes_k.append(
             f"kappa < {fmt(float(bounds[best]))} for every mu (largest at mu = {fmt(float(mus[best]))}); "
             f"e.g. kappa = {fmt(k_fix, 3)}, provable with mu = {fmt(mu_fix)}, where gamma(y) >= "
-            f"{fmt(2.0 * a.P_norm / s1f)} gamma_F(y) ({forms})"
+            f"{fmt_up(2.0 * a.P_norm / s1f)} gamma_F(y) ({forms})"
         )
     findings.append(
         Finding(

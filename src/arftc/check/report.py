@@ -94,3 +94,30 @@ def fmt(v: float, digits: int = 4) -> str:
     if not np.isfinite(v):
         return "inf" if v > 0 else "-inf" if v < 0 else "nan"
     return f"{v:.{digits}g}"
+
+
+def fmt_up(v: float, digits: int = 4) -> str:
+    """The smallest number of ``digits`` significant digits that is ``>= v``, for a bound a
+    design must meet: copied into a scenario, it meets it (2.41202 is "2.413", not the
+    "2.412" of :func:`fmt`, which fails the check it was suggested for)."""
+    if not np.isfinite(v) or v == 0:
+        return fmt(v, digits)
+    for d in range(digits, 18):
+        text = fmt(v, d)
+        if float(text) >= v:
+            return text
+        step = 10.0 ** (np.floor(np.log10(abs(v))) - d + 1)
+        up = fmt(float(text) + step, d)
+        if float(up) >= v:
+            return up
+    return repr(float(v))
+
+
+def fmt_apart(a: float, b: float, digits: int = 4) -> tuple[str, str]:
+    """``a`` and ``b`` with the digits that tell them apart (``9.648`` against ``9.648`` is
+    ``9.6480`` against ``9.6481``), at least ``digits``."""
+    for d in range(digits, 18):
+        sa, sb = fmt(a, d), fmt(b, d)
+        if sa != sb or a == b:
+            return sa, sb
+    return repr(float(a)), repr(float(b))
