@@ -11,6 +11,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+import typing
 from contextlib import closing
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from arftc.config import ScenarioError, load_scenario
 from arftc.tune import evaluate_run, load_tune_spec, run_tune, tune_spec_from_dict
 from arftc.tune import study as study_mod
 from arftc.tune.objective import RunScore
+from arftc.tune.spec import StudyHead
 
 TINY = """
 [tune]
@@ -115,6 +117,20 @@ def test_a_long_name_and_a_large_seed_are_accepted_to_the_end():
     )
     assert len(spec.train.name) <= 64 and spec.train.name.endswith("-train")
     assert study_mod._sampler(spec, 3) is not None
+
+
+@pytest.mark.parametrize(
+    "kind", typing.get_args(StudyHead.model_fields["sampler"].annotation), ids=str
+)
+def test_every_sampler_a_file_may_name_samples_in_the_default_install(kind):
+    """`sampler = "cmaes"` passed validation, then the study died at its second trial
+    (exit 3): Optuna's CMA-ES needs the cmaes package, now a dependency."""
+    import optuna
+
+    spec = tune_spec_from_dict(_doc(tune={"base": "paper-case2-v1", "sampler": kind}), source="t")
+    study = optuna.create_study(sampler=study_mod._sampler(spec, 0))
+    study.optimize(lambda tr: (tr.suggest_float("a", 0, 1) - 0.3) ** 2, n_trials=4)
+    assert len(study.trials) == 4 and all(t.value is not None for t in study.trials)
 
 
 def test_spec_builds_train_and_test_campaigns(tmp_path):
