@@ -109,6 +109,28 @@ def test_bad_tuning_files_name_the_key(change, path):
     assert f"t.toml: {path}" in text, text
 
 
+def test_a_key_both_searched_and_drawn_is_refused():
+    """The trial's value replaced the drawn one: every run of a trial was the same run, and
+    the held-out table compared the tuned constants on collapsed draws with the base's."""
+    onset = {"dist": "uniform", "low": 0.5, "high": 1.0}
+    doc = _doc(
+        space={
+            "faults[0].onset": {"low": 1.2, "high": 1.9},
+            "controller.k0": {"low": -1, "high": 1},
+        },
+        train={"seed": 1, "runs": 2, "draws": {"faults[0].onset": onset}},
+        test={"seed": 2, "runs": 2, "draws": {"faults[0]": {"dist": "choice", "values": [1]}}},
+    )
+    with pytest.raises(ScenarioError) as info:
+        tune_spec_from_dict(doc, source="t.toml")
+    assert info.value.lines() == [
+        't.toml: space."faults[0].onset": is also drawn, in train.draws."faults[0].onset": '
+        "search it or draw it",
+        't.toml: space."faults[0].onset": is also drawn, in test.draws."faults[0]": '
+        "search it or draw it",
+    ]
+
+
 def test_a_long_name_and_a_large_seed_are_accepted_to_the_end():
     """A 64-character name was refused as 'campaign.name' (its draw sets' names are longer);
     a seed >= 2**32 passed validation and then failed in Optuna's sampler (exit 3)."""

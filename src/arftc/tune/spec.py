@@ -312,6 +312,18 @@ def tune_spec_from_dict(
     test: DrawSet = v.test or DrawSet(seed=train.seed + 1, runs=max(10, train.runs))
     if test.seed == train.seed:
         raise ScenarioError(source, [("test.seed", "must differ from train.seed (held out)")])
+    both = [  # a trial's value replaces the drawn one: every run of the trial would be alike
+        (
+            f"space.{join('', k)}",
+            f"is also drawn, in {which}.draws.{join('', d)}: search it or draw it",
+        )
+        for k in v.space
+        for which, ds in (("train", train), ("test", v.test or train))
+        for d in ds.draws
+        if under(d, k) or under(k, d)
+    ]
+    if both:
+        raise ScenarioError(source, list(dict.fromkeys(both)))
     t = v.tune
     norm = v.model_dump(exclude={"train", "test"})
     train_d = {k: d.model_dump(exclude_none=True) for k, d in train.draws.items()}
