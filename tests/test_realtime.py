@@ -63,3 +63,108 @@ def test_stepwise_commands_before_the_first_sample_say_so():
     v = ctl.step(0.0, 0.1)  # the first sample resets
     assert v.shape == (sc.plant.q,) and np.all(np.isfinite(v))
     assert np.array_equal(ctl.commands(), v)
+
+
+@pytest.mark.parametrize(
+    ("t0", "y0", "named"),
+    [
+        (float("nan"), 0.0, "sample time t0 = nan"),
+        (float("inf"), 0.0, "sample time t0 = inf"),
+        (0.0, float("nan"), "measurement y0 = nan at t0 = 0.0"),
+        (0.0, float("-inf"), "measurement y0 = -inf at t0 = 0.0"),
+    ],
+)
+def test_stepwise_refuses_a_non_finite_first_sample(t0, y0, named):
+    """A bad first reading is refused, by reset and by a first step, and leaves no state."""
+    sc = paper_scenario(1)
+    ctl = StepwiseController(sc.controller, sc.reference)
+    with pytest.raises(ValueError, match=named):
+        ctl.reset(t0, y0)
+    first = named.replace("t0", "t").replace("y0", "y")
+    with pytest.raises(ValueError, match=first):
+        ctl.step(t0, y0)  # the first sample resets: named as step's arguments
+    assert ctl.state is None and ctl.t is None and ctl.y is None
+    # the next good sample starts the controller as if the bad one never came
+    fresh = StepwiseController(sc.controller, sc.reference)
+    assert np.array_equal(ctl.step(0.0, 0.1), fresh.step(0.0, 0.1))
+    assert np.array_equal(ctl.state, fresh.state)
+
+
+def test_stepwise_refuses_bad_samples_and_keeps_its_state():
+    """A NaN/inf time stamp, a time in the past or a NaN reading: ValueError, state unchanged."""
+    sc = paper_scenario(1)
+    ctl = StepwiseController(sc.controller, sc.reference)
+    ref = StepwiseController(sc.controller, sc.reference)
+    for c in (ctl, ref):
+        c.reset(0.0, 0.0)
+        c.step(1e-3, 0.01)
+    assert ctl.state is not None
+    kept = (ctl.state.copy(), ctl.t, ctl.y)
+    bad = [
+        (float("nan"), 0.02, r"non-finite sample time t = nan \(last sample at 0.001\)"),
+        (float("inf"), 0.02, "non-finite sample time t = inf"),
+        (float("-inf"), 0.02, "non-finite sample time t = -inf"),
+        (5e-4, 0.02, "samples must be in time order: t = 0.0005 after 0.001"),
+        (2e-3, float("nan"), "non-finite measurement y = nan at t = 0.002"),
+        (2e-3, float("inf"), "non-finite measurement y = inf at t = 0.002"),
+    ]
+    for t, y, named in bad:
+        with pytest.raises(ValueError, match=named):
+            ctl.step(t, y)
+        assert np.array_equal(ctl.state, kept[0]) and (ctl.t, ctl.y) == kept[1:]
+    # the loop goes on: the next good sample integrates the whole interval from 0.001
+    v = ctl.step(2e-3, 0.02)
+    assert np.all(np.isfinite(v))
+    assert np.array_equal(v, ref.step(2e-3, 0.02))
+    assert np.array_equal(ctl.state, ref.state)
+
+
+def test_sampled_plant_refuses_bad_samples_and_keeps_its_state():
+    """Times in the past or non-finite, commands of the wrong length or non-finite: refused."""
+    sc = paper_scenario(2)
+    v = np.ones(sc.plant.q)
+    plant = SampledPlant(sc.plant, sc.faults, sc.x0)
+    ref = SampledPlant(sc.plant, sc.faults, sc.x0)
+    for p in (plant, ref):
+        p.advance(0.010, v)
+    kept = (plant.x.copy(), plant.t)
+    bad = [
+        (0.005, v, "samples must be in time order: t_next = 0.005 after 0.01"),
+        (float("nan"), v, r"non-finite sample time t_next = nan \(plant at t = 0.01\)"),
+        (float("inf"), v, "non-finite sample time t_next = inf"),
+        (0.020, [1.0, 2.0, 3.0], "commands v must have q = 2 entries .*, got 3"),
+        (0.020, [1.0], "commands v must have q = 2 entries .*, got 1"),
+        (0.020, [float("nan"), 1.0], r"non-finite commands v = \[nan  1\.\] at t_next = 0.02"),
+        (0.020, [1.0, float("-inf")], "non-finite commands v"),
+    ]
+    for t_next, u, named in bad:
+        with pytest.raises(ValueError, match=named):
+            plant.advance(t_next, u)
+        assert np.array_equal(plant.x, kept[0]) and plant.t == kept[1]
+    with pytest.raises(ValueError, match="commands v must have q = 2 entries .*, got 3"):
+        plant.actuator_outputs([1.0, 2.0, 3.0])
+    # a sample at the plant's own time is no step; then the loop goes on unchanged
+    assert plant.advance(0.010, v) == plant.y and np.array_equal(plant.x, kept[0])
+    assert plant.advance(0.020, v) == ref.advance(0.020, v)
+    assert np.array_equal(plant.x, ref.x) and plant.t == ref.t == 0.020
+
+
+def test_sampled_plant_keeps_its_state_when_the_integrator_fails_past_a_breakpoint():
+    """A failure in the segment after a fault onset leaves x and t as before the call."""
+    sc = paper_scenario(2)  # the stuck failure at 30 s is a breakpoint
+    v = np.ones(sc.plant.q)
+    plant = SampledPlant(sc.plant, sc.faults, sc.x0, t0=29.99)
+    kept = (plant.x.copy(), plant.t)
+    step, calls = plant._step, []
+
+    def failing(**kw):
+        calls.append(kw)
+        if len(calls) == 2:
+            raise RuntimeError("CVode returned CV_CONV_FAILURE")
+        return step(**kw)
+
+    plant._step = failing
+    with pytest.raises(RuntimeError, match="CV_CONV_FAILURE"):
+        plant.advance(30.01, v)
+    assert len(calls) == 2  # [29.99, 30] integrated, then [30, 30.01] failed
+    assert np.array_equal(plant.x, kept[0]) and plant.t == kept[1]

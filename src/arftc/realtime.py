@@ -81,16 +81,33 @@ class StepwiseController:
         self.y: float | None = None
 
     def reset(self, t0: float, y0: float) -> np.ndarray:
-        """Initialise at the first sample; returns the first commands ``v``."""
+        """Initialise at the first sample; returns the first commands ``v``.
+
+        Raises
+        ------
+        ValueError
+            On a non-finite ``t0`` or ``y0`` (the controller is left as it was).
+        """
+        _check_sample(t0, y0, "t0", "y0")
         yr0 = self.reference(t0, self.controller.rho)[:, 0]
         self.state = self.controller.init(float(t0), float(y0), yr0)
         self.t, self.y = float(t0), float(y0)
         return self.commands()
 
     def step(self, t: float, y: float) -> np.ndarray:
-        """Advance to the sample ``(t, y)`` and return the commands ``v_k`` (q-vector)."""
+        """Advance to the sample ``(t, y)`` and return the commands ``v_k`` (q-vector).
+
+        Raises
+        ------
+        ValueError
+            On a non-finite ``t`` or ``y``, or a ``t`` before the last sample's. A refused
+            sample leaves the controller as it was: the loop can go on with the next one.
+        """
         if self.state is None or self.t is None or self.y is None:
+            _check_sample(t, y, "t", "y")
             return self.reset(t, y)
+        if not np.isfinite(t):
+            raise ValueError(f"non-finite sample time t = {t} (last sample at {self.t})")
         dt = float(t) - self.t
         if dt < 0:
             raise ValueError(f"samples must be in time order: t = {t} after {self.t}")
@@ -173,21 +190,51 @@ class SampledPlant:
         return float(self.x[0])
 
     def advance(self, t_next: float, v: Any) -> float:
-        """Integrate to ``t_next`` with commands ``v`` held; returns ``y(t_next)``."""
-        v = np.asarray(v, dtype=float).ravel()
+        """Integrate to ``t_next`` with commands ``v`` held; returns ``y(t_next)``.
+
+        Raises
+        ------
+        ValueError
+            On a non-finite ``t_next`` or one before :attr:`t`, or commands ``v`` that are
+            not ``q`` finite numbers. The plant's state and time are then left as they were
+            (also when the integrator fails).
+        """
+        if not np.isfinite(t_next):
+            raise ValueError(f"non-finite sample time t_next = {t_next} (plant at t = {self.t})")
+        if float(t_next) < self.t:
+            raise ValueError(f"samples must be in time order: t_next = {t_next} after {self.t}")
+        v = self._commands(v)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"non-finite commands v = {v} at t_next = {t_next}")
+        x = self.x
         edges = [self.t, *self.faults.breakpoints(t_next, self.t), float(t_next)]
         for a, b in zip(edges[:-1], edges[1:], strict=True):
             if b - a <= 1e-12 * max(1.0, abs(b)):
                 continue  # a breakpoint within rounding of the sample time
             pf = self.faults.parameters(0.5 * (a + b))
-            self.x = np.asarray(
-                self._step(x0=self.x, p=np.concatenate([[a, b - a], v, pf]))["xf"]
-            ).ravel()
-        self.t = float(t_next)
+            x = np.asarray(self._step(x0=x, p=np.concatenate([[a, b - a], v, pf]))["xf"]).ravel()
+        self.x, self.t = x, float(t_next)
         return self.y
 
     def actuator_outputs(self, v: Any) -> np.ndarray:
         """The actual ``u_k`` the actuators deliver now for commands ``v``."""
         return np.asarray(
-            self._u(self.t, np.asarray(v, dtype=float), self.faults.parameters(self.t))
+            self._u(self.t, self._commands(v), self.faults.parameters(self.t))
         ).ravel()
+
+    def _commands(self, v: Any) -> np.ndarray:
+        """``v`` as a float q-vector; a ValueError naming ``v`` if it has another length."""
+        v = np.asarray(v, dtype=float).ravel()
+        if v.size != self.plant.q:
+            raise ValueError(
+                f"commands v must have q = {self.plant.q} entries (one per actuator), got {v.size}"
+            )
+        return v
+
+
+def _check_sample(t: float, y: float, t_name: str, y_name: str) -> None:
+    """A ValueError naming the argument if the sample time or the measurement is non-finite."""
+    if not np.isfinite(t):
+        raise ValueError(f"non-finite sample time {t_name} = {t}")
+    if not np.isfinite(y):
+        raise ValueError(f"non-finite measurement {y_name} = {y} at {t_name} = {t}")
