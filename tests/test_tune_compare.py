@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from arftc.cli import main
 from arftc.config import ScenarioError
+from arftc.tune import run_tune
 from arftc.tune.compare import compare_spec_from_dict, load_compare_spec, run_compare
 
 SPEC = """
@@ -102,6 +103,17 @@ def test_compare_writes_a_table_from_the_studies(tmp_path):
         assert f"{res.test['mean']:.4g}" in text
         assert (tmp_path / "out" / name / "best.toml").exists()
     assert "Told the true sign" in text and "RAC" in text
+    assert table["trials"] == {"ARFTC": 1, "RAC": 1} == table["budget"]
+    assert "not equal" not in text
+    # one study given another trial, then the comparison resumed at its budget: the table
+    # says the trials that were run, and that the effort was not equal
+    run_tune(spec.specs["ARFTC"].with_trials(2), tmp_path / "out" / "ARFTC", progress=False)
+    run_compare(spec, tmp_path / "out", progress=False)
+    table = json.loads((tmp_path / "out" / "comparison.json").read_text())
+    text = (tmp_path / "out" / "comparison.md").read_text()
+    assert table["trials"] == {"ARFTC": 2, "RAC": 1} and table["budget"] == {"ARFTC": 1, "RAC": 1}
+    assert "tuned with ARFTC: 2, RAC: 1 trials" in text
+    assert "**The effort was not equal**" in text and "`--trials 2`" in text
 
 
 def test_cli_compare_bad_file_exits_2(tmp_path):

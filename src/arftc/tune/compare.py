@@ -247,7 +247,13 @@ def comparison_table(spec: CompareSpec, results: dict[str, TuneResult]) -> dict[
         "name": spec.name,
         "metric": any_spec.objective["metric"],
         "aggregate": any_spec.objective["aggregate"],
-        "trials": {n: s.trials for n, s in spec.specs.items()},
+        # the trials each study ran (finished or pruned), not its budget: a study resumed
+        # with a lower --trials keeps the trials it had
+        "trials": {
+            n: int(r.counts.get("complete", 0) + r.counts.get("pruned", 0))
+            for n, r in results.items()
+        },
+        "budget": {n: s.trials for n, s in spec.specs.items()},
         "train": {"runs": any_spec.train.runs, "seed": any_spec.train.seed},
         "test": {"runs": any_spec.test.runs, "seed": any_spec.test.seed},
         "rows": rows,
@@ -267,6 +273,14 @@ def compare_report(spec: CompareSpec, table: dict[str, Any]) -> str:
         f"{table['test']['runs']} held-out draws (seed {table['test']['seed']}).",
         "",
     ]
+    if len(set(table["trials"].values())) > 1:
+        most = max(table["trials"].values())
+        lines += [
+            "**The effort was not equal**: the studies ran different numbers of trials (a "
+            "study resumed with a lower `--trials` keeps the trials it ran); run the "
+            f"comparison again with `--trials {most}` to even them.",
+            "",
+        ]
     told = [n for n, s in spec.specs.items() if not s.sign_neutral]
     blind = [n for n, s in spec.specs.items() if s.sign_neutral]
     if blind:
