@@ -109,6 +109,25 @@ def test_bad_tuning_files_name_the_key(change, path):
     assert f"t.toml: {path}" in text, text
 
 
+def test_the_best_scenario_of_a_study_that_draws_is_its_training_run_0(tmp_path):
+    """best.toml held the base's values of the drawn keys: a scenario no trial ran (with the
+    base's onset past a short horizon, a fault-free one, and a warning saying so)."""
+    from arftc.metrics import fault_metrics
+
+    spec = load_tune_spec(_write(tmp_path, trials=1, runs=2, draws=DRAW))
+    res = run_tune(spec, tmp_path / "out", progress=False, evaluate=False)
+    sc = load_scenario(str(tmp_path / "out" / "best.toml"))
+    drawn = spec.train.params(0)["faults[0].value"]
+    assert sc.faults.faults[0].value == drawn != spec.train.params(1)["faults[0].value"]
+    run0 = evaluate_run(
+        spec.train, 0, res.best, objective=spec.objective, constraints=spec.constraints
+    )
+    result = sc.run()
+    fm = fault_metrics(result.t, result.z1, result["u"], sc.faults.first_onset)
+    assert fm.rms_z1_after == pytest.approx(run0.score, rel=1e-9, abs=0)
+    assert f"#   faults[0].value = {drawn!r}" in (tmp_path / "out" / "best.toml").read_text()
+
+
 def test_a_key_both_searched_and_drawn_is_refused():
     """The trial's value replaced the drawn one: every run of a trial was the same run, and
     the held-out table compared the tuned constants on collapsed draws with the base's."""

@@ -568,13 +568,24 @@ def evaluate_constants(
 
 
 def best_scenario_doc(spec: TuneSpec, best: dict[str, Any]) -> dict[str, Any]:
-    """The base scenario with the trials' integrator, ``[set]`` and the best constants
-    applied (no draws): it reruns a trial's training run exactly."""
+    """The base scenario with the trials' integrator, ``[set]``, the values of the first
+    training draw (:func:`first_draw`) and the best constants applied: it reruns the best
+    trial's training run 0 exactly (with ``b``; a sign-neutral study also ran ``-b``).
+
+    Without the draws it would be a scenario no trial ran: with the base's onset of 30 s
+    past a training horizon of 2 s, say, a fault-free one."""
     from ..config import apply_overrides
 
     doc = apply_overrides(spec.train.base_doc, {"simulation.method": spec.train.method})
     doc = apply_overrides(doc, dict(spec.doc["set"]))
+    doc = apply_overrides(doc, first_draw(spec))
     return apply_overrides(doc, best)
+
+
+def first_draw(spec: TuneSpec) -> dict[str, Any]:
+    """The drawn values of training run 0 (key path -> value; empty without draws)."""
+    drawn = spec.train.params(0)
+    return {d.key: drawn[d.key] for d in spec.train.draws}
 
 
 def _best_toml(spec: TuneSpec, best: dict[str, Any], bt: Any) -> str:
@@ -591,6 +602,9 @@ def _best_toml(spec: TuneSpec, best: dict[str, Any], bt: Any) -> str:
         raise TuneError("; ".join(exc.lines())) from None
     head = "# Written by `arftc tune`: the base scenario with the best trial's constants.\n"
     head += "".join(f"#   {k} = {v!r}\n" for k, v in best.items())
+    if drawn := first_draw(spec):  # (a training run: the drawn keys at draw 0's values)
+        head += "# and the values of training draw 0 (it reruns that training run):\n"
+        head += "".join(f"#   {k} = {v!r}\n" for k, v in drawn.items())
     return head + scenario_toml(sc)
 
 
