@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 import warnings
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -528,6 +529,42 @@ def test_store_writes_are_atomic_and_unique(tmp_path):
     row = s.rows()[0]
     assert math.isnan(row["post_fault_peak"]) and row["recovery_time"] == math.inf
     s.close()
+
+
+def test_a_store_interrupted_while_it_is_created_leaves_no_file(tmp_path, monkeypatch):
+    def interrupted(self):
+        raise KeyboardInterrupt  # Ctrl-C while the tables are made
+
+    monkeypatch.setattr(Store, "_create", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        Store(tmp_path)
+    assert list(tmp_path.iterdir()) == []  # neither the store nor its temporary (or journal)
+    monkeypatch.undo()
+    with Store(tmp_path) as s:  # made whole, with its schema version
+        assert s.count() == 0 and s.payload is None and s.get_meta("schema_version") == 1
+
+
+def _tableless_store(out: Path) -> None:
+    """What an ``arftc campaign`` interrupted just after it opened its store left when stores
+    were created in place: a 4 KiB SQLite file (in WAL mode) without a table."""
+    out.mkdir()
+    with closing(sqlite3.connect(out / "campaign.sqlite")) as con:
+        con.execute("PRAGMA journal_mode=WAL")
+    assert (out / "campaign.sqlite").stat().st_size > 0
+
+
+def test_a_store_file_without_tables_holds_no_work_and_is_made_again(tmp_path):
+    spec = write_spec(tmp_path / "spec.toml", runs=1, variants="[variants.ARFTC]\n")
+    spec.write_text(spec.read_text().replace("chunk_size = 1", "chunk_size = 1\ntime_limit = 0.01"))
+    resumed, rerun = tmp_path / "resumed", tmp_path / "rerun"
+    _tableless_store(resumed)
+    rep = run_campaign(load_spec(spec), resumed, workers=1, resume=True, progress=False)
+    assert rep.done_now == 1 and count(resumed) == 1  # "--resume finishes the campaign"
+    _tableless_store(rerun)
+    r = CliRunner().invoke(main, ["summarize", str(rerun), "--no-plots"])
+    assert r.exit_code == 2 and "no campaign recorded in this store" in r.output, r.output
+    r = CliRunner().invoke(main, ["campaign", str(spec), "--out", str(rerun), "--workers", "1"])
+    assert r.exit_code == 0 and count(rerun) == 1, r.output
 
 
 # ---------------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ import math
 import sqlite3
 import time
 from collections.abc import Iterable, Iterator, Mapping
+from contextlib import closing
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
-from ..core.files import load_json
+from ..core.files import atomic_sqlite, load_json
 from ..metrics import FaultMetrics
 from ..simulate.result import Status
 
@@ -127,26 +128,39 @@ class Store:
             p = p / STORE_NAME
         if not create and not p.is_file():
             raise FileNotFoundError(f"{p}: no campaign store here")
-        existed = p.is_file() and p.stat().st_size > 0
         p.parent.mkdir(parents=True, exist_ok=True)
         self.path = p
-        self.conn = sqlite3.connect(p, timeout=60.0, isolation_level=None)
         try:
-            if existed:
-                self._check()
+            if _holds_nothing(p):
+                self._build()
+            self.conn = sqlite3.connect(p, timeout=60.0, isolation_level=None)
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{p}: not a readable campaign store ({exc})") from None
+        try:
+            self._check()
             self.conn.execute("PRAGMA journal_mode=WAL")
             # WAL + NORMAL: a committed transaction survives a crash of the process (not
             # necessarily of the machine), at a fraction of the cost of FULL.
             self.conn.execute("PRAGMA synchronous=NORMAL")
-            self._create()
-            if not existed:
-                self.set_meta("schema_version", SCHEMA_VERSION)
+            self._create()  # (a store of an older version: its new columns)
         except sqlite3.DatabaseError as exc:
             self.conn.close()
             raise StoreError(f"{p}: not a readable campaign store ({exc})") from None
         except StoreError:
             self.conn.close()
             raise
+
+    def _build(self) -> None:
+        """Create the store: its tables and ``schema_version`` in a temporary file, renamed
+        into place, so that an interrupted ``arftc campaign`` leaves no store or a whole one
+        (it enters WAL mode once in place: the temporary leaves no write-ahead log behind)."""
+        with (
+            atomic_sqlite(self.path) as tmp,
+            closing(sqlite3.connect(tmp, isolation_level=None)) as conn,
+        ):
+            self.conn = conn
+            self._create()
+            self.set_meta("schema_version", SCHEMA_VERSION)
 
     def _check(self) -> None:
         """Refuse a corrupt file, a foreign SQLite database or a newer store's schema."""
@@ -369,6 +383,23 @@ def _floats(blob: Any, size: int, what: str) -> np.ndarray:
     else:
         return np.frombuffer(blob, np.float32).astype(float)
     raise StoreError(f"{what} is damaged ({why})")
+
+
+def _holds_nothing(path: Path) -> bool:
+    """Whether ``path`` is no store yet: absent, or a file without a single table.
+
+    Stores used to be created in place, so an ``arftc campaign`` interrupted just after it
+    opened its store could leave an SQLite file with no tables (or an empty file). Such a
+    file holds no work (no spec, no run) and is created again; a file with tables is opened
+    and checked (:meth:`Store._check`), and one SQLite cannot read is refused there.
+    """
+    if not path.is_file():
+        return not path.exists()  # (something else, e.g. a device: refused by atomic_path)
+    try:  # (a write-ahead log next to it is read too: tables committed there count)
+        with closing(sqlite3.connect(path, timeout=60.0)) as conn:
+            return conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()[0] == 0
+    except sqlite3.DatabaseError:
+        return False
 
 
 class _Transaction:

@@ -5,7 +5,8 @@ A process killed while writing (``kill -9``, a full disk, an exception) leaves a
 hidden ``.NAME.part-PID.SUFFIX`` file next to the target, never a partial file under the
 final name; the next write of the same target removes such leftovers. Every command that
 writes results (``arftc run``, ``export``, ``campaign``/``summarize``, ``reproduce``, and
-later ``tune``) goes through :func:`atomic_path` or :func:`write_text_atomic`.
+later ``tune``) goes through :func:`atomic_path` or :func:`write_text_atomic`; the SQLite
+stores of ``arftc campaign`` and ``arftc tune`` are created through :func:`atomic_sqlite`.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 __all__ = [
     "json_ready",
     "atomic_path",
+    "atomic_sqlite",
     "cannot_write",
     "check_writable",
     "collector_paused",
@@ -119,6 +121,50 @@ def atomic_path(final: str | Path) -> Iterator[Path]:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+SQLITE_SIDE_FILES = ("-journal", "-wal", "-shm")
+"""What SQLite keeps next to a database file ``DB``: ``DB-journal``, ``DB-wal``, ``DB-shm``."""
+
+
+def _remove_side_files(db: Path) -> None:
+    for side in SQLITE_SIDE_FILES:
+        Path(f"{db}{side}").unlink(missing_ok=True)
+
+
+@contextmanager
+def atomic_sqlite(final: str | Path) -> Iterator[Path]:
+    """:func:`atomic_path` for a new SQLite database: the block builds it (its schema and
+    first rows) at the yielded path and closes every connection to it; it is then renamed
+    onto ``final``.
+
+    An interrupt while the database is made (Ctrl-C, ``kill -9``) leaves either no file under
+    ``final`` or a complete one, never a half-made schema that the next open would take for a
+    damaged store. The temporary's journal files go with it (a killed builder's, by the next
+    build). Journal files of ``final`` itself are removed before the rename: the caller only
+    replaces a ``final`` that holds nothing, and SQLite would apply a leftover journal or
+    write-ahead log to the new file.
+
+    Parameters
+    ----------
+    final : str or Path
+        The database file to produce.
+
+    Yields
+    ------
+    Path
+        Where to build it.
+    """
+    p = Path(final)
+    if p.parent.is_dir():  # a killed builder's journal files (its database: atomic_path's)
+        for old in p.parent.glob(f".{p.stem}{_PART}*{p.suffix}-*"):
+            old.unlink(missing_ok=True)
+    with atomic_path(p) as tmp:
+        try:
+            yield tmp
+        finally:
+            _remove_side_files(tmp)
+        _remove_side_files(p)
 
 
 def write_text_atomic(final: str | Path, text: str) -> Path:
