@@ -360,6 +360,44 @@ def test_a_damaged_study_store_exits_2_naming_it(tmp_path):
     assert r.exit_code == 2 and "study.sqlite: not a readable tuning store" in r.output, r.output
 
 
+def test_a_study_interrupted_while_its_store_is_created_leaves_no_store(tmp_path, monkeypatch):
+    from optuna.storages._rdb.models import BaseModel
+
+    def interrupted(engine, **kw):  # Ctrl-C once Optuna has made its first table
+        BaseModel.metadata.tables["studies"].create(engine)
+        raise KeyboardInterrupt
+
+    spec = load_tune_spec(_write(tmp_path, trials=1))
+    out = tmp_path / "out"
+    monkeypatch.setattr(BaseModel.metadata, "create_all", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(spec, out, progress=False, evaluate=False)
+    assert not [p.name for p in out.iterdir() if "study" in p.name]  # nor temporary, journal
+    monkeypatch.undo()
+    assert run_tune(spec, out, progress=False, evaluate=False).counts["complete"] == 1
+
+
+def test_a_store_with_part_of_the_schema_and_no_row_is_made_again(tmp_path):
+    """What a study interrupted while Optuna made its schema left when stores were created
+    in place: some of its tables and no row. It holds no work; with a row, it is refused."""
+    spec = _write(tmp_path, trials=1)
+    out = tmp_path / "out"
+    out.mkdir()
+    cmd = ["tune", str(spec), "--out", str(out), "--no-progress", "--no-test"]
+    studies = "CREATE TABLE studies (study_id INTEGER PRIMARY KEY, study_name VARCHAR(512));"
+    with closing(sqlite3.connect(out / "study.sqlite")) as con, con:
+        con.executescript(studies)
+    r = CliRunner().invoke(main, cmd)
+    assert r.exit_code == 0, r.output
+    with closing(sqlite3.connect(out / "study.sqlite")) as con:
+        assert con.execute("SELECT COUNT(*) FROM trials").fetchone()[0] == 1
+    (out / "study.sqlite").unlink()
+    with closing(sqlite3.connect(out / "study.sqlite")) as con, con:
+        con.executescript(studies + "INSERT INTO studies VALUES (1, 'tiny');")
+    r = CliRunner().invoke(main, cmd)
+    assert r.exit_code == 2 and "not a readable tuning store (missing table(s) " in r.output
+
+
 # ---------------------------------------------------------------------------------------------
 # A store that opens but holds damaged rows: refused by name (exit 2), before any trial
 # ---------------------------------------------------------------------------------------------

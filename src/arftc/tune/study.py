@@ -33,7 +33,13 @@ import numpy as np
 
 from .._version import __version__
 from ..config import ScenarioError, scenario_from_dict, scenario_toml
-from ..core.files import atomic_path, check_writable, write_json_atomic, write_text_atomic
+from ..core.files import (
+    atomic_path,
+    atomic_sqlite,
+    check_writable,
+    write_json_atomic,
+    write_text_atomic,
+)
 from ..core.scheduler import scheduler_problem
 from ..simulate.dopri5 import LANES
 from .objective import RunScore, aggregate, evaluate_runs
@@ -89,10 +95,23 @@ class TuneResult:
 
 
 def _storage(out: Path) -> Any:
+    return _storage_at(out / STORE)
+
+
+def _storage_at(path: Path) -> Any:
     import optuna
 
-    url = f"sqlite:///{out / STORE}"
+    url = f"sqlite:///{path}"
     return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 120}})
+
+
+def _build_store(out: Path) -> None:
+    """Create the store: Optuna makes its schema in a temporary file, renamed into place, so
+    that a study interrupted meanwhile leaves no store or a whole one (never some tables)."""
+    with atomic_sqlite(out / STORE) as tmp:
+        storage = _storage_at(tmp)
+        storage.remove_session()
+        storage.engine.dispose()  # every connection closed before the rename
 
 
 def _sampler(spec: TuneSpec, worker: int) -> Any:
@@ -111,7 +130,7 @@ def _open_study(spec: TuneSpec, out: Path, worker: int = 0) -> Any:
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    _check_tables(out)
+    _prepare_store(out)
     sampler = _sampler(spec, worker)
     pruner = optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0)
     try:  # every read of the store's contents is here, before any trial is run
@@ -421,29 +440,45 @@ def _check_study(study: Any, digest: Any, n_trials: int, out: Path) -> None:
         raise _unreadable(out, f"study attribute 'digest' = {digest!r:.60} is not a string")
 
 
-def _check_tables(out: Path) -> None:
-    """Refuse a store that lacks some of Optuna's tables.
+_VERSION_TABLES = ("version_info", "alembic_version")
+"""Tables Optuna fills when it makes a store: what they hold is no work of a study."""
+
+
+def _prepare_store(out: Path) -> None:
+    """Create the store if there is none (or one that holds nothing); refuse one that lacks
+    some of Optuna's tables and holds work.
 
     Optuna creates missing tables when it opens a store, so a dropped table would otherwise
-    come back empty: its trials silently without values, parameters or attributes.
+    come back empty: its trials silently without values, parameters or attributes. Stores
+    used to be created in place, so a study interrupted while Optuna made its schema could
+    leave some of its tables (e.g. only ``studies``) and no row: such a store, like a file
+    with no table at all, holds no work and is created again. Called under :func:`_lock`
+    (or, in the workers, once the store is whole).
     """
     import sqlite3
 
+    path = out / STORE
+    if not path.exists():
+        _build_store(out)
+        return
     try:  # Optuna's schema is a private module: without it, this check is skipped
         from optuna.storages._rdb.models import BaseModel
     except ImportError:  # pragma: no cover - depends on the Optuna version
         return
-    path = out / STORE
-    if not path.exists():
-        return
+    known = set(BaseModel.metadata.tables)
     try:  # not read-only: a killed study's journal is rolled back, as Optuna would
         with closing(sqlite3.connect(path, timeout=120)) as con:
             rows = con.execute("SELECT name FROM sqlite_master WHERE type = 'table'").fetchall()
+            names = {r[0] for r in rows}
+            if not (missing := sorted(known - names)):
+                return  # whole: its rows are checked when Optuna has read them
+            tables = sorted((names & known) - set(_VERSION_TABLES))
+            work = [n for n in tables if con.execute(f'SELECT 1 FROM "{n}" LIMIT 1').fetchone()]
     except sqlite3.Error as exc:
         raise _unreadable(out, str(exc) or type(exc).__name__) from None
-    missing = sorted(set(BaseModel.metadata.tables) - {r[0] for r in rows})
-    if rows and missing:  # no table at all: a new, empty store
+    if work or not names <= known | set(_VERSION_TABLES):  # rows, or a foreign table
         raise _unreadable(out, f"missing table(s) {', '.join(missing)}")
+    _build_store(out)  # no table, or part of the schema and no row: nothing to lose
 
 
 def _check_trials(trials: list[Any], space: dict[str, dict[str, Any]], out: Path) -> None:
