@@ -290,6 +290,40 @@ def test_cli_tune_bad_file_exits_2(tmp_path):
     assert not (tmp_path / "o").exists()  # refused before anything is created
 
 
+def _trial_states(out: Path) -> dict[str, int]:
+    try:
+        with closing(sqlite3.connect(out / "study.sqlite", timeout=5)) as con:
+            q = "select state, count(*) from trials group by state"
+            return dict(con.execute(q).fetchall())
+    except sqlite3.Error:
+        return {}
+
+
+@pytest.mark.slow  # 10-20 s: two spawned workers, a Ctrl-C, a resume
+def test_ctrl_c_stops_a_study_with_workers_at_once(tmp_path):
+    """The workers ignore SIGINT and the pool's shutdown waited for them: after Ctrl-C they
+    ran the study's whole budget (hours for the example) before the command exited."""
+    spec_file = _write(tmp_path, trials=20, runs=1)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "arftc.cli", "tune", str(spec_file), "--out", str(out)]
+    cmd += ["--no-progress", "--no-test", "--workers", "2"]
+    proc = subprocess.Popen(  # its own process group, as a terminal's job; Ctrl-C is SIGINT
+        cmd, start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)
+    )
+    deadline = time.time() + 300
+    while time.time() < deadline and not _trial_states(out).get("COMPLETE"):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    t0 = time.time()
+    assert proc.wait(timeout=60) == 130
+    assert time.time() - t0 < 10.0
+    states = _trial_states(out)
+    assert states.get("COMPLETE", 0) + states.get("PRUNED", 0) < 20, states
+    r = subprocess.run([*cmd[:-2], "--trials", "4"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr  # resumed: the trials that were running given back
+    assert _trial_states(out).get("RUNNING", 0) == 0 and (out / "best.toml").exists()
+
+
 @pytest.mark.slow
 def test_a_killed_study_resumes_to_its_exact_budget(tmp_path):
     # enough trials that the study is still running when the first one is seen complete

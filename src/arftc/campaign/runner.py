@@ -69,6 +69,7 @@ from typing import Any
 import numpy as np
 
 from ..core.files import cannot_write, check_writable
+from ..core.pool import terminate
 from ..core.scheduler import scheduler_problem
 from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.scenario import Scenario, run_scenarios
@@ -581,12 +582,7 @@ def _run_local(
                 if broken:
                     break
         except BaseException:
-            ex.shutdown(wait=False, cancel_futures=True)
-            procs = list((getattr(ex, "_processes", None) or {}).values())
-            for p in procs:
-                p.terminate()
-            for p in procs:  # reap them (and count them in RUSAGE_CHILDREN)
-                p.join(5.0)
+            terminate(ex)
             raise
         ex.shutdown(wait=True)
         if lost:

@@ -40,6 +40,7 @@ from ..core.files import (
     write_json_atomic,
     write_text_atomic,
 )
+from ..core.pool import terminate
 from ..core.scheduler import scheduler_problem
 from ..simulate.dopri5 import LANES
 from .objective import RunScore, aggregate, evaluate_runs
@@ -345,13 +346,18 @@ def run_tune(
         while _run_trial(spec, study, out):
             _update(bar, study)
     else:
-        with _pool(workers, out) as ex:
+        ex = _pool(workers, out)
+        try:
             futs = [ex.submit(_worker, spec, str(out), w) for w in range(workers)]
             while not all(f.done() for f in futs):
                 time.sleep(0.5)
                 _update(bar, study)
             for f in futs:
                 f.result()  # a worker's own exception surfaces here
+        except BaseException:  # Ctrl-C, SIGTERM: the workers ignore SIGINT, so stop them
+            terminate(ex)  # (their running trials are given back on resume)
+            raise
+        ex.shutdown(wait=True)
     _update(bar, study)
     if bar is not None:
         bar.close()
@@ -566,8 +572,13 @@ def evaluate_constants(
     cs = spec.train if which == "train" else spec.test
     jobs = [(spec, which, dict(overrides), i) for i in range(cs.runs)]
     if workers > 1 and len(jobs) > 1:
-        with _pool(workers, out or Path.cwd()) as ex:
+        ex = _pool(workers, out or Path.cwd())
+        try:
             results = list(ex.map(_eval_one, jobs))
+        except BaseException:
+            terminate(ex)
+            raise
+        ex.shutdown(wait=True)
     else:
         results = [_eval_one(j) for j in jobs]
     scores = np.array([s for s, _ in results], dtype=float)
