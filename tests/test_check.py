@@ -406,6 +406,30 @@ def test_a_suggested_gamma_applied_as_printed_passes_the_check():
         assert after["verdict"] == "PASS", (g, after["summary"])
 
 
+def test_the_suggested_kappa_with_its_gamma_and_mu_passes_both_conditions():
+    r = CliRunner().invoke(main, ["check", "paper-case2-v1", "--json"])
+    fix = {f["key"]: f for f in json.loads(r.stdout)["findings"]}["dynamic_gain.kappa"]["fix"]
+    m = re.search(
+        r"kappa = ([\d.]+), provable with mu = ([\d.]+), where gamma\(y\) >= ([\d.]+)", fix[0]
+    )
+    assert m and f"check with --mu {m[2]}" in fix[0], fix
+    kappa, mu, c = m.groups()
+    args = [
+        "check",
+        "paper-case2-v1",
+        "--json",
+        "--mu",
+        mu,
+        "--set",
+        f"controller.dynamic_gain.kappa={kappa}",
+    ]
+    args += ["--set", f'controller.dynamic_gain.gamma="{c}*abs(y)"']
+    found = {f["key"]: f for f in json.loads(CliRunner().invoke(main, args).stdout)["findings"]}
+    assert (
+        found["dynamic_gain.kappa"]["verdict"] == found["dynamic_gain.gamma"]["verdict"] == "PASS"
+    )
+
+
 def test_bounds_are_printed_rounded_up_and_close_numbers_apart():
     from arftc.check.report import fmt_apart, fmt_up
 

@@ -377,7 +377,8 @@ def check_dynamic_gain(
         fixes_k.append(
             f"kappa < {fmt(float(bounds[best]))} for every mu (largest at mu = {fmt(float(mus[best]))}); "
             f"e.g. kappa = {fmt(k_fix, 3)}, provable with mu = {fmt(mu_fix)}, where gamma(y) >= "
-            f"{fmt_up(2.0 * a.P_norm / s1f)} gamma_F(y) ({forms})"
+            f"{fmt_up(2.0 * a.P_norm / s1f)} gamma_F(y) ({forms}); mu is the analysis "
+            f"constant of eq. (19), not a design constant: check with --mu {fmt(mu_fix)}"
         )
     findings.append(
         Finding(
