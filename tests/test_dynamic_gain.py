@@ -213,3 +213,11 @@ def test_to_config_of_a_callable_gamma_names_the_callable():
 
     cfg = DynamicGain(gamma=gamma).to_config()
     assert cfg["gamma"].startswith("<python callable") and "gamma" in cfg["gamma"]
+
+
+@pytest.mark.parametrize("gamma", ["z*y", "y +"])
+def test_a_bad_gamma_is_named_by_its_key_not_an_entry_of_it(gamma):
+    """gamma is one expression (``dynamic_gain.gamma``), not a list (``...gamma[0]``)."""
+    with pytest.raises(ConfigError) as exc:
+        DynamicGain(gamma=gamma)
+    assert exc.value.field == "dynamic_gain.gamma"

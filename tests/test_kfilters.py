@@ -445,6 +445,13 @@ def test_rejects_bad_q(q):
     assert exc.value.field == "controller.q"
 
 
+def test_a_q_of_the_wrong_length_is_refused_saying_what_it_got():
+    plant = make_plant(3, 2, 1)
+    with pytest.raises(ConfigError) as exc:
+        KFilters(plant.known, (None, None, None), (), (3, 2))  # integers, as a file may give
+    assert exc.value.reason == "expected 3 finite gains (n = 3), got [3.0, 2.0]"
+
+
 def test_accepts_hurwitz_q_close_to_the_axis():
     """s^2 + 1e-6 s + 1 is Hurwitz (real parts -5e-7): accepted."""
     plant = make_plant(2, 2, 1)

@@ -367,3 +367,16 @@ def test_the_repr_summarises_the_centres_and_widths():
         "RBFNetwork(3 centres in [0, 5], widths 1 to 3)"
     )
     assert repr(RBFNetwork([2.0], 0.5)) == "RBFNetwork(1 centre at 2, width 0.5)"
+    # two centres are no evidence of a grid; three evenly spaced are one
+    assert repr(RBFNetwork([0.0, 1.0])) == "RBFNetwork(2 centres in [0, 1], width 1)"
+    assert repr(RBFNetwork.grid(-1.0, 1.0, 3)) == "RBFNetwork(3 centres evenly on [-1, 1], width 1)"
+
+
+@pytest.mark.parametrize("nodes", [5.5, 5.0, "5", True])
+def test_grid_takes_an_integer_count_of_nodes(nodes):
+    with pytest.raises(ConfigError) as exc:
+        RBFNetwork.grid(0.0, 1.0, nodes)
+    assert (exc.value.field, exc.value.reason) == (
+        "rbf.nodes",
+        f"expected an integer, got {nodes!r}",
+    )
