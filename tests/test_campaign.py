@@ -816,6 +816,7 @@ def test_rerun_into_an_out_that_cannot_be_a_directory_exits_2(reference, tmp_pat
     assert res.output == "error: --out /dev/null: is a device, not a directory\n"
 
 
+@pytest.mark.slow  # 10-15 s: a campaign over drawn plant coefficients, two variants
 def test_robustness_family_end_to_end(tmp_path):
     """A tiny family over the plant's named coefficients (the robustness example's draws, a
     short horizon): both variants run on the same draws, and the summary gives success

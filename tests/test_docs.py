@@ -64,9 +64,10 @@ PY_EXAMPLES = sorted(EXAMPLES.glob("*.py"))
 TOML_EXAMPLES = [
     # a comparison runs ARFTC with b and -b (a stiff start-up): one trial takes minutes; a
     # deployment study's one draw is a whole grid of 30 s sampled runs (up to 5 kHz); the
-    # ablation study has eight controllers (eight compiled structures)
+    # ablation study has eight controllers (eight compiled structures); the robustness family
+    # is a campaign of 10-15 s
     pytest.param(p, marks=pytest.mark.slow)
-    if p.name.startswith(("compare", "deploy", "ablation"))
+    if p.name.startswith(("compare", "deploy", "ablation", "robustness"))
     else p
     for p in sorted(EXAMPLES.glob("*.toml"))
 ]

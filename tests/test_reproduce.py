@@ -473,6 +473,7 @@ def _line(text: str, start: str) -> str:
     return next(ln for ln in text.splitlines() if start in ln)
 
 
+@pytest.mark.slow  # the fixture's two 8 s reproductions take 15-25 s
 def test_report_text_follows_the_numbers(short_pair):
     (a, _), (b, _) = short_pair
     ta, tb = (p / "report.md" for p in (a, b))
@@ -508,6 +509,7 @@ def test_report_text_follows_the_numbers(short_pair):
     assert "controller.c = [2.0, 12.0]" in tb
 
 
+@pytest.mark.slow  # (short_pair)
 def test_tuned_without_a_record_is_skipped_with_the_commands(short_pair):
     (a, output), _ = short_pair
     text = (a / "report.md").read_text()
