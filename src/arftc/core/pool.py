@@ -28,3 +28,6 @@ def terminate(ex: ProcessPoolExecutor, wait: float = 5.0) -> None:
         p.terminate()
     for p in procs:  # reap them (and count them in RUSAGE_CHILDREN)
         p.join(wait)
+        if p.is_alive():  # SIGTERM ignored (inherited) or not yet acted on: SIGKILL
+            p.kill()
+            p.join(wait)
