@@ -284,7 +284,7 @@ class Result:
                 out,
                 {
                     "t": self.t,
-                    **{k.replace(".", "_"): v for k, v in self.signals.items()},
+                    **{_mat_name(k): v for k, v in self.signals.items()},
                     "metadata_json": meta_json,
                 },
                 do_compression=True,
@@ -489,6 +489,11 @@ def _read_mat(p: Path) -> tuple[str, np.ndarray, dict[str, np.ndarray]]:
     return str(text.item()), t, arrays
 
 
+def _mat_name(signal: str) -> str:
+    """A signal's variable name in a ``.mat`` file (MATLAB names have no dots)."""
+    return signal.replace(".", "_")
+
+
 def _from_mat(
     p: Path, t: np.ndarray, arrays: dict[str, np.ndarray], meta: dict[str, Any]
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -502,7 +507,7 @@ def _from_mat(
         t = t[0]
     signals: dict[str, np.ndarray] = {}
     for name, shape in listed.items():
-        v = arrays.get(name.replace(".", "_"))
+        v = arrays.get(_mat_name(name))
         if v is None:
             raise ValueError(f"{p}: signal {name!r} (listed in its metadata) is not in the file")
         if shape == [] and v.shape == (1, t.size):
