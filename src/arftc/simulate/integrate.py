@@ -113,8 +113,8 @@ class SimulationOptions:
         which then grow from one output point, doubling up to ``chunk`` (so the
         limit is overrun by at most one chunk's integration; a smaller ``chunk``
         checks it more often); when it is used up the run stops with status
-        TIMEOUT and a failure of signal ``"wall_clock"``, keeping what was computed. ``0`` (default): no
-        limit. (A number rather than ``None`` for "no limit", because the
+        TIMEOUT and a failure of signal ``"wall_clock"``, keeping what was
+        computed. ``0`` (default): no limit. (A number rather than ``None`` for "no limit", because the
         scenario-file schema and its TOML writer take every field's default.)
     max_steps : int
         Budget of CVODES steps for the whole run, checked between integration
