@@ -91,15 +91,18 @@ SIGN_BOUNDS = {
 
 
 def _sign_scenario(variant: str, case: int):
-    if variant == "negated-b":  # 5.5M steps: compiled (about 3x faster, same tolerances)
+    if variant == "negated-b":  # a stiff start-up (5.5M Adams steps): compiled, and BDF,
+        # at the same tolerances: 26 s a run against 60 s (Adams, compiled) and 75 s (BDF,
+        # not); the bounds' margins are unchanged (case 1: peak |z1| 8.8102 both, max|z1|
+        # for t >= 5 s 0.05071 against 0.05070)
         sc = paper_scenario(case, negate_b=True)
-        return replace(sc, options=replace(sc.options, jit=True))
+        return replace(sc, options=replace(sc.options, jit=True, multistep="bdf"))
     return paper_scenario(case, params=replace(paper_arftc_parameters(), k0=0.0))
 
 
 @pytest.mark.parametrize(
     ("variant", "case"),
-    # negated b: ~30 s a run compiled (a stiff start-up), so slow; k(0) = 0: ~2 s
+    # negated b: ~26 s a run (a stiff start-up), so slow; k(0) = 0: ~2 s
     [pytest.param("negated-b", c, marks=pytest.mark.slow) for c in (1, 2, 3)]
     + [("k0=0", c) for c in (1, 2, 3)],
 )

@@ -265,3 +265,23 @@ def test_expression_to_config_keeps_text():
         "type": "expression",
         "expression": "sin(0.5*t)",
     }
+
+
+def test_numeric_values_are_built_once_per_value_and_order():
+    """``ref(t)`` reuses the numeric function of an equal reference (a real loop calls it at
+    every sample: it was rebuilt each time, 0.3 ms a call); equal-valued references share it,
+    and a reference or an order that differs gets its own."""
+    from arftc.core.memo import BUILDS
+
+    a, b, c = Sinusoid(2.0, 0.5), Sinusoid(2.0, 0.5), Sinusoid(2.0, 0.7)
+    before = BUILDS.stats["reference_reused"]
+    ya = a(1.3, 2)
+    assert BUILDS.stats["reference_reused"] >= before  # (built, or found from an earlier test)
+    mid = BUILDS.stats["reference_reused"]
+    np.testing.assert_array_equal(b(1.3, 2), ya)
+    assert BUILDS.stats["reference_reused"] == mid + 1
+    np.testing.assert_allclose(
+        c(1.3, 2)[:, 0], [2 * math.sin(0.91), 1.4 * math.cos(0.91), -0.98 * math.sin(0.91)]
+    )
+    assert a(1.3, 1).shape == (2, 1) and a([1.3, 2.0], 2).shape == (3, 2)
+    np.testing.assert_array_equal(a([1.3, 2.0], 2)[:, :1], ya)

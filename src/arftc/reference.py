@@ -13,6 +13,7 @@ from pydantic import Field
 from ._fields import CONFIG, Expr, Finite, Positive, check_fields, config_of
 from ._functions import SymbolicFunction
 from ._validation import ConfigError
+from .core.memo import BUILDS
 from .core.parameters import RuntimeParameters
 
 __all__ = [
@@ -55,10 +56,15 @@ class Reference:
 
     def __call__(self, t: Any, order: int = 0) -> np.ndarray:
         """Numeric ``y_r^(j)(t)``, j = 0..order, shape (order + 1, len(t))."""
-        ts = ca.SX.sym("t")
-        fn = ca.Function("yr", [ts], [self.derivatives(ts, order)])
+        fn = BUILDS.get("reference", (self, int(order)), lambda: self._numeric(int(order)))
         tt = np.atleast_1d(np.asarray(t, dtype=float))
+        if tt.size == 1:  # a real loop's one sample: no mapped function to build
+            return np.array(fn(tt[0])).reshape(-1, 1)
         return np.array(fn.map(tt.size)(tt.reshape(1, -1)))
+
+    def _numeric(self, order: int) -> ca.Function:
+        ts = ca.SX.sym("t")
+        return ca.Function("yr", [ts], [self.derivatives(ts, order)])
 
     def to_config(self) -> dict[str, Any]:
         return {"type": self.kind, **config_of(self)}
