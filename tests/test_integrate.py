@@ -386,3 +386,27 @@ def test_a_run_the_solver_gives_up_keeps_what_it_computed(gave_up, capfd):
     assert enough.status is Status.OK and enough.t[-1] > r.t[-1]
     X = enough.signals["state"][: r.t.size]
     np.testing.assert_allclose(r.signals["state"], X, rtol=1e-6, atol=1e-9)
+
+
+def test_a_run_whose_right_hand_side_fails_keeps_no_state_the_solver_did_not_integrate():
+    """sqrt(y) with y driven through 0 (y' = x2 ~ -1.16 near t = 1.233 s): CVODES went on
+    writing states pinned at y = 0+ (the denormals 2.5e-323 and 4.9e-324, every other state
+    frozen) for 20 ms before it gave up, and the run kept them, failing "at 1.25 s"."""
+    from arftc import ARFTC, ARFTCParameters, ClosedLoop, FaultSchedule, Plant, RBFNetwork
+    from arftc import SimulationOptions, Sinusoid, simulate
+    from arftc._validation import ExpressionWarning
+
+    with pytest.warns(ExpressionWarning, match="plant.f"):  # (sqrt's domain, said when built)
+        plant = Plant(n=2, rho=2, q=2, b=[[1.0, 0.3]], f=["0", "sqrt(y)"], beta=["1"] * 2)
+    ctrl = ARFTC(plant.known, [RBFNetwork.grid(-4, 4, 9, 1.0)] * 2, ARFTCParameters(q=(1, 1)))
+    loop = ClosedLoop(plant, ctrl, Sinusoid(1.0, 2.0, offset=-0.5), FaultSchedule([], q=2))
+    r = simulate(loop, x0=[0.5, 0], options=SimulationOptions(t_final=2.0), keep_state=True)
+    assert r.status is Status.SOLVER_FAILURE and r.failure.signal == "plant.f[1]"
+    y, x2 = r["x"][:, 0], r["x"][:, 1]
+    assert r.failure.time == r.t[-1] < 1.2328  # before y reaches 0
+    assert y[-1] > 1e-3 and np.all(np.diff(y[-5:]) < 0)  # still falling, as y' = x2 < 0
+    # every kept step is consistent with y' = x2 (trapezoid rule over 10 ms)
+    dy, mid = np.diff(y), 0.5 * (x2[1:] + x2[:-1]) * np.diff(r.t)
+    np.testing.assert_allclose(dy[-20:], mid[-20:], rtol=0.02, atol=1e-6)
+    S = r["state"]
+    assert not np.any(S[-1] == S[-2])

@@ -630,6 +630,49 @@ def _explain(
     return None
 
 
+_RHS_FLAGS = ("CV_ILL_INPUT", "RHSFUNC")
+"""CVODES's flags of a right-hand side that failed (non-finite): it may then have written
+states it did not integrate (a solver pinned at the edge of the valid domain)."""
+
+
+def _rhs_failed(message: str) -> bool:
+    return any(flag in message for flag in _RHS_FLAGS)
+
+
+def _verified(
+    loop: ClosedLoop,
+    opts: SimulationOptions,
+    P: np.ndarray,
+    X: np.ndarray,
+    start: float,
+    chunk: np.ndarray,
+    Xs: np.ndarray,
+) -> int:
+    """How many of the columns ``Xs`` that CVODES wrote, on the times ``chunk`` after a start
+    at ``(start, X)``, hold what integrating the loop gives.
+
+    After a right-hand side turned non-finite, CVODES may go on writing states that are no
+    solution (``y`` pinned at ``0+`` past the edge of ``sqrt(y)``'s domain while ``y' =
+    -1.2``, for 20 ms) before it gives up. Each written interval is integrated again, from
+    its written start: the columns kept end before the first interval that fails or lands
+    away from its written end (a restart is another computation: 1e3 times the tolerances).
+    """
+    step = _integrator(loop, opts, (1.0,))
+    prev_t, prev_x = start, X
+    for j in range(Xs.shape[1]):
+        tj = float(chunk[j])
+        try:
+            args = {"x0": prev_x, "p": np.concatenate([[prev_t, tj - prev_t], P])}
+            with solver_clock(prev_t, tj - prev_t):
+                xj = evaluate(step, args, ("xf",))[0].ravel()
+        except RuntimeError:
+            return j
+        if not np.allclose(xj, Xs[:, j], rtol=1e3 * opts.rtol, atol=1e3 * opts.atol):
+            return j
+        prev_t, prev_x = tj, Xs[:, j]
+    return Xs.shape[1]
+
+
 def _solver_message(exc: RuntimeError, t0: float, scale: float) -> str:
     """The last line of the solver's error, its times on the simulation's axis (an integration
     of ``[t0, t0 + scale]`` on normalised time)."""
@@ -729,6 +772,8 @@ def _simulate(
                 got = exc.outputs[0] if isinstance(exc, EvaluationError) else np.zeros((X.size, 0))
                 written = ~np.all(np.isnan(got), axis=0)
                 Xs = got[:, : int(np.argmin(written)) if not written.all() else written.size]
+                if _rhs_failed(str(exc)):
+                    Xs = Xs[:, : _verified(loop, opts, P, X, start, chunk, Xs)]
                 solver_failed = True
             ok_cols = np.all(np.isfinite(Xs), axis=0) & np.all(np.abs(Xs) <= opts.max_state, axis=0)
             n_ok = int(np.argmin(ok_cols)) if not ok_cols.all() else Xs.shape[1]
