@@ -9,6 +9,7 @@ actuators and ``u_k = ubar + sum_l dbar_l f_l(t)`` for a stuck one.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -449,3 +450,28 @@ def test_stuck_signals_outside_the_controllers_basis_leave_the_paper_class():
     assert r.meta["outside_class"] == list(sc.loop.outside_class)
     spanned = load_scenario("paper-case2-v1", {"controller.stuck_basis": ["2*sin(t)", "cos(t)"]})
     assert spanned.loop.outside_class == ()
+
+
+def test_a_fault_type_whose_output_is_not_one_value_is_refused_by_name():
+    """A fault type (not registered: the schedule needs none) whose ``output`` gives a
+    2-vector by mistake: it was stacked in as one more actuator (u with q + 1 entries, the
+    second landing on actuator 2) and the run ended ok."""
+    from arftc.faults import ActuatorEffect
+
+    @dataclass(frozen=True)
+    class TwoValued(ActuatorFault):
+        kind: ClassVar[str] = "two_valued_test"
+        mode: ClassVar[int] = 16
+
+        def output(self, t, v, p):
+            return ca.vertcat(10 * v, 100 + 0 * v)
+
+        def effect(self):
+            return ActuatorEffect()
+
+    sched = FaultSchedule([LossOfEffectiveness(0, 0.5, 0.5), TwoValued(1, onset=1.0)], q=2)
+    v, p = ca.SX.sym("v", 2), ca.SX.sym("p", sched.n_params)
+    with pytest.raises(ConfigError, match=r"faults\[1\]: TwoValued.output must give one value"):
+        sched.actuator_outputs(0.0, v, p)
+    ok = FaultSchedule([LossOfEffectiveness(0, 0.5, 0.5)], q=2).actuator_outputs(0.0, v, p[:2])
+    assert ok.shape == (2, 1)

@@ -392,8 +392,17 @@ def test_a_run_whose_right_hand_side_fails_keeps_no_state_the_solver_did_not_int
     """sqrt(y) with y driven through 0 (y' = x2 ~ -1.16 near t = 1.233 s): CVODES went on
     writing states pinned at y = 0+ (the denormals 2.5e-323 and 4.9e-324, every other state
     frozen) for 20 ms before it gave up, and the run kept them, failing "at 1.25 s"."""
-    from arftc import ARFTC, ARFTCParameters, ClosedLoop, FaultSchedule, Plant, RBFNetwork
-    from arftc import SimulationOptions, Sinusoid, simulate
+    from arftc import (
+        ARFTC,
+        ARFTCParameters,
+        ClosedLoop,
+        FaultSchedule,
+        Plant,
+        RBFNetwork,
+        SimulationOptions,
+        Sinusoid,
+        simulate,
+    )
     from arftc._validation import ExpressionWarning
 
     with pytest.warns(ExpressionWarning, match="plant.f"):  # (sqrt's domain, said when built)

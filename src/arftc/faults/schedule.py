@@ -169,7 +169,17 @@ class FaultSchedule:
             i += 1 + h
             k = f.actuator
             on_sum[k] = on_sum[k] + on
-            faulty[k] = faulty[k] + on * f.output(t, v[k], vals)
+            out = f.output(t, v[k], vals)
+            shape = getattr(out, "shape", ())
+            if isinstance(out, (int, float)) or tuple(shape) in ((1, 1), (1,), ()):
+                out = ca.SX(out) if not isinstance(out, (ca.SX, ca.MX)) else out
+            else:  # a vector would be stacked in as an actuator of its own
+                raise ConfigError(
+                    f"faults[{self.index_of(f)}]",
+                    f"{type(f).__name__}.output must give one value, the actuator's output, "
+                    f"got a {'x'.join(map(str, shape))} expression",
+                )
+            faulty[k] = faulty[k] + on * out
         return ca.vertcat(*[(1 - on_sum[k]) * v[k] + faulty[k] for k in range(self.q)])
 
     def to_config(self) -> list[dict[str, Any]]:
