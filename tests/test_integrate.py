@@ -419,3 +419,18 @@ def test_a_run_whose_right_hand_side_fails_keeps_no_state_the_solver_did_not_int
     np.testing.assert_allclose(dy[-20:], mid[-20:], rtol=0.02, atol=1e-6)
     S = r["state"]
     assert not np.any(S[-1] == S[-2])
+
+
+def test_fault_mode_before_an_onset_at_zero_when_the_run_starts_earlier():
+    """t0 = -1 and a stuck fault at 0: fault_mode said stuck from t = -1 on (the first
+    phase's flags were read at t = 0), while u_1 = v_1 there."""
+    from arftc import FaultSchedule, SimulationOptions, StuckActuator
+
+    stuck = FaultSchedule([StuckActuator(0, 0.0, 0.5)], q=2)
+    sc = replace(paper_scenario(1), faults=stuck)
+    r = sc.run(options=SimulationOptions(t0=-1.0, t_final=0.5))
+    before, after = r.t < 0, r.t >= 0
+    assert np.all(r["fault_mode"][before] == 0)
+    np.testing.assert_array_equal(r["u"][before, 0], r["v"][before, 0])
+    assert np.all(r["fault_mode"][after, 0] == 2) and np.all(r["fault_mode"][after, 1] == 0)
+    np.testing.assert_allclose(r["u"][after, 0], 0.5)

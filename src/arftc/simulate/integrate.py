@@ -869,10 +869,9 @@ def _phases(loop: ClosedLoop, T: np.ndarray, b: Any) -> tuple[np.ndarray, np.nda
     onsets = np.asarray(loop.schedule.change_times(), dtype=float)  # onsets and ends
     starts = np.concatenate([[-np.inf], onsets])
     phase = np.searchsorted(onsets, T, side="right")
-    P = np.column_stack(
-        [loop.parameters(float(max(s, T[0] if T.size else 0.0)), b) for s in starts]
-    )
-    flags = np.array([loop.schedule.mode_flags(float(max(s, 0.0))) for s in starts]).reshape(
+    first = float(T[0]) if T.size else 0.0  # the phase before every onset: at the grid's start
+    P = np.column_stack([loop.parameters(max(float(s), first), b) for s in starts])
+    flags = np.array([loop.schedule.mode_flags(max(float(s), first)) for s in starts]).reshape(
         len(starts), -1
     )
     return P[:, phase], flags[phase]
