@@ -156,6 +156,31 @@ def test_the_samples_limit_guards_the_python_api_too():
         simulate_sampled(sc.loop, sc.x0, impl, sc.options)  # and so does the simulator
 
 
+def test_the_memory_limit_guards_options_given_to_a_run_too():
+    """A scenario checked its own options only: ``Scenario.run(options=...)`` and
+    ``simulate()`` started a run the same options in a file were refused for."""
+    from arftc import SimulationOptions, simulate
+    from arftc.scenarios.builtin import get_builtin
+    from arftc.simulate.implementation import Implementation
+    from arftc.simulate.sampled import simulate_sampled
+
+    sc = get_builtin("paper-case1-v1")
+    loop = sc.loop  # (built, and its own 60 s horizon checked, under the default limit)
+    big = SimulationOptions(t_final=3.0, dt=2e-4)  # 15,000 points x 192 values: ~132 MiB
+    set_limit("memory_mib", 40)
+    try:
+        for run in (
+            lambda: sc.run(options=big),
+            lambda: simulate(loop, sc.x0, big),
+            lambda: simulate_sampled(loop, sc.x0, Implementation(sample_rate=1e3), big),
+        ):
+            with pytest.raises(ConfigError, match=r"simulation.dt: .* above the memory limit"):
+                run()
+        assert sc.run(options={"t_final": 0.5}).ok  # small options still run
+    finally:
+        set_limit("memory_mib", None)
+
+
 def test_huge_initial_state_is_refused_at_validation():
     res = CliRunner().invoke(main, ["validate", "paper-case1-v1", "--set", "x0=[1e308,1e308]"])
     assert res.exit_code == 2

@@ -559,6 +559,7 @@ def simulate(
     if not isinstance(loop, ClosedLoop):  # (a plant or a scenario: an AttributeError deep inside)
         raise TypeError(f"simulate: loop must be a ClosedLoop, got {type(loop).__name__}")
     opts = options_of(options)
+    check_run_memory(loop, opts)  # (a scenario checks its own options; these may be others)
     with capped_output() as solver:
         r = _simulate(loop, x0, opts, seed=seed, config=config, keep_state=True, b=b, state0=state0)
     X = r.signals["state"] if keep_state else r.signals.pop("state")

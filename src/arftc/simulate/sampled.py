@@ -404,6 +404,9 @@ def simulate_sampled(
     keep_state: bool = False,
     b: np.ndarray | None = None,
 ) -> Result:
+    from .integrate import check_run_memory
+
+    check_run_memory(loop, options)  # (a scenario checks its own options; these may be others)
     with capped_output() as solver:  # a diverging run's solver messages are capped
         r = _simulate_sampled(
             loop, x0, impl, options, seed=seed, config=config, keep_state=keep_state, b=b
