@@ -271,15 +271,15 @@ def test_numeric_values_are_built_once_per_value_and_order():
     """``ref(t)`` reuses the numeric function of an equal reference (a real loop calls it at
     every sample: it was rebuilt each time, 0.3 ms a call); equal-valued references share it,
     and a reference or an order that differs gets its own."""
-    from arftc.core.memo import BUILDS
+    from arftc.core.memo import NUMERIC
 
     a, b, c = Sinusoid(2.0, 0.5), Sinusoid(2.0, 0.5), Sinusoid(2.0, 0.7)
-    before = BUILDS.stats["reference_reused"]
+    before = NUMERIC.stats["reference_reused"]
     ya = a(1.3, 2)
-    assert BUILDS.stats["reference_reused"] >= before  # (built, or found from an earlier test)
-    mid = BUILDS.stats["reference_reused"]
+    assert NUMERIC.stats["reference_reused"] >= before  # (built, or found from an earlier test)
+    mid = NUMERIC.stats["reference_reused"]
     np.testing.assert_array_equal(b(1.3, 2), ya)
-    assert BUILDS.stats["reference_reused"] == mid + 1
+    assert NUMERIC.stats["reference_reused"] == mid + 1
     np.testing.assert_allclose(
         c(1.3, 2)[:, 0], [2 * math.sin(0.91), 1.4 * math.cos(0.91), -0.98 * math.sin(0.91)]
     )

@@ -750,3 +750,18 @@ def test_a_default_that_does_not_fit_the_plant_says_it_is_the_default() -> None:
     doc["controller"]["c"] = [1.0, 2.0]
     with pytest.raises(ScenarioError, match=r"controller.c: expected 1 or rho = 3 values, got 2$"):
         scenario_from_dict(doc, source="f.toml")
+
+
+def test_a_reference_not_finite_where_the_run_starts_is_refused_when_validated(base, tmp_path):
+    """y_r = log(t - 1) at t0 = 0: the run failed at once, and its failure blamed the plant
+    ("plant (x2') = non-finite"; the filters start from y_r(t0))."""
+    doc = dict(base, reference={"type": "expression", "expression": "log(t - 1)"})
+    path = tmp_path / "r.toml"
+    path.write_text(tomli_w.dumps(doc))
+    for cmd in ("validate", "run"):
+        res = invoke(cmd, str(path), *(["--out", str(tmp_path)] if cmd == "run" else []))
+        no_traceback(res)
+        assert res.exit_code == 2, res.output
+        assert "reference: y_r = nan at t0 = 0, where the run starts" in res.output
+    late = dict(doc, simulation=dict(doc["simulation"], t0=2.0, t_final=2.5))  # finite from 1 on
+    assert scenario_from_dict(late).loop is not None

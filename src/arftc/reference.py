@@ -13,7 +13,7 @@ from pydantic import Field
 from ._fields import CONFIG, Expr, Finite, Positive, check_fields, config_of
 from ._functions import SymbolicFunction
 from ._validation import ConfigError
-from .core.memo import BUILDS
+from .core.memo import NUMERIC
 from .core.parameters import RuntimeParameters
 
 __all__ = [
@@ -56,7 +56,7 @@ class Reference:
 
     def __call__(self, t: Any, order: int = 0) -> np.ndarray:
         """Numeric ``y_r^(j)(t)``, j = 0..order, shape (order + 1, len(t))."""
-        fn = BUILDS.get("reference", (self, int(order)), lambda: self._numeric(int(order)))
+        fn = NUMERIC.get("reference", (self, int(order)), lambda: self._numeric(int(order)))
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         if tt.size == 1:  # a real loop's one sample: no mapped function to build
             return np.array(fn(tt[0])).reshape(-1, 1)

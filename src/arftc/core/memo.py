@@ -23,7 +23,7 @@ from typing import Any, TypeVar
 import numpy as np
 from cachetools import LRUCache
 
-__all__ = ["BUILDS", "BuildMemo", "Unkeyable", "value_key"]
+__all__ = ["BUILDS", "NUMERIC", "BuildMemo", "Unkeyable", "value_key"]
 
 T = TypeVar("T")
 
@@ -124,3 +124,8 @@ RBF controller's law is a large graph). ``ARFTC_BUILD_MEMO=0`` turns it off: for
 changes the builders while a process runs, as mutation testing does (mutmut forks each
 mutant's tests from a process that has run the suite: a build memoised there could hide
 the mutant)."""
+
+NUMERIC = BuildMemo(maxsize=64, enabled=BUILDS.enabled)
+"""Small numeric functions by value (a reference's ``y_r(t)`` and its derivatives, which a
+real loop evaluates at every sample), kept apart from :data:`BUILDS`, whose few entries are
+large graphs that these must not evict."""

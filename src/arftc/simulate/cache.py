@@ -8,7 +8,7 @@ from typing import Any
 import casadi as ca
 from cachetools import LRUCache
 
-from ..core.memo import BUILDS, BuildMemo
+from ..core.memo import BUILDS, NUMERIC, BuildMemo
 
 __all__ = ["CACHE", "CACHE_LIMIT", "FunctionCache"]
 
@@ -24,11 +24,14 @@ class FunctionCache:
     objects, so the runs of a campaign share one entry. Dropping entries changes no
     result: they are rebuilt identically when needed. ``builds`` is the memo of controller
     builds and plant checks by value (:mod:`arftc.core.memo`), which lives below the
-    simulator so that controllers and plants can use it.
+    simulator so that controllers and plants can use it; ``numeric`` that of small numeric
+    functions (references).
     """
 
-    def __init__(self, maxsize: int = CACHE_LIMIT, builds: BuildMemo = BUILDS) -> None:
-        self.builds = builds
+    def __init__(
+        self, maxsize: int = CACHE_LIMIT, builds: BuildMemo = BUILDS, numeric: BuildMemo = NUMERIC
+    ) -> None:
+        self.builds, self.numeric = builds, numeric
         self.integrators: LRUCache[Any, ca.Function] = LRUCache(maxsize)
         self.compiled: LRUCache[Any, ca.Function] = LRUCache(maxsize)
         self.output_maps: LRUCache[Any, ca.Function] = LRUCache(maxsize)
@@ -40,6 +43,7 @@ class FunctionCache:
         for c in (self.integrators, self.compiled, self.output_maps, self.lean):
             c.clear()
         self.builds.clear()
+        self.numeric.clear()
 
     def trim(self, limit: int) -> None:
         """Empty the caches holding more than ``limit`` entries (long-lived workers)."""

@@ -266,6 +266,15 @@ class ClosedLoop:
                 "simulation.x0", f"expected {self.plant.n} finite values, got {x0.tolist()}"
             )
         yr0 = self.reference(t0, self.plant.rho)[:, 0]
+        bad = np.flatnonzero(~np.isfinite(yr0))
+        if bad.size:  # (the filters start from it: the first right-hand side would blame them)
+            j = int(bad[0])
+            which = "y_r" if j == 0 else f"y_r^({j})"
+            raise ConfigError(
+                "reference",
+                f"{which} = {yr0[j]} at t0 = {t0:g}, where the run starts: y_r and its first "
+                f"rho = {self.plant.rho} derivatives must be finite there",
+            )
         return np.concatenate([x0, self.controller.init(t0, float(x0[0]), yr0)])
 
     @cached_property

@@ -663,7 +663,10 @@ def _verified(
     for j in range(Xs.shape[1]):
         tj = float(chunk[j])
         try:
-            args = {"x0": prev_x, "p": np.concatenate([[prev_t, tj - prev_t], P])}
+            args: dict[int | str, Any] = {
+                "x0": prev_x,
+                "p": np.concatenate([[prev_t, tj - prev_t], P]),
+            }
             with solver_clock(prev_t, tj - prev_t):
                 xj = evaluate(step, args, ("xf",))[0].ravel()
         except RuntimeError:
