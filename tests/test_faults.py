@@ -475,3 +475,49 @@ def test_a_fault_type_whose_output_is_not_one_value_is_refused_by_name():
         sched.actuator_outputs(0.0, v, p)
     ok = FaultSchedule([LossOfEffectiveness(0, 0.5, 0.5)], q=2).actuator_outputs(0.0, v, p[:2])
     assert ok.shape == (2, 1)
+
+
+def test_malformed_fault_types_are_refused_by_name():
+    """A type without ``mode`` registered and failed in the schedule's logging
+    (AttributeError); one reading ``p[0]`` without ``values()`` failed in a CasADi slice
+    assertion; amplitudes that are no numbers gave numpy's error; a wrapped fault's bound
+    was told in pydantic's words ("Input should be less than or equal to 1")."""
+    from arftc.faults import ActuatorEffect, register_fault
+    from arftc.faults.intermittent import Intermittent
+
+    @dataclass(frozen=True)
+    class NoMode(ActuatorFault):
+        kind: ClassVar[str] = "no_mode_test"
+
+        def output(self, t, v, p):
+            return 0.5 * v
+
+        def effect(self):
+            return ActuatorEffect(gain=0.5)
+
+    with pytest.raises(TypeError, match="NoMode needs a class attribute mode"):
+        register_fault(NoMode)
+
+    @dataclass(frozen=True)
+    class SameMode(NoMode):
+        kind: ClassVar[str] = "same_mode_test"
+        mode: ClassVar[int] = 2
+
+    with pytest.raises(TypeError, match="mode 2 is that of fault type 'stuck'"):
+        register_fault(SameMode)
+
+    @dataclass(frozen=True)
+    class NoValues(NoMode):
+        kind: ClassVar[str] = "no_values_test"
+        mode: ClassVar[int] = 99
+
+        def output(self, t, v, p):
+            return p[0] * v
+
+    sched = FaultSchedule([NoValues(0, onset=1.0)], q=2)
+    with pytest.raises(ConfigError, match=r"faults\[0\]: NoValues.output failed on p, .* 0 values"):
+        sched.actuator_outputs(0.0, ca.SX.sym("v", 2), ca.SX.sym("p", sched.n_params))
+    with pytest.raises(ConfigError, match=r"fault.amplitudes: expected numbers, got \['a'\]"):
+        StuckActuator(0, 1.0, 0.0, ["a"], ["sin(t)"])
+    with pytest.raises(ConfigError, match=r"fault.fault.eta: must be <= 1, got 2"):
+        Intermittent(0, 1.0, end=2.0, fault={"type": "loss_of_effectiveness", "eta": 2.0})

@@ -434,3 +434,21 @@ def test_fault_mode_before_an_onset_at_zero_when_the_run_starts_earlier():
     np.testing.assert_array_equal(r["u"][before, 0], r["v"][before, 0])
     assert np.all(r["fault_mode"][after, 0] == 2) and np.all(r["fault_mode"][after, 1] == 0)
     np.testing.assert_allclose(r["u"][after, 0], 0.5)
+
+
+def test_a_controller_with_a_command_short_is_refused_by_name():
+    """q - 1 commands: a bare CasADi slice assertion ("stop<=len") when the loop was built."""
+    import dataclasses
+
+    from arftc import ClosedLoop
+
+    sc = paper_scenario(1)
+
+    class OneCommand(type(sc.controller)):  # type: ignore[misc]
+        def expressions(self):
+            e = super().expressions()
+            return dataclasses.replace(e, commands=e.commands[:1])
+
+    ctrl = OneCommand(sc.plant.known, sc.controller.rbf, sc.controller.params)
+    with pytest.raises(ConfigError, match="controller: OneCommand gives 1 commands for q = 2"):
+        _ = ClosedLoop(sc.plant, ctrl, sc.reference, sc.faults).rhs

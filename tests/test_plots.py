@@ -401,3 +401,13 @@ def test_report_figure2_has_a_zoom_inset_after_a_spike(printed_run, tmp_path, mo
     settled = np.asarray(printed_run["u"])[printed_run.t >= t_s]
     assert lo <= settled.min() and hi >= settled.max() and hi - lo < 200.0
     assert "zoom" in insets[0].get_title()
+
+
+def test_one_format_named_as_a_string_and_a_result_with_no_samples(healthy, tmp_path):
+    """``formats="png"`` was read letter by letter ("unsupported format 'p'"); a result with
+    no samples (a window outside the run) failed in a numpy reshape."""
+    fig = plot_run(healthy, signals="y")
+    assert [p.name for p in save_figure(fig, tmp_path / "one", formats="png")] == ["one.png"]
+    assert [p.name for p in healthy.save(tmp_path / "r", formats="npz")] == ["r.npz"]
+    with pytest.raises(ValueError, match="no samples to plot"):
+        plot_run(healthy.window(100.0, 200.0))

@@ -285,3 +285,29 @@ def test_numeric_values_are_built_once_per_value_and_order():
     )
     assert a(1.3, 1).shape == (2, 1) and a([1.3, 2.0], 2).shape == (3, 2)
     np.testing.assert_array_equal(a([1.3, 2.0], 2)[:, :1], ya)
+
+
+def test_a_custom_reference_done_wrong_is_named():
+    """A reference subclass whose expression is a 2-vector got as far as the controller's
+    ``alpha`` (a CasADi shape error); one without ``expression`` raised an empty
+    NotImplementedError."""
+    from dataclasses import dataclass, replace
+
+    from arftc.scenarios.builtin import get_builtin
+
+    @dataclass(frozen=True)
+    class TwoRows(Reference):
+        kind = "two_rows_test"
+
+        def expression(self, t):
+            return ca.vertcat(ca.sin(t), ca.cos(t))
+
+    @dataclass(frozen=True)
+    class Forgot(Reference):
+        kind = "forgot_test"
+
+    sc = get_builtin("paper-case1-v1")
+    with pytest.raises(ConfigError, match="reference: TwoRows.expression must give one value"):
+        replace(sc, reference=TwoRows()).run(options={"t_final": 0.1})
+    with pytest.raises(NotImplementedError, match="Forgot must define expression"):
+        Forgot()(0.0)

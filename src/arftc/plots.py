@@ -542,6 +542,8 @@ def plot_run(
     names = (signals,) if isinstance(signals, str) else tuple(signals)
     if not names:
         raise ValueError("signals must name at least one signal")
+    if len(result.t) == 0:  # (e.g. a window outside the run)
+        raise ValueError("the result has no samples to plot")
     resolved = [_resolve(result, n, units) for n in names]  # fail before drawing
     ref = None
     if "y" in names and "y_r" in result.signals:
@@ -759,8 +761,8 @@ def save_figure(
         Output file. A suffix naming a supported format (``.png``, ``.pdf``,
         ``.svg``, ...) writes just that file; otherwise (no suffix, or an unknown
         one such as ``run.v2``) one file ``<path>.<fmt>`` is written per format.
-    formats : sequence of str
-        Formats used when ``path`` has no format suffix.
+    formats : sequence of str, or str
+        Formats used when ``path`` has no format suffix (one name is one format).
     dpi : float
         Resolution of raster output: the PNG is ``round(width_in * dpi)`` pixels wide.
 
@@ -782,7 +784,9 @@ def save_figure(
     if suffix in supported:
         targets = [(p, suffix)]
     else:
-        fmts = [f.lstrip(".").lower() for f in formats]
+        fmts = [
+            f.lstrip(".").lower() for f in ((formats,) if isinstance(formats, str) else formats)
+        ]
         if not fmts:
             raise ValueError("formats must name at least one format")
         targets = [(Path(f"{p}.{f}"), f) for f in fmts]

@@ -42,7 +42,10 @@ class Reference:
         check_fields(self, "reference")
 
     def expression(self, t: ca.SX) -> ca.SX:
-        raise NotImplementedError
+        """``y_r`` as a CasADi expression in ``t`` (a scalar): every reference defines it."""
+        raise NotImplementedError(
+            f"{type(self).__name__} must define expression(t): y_r as a CasADi expression in t"
+        )
 
     def lifted(self, ps: RuntimeParameters) -> Reference:
         """A symbolic copy whose :attr:`runtime` fields are parameters in ``ps``."""

@@ -127,5 +127,28 @@ FAULT_TYPES: dict[str, type[ActuatorFault]] = {}
 """Registered fault types by ``kind``."""
 
 
-register_fault = registrar(FAULT_TYPES, "kind", "fault")
+_register = registrar(FAULT_TYPES, "kind", "fault")
+
+
+def register_fault(cls: type[ActuatorFault]) -> type[ActuatorFault]:
+    """Class decorator: add a fault type to :data:`FAULT_TYPES` under its ``kind``.
+
+    Raises
+    ------
+    TypeError
+        Without its own ``kind``, or without an integer ``mode`` that no registered type
+        has (its code in ``fault_mode``; or a property: each fault's own), or with a
+        ``kind`` already registered.
+    """
+    mode = getattr(cls, "mode", None)
+    if isinstance(mode, property):  # each fault's own (an intermittent's: its fault's)
+        return _register(cls)
+    if not isinstance(mode, int) or isinstance(mode, bool):
+        raise TypeError(f"{cls.__name__} needs a class attribute mode: ClassVar[int] (its code)")
+    same = [k for k, c in FAULT_TYPES.items() if c.mode == mode and c is not cls]
+    if same:
+        raise TypeError(f"{cls.__name__}: mode {mode} is that of fault type {same[0]!r}")
+    return _register(cls)
+
+
 """Class decorator: add a fault type to :data:`FAULT_TYPES` under its ``kind``."""

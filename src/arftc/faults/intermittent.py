@@ -10,6 +10,7 @@ from typing import Annotated, Any, ClassVar, cast
 from pydantic import Field, TypeAdapter, ValidationError
 
 from .._fields import Finite, number
+from .._fields import reason as refusal
 from .._validation import ConfigError
 from .base import FAULT_TYPES, ActuatorEffect, ActuatorFault, register_fault
 
@@ -107,7 +108,7 @@ class Intermittent(ActuatorFault):
             if isinstance(cause, ConfigError):
                 field, reason = cause.field.removeprefix("fault."), cause.reason
             else:
-                field, reason = ".".join(map(str, err["loc"])), err["msg"]
+                field, reason = ".".join(map(str, err["loc"])), refusal(err)  # a file's words
                 if err["type"] in ("unexpected_keyword_argument", "extra_forbidden"):
                     reason = f"unknown key for type {kind!r}"
             # the wrapper's own flag governs the wrapped fault's class

@@ -169,7 +169,15 @@ class FaultSchedule:
             i += 1 + h
             k = f.actuator
             on_sum[k] = on_sum[k] + on
-            out = f.output(t, v[k], vals)
+            try:
+                out = f.output(t, v[k], vals)
+            except RuntimeError as exc:  # e.g. p[1] of a fault whose values() give one
+                why = str(exc).strip().splitlines()[-1]
+                raise ConfigError(
+                    f"faults[{self.index_of(f)}]",
+                    f"{type(f).__name__}.output failed on p, the symbols of its {h} values() "
+                    f"({why})",
+                ) from None
             shape = getattr(out, "shape", ())
             if isinstance(out, (int, float)) or tuple(shape) in ((1, 1), (1,), ()):
                 out = ca.SX(out) if not isinstance(out, (ca.SX, ca.MX)) else out

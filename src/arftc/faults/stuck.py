@@ -48,7 +48,11 @@ class StuckActuator(ActuatorFault):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        amps = tuple(float(a) for a in np.atleast_1d(np.asarray(self.amplitudes, dtype=float)))
+        try:  # (unchecked: one number is accepted for one signal)
+            amps = tuple(float(a) for a in np.atleast_1d(np.asarray(self.amplitudes, dtype=float)))
+        except (TypeError, ValueError):
+            got = self.amplitudes
+            raise ConfigError("fault.amplitudes", f"expected numbers, got {got!r}") from None
         sigs = (
             tuple(self.signals)
             if isinstance(self.signals, Sequence) and not isinstance(self.signals, str)

@@ -207,12 +207,24 @@ class ClosedLoop:
         pc = P[nb + nf : nb + nf + nc]
         ref, ref_ps = self._lifted_reference
         yr = ref.derivatives(t, rho)
+        if yr.shape != (rho + 1, 1):  # (an expression of another shape)
+            raise ConfigError(
+                "reference",
+                f"{type(self.reference).__name__}.expression must give one value, y_r(t), "
+                f"got {yr.numel() // (rho + 1)} values",
+            )
         nr = len(ref_ps)
         yr = ca.substitute(yr, ref_ps.symbols, P[nb + nf + nc : nb + nf + nc + nr])
         coeffs = P[nb + nf + nc + nr :]
         plant_ps = {k: coeffs[j] for j, k in enumerate(self._coefficients)}
         y = x[0]
         sig_names = list(e.signals)
+        if e.commands.shape != (q, 1):  # (a slice error deep inside CasADi otherwise)
+            raise ConfigError(
+                "controller",
+                f"{type(ctrl).__name__} gives {e.commands.numel()} commands for q = {q} "
+                "actuators: one command per actuator is needed",
+            )
         ctrl_fn = e.function(
             "controller",
             [e.derivative, e.u_star, e.commands, *[e.signals[k] for k in sig_names]],
@@ -266,6 +278,13 @@ class ClosedLoop:
                 "simulation.x0", f"expected {self.plant.n} finite values, got {x0.tolist()}"
             )
         yr0 = self.reference(t0, self.plant.rho)[:, 0]
+        if yr0.size != self.plant.rho + 1:
+            k = yr0.size // (self.plant.rho + 1)
+            raise ConfigError(
+                "reference",
+                f"{type(self.reference).__name__}.expression must give one value, y_r(t), "
+                f"got {k} values",
+            )
         bad = np.flatnonzero(~np.isfinite(yr0))
         if bad.size:  # (the filters start from it: the first right-hand side would blame them)
             j = int(bad[0])

@@ -251,7 +251,9 @@ class Result:
         )
 
     # -- files ------------------------------------------------------------------------
-    def save(self, path: str | Path, formats: tuple[str, ...] = DEFAULT_FORMATS) -> list[Path]:
+    def save(
+        self, path: str | Path, formats: tuple[str, ...] | str = DEFAULT_FORMATS
+    ) -> list[Path]:
         """Write the result as ``<path>.npz``, ``.mat``, ``.csv``, ``.json`` (``.h5`` for "hdf5").
 
         All open without arftc: NumPy, MATLAB/Octave (or scipy.io), any CSV reader (one
@@ -260,6 +262,7 @@ class Result:
         ``.mat`` hold the signals and the metadata, and :meth:`load` rebuilds the result
         from any of them; the ``.csv`` and ``.json`` alone cannot rebuild it.
         """
+        formats = (formats,) if isinstance(formats, str) else tuple(formats)  # "npz": one
         base = result_base(path)
         base.parent.mkdir(parents=True, exist_ok=True)
         written = []
