@@ -491,3 +491,32 @@ def test_a_key_is_described_by_the_docstring_of_the_class_that_declares_it() -> 
     assert "    c : float or sequence" in (KFilterParameters.__doc__ or "")
     assert props["r_psi"]["description"] == "Adaptation gain of psihat (>= 0; 0 freezes it)."
     assert props["type"]["description"].startswith("'ARFTC': Design constants of the ARFTC")
+
+
+def test_a_saved_result_runs_again_from_its_configuration(tmp_path):
+    """Result.config numbers actuators from 0 (the objects' convention) and files from 1:
+    read as a file it moved a fault on actuator 2 to actuator 1 and the rerun differed
+    (docs/scenarios.md, "Running a saved result again")."""
+    import numpy as np
+
+    from arftc import Result
+    from arftc.config import scenario_from_config
+    from arftc.scenarios.builtin import get_builtin
+
+    doc = scenario_to_dict(get_builtin("paper-case1-v1"))
+    doc["simulation"]["t_final"] = 2.0
+    doc["faults"] = [{"type": "loss_of_effectiveness", "actuator": 2, "onset": 1.0, "eta": 0.2}]
+    r = scenario_from_dict(doc).run()
+    r.save(tmp_path / "r", formats=("npz",))
+    saved = Result.load(tmp_path / "r.npz")
+    assert saved.config["actuators_numbered_from"] == 0
+    with pytest.raises(
+        ScenarioError, match="actuators_numbered_from: .*config.scenario_from_config"
+    ):
+        scenario_from_dict(saved.config)
+    again = scenario_from_config(saved.config)
+    assert [(f.actuator, f.kind) for f in again.faults.faults] == [(1, "loss_of_effectiveness")]
+    r2 = again.run()
+    for k, v in r.signals.items():
+        np.testing.assert_array_equal(r2[k], v, err_msg=k)
+    assert scenario_to_dict(again) == scenario_to_dict(scenario_from_dict(doc))

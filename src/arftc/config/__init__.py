@@ -17,6 +17,7 @@ from .files import (
     scenario_toml,
 )
 from .scenario import (
+    scenario_from_config,
     scenario_from_dict,
     scenario_schema,
     scenario_to_dict,
@@ -29,6 +30,7 @@ __all__ = [
     "parse_sets",
     "read_scenario_dict",
     "read_toml",
+    "scenario_from_config",
     "scenario_from_dict",
     "scenario_schema",
     "scenario_to_dict",

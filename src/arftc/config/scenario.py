@@ -15,6 +15,7 @@ inverse, every default filled in (validated without building).
 
 from __future__ import annotations
 
+import copy
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, fields
@@ -49,6 +50,7 @@ from .errors import ScenarioError, model_of, nodes, problems_of, remap, schema_o
 
 __all__ = [
     "ScenarioDoc",
+    "scenario_from_config",
     "scenario_from_dict",
     "scenario_schema",
     "scenario_to_dict",
@@ -382,6 +384,12 @@ def scenario_from_dict(d: Any, source: str = "<file>") -> Scenario:
     constructor's, then the parts' agreement) and raised in one :class:`ScenarioError`,
     named by key path.
     """
+    if isinstance(d, dict) and d.get("actuators_numbered_from") == 0:  # not a file's numbering
+        why = (
+            "is the configuration of objects (a result's, or Scenario.config()), whose actuators "
+            "are numbered from 0: read it with arftc.config.scenario_from_config"
+        )
+        raise ScenarioError(str(source), [("actuators_numbered_from", why)])
     plant = d.get("plant") if isinstance(d, dict) else None
     dims = {k: plant.get(k) for k in ("n", "q")} if isinstance(plant, dict) else {}
     ctx = {k: v for k, v in dims.items() if type(v) is int and v >= 1}  # x0 and actuators' range
@@ -423,17 +431,12 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     ]
     parts += [(f"faults[{sc.faults.index_of(f)}]", f, FAULT_TYPES) for f in sc.faults.faults]
     code = [where for where, obj, types in parts if type(obj) not in types.values()]
-    if not code:  # actuators are numbered 1..q in files
-        cfg = sc.config()
-        cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg["faults"]]
-        cfg["parameters"] = cfg["plant"].pop("parameters", {})  # a table of its own in files
-        if _on_kfilters(type(ctrl)):  # a network left out is "none" in files
-            cfg["controller"]["rbf"] = [r or "none" for r in cfg["controller"]["rbf"]]
+    if not code:
+        cfg = _in_file_conventions(sc.config())
         code = [p for p, v, _ in nodes(cfg) if isinstance(v, str) and v.startswith(PYTHON_CALLABLE)]
     if code:
         reason = "is Python code (a callable or object), which a scenario file cannot hold"
         raise ScenarioError(sc.id, [(where, reason) for where in code])
-    cfg = {k: cfg[k] for k in ScenarioDoc.model_fields if k in cfg}
     try:
         doc = ScenarioDoc.model_validate(cfg)
     except ValidationError as exc:  # e.g. an ID no file may have
@@ -442,3 +445,35 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     if not out["parameters"]:
         del out["parameters"]  # files without named coefficients stay as they were
     return out
+
+
+def _in_file_conventions(config: Mapping[str, Any]) -> dict[str, Any]:
+    """An objects' configuration (``Scenario.config()``, ``Result.config``) as a scenario
+    document: actuators numbered 1..q, ``[parameters]`` a table of its own, a network left
+    out ``"none"``, and only the keys a scenario file has."""
+    cfg = copy.deepcopy(dict(config))
+    cfg["faults"] = [{**f, "actuator": f["actuator"] + 1} for f in cfg.get("faults", [])]
+    if isinstance(cfg.get("plant"), dict):
+        cfg["parameters"] = cfg["plant"].pop("parameters", {})
+    ctrl = cfg.get("controller")
+    if isinstance(ctrl, dict) and isinstance(ctrl.get("rbf"), list):
+        ctrl["rbf"] = [r or "none" for r in ctrl["rbf"]]
+    return {k: cfg[k] for k in ScenarioDoc.model_fields if k in cfg}
+
+
+def scenario_from_config(config: Mapping[str, Any], source: str = "<config>") -> Scenario:
+    """The scenario of an objects' configuration: a result's ``Result.config`` (to run it
+    again) or ``Scenario.config()``.
+
+    Those number actuators from 0, as the objects do, and scenario files from 1: reading a
+    result's configuration with :func:`scenario_from_dict` would move every fault to the
+    actuator before its own (or refuse actuator 0).
+
+    Raises
+    ------
+    ScenarioError
+        As :func:`scenario_from_dict` (key paths of the scenario file).
+    """
+    if not isinstance(config, Mapping) or not isinstance(config.get("faults", []), list):
+        raise ScenarioError(source, [("", "expected a configuration table with a faults list")])
+    return scenario_from_dict(_in_file_conventions(config), source=source)

@@ -861,6 +861,8 @@ def default_config(loop: ClosedLoop, x0: Any, opts: SimulationOptions) -> dict[s
         "faults": loop.schedule.to_config(),
         "x0": np.asarray(x0, dtype=float).ravel().tolist(),
         "simulation": opts.to_config(),
+        # (scenario files number them from 1: arftc.config.scenario_from_config reads this)
+        "actuators_numbered_from": 0,
     }
 
 

@@ -169,7 +169,10 @@ class Result:
     status : Status
     failure : Failure or None
     config : dict
-        Full configuration of the run (JSON-serialisable).
+        Full configuration of the run (JSON-serialisable), in the objects' conventions:
+        actuators numbered from 0 (``actuators_numbered_from = 0``; scenario files number
+        them from 1). :func:`arftc.config.scenario_from_config` builds the run's scenario
+        from it, to run it again.
     seed : int or None
     version : str
         arftc version that produced it.
