@@ -268,6 +268,27 @@ def test_a_loop_that_fails_in_its_first_sample_keeps_the_initial_state():
     assert r.failure.time == 0.0 and "failed in its first sample" in r.failure.message
     assert r.t.tolist() == [0.0] and r["x"].tolist() == [[0.0, 1.0]]
     assert np.isnan(r["u"]).all()  # never computed, not zeros
+    # no sample tells when it grew: None, which files keep (a NaN was saved as "nan", and
+    # `arftc plot` of the saved run was an internal error)
+    assert r.meta["implementation"]["unstable_from"] is None
+
+
+def test_a_run_failed_in_its_first_sample_is_saved_loaded_and_plotted(tmp_path):
+    from arftc.plots import plot_run
+    from arftc.simulate.result import Result
+
+    r = _run(
+        {
+            "simulation.t_final": 1.0,
+            "implementation.sample_rate": 100.0,
+            "implementation.noise_std": 1e300,
+        }
+    )
+    r.save(tmp_path / "run", formats=("npz", "mat", "hdf5"))
+    for suffix in ("npz", "h5", "mat"):
+        back = Result.load(tmp_path / f"run.{suffix}")
+        assert back.meta == r.meta, suffix
+        plot_run(back, tmp_path / f"fig_{suffix}.png", signals=("y",))
 
 
 def test_a_sample_period_beyond_the_horizon_is_refused_and_a_cut_horizon_warned():

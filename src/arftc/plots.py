@@ -636,7 +636,7 @@ def _overlay_implementation(ax: Axes, name: str, result: Result, t: np.ndarray, 
             top = max(abs(lo), abs(hi), *(U for U in lims if U)) if np.isfinite(lo) else 1.0
             ax.set_ylim(-1.3 * top, 1.3 * top)  # the applied u in view; v may exceed it
     t_unst = info.get("unstable_from")
-    if t_unst is not None and np.isfinite(t_unst):
+    if isinstance(t_unst, (int, float)) and np.isfinite(t_unst):  # (a file's "nan": no line)
         ax.axvline(t_unst, color="#CC79A7", lw=0.7, ls="--", gid="unstable-from")
     return added
 

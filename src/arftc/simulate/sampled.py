@@ -622,7 +622,8 @@ def _simulate_sampled(
     if failure is not None and status is Status.UNSTABLE:
         t_last, blk, why = failure
         onset = _growth_onset(et, ev) if et.size else float("nan")
-        info["unstable_from"] = onset
+        # (None, as without a failure, where no sample tells it: a NaN is saved as "nan")
+        info["unstable_from"] = onset if np.isfinite(onset) else None
         growing = et >= onset
         frac = float(sa[growing].mean()) if growing.any() else 0.0
         held = float(sf[growing].mean()) if growing.any() else 0.0
