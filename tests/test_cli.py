@@ -257,3 +257,14 @@ def test_a_file_given_to_the_wrong_command_says_which_command_reads_it(
     assert res.exit_code == 2
     why = f"is {kind}, not a {COMMAND_KINDS[command]} (`arftc {reader}` reads it)"
     assert res.output.strip().splitlines() == [f"{path}: {why}"], res.output  # one line
+
+
+@pytest.mark.parametrize("cmd", ["plot", "validate", "export"])
+def test_a_path_too_long_for_the_file_system_is_bad_input(cmd, tmp_path):
+    """A file name of 300 bytes: "internal error: OSError: [Errno 36]" (exit 3) for every
+    command but run --out."""
+    long = tmp_path / ("a" * 300 + ".npz")
+    args = [cmd, str(long)] + (["--format", "csv"] if cmd == "export" else [])
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2, res.output
+    assert "File name too long" in res.output and "internal error" not in res.output

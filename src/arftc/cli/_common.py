@@ -9,6 +9,7 @@ reaches the user without ``--debug``.
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import sys
@@ -93,6 +94,10 @@ def _debug_requested(ctx: click.Context) -> bool:
     return bool(root.params.get("debug")) or os.environ.get("ARFTC_DEBUG", "") not in ("", "0")
 
 
+_USER_PATH_ERRORS = {errno.ENAMETOOLONG, errno.ELOOP}
+"""Errors of a path the user gave, wherever it is first used: bad input (exit 2)."""
+
+
 class ArftcGroup(click.Group):
     """The ``arftc`` group: maps every way of failing onto the documented exit codes."""
 
@@ -122,6 +127,10 @@ class ArftcGroup(click.Group):
             _pipe_closed()
         except ConfigError as exc:  # bad input found late: still exit 2, no traceback
             _fail(str(exc))
+        except OSError as exc:
+            if exc.errno not in _USER_PATH_ERRORS:
+                _internal(ctx, exc)
+            _fail(f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc))
         except ValueError as exc:
             from ..config import ScenarioError
 
