@@ -350,3 +350,21 @@ def test_arrays_above_the_memory_limit_are_refused_from_the_headers(fmt, tmp_pat
             Result.load(path)
     finally:
         set_limit("memory_mib", None)
+
+
+def test_foreign_truncated_and_corrupted_files_raise_the_documented_value_error(result, tmp_path):
+    """An .npz of np.savez (KeyError), a truncated .h5 (OSError) and an .npz with a flipped
+    byte (zipfile.BadZipFile) escaped ``except ValueError``, as the docstring promises."""
+    short = result.window(0.0, 1.0)
+    np.savez(tmp_path / "foreign.npz", t=short.t)
+    h5 = short.save(tmp_path / "trunc", ("hdf5",))[0]
+    h5.write_bytes(h5.read_bytes()[: h5.stat().st_size // 2])
+    npz = short.save(tmp_path / "flip", ("npz",))[0]
+    raw = bytearray(npz.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    npz.write_bytes(bytes(raw))
+    for path in (tmp_path / "foreign.npz", h5, npz):
+        with pytest.raises(ValueError, match="not a readable arftc result|is not"):
+            Result.load(path)
+    with pytest.raises(FileNotFoundError):
+        Result.load(tmp_path / "absent.npz")

@@ -348,6 +348,16 @@ class Result:
             Its arrays would not fit the ``memory_mib`` limit (from their headers).
         """
         p = result_file(path)
+        try:
+            return cls._load(p)
+        except (KeyError, OSError, zipfile.BadZipFile, EOFError) as exc:  # damaged, or foreign
+            if isinstance(exc, FileNotFoundError):
+                raise
+            what = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+            raise ValueError(f"{p}: not a readable arftc result ({what})") from None
+
+    @classmethod
+    def _load(cls, p: Path) -> Result:
         fmt = _format_of(p)
         if fmt == "npz":
             text, t, signals = _read_npz(p)
