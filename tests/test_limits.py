@@ -227,3 +227,20 @@ def test_limits_come_from_set_limit_then_environment_then_defaults(monkeypatch):
         limit("n")
     with pytest.raises(ConfigError, match="unknown limit"):
         set_limit("nope", 3)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "field"),
+    [
+        ("implementation.noise_bandwidth", 1e9, "implementation.noise_bandwidth"),
+        ("implementation.delay", 100000, "implementation.delay"),
+    ],
+)
+def test_noise_grids_and_delay_lines_are_held_to_the_memory_limit(key, value, field):
+    """noise_bandwidth = 1e9 validated ok and then asked for 298 GiB (an internal error); a
+    delay of 100000 samples (allowed) took gigabytes whatever the horizon."""
+    sets = ["--set", "implementation.sample_rate=1000", "--set", "implementation.noise_std=0.01"]
+    res = CliRunner().invoke(main, ["validate", "paper-case2-v1", *sets, "--set", f"{key}={value}"])
+    refused(res, field, "memory_mib")
+    ok = CliRunner().invoke(main, ["validate", "paper-case2-v1", *sets])
+    assert ok.exit_code == 0, ok.output

@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import Field
 
 from .._fields import CONFIG, INTEGER, Index, NonNegative, Positive, check_fields, num_or_list
-from .._limits import check_limit
+from .._limits import check_limit, memory_mib
 from .._validation import ConfigError, HorizonWarning
 
 __all__ = ["Implementation", "band_limited_noise", "sample_count"]
@@ -128,6 +128,13 @@ class Implementation:
         n = (t_final - t0) * self.sample_rate
         what = f"the samples (t_final - t0) x sample_rate = {t_final - t0:g} x {self.sample_rate:g}"
         check_limit("implementation.sample_rate", "samples", n, what)
+        if self.noise_std:  # its grid: 20 points per 1/B, and copies (white, filtered, times)
+            points = 20.0 * self.noise_bandwidth * (t_final - t0) + 800
+            what = f"the noise grid (20 x noise_bandwidth x (t_final - t0) = {points:.3g} points)"
+            memory_mib("implementation.noise_bandwidth", 40.0 * points, what)
+        if self.delay:  # measured: about 0.41 MB more per delayed sample, whatever the horizon
+            what = f"the sampled loop with a delay line of {self.delay} samples"
+            memory_mib("implementation.delay", DELAY_BYTES * self.delay, what)
         if n < 1 - 1e-9:
             why = (
                 f"its period 1/sample_rate = {self.period:g} s is longer than the horizon "
@@ -172,6 +179,11 @@ class Implementation:
     def to_config(self) -> dict[str, Any]:
         d = asdict(self)
         return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+DELAY_BYTES = 4.4e5
+"""Memory of a sampled loop per sample of ``delay`` (measured on the paper's loop at 1 kHz:
+0.28, 1.1 and 4.35 GB for delays of 0, 2000 and 10000 samples, for 2 s or 4 s alike)."""
 
 
 def band_limited_noise(
