@@ -304,3 +304,13 @@ def test_a_sample_period_beyond_the_horizon_is_refused_and_a_cut_horizon_warned(
         load_scenario(
             "paper-case2-v1", {"simulation.t_final": 1.0005, "implementation.sample_rate": 1000.0}
         )
+
+
+def test_the_plant_integrator_of_a_sampled_loop_is_recorded():
+    """dopri5 (the campaigns' default) runs CVODES between samples: the result said dopri5
+    with output bit-identical to a cvodes run, and nothing told which integrator ran."""
+    base = {"simulation.t_final": 0.2, "implementation.sample_rate": 200.0}
+    runs = {m: _run({**base, "simulation.method": m}) for m in ("dopri5", "cvodes", "rk")}
+    used = {m: r.meta["implementation"]["plant_integrator"] for m, r in runs.items()}
+    assert used == {"dopri5": "cvodes", "cvodes": "cvodes", "rk": "rk4"}
+    np.testing.assert_array_equal(runs["dopri5"].z1, runs["cvodes"].z1)

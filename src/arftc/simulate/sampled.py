@@ -16,7 +16,9 @@ under an :class:`~arftc.simulate.implementation.Implementation`. At each sample 
 4. the plant, the first-order actuator lags (solved exactly: the command is held) and the
    faults are integrated continuously over ``[t_k, t_{k+1}]`` with ``u_cmd,k`` held (ZOH),
    by fixed-step RK4 (``simulation.method = "rk"``, ``rk_substeps`` steps per sample) or by
-   CVODES; a fault onset inside an interval splits it (a breakpoint).
+   CVODES (``"cvodes"``, and ``"dopri5"``, whose lanes are the continuous loop's; the result's
+   ``meta["implementation"]["plant_integrator"]`` says which ran); a fault onset inside an
+   interval splits it (a breakpoint).
 
 Whole blocks of samples run in one CasADi call (``mapaccum``), so the loop over samples is
 not Python's. Signals are logged at the sample instants on the output grid (every
@@ -616,6 +618,7 @@ def _simulate_sampled(
         "saturated_time": (sat * h).tolist(),
         "rate_limited_samples": rate_n.tolist(),
         "unstable_from": None,
+        "plant_integrator": "rk4" if opts.method == "rk" else "cvodes",
         "noise_seed": [impl.seed] if seed is None else [impl.seed, int(seed)],
     }
     fail = None
