@@ -368,3 +368,14 @@ def test_foreign_truncated_and_corrupted_files_raise_the_documented_value_error(
             Result.load(path)
     with pytest.raises(FileNotFoundError):
         Result.load(tmp_path / "absent.npz")
+
+
+@pytest.mark.parametrize("name", ["run.hdf5", "RUN.NPZ", "run.H5"])
+def test_a_result_under_another_suffix_is_told_to_be_renamed(result, name, tmp_path):
+    """It was "no result here (expected run.hdf5.npz, ...)", as if the file were missing."""
+    src = result.window(0.0, 1.0).save(tmp_path / "run", ("npz",))[0]
+    other = tmp_path / "x" / name
+    other.parent.mkdir()
+    other.write_bytes(src.read_bytes())
+    with pytest.raises(ValueError, match=r"lower case\), not from a \.\w+ file: rename it"):
+        Result.load(other)

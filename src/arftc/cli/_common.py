@@ -377,7 +377,7 @@ def load_result_or_exit(path: str | Path, where: str | None = None) -> Result:
     (:func:`~arftc.simulate.result.result_file`); a missing, unreadable or damaged one (or a
     ``.csv`` / ``.json``, which cannot rebuild a result) exits 2 saying why, after ``where``
     (default: the path)."""
-    from ..simulate.result import Result, result_file
+    from ..simulate.result import UNREADABLE, Result, result_file
 
     label = where or clip(str(path))
     try:
@@ -388,5 +388,10 @@ def load_result_or_exit(path: str | Path, where: str | None = None) -> Result:
         return Result.load(p)
     except ConfigError as exc:  # over a resource limit: the reason names it
         _fail(f"{label}: {exc.reason}")
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except ValueError as exc:
+        said = str(exc).removeprefix(f"{p}: ")
+        if said.startswith(UNREADABLE):  # (the reader's error, already said)
+            _fail(f"{label}: {clip(said)}")
+        _fail(f"{label}: {UNREADABLE} ({type(exc).__name__}: {clip(str(exc))})")
+    except (OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         _fail(f"{label}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})")

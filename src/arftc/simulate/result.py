@@ -75,6 +75,10 @@ def _readable_names() -> str:
     return f"{', '.join(s[:-1])} or {s[-1]}"
 
 
+UNREADABLE = "not a readable arftc result"
+"""What :meth:`Result.load` says of a file it cannot read (with the reader's error)."""
+
+
 def result_file(path: str | Path) -> Path:
     """The file :meth:`Result.load` reads for ``path``.
 
@@ -89,7 +93,8 @@ def result_file(path: str | Path) -> Path:
         files that are there but cannot be read.
     ValueError
         ``path`` is a ``.csv`` or ``.json``: the message says what it lacks and which
-        formats are read (and names a readable file of the result beside it, if any).
+        formats are read (and names a readable file of the result beside it, if any); or a
+        file under another suffix (``run.hdf5``, ``RUN.NPZ``).
     """
     p, base = Path(path), result_base(path)
     readable = [result_path(base, f) for f in READABLE]
@@ -107,6 +112,11 @@ def result_file(path: str | Path) -> Path:
         return p
     if here:
         return here[0]
+    if p.is_file() and p.suffix:  # a result under another suffix (run.hdf5, RUN.NPZ)?
+        raise ValueError(
+            f"a result is read from a {_readable_names()} file (lower case), "
+            f"not from a {p.suffix} file: rename it"
+        )
     expected = f"no result here (expected {readable[0]}, {readable[1].name} or {readable[2].name})"
     partial = [result_path(base, f) for f in LACKS if result_path(base, f).is_file()]
     if not partial:
@@ -353,8 +363,7 @@ class Result:
         except (KeyError, OSError, zipfile.BadZipFile, EOFError) as exc:  # damaged, or foreign
             if isinstance(exc, FileNotFoundError):
                 raise
-            what = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
-            raise ValueError(f"{p}: not a readable arftc result ({what})") from None
+            raise ValueError(f"{p}: {UNREADABLE} ({type(exc).__name__}: {exc})") from None
 
     @classmethod
     def _load(cls, p: Path) -> Result:
