@@ -104,7 +104,7 @@ class Scenario:
         loop = ClosedLoop(self.plant, self.controller, self.reference, self.faults)
         check_run_memory(loop, self.options)
         logged_signals(loop, self.options.signals)  # a name this loop has no signal of
-        loop.initial_state(self.x0, self.options.t0)  # a reference not finite where it starts
+        loop.reference_at(self.options.t0)  # one not finite where the run starts
         return loop
 
     def config(self) -> dict[str, Any]:

@@ -277,6 +277,18 @@ class ClosedLoop:
             raise ConfigError(
                 "simulation.x0", f"expected {self.plant.n} finite values, got {x0.tolist()}"
             )
+        yr0 = self.reference_at(t0)
+        return np.concatenate([x0, self.controller.init(t0, float(x0[0]), yr0)])
+
+    def reference_at(self, t0: float) -> np.ndarray:
+        """``[y_r, ..., y_r^(rho)]`` at ``t0``, where the filters start from it.
+
+        Raises
+        ------
+        ConfigError
+            On ``reference``: an expression of more than one value, or a value that is not
+            finite there.
+        """
         yr0 = self.reference(t0, self.plant.rho)[:, 0]
         if yr0.size != self.plant.rho + 1:
             k = yr0.size // (self.plant.rho + 1)
@@ -294,7 +306,7 @@ class ClosedLoop:
                 f"{which} = {yr0[j]} at t0 = {t0:g}, where the run starts: y_r and its first "
                 f"rho = {self.plant.rho} derivatives must be finite there",
             )
-        return np.concatenate([x0, self.controller.init(t0, float(x0[0]), yr0)])
+        return yr0
 
     @cached_property
     def structure_key(self) -> str:

@@ -654,13 +654,15 @@ def _verified(
 
     After a right-hand side turned non-finite, CVODES may go on writing states that are no
     solution (``y`` pinned at ``0+`` past the edge of ``sqrt(y)``'s domain while ``y' =
-    -1.2``, for 20 ms) before it gives up. Each written interval is integrated again, from
-    its written start: the columns kept end before the first interval that fails or lands
-    away from its written end (a restart is another computation: 1e3 times the tolerances).
+    -1.2``, for 20 ms) before it gives up. Written intervals are integrated again from their
+    written start, the last first: the columns kept end with the last interval that lands on
+    its written end (a restart is another computation: within 1e3 times the tolerances).
+    What CVODES wrote before its trouble began is its own solution, so the search stops at
+    the first interval that agrees.
     """
     step = _integrator(loop, opts, (1.0,))
-    prev_t, prev_x = start, X
-    for j in range(Xs.shape[1]):
+    for j in range(Xs.shape[1] - 1, -1, -1):
+        prev_t, prev_x = (start, X) if j == 0 else (float(chunk[j - 1]), Xs[:, j - 1])
         tj = float(chunk[j])
         try:
             args: dict[int | str, Any] = {
@@ -670,11 +672,10 @@ def _verified(
             with solver_clock(prev_t, tj - prev_t):
                 xj = evaluate(step, args, ("xf",))[0].ravel()
         except RuntimeError:
-            return j
-        if not np.allclose(xj, Xs[:, j], rtol=1e3 * opts.rtol, atol=1e3 * opts.atol):
-            return j
-        prev_t, prev_x = tj, Xs[:, j]
-    return Xs.shape[1]
+            continue
+        if np.allclose(xj, Xs[:, j], rtol=1e3 * opts.rtol, atol=1e3 * opts.atol):
+            return j + 1
+    return 0
 
 
 def _solver_message(exc: RuntimeError, t0: float, scale: float) -> str:
