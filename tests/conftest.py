@@ -9,7 +9,16 @@ tests of the module stay free to balance the load.
 
 from __future__ import annotations
 
+import os
+import sys
+
 import pytest
+
+# Bytecode caches on, whatever the environment says (PYTHONDONTWRITEBYTECODE): otherwise each
+# xdist worker, and each `python -m arftc` or campaign worker a test starts, compiles the
+# package (and the rewritten test modules) again, about 1.5 s an interpreter.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 
 
 def _uses_module_fixture(item: pytest.Item) -> bool:

@@ -20,16 +20,16 @@ def private_cache(tmp_path, monkeypatch):
     CACHE.clear()
 
 
+_FAST_JIT = ("paper-case2-v1", "paper-case1-rac-v1", "gallery-redundant-q3-v1")
+
+
 @pytest.mark.parametrize(
     "sid",
     # slow: the sign sweeps (negated b: ~30 s even over 2 s, a stiff start-up; the gallery's
-    # negative gain: ~7 s) and the rho = 3 gallery plant (BDF, ~10 s)
-    [
-        pytest.param(s, marks=pytest.mark.slow)
-        if any(k in s for k in ("negb", "negative", "third-order"))
-        else s
-        for s in BUILTIN
-    ],
+    # negative gain: ~7 s), the rho = 3 gallery plant (BDF, ~10 s), and the scenarios whose
+    # loops repeat another's structure with other constants or faults (2-3 s each, a compile
+    # apiece: CI's slow set runs them); the README test command keeps one of each kind
+    [s if s in _FAST_JIT else pytest.param(s, marks=pytest.mark.slow) for s in BUILTIN],
 )
 def test_compiled_path_agrees_with_default(sid):
     """Horizon past the failures (32 s paper, 22 s gallery); 2 s for the slow sign sweeps."""
