@@ -553,6 +553,7 @@ def _tableless_store(out: Path) -> None:
     assert (out / "campaign.sqlite").stat().st_size > 0
 
 
+@pytest.mark.slow  # (two campaigns, one interrupted: ~8 s; CI's slow set)
 def test_a_store_file_without_tables_holds_no_work_and_is_made_again(tmp_path):
     spec = write_spec(tmp_path / "spec.toml", runs=1, variants="[variants.ARFTC]\n")
     spec.write_text(spec.read_text().replace("chunk_size = 1", "chunk_size = 1\ntime_limit = 0.01"))

@@ -63,6 +63,7 @@ rho = 2 / m = 1 about 0.6 s.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from arftc.controllers.arftc import ARFTC, ARFTCParameters
 from arftc.faults import FaultSchedule, LossOfEffectiveness, StuckActuator
@@ -147,6 +148,7 @@ def _check_run(loop: ClosedLoop, r, loe_actuator: int, stuck_actuator: int) -> N
     np.testing.assert_allclose(u[before], v[before])
 
 
+@pytest.mark.slow  # (a 24 s rho = 3 run with BDF at rtol 1e-8, ~5 s; CI's slow set)
 def test_rho3_tracks_sinusoid_through_loe_and_stuck_faults():
     """n = 3, rho = 3, q = 2 (m = 0, F != 0): bounded signals and good tracking after t = 5 s."""
     loop, opts = rho3_case()

@@ -203,6 +203,7 @@ def rec_params(rec: dict) -> dict:
     return json.loads(rec["params"])
 
 
+@pytest.mark.slow  # (the batched twin of the study below, ~6 s; CI's slow set)
 def test_a_forty_trial_batched_study_compiles_once_per_structure():
     """Forty trials of two draws each, batched (``method = "dopri5"``): the structure's
     lane builds (4 lanes, and 1 for the last run of a batch) and the signal function,

@@ -12,6 +12,7 @@ from arftc.scenarios.paper import paper_scenario  # noqa: E402
 from arftc.simulate.integrate import SimulationOptions  # noqa: E402
 
 
+@pytest.mark.slow  # (python-control's interconnection, ~5 s; CI's slow set)
 def test_interconnected_blocks_match_arftc():
     sc = paper_scenario(1)
     T = 1.5
