@@ -394,4 +394,4 @@ def load_result_or_exit(path: str | Path, where: str | None = None) -> Result:
             _fail(f"{label}: {clip(said)}")
         _fail(f"{label}: {UNREADABLE} ({type(exc).__name__}: {clip(str(exc))})")
     except (OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        _fail(f"{label}: not a readable arftc result ({type(exc).__name__}: {clip(str(exc))})")
+        _fail(f"{label}: {UNREADABLE} ({type(exc).__name__}: {clip(str(exc))})")

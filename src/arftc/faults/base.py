@@ -149,6 +149,3 @@ def register_fault(cls: type[ActuatorFault]) -> type[ActuatorFault]:
     if same:
         raise TypeError(f"{cls.__name__}: mode {mode} is that of fault type {same[0]!r}")
     return _register(cls)
-
-
-"""Class decorator: add a fault type to :data:`FAULT_TYPES` under its ``kind``."""

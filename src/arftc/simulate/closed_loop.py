@@ -207,12 +207,7 @@ class ClosedLoop:
         pc = P[nb + nf : nb + nf + nc]
         ref, ref_ps = self._lifted_reference
         yr = ref.derivatives(t, rho)
-        if yr.shape != (rho + 1, 1):  # (an expression of another shape)
-            raise ConfigError(
-                "reference",
-                f"{type(self.reference).__name__}.expression must give one value, y_r(t), "
-                f"got {yr.numel() // (rho + 1)} values",
-            )
+        self._one_reference_value(yr.numel(), yr.shape[1])
         nr = len(ref_ps)
         yr = ca.substitute(yr, ref_ps.symbols, P[nb + nf + nc : nb + nf + nc + nr])
         coeffs = P[nb + nf + nc + nr :]
@@ -290,13 +285,7 @@ class ClosedLoop:
             finite there.
         """
         yr0 = self.reference(t0, self.plant.rho)[:, 0]
-        if yr0.size != self.plant.rho + 1:
-            k = yr0.size // (self.plant.rho + 1)
-            raise ConfigError(
-                "reference",
-                f"{type(self.reference).__name__}.expression must give one value, y_r(t), "
-                f"got {k} values",
-            )
+        self._one_reference_value(yr0.size)
         bad = np.flatnonzero(~np.isfinite(yr0))
         if bad.size:  # (the filters start from it: the first right-hand side would blame them)
             j = int(bad[0])
@@ -307,6 +296,18 @@ class ClosedLoop:
                 f"rho = {self.plant.rho} derivatives must be finite there",
             )
         return yr0
+
+    def _one_reference_value(self, size: int, columns: int = 1) -> None:
+        """Refuse a reference whose expression is not one value: ``y_r`` and its ``rho``
+        derivatives are ``rho + 1`` values (a vector would reach the controller's ``alpha``
+        as a CasADi shape error)."""
+        rho = self.plant.rho
+        if size != rho + 1 or columns != 1:
+            raise ConfigError(
+                "reference",
+                f"{type(self.reference).__name__}.expression must give one value, y_r(t), "
+                f"got {size // (rho + 1)} values",
+            )
 
     @cached_property
     def structure_key(self) -> str:

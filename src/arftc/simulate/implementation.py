@@ -128,7 +128,8 @@ class Implementation:
         n = (t_final - t0) * self.sample_rate
         what = f"the samples (t_final - t0) x sample_rate = {t_final - t0:g} x {self.sample_rate:g}"
         check_limit("implementation.sample_rate", "samples", n, what)
-        if self.noise_std:  # its grid: 20 points per 1/B, and copies (white, filtered, times)
+        if self.noise_std:  # its grid (20 B points a second, after an 800-point warm-up),
+            # 8-byte arrays of it (white, filtered, scaled, times) and scipy's work: 40 B a point
             points = 20.0 * self.noise_bandwidth * (t_final - t0) + 800
             what = f"the noise grid (20 x noise_bandwidth x (t_final - t0) = {points:.3g} points)"
             memory_mib("implementation.noise_bandwidth", 40.0 * points, what)
