@@ -1,20 +1,15 @@
 """`arftc reproduce` end to end: the paper's claims under four protocols.
 
-The 33 s run (marked slow: about 70 s, which the README test command's 3-minute budget cannot
-carry; CI runs it with the slow set) covers every protocol (printed, default, gain-matched and
-tuned, the last from a tiny `arftc compare` output: 1 trial per controller, 2 s horizon) at a
-short horizon (33 s)
-that still contains the failure at 30 s: its files, its table, each claim's verdict per
-protocol re-derived from ``metrics.csv``, and the table cells from the saved results. Over
-33 s the post-failure windows are [30, 33] s, which hold the first RAC deviation after the
-failure but not its later burst, so the slow tests run the README's main job at its own 60 s
-horizon (with the same tiny tuned record) and assert the verdicts there.
+The README's main job at its own 60 s horizon (marked slow: about 100 s, which the README test
+command's 3-minute budget cannot carry; CI runs it with the slow set) covers every protocol
+(printed, default, gain-matched and tuned, the last from a tiny `arftc compare` output: 1 trial
+per controller, 2 s horizon): its files, its table, each claim's verdict per protocol re-derived
+from ``metrics.csv``, and the table cells from the saved results.
 
-Short runs (8 s, `default` only; in the default test command) check that the report's
-sentences follow the numbers: the
+Short runs (8 s, `default` only) check that the report's sentences follow the numbers: the
 same command with ``--set controller.c=[2.0,12.0]`` changes the numbers, and each changed
-sentence carries the new ones; the `tuned` protocol without a record is skipped, with the
-commands that produce one.
+sentence carries the new ones; a horizon shorter than the paper's is said in the report; the
+`tuned` protocol without a record is skipped, with the commands that produce one.
 """
 
 from __future__ import annotations
@@ -43,20 +38,20 @@ from arftc.simulate.result import Result
 from arftc.tune.compare import load_compare_spec, run_compare
 
 CLAIM_IDS = ("case1-tracking", "case2-stuck", "case3-disturbances")
-# (protocol, claim) -> verdicts at (33 s, 60 s); the tuned record is the tiny comparison below
+# (protocol, claim) -> verdict at the paper's 60 s; the tuned record is the tiny comparison below
 EXPECTED = {
-    ("printed", "case1-tracking"): ("does not hold", "does not hold"),
-    ("printed", "case2-stuck"): ("does not hold", "does not hold"),
-    ("printed", "case3-disturbances"): ("does not hold", "does not hold"),
-    ("default", "case1-tracking"): ("holds", "holds"),
-    ("default", "case2-stuck"): ("holds", "holds"),
-    ("default", "case3-disturbances"): ("does not hold", "does not hold"),
-    ("gain-matched", "case1-tracking"): ("holds", "holds"),
-    ("gain-matched", "case2-stuck"): ("holds", "holds"),
-    ("gain-matched", "case3-disturbances"): ("does not hold", "does not hold"),
-    ("tuned", "case1-tracking"): ("holds", "holds"),
-    ("tuned", "case2-stuck"): ("holds", "holds"),
-    ("tuned", "case3-disturbances"): ("does not hold", "does not hold"),
+    ("printed", "case1-tracking"): "does not hold",
+    ("printed", "case2-stuck"): "does not hold",
+    ("printed", "case3-disturbances"): "does not hold",
+    ("default", "case1-tracking"): "holds",
+    ("default", "case2-stuck"): "holds",
+    ("default", "case3-disturbances"): "does not hold",
+    ("gain-matched", "case1-tracking"): "holds",
+    ("gain-matched", "case2-stuck"): "holds",
+    ("gain-matched", "case3-disturbances"): "does not hold",
+    ("tuned", "case1-tracking"): "holds",
+    ("tuned", "case2-stuck"): "holds",
+    ("tuned", "case3-disturbances"): "does not hold",
 }
 
 TINY_COMPARE = """
@@ -113,14 +108,8 @@ def compare_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def repro(tmp_path_factory, compare_dir):
-    out = tmp_path_factory.mktemp("repro")
-    return _invoke(out, "--t-final", "33", "--tuned", str(compare_dir))
-
-
-@pytest.fixture(scope="module")
-def repro_60(tmp_path_factory, compare_dir):
     """The README's main job at its 60 s horizon, every protocol (tuned: the tiny record)."""
-    return _invoke(tmp_path_factory.mktemp("repro60"), "--tuned", str(compare_dir))
+    return _invoke(tmp_path_factory.mktemp("repro"), "--tuned", str(compare_dir))
 
 
 def _table(out) -> dict[tuple[str, int, str], dict[str, str]]:
@@ -201,25 +190,17 @@ def _check_claim(out, output, protocol: str, cid: str, t_final: float, expected:
     assert f"[{c['verdict']}] {protocol} {cid}: {c['statement']} {c['numbers']}" in output
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 @pytest.mark.parametrize("protocol", PROTOCOLS)
 @pytest.mark.parametrize("cid", CLAIM_IDS)
 def test_claim_verdict_follows_from_the_table(repro, protocol, cid):
-    out, output = repro
-    _check_claim(out, output, protocol, cid, 33.0, EXPECTED[(protocol, cid)][0])
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("protocol", PROTOCOLS)
-@pytest.mark.parametrize("cid", CLAIM_IDS)
-def test_paper_horizon_verdicts(repro_60, protocol, cid):
     """The paper's 60 s horizon, each claim under each protocol."""
-    out, output = repro_60
-    _check_claim(out, output, protocol, cid, 60.0, EXPECTED[(protocol, cid)][1])
+    out, output = repro
+    _check_claim(out, output, protocol, cid, 60.0, EXPECTED[(protocol, cid)])
     assert "The horizon here is" not in (out / "report.md").read_text()
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_tuned_claims_carry_the_held_out_evaluation(repro, compare_dir):
     out, _ = repro
     table = json.loads((compare_dir / "comparison.json").read_text())
@@ -234,7 +215,7 @@ def test_tuned_claims_carry_the_held_out_evaluation(repro, compare_dir):
     assert "sign-neutral" in text and "told the sign" in text
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_claim_cells_follow_from_the_saved_results(repro):
     """The table cells the claims use, recomputed from the saved NPZ results."""
     out, _ = repro
@@ -261,7 +242,7 @@ def test_claim_cells_follow_from_the_saved_results(repro):
             ), (key, metric)
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_tuned_runs_use_the_recorded_constants(repro, compare_dir):
     out, _ = repro
     best = json.loads((compare_dir / "ARFTC" / "best.json").read_text())["best"]
@@ -270,7 +251,7 @@ def test_tuned_runs_use_the_recorded_constants(repro, compare_dir):
     assert f"{best['controller.c[0]']}" in text  # the tuned c1 is in the run's configuration
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_case3_explanation_numbers_come_from_the_runs(repro):
     out, _ = repro
     text = (out / "report.md").read_text()
@@ -281,14 +262,14 @@ def test_case3_explanation_numbers_come_from_the_runs(repro):
             r"at t = ([0-9.]+) s in Case 3",
             text,
         )
-        assert m, f"claim 3 does not hold at 33 s under {protocol}: its explanation is there"
+        assert m, f"claim 3 does not hold under {protocol}: its explanation is there"
         r = Result.load(out / "results" / f"{table[(protocol, 3, 'RAC')]['scenario']}.npz")
         after = r.t >= 30.0
         i = int(np.argmax(np.abs(r.z1[after])))
         assert m.group(1) == f"{abs(r.z1[after][i]):.3f}" and m.group(2) == f"{r.t[after][i]:.1f}"
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_diagnostics_numbers_come_from_the_runs(repro):
     """rms(f1 - W1hat' phi) after t = 20 s and the step-1 gains, recomputed from the NPZ."""
     out, _ = repro
@@ -381,24 +362,18 @@ def _check_table(out, protocols) -> None:
     assert len(md) == 2 + 6 * len(protocols)
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_every_file_exists(repro):
+    """Every protocol: 24 runs, figures of each."""
     _check_files(repro[0], PROTOCOLS)
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_metrics_table_has_one_row_per_protocol_case_and_controller(repro):
     _check_table(repro[0], PROTOCOLS)
 
 
-@pytest.mark.slow
-def test_main_job_writes_every_file_and_the_full_table(repro_60):
-    """Every protocol: 24 runs, figures of each, the 24-row table."""
-    _check_files(repro_60[0], PROTOCOLS)
-    _check_table(repro_60[0], PROTOCOLS)
-
-
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_report_embeds_figures_and_states_claims(repro):
     out, output = repro
     text = (out / "report.md").read_text()
@@ -407,7 +382,6 @@ def test_report_embeds_figures_and_states_claims(repro):
     assert "figures/diag_case2_tuned.png" in text
     assert text.count("Criterion:") == 3
     assert "Fairness rule" in text and "claims.json" in text
-    assert "The horizon here is 33 s" in text
     assert sum(f"] {p} {cid}: " in output for cid in CLAIM_IDS for p in PROTOCOLS) == 12
     for p in ("printed", "default", "gain-matched"):
         assert PRESET_LABELS[p] in text  # each constant set named for what it is
@@ -419,14 +393,14 @@ FIXED_PHRASES = ("l ~ 150", "|z1| ~ 2", "10^3-10^4", "roughly 17-23", "holds for
                  "are of the same size", "re-adaptation of rhohat")  # fmt: skip
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_no_fixed_narrative(repro):
     text = (repro[0] / "report.md").read_text()
     for phrase in FIXED_PHRASES:
         assert phrase not in text, phrase
 
 
-@pytest.mark.slow  # the 33 s four-protocol reproduction (~70 s): CI's slow set
+@pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_figures_have_the_stated_size(repro):
     out, _ = repro
     for name, width in (
@@ -497,6 +471,7 @@ def test_report_text_follows_the_numbers(short_pair):
         # claim 1 with this run's numbers; claims 2 and 3 need the failure (t = 30 s)
         v = float(row[("default", 1, "ARFTC")]["max_z1_settled"])
         assert f"ARFTC max|z1| = {v:.4f}" in _line(text, "    - `default`: **Holds.**")
+        assert "The horizon here is 8 s, shorter than the paper's 60 s" in text
         doc = json.loads((out / "claims.json").read_text())
         assert doc["verdicts"]["case2-stuck"]["default"] == "not evaluated"
         assert doc["verdicts"]["case1-tracking"]["tuned"] == "skipped"
