@@ -87,17 +87,20 @@ def test_python_example_runs(path, monkeypatch, tmp_path):
 
 @pytest.mark.parametrize("path", TOML_EXAMPLES, ids=lambda p: p.name)
 def test_toml_example_runs(path, tmp_path):
-    """Each examples/*.toml is valid and runs: a scenario file for a short horizon,
-    a campaign spec for one draw, a tuning or comparison file for one trial at 2 s."""
+    """Each examples/*.toml is valid and runs: a scenario file for a short horizon, a campaign
+    spec for one draw at 2 s, a tuning or comparison file for one trial at 2 s."""
     text = path.read_text()
     runner = CliRunner()
-    short = ["--set", "simulation.t_final=2", "--no-progress", "--out", str(tmp_path / "t")]
+    # the compiled path is test_jit's; at 2 s its C compilations would be most of the time
+    short = ["--set", "simulation.t_final=2", "--set", "simulation.jit=false", "--no-progress"]
+    short += ["--out", str(tmp_path / "t")]
     # a wrong-signed start of the Nussbaum gain (a drawn k0, or -b) stops at a small budget
     cheap = ["--set", "simulation.max_steps=3000", "--set", "simulation.max_num_steps=3000"]
     if re.search(r"^\[campaign\]", text, flags=re.M):
         res = runner.invoke(
             main,
             ["campaign", str(path), "--runs", "1", "--workers", "1", "--no-progress"]
+            + ["--set", "simulation.t_final=2", "--set", "simulation.jit=false"]
             + ["--out", str(tmp_path / "c")],
         )
     elif re.search(r"^\[tune\]", text, flags=re.M):

@@ -27,8 +27,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.special import log_ndtr, ndtri_exp
-from scipy.stats import norm, truncnorm
 
 from .._fields import number
 from ..expressions import ExpressionError, parse
@@ -164,6 +162,8 @@ class Distribution:
             span = math.log(hi) - math.log(lo)
             return 1.0 if x <= lo else 0.0 if x > hi else (math.log(hi) - math.log(x)) / span
         if k in ("normal", "truncnormal"):
+            from scipy.stats import norm, truncnorm  # here: 0.7 s of every CLI start otherwise
+
             assert self.mean is not None and self.std is not None
             z = (x - self.mean) / self.std
             if k == "normal":
@@ -189,6 +189,8 @@ class Distribution:
         its per-call overhead of ~0.2 ms): far in a tail both bounds' CDFs underflow, their
         logs do not, so such a window is drawn from its density, not pinned to a bound.
         """
+        from scipy.special import log_ndtr, ndtri_exp
+
         assert self.mean is not None and self.std is not None
         lo, hi = self._standard_bounds()
         flip = lo > 0  # work in the lower tail, where log_ndtr keeps its precision
