@@ -65,6 +65,12 @@ probe
     variants (ARFTC, RAC): ``load_spec`` builds and checks each variant's scenario for
     every grid value before any run. With the build memo (a fresh one) and without it
     (``BUILDS.disabled()``); ms per grid cell and the ratio, in the same run.
+stepwise
+    The step-wise API of a real loop (``arftc.realtime``) on Case 2 at 1 kHz: microseconds per
+    ``StepwiseController.step`` (buffered calls, then also ``jit=True``) and per
+    ``SampledPlant.advance``, against the baseline of the same run: the controller's RK4 step
+    and commands called as plain ``casadi.Function`` calls (NumPy in, DM out), as before the
+    buffers. Medians of 5 blocks of 1,000 steps from one state.
 breakdown
     Where a library run spends its time: the integration alone (CVODES on ``loop.rhs``,
     with its step and RHS-evaluation counts), the signal logging, the cost of one RHS
@@ -127,7 +133,8 @@ TIGHT: Tolerances = {"rtol": 1e-10, "atol": 1e-12}
 ONSET = 30.0
 CAMPAIGN_BUDGET = 20.0
 SECTIONS = (
-    "single", "startup", "campaign", "memory", "costmodel", "batch", "tuning", "probe", "breakdown"
+    "single", "startup", "campaign", "memory", "costmodel", "batch", "tuning", "probe", "stepwise",
+    "breakdown",
 )  # fmt: skip
 TARGETS = {
     "library_vs_numpy": 50.0,
@@ -658,6 +665,59 @@ def bench_probe(values: int) -> dict[str, Any]:
     return out
 
 
+def bench_stepwise(blocks: int = 5, steps: int = 1000) -> dict[str, Any]:
+    """Microseconds per sample of the step-wise API, buffered and compiled, against plain calls."""
+    from arftc.realtime import SampledPlant, StepwiseController
+
+    sc = paper_scenario(2)
+
+    def per_step(fn) -> float:
+        fn()  # warm-up
+        times = []
+        for _ in range(blocks):
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                fn()
+            times.append(time.perf_counter() - t0)
+        return 1e6 * statistics.median(times) / steps
+
+    out: dict[str, Any] = {}
+    for jit in (False, True):
+        ctl = StepwiseController(sc.controller, sc.reference, jit=jit)
+        ctl.reset(0.0, float(sc.x0[0]))
+        s0 = ctl.state.copy()
+
+        def step(ctl=ctl, s0=s0) -> None:
+            ctl.state, ctl.t, ctl.y = s0, 0.0, float(sc.x0[0])
+            ctl.step(1e-3, float(sc.x0[0]))
+
+        out["step_jit_us" if jit else "step_us"] = per_step(step)
+    d = ctl._disc
+    pc, pr = ctl._pc, ctl._pr
+
+    def plain() -> None:  # the baseline: the same two functions, called plainly
+        s = np.asarray(d.rk4(0.0, 1e-3, s0, float(sc.x0[0]), float(sc.x0[0]), pc, pr)).ravel()
+        np.asarray(d.command(1e-3, float(sc.x0[0]), s, pc, pr)[0]).ravel()
+
+    out["step_plain_us"] = per_step(plain)
+    plant = SampledPlant(sc.plant, sc.faults, sc.x0)
+    v, x0 = np.ones(sc.plant.q), plant.x.copy()
+
+    def advance() -> None:
+        plant.x, plant.t = x0, 0.0
+        plant.advance(1e-3, v)
+
+    out["plant_advance_us"] = per_step(advance)
+    out["plain_over_buffered"] = out["step_plain_us"] / out["step_us"]
+    out["plain_over_jit"] = out["step_plain_us"] / out["step_jit_us"]
+    log(
+        f"  step {out['step_us']:.0f} us buffered, {out['step_jit_us']:.0f} us compiled, "
+        f"{out['step_plain_us']:.0f} us as plain calls ({out['plain_over_buffered']:.2f}x, "
+        f"{out['plain_over_jit']:.2f}x); plant advance {out['plant_advance_us']:.0f} us"
+    )
+    return out
+
+
 def bench_breakdown() -> dict[str, Any]:
     import casadi as ca
 
@@ -975,6 +1035,9 @@ def main(argv: list[str] | None = None) -> int:
     if "probe" in sections:
         log("probe")
         res["probe"] = bench_probe(50 if a.quick else 200)
+    if "stepwise" in sections:
+        log("stepwise")
+        res["stepwise"] = bench_stepwise()
     if "breakdown" in sections:
         log("breakdown")
         res["breakdown"] = bench_breakdown()

@@ -157,14 +157,30 @@ def test_sampled_plant_keeps_its_state_when_the_integrator_fails_past_a_breakpoi
     kept = (plant.x.copy(), plant.t)
     step, calls = plant._step, []
 
-    def failing(**kw):
-        calls.append(kw)
+    def failing(*args):
+        calls.append(args)
         if len(calls) == 2:
             raise RuntimeError("CVode returned CV_CONV_FAILURE")
-        return step(**kw)
+        return step(*args)
 
     plant._step = failing
     with pytest.raises(RuntimeError, match="CV_CONV_FAILURE"):
         plant.advance(30.01, v)
     assert len(calls) == 2  # [29.99, 30] integrated, then [30, 30.01] failed
     assert np.array_equal(plant.x, kept[0]) and plant.t == kept[1]
+
+
+def test_compiled_steps_give_the_same_commands():
+    """``jit=True``: the compiled step and commands round like the CasADi VM (no FMA)."""
+    sc = paper_scenario(1, controller="RAC")
+    plain = StepwiseController(sc.controller, sc.reference)
+    fast = StepwiseController(sc.controller, sc.reference, jit=True)
+    plant = SampledPlant(sc.plant, sc.faults, sc.x0)
+    v = plain.reset(0.0, plant.y)
+    assert np.array_equal(v, fast.reset(0.0, plant.y))
+    for k in range(1, 201):
+        t = k * 1e-3
+        y = plant.advance(t, v)
+        v = plain.step(t, y)
+        np.testing.assert_allclose(fast.step(t, y), v, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast.state, plain.state, rtol=1e-12, atol=1e-12)

@@ -12,6 +12,7 @@ faults and disturbances exactly between samples, with fault onsets as breakpoint
 
 from __future__ import annotations
 
+import hashlib
 from typing import Any
 
 import casadi as ca
@@ -19,9 +20,11 @@ import numpy as np
 
 from ._validation import ConfigError
 from .controllers.base import Controller
+from .core.buffered import Buffered
 from .faults import FaultSchedule
 from .plant import Plant
 from .reference import Reference
+from .simulate.integrate import compile_function
 from .simulate.sampled import ControllerStep
 
 __all__ = ["SampledPlant", "StepwiseController"]
@@ -45,6 +48,9 @@ class StepwiseController:
         ``y`` between two samples in the discretisation (see
         :class:`~arftc.simulate.sampled.ControllerStep`, which this class and the sampled-loop
         simulator, ``[implementation] sample_rate``, share).
+    jit : bool
+        Compile the step and the commands to C (a few seconds once; cached on disk like the
+        simulator's ``jit``): a sample then costs about 20 us of controller instead of 100 us.
 
     Examples
     --------
@@ -62,6 +68,7 @@ class StepwiseController:
         substeps: int = 1,
         max_step: float = 2e-3,
         hold: str = "linear",
+        jit: bool = False,
     ) -> None:
         if substeps < 1:
             raise ConfigError("stepwise.substeps", "must be >= 1")
@@ -75,6 +82,11 @@ class StepwiseController:
         self._disc = ControllerStep(controller, reference, hold)
         p = self._disc.param_values
         self._pc, self._pr = p[: self._disc.n_pc], p[self._disc.n_pc :]
+        rk4, command = self._disc.rk4, self._disc.command
+        if jit:
+            rk4, command = (compile_function(f, _structure_key(f)) for f in (rk4, command))
+        # called through bound buffers: a plain call's conversions cost more than the step
+        self._rk4, self._command = Buffered(rk4), Buffered(command)
         self.layout = controller.layout()
         self.state: np.ndarray | None = None
         self.t: float | None = None
@@ -116,8 +128,8 @@ class StepwiseController:
         n = max(self.substeps, int(np.ceil(dt / self.max_step))) if dt > 0 else 0
         s = self.state
         if n:
-            p = self._disc.param_values
-            s = np.asarray(self._disc.advance(self.t, dt, s, self.y, float(y), n, p)).ravel()
+            p, rk4 = self._disc.param_values, lambda *a: self._rk4(*a)[0]
+            s = self._disc.advance(self.t, dt, s, self.y, float(y), n, p, rk4)
         self.state, self.t, self.y = s, float(t), float(y)
         return self.commands()
 
@@ -125,8 +137,8 @@ class StepwiseController:
         """Commands ``v_k = u*/beta_k(y)`` at the current sample."""
         if self.state is None or self.t is None or self.y is None:
             raise RuntimeError("no sample yet: call reset(t0, y0) or step(t, y) first")
-        v, _ = self._disc.command(self.t, self.y, self.state, self._pc, self._pr)
-        return np.asarray(v).ravel()
+        v, _ = self._command(self.t, self.y, self.state, self._pc, self._pr)
+        return v
 
     def estimates(self) -> dict[str, np.ndarray]:
         """The controller's named state blocks at the current sample."""
@@ -168,7 +180,7 @@ class SampledPlant:
         u = self.faults.actuator_outputs(t, v, pf)
         ode = h * plant.dynamics(t, x, u)
         p = ca.vertcat(t0s, h, v, pf)
-        self._step = ca.integrator(
+        integrator = ca.integrator(
             "plant",
             "cvodes",
             {"x": x, "p": p, "t": tau, "ode": ode},
@@ -181,7 +193,10 @@ class SampledPlant:
                 "nonlinear_solver_iteration": "functional",
             },
         )
-        self._u = ca.Function("u", [t0s, v, pf], [self.faults.actuator_outputs(t0s, v, pf)])
+        self._u = Buffered(
+            ca.Function("u", [t0s, v, pf], [self.faults.actuator_outputs(t0s, v, pf)])
+        )
+        self._step = Buffered(integrator)  # (x0, z0, p) -> (xf, ...)
         self.x = np.asarray(x0, dtype=float).ravel()
         self.t = float(t0)
 
@@ -212,15 +227,13 @@ class SampledPlant:
             if b - a <= 1e-12 * max(1.0, abs(b)):
                 continue  # a breakpoint within rounding of the sample time
             pf = self.faults.parameters(0.5 * (a + b))
-            x = np.asarray(self._step(x0=x, p=np.concatenate([[a, b - a], v, pf]))["xf"]).ravel()
+            x = self._step(x, (), np.concatenate([[a, b - a], v, pf]))[0]
         self.x, self.t = x, float(t_next)
         return self.y
 
     def actuator_outputs(self, v: Any) -> np.ndarray:
         """The actual ``u_k`` the actuators deliver now for commands ``v``."""
-        return np.asarray(
-            self._u(self.t, self._commands(v), self.faults.parameters(self.t))
-        ).ravel()
+        return self._u(self.t, self._commands(v), self.faults.parameters(self.t))[0]
 
     def _commands(self, v: Any) -> np.ndarray:
         """``v`` as a float q-vector; a ValueError naming ``v`` if it has another length."""
@@ -230,6 +243,11 @@ class SampledPlant:
                 f"commands v must have q = {self.plant.q} entries (one per actuator), got {v.size}"
             )
         return v
+
+
+def _structure_key(fn: ca.Function) -> str:
+    """The disk-cache key of a compiled step: the hash of the function itself."""
+    return hashlib.sha256(fn.serialize().encode()).hexdigest()[:20]
 
 
 def _check_sample(t: float, y: float, t_name: str, y_name: str) -> None:

@@ -59,15 +59,23 @@ class Reference:
 
     def __call__(self, t: Any, order: int = 0) -> np.ndarray:
         """Numeric ``y_r^(j)(t)``, j = 0..order, shape (order + 1, len(t))."""
-        fn = NUMERIC.get("reference", (self, int(order)), lambda: self._numeric(int(order)))
+        fn = self.numeric(order)
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         if tt.size == 1:  # a real loop's one sample: no mapped function to build
             return np.array(fn(tt[0])).reshape(-1, 1)
         return np.array(fn.map(tt.size)(tt.reshape(1, -1)))
 
-    def _numeric(self, order: int) -> ca.Function:
-        ts = ca.SX.sym("t")
-        return ca.Function("yr", [ts], [self.derivatives(ts, order)])
+    def numeric(self, order: int = 0) -> ca.Function:
+        """``t -> [y_r, ..., y_r^(order)]`` as a CasADi function (memoised by value), for
+        callers that evaluate it many times (wrap it in :class:`~arftc.core.buffered.Buffered`
+        for the least overhead a call)."""
+        order = int(order)
+
+        def build() -> ca.Function:
+            ts = ca.SX.sym("t")
+            return ca.Function("yr", [ts], [self.derivatives(ts, order)])
+
+        return NUMERIC.get("reference", (self, order), build)
 
     def to_config(self) -> dict[str, Any]:
         return {"type": self.kind, **config_of(self)}

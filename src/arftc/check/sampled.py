@@ -218,17 +218,21 @@ def analyse_sampled(
 
 
 def stepwise_run(
-    scenario: Any, h: float, t_end: float, *, threshold: float | None = None
+    scenario: Any, h: float, t_end: float, *, threshold: float | None = None, jit: bool = False
 ) -> dict[str, Any]:
-    """Close the loop with :mod:`arftc.realtime` at sample period ``h`` up to ``t_end``.
+    """Close the loop with :mod:`arftc.realtime` at sample period ``h`` up to ``t_end``
+    (``jit``: the controller's step compiled, see
+    :class:`~arftc.realtime.StepwiseController`).
 
     Diverged: a non-finite or exploding sample, or ``|y - y_r|`` beyond ``threshold``
     (default: 1 + 10 x the continuous run's largest ``|z_1|`` is up to the caller; here 5).
     """
+    from ..core.buffered import Buffered
     from ..realtime import SampledPlant, StepwiseController
 
     thr = 5.0 if threshold is None else threshold
-    ctl = StepwiseController(scenario.controller, scenario.reference)
+    ctl = StepwiseController(scenario.controller, scenario.reference, jit=jit)
+    y_r = Buffered(scenario.reference.numeric(0))
     plant = SampledPlant(scenario.plant, scenario.faults, scenario.x0)
     t0 = scenario.options.t0 if hasattr(scenario.options, "t0") else 0.0
     v = ctl.reset(t0, plant.y)
@@ -238,7 +242,7 @@ def stepwise_run(
         tk = t0 + k * h
         try:
             y = plant.advance(tk, v)
-            z1 = abs(y - float(scenario.reference(tk, 0)[0, 0]))
+            z1 = abs(y - float(y_r(tk)[0][0]))
             worst = max(worst, z1)
             if not np.isfinite(y) or z1 > thr:
                 return {"h": h, "diverged": True, "t": tk, "max_abs_z1": worst}

@@ -116,8 +116,12 @@ class ControllerStep:
         v, ustar = out(tm, y, yr_of(tm, prm), s, pc)
         self.command = ca.Function("command", [tm, y, s, pc, prm], [v, ustar])
 
-    def advance(self, t: Any, h: Any, s: Any, y_a: Any, y_b: Any, n: int, p: Any) -> Any:
-        """``n`` RK4 steps from ``t`` over ``h`` (symbolic or numeric), ``y`` per :attr:`hold`."""
+    def advance(
+        self, t: Any, h: Any, s: Any, y_a: Any, y_b: Any, n: int, p: Any, rk4: Any = None
+    ) -> Any:
+        """``n`` RK4 steps from ``t`` over ``h`` (symbolic or numeric), ``y`` per :attr:`hold`;
+        ``rk4`` replaces :attr:`rk4` (a compiled or buffered copy of it, same arguments)."""
+        rk4 = self.rk4 if rk4 is None else rk4
         pc, pr = p[: self.n_pc], p[self.n_pc :]
         for j in range(n):
             a, b = j / n, (j + 1) / n
@@ -125,7 +129,7 @@ class ControllerStep:
                 ja = jb = y_a
             else:
                 ja, jb = y_a + a * (y_b - y_a), y_a + b * (y_b - y_a)
-            s = self.rk4(t + a * h, h / n, s, ja, jb, pc, pr)
+            s = rk4(t + a * h, h / n, s, ja, jb, pc, pr)
         return s
 
 
