@@ -685,6 +685,7 @@ def bench_stepwise(blocks: int = 5, steps: int = 1000) -> dict[str, Any]:
     for jit in (False, True):
         ctl = StepwiseController(sc.controller, sc.reference, jit=jit)
         ctl.reset(0.0, float(sc.x0[0]))
+        assert ctl.state is not None
         s0 = ctl.state.copy()
 
         def step(ctl=ctl, s0=s0) -> None:
