@@ -64,6 +64,9 @@ seed = 2
 "simulation.t_final" = 2.0
 "simulation.dt" = 0.02
 "faults[0].onset" = 1.0
+# ARFTC's sign-neutral twin (-b) has a stiff start-up: a small step budget ends it early
+"simulation.max_steps" = 3000
+"simulation.max_num_steps" = 3000
 [train]
 seed = 1
 runs = 1
