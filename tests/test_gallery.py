@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -10,12 +12,14 @@ from arftc.scenarios.gallery import GALLERY
 
 @pytest.mark.parametrize(
     "sid",
-    # the negative-gain twin runs ~30 s (the Nussbaum gain's sign sweep): slow
+    # the negative-gain twin runs ~40 s (the Nussbaum gain's sign sweep), 20 s compiled: slow
     [pytest.param(s, marks=pytest.mark.slow) if "negative" in s else s for s in GALLERY],
 )
 def test_gallery_scenario_meets_its_bound(sid):
     sc = GALLERY[sid]()
     assert sc.id == sid
+    if "negative" in sid:  # compiled (test_jit checks that path agrees): the same max |z1|
+        sc = replace(sc, options=replace(sc.options, jit=True))
     r = sc.run()
     assert r.ok, r.failure
     assert r.t[-1] == pytest.approx(sc.options.t_final)
