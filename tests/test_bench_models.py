@@ -20,12 +20,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("control", minversion="0.10")
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench import control_models as cm  # noqa: E402
 from bench import reference_numpy as ref  # noqa: E402
+from tests.optional import requires  # noqa: E402
+
+pytestmark = requires("control", minversion="0.10")
+
+
+@pytest.fixture(scope="module")
+def cm():
+    """``bench/control_models.py`` (imports python-control: here, not at collection)."""
+    from bench import control_models
+
+    return control_models
+
 
 T_FINAL = 35.0
 CASE = 2
@@ -49,7 +58,7 @@ def _states(seed: int, count: int = 6) -> list[tuple[float, np.ndarray]]:
 
 @pytest.mark.parametrize("case", (1, 2, 3))
 @pytest.mark.parametrize("stuck", (None, False, True))
-def test_rhs_equals_reference(case: int, stuck: bool | None) -> None:
+def test_rhs_equals_reference(case: int, stuck: bool | None, cm) -> None:
     models = [cm.closed_loop_nlsys(case), cm.interconnected(case)]
     for sys_ in models:
         sys_._update_params({"stuck": stuck})  # what input_output_response(params=...) does
@@ -59,7 +68,7 @@ def test_rhs_equals_reference(case: int, stuck: bool | None) -> None:
             np.testing.assert_array_equal(sys_._rhs(t, X, np.zeros(0)), want, err_msg=sys_.name)
 
 
-def test_interconnect_structure() -> None:
+def test_interconnect_structure(cm) -> None:
     sys_ = cm.interconnected(CASE)
     assert sys_.nstates == ref.N_STATE
     assert sys_.ninputs == 0
@@ -73,7 +82,7 @@ def test_interconnect_structure() -> None:
 @pytest.mark.parametrize(
     ("model", "fault"), [("nlsys", "time"), ("nlsys", "split"), ("interconnect", "time")]
 )
-def test_trajectory_matches_reference(model: str, fault: str, reference_run) -> None:
+def test_trajectory_matches_reference(model: str, fault: str, reference_run, cm) -> None:
     t_ref, X_ref = reference_run
     t, y, X = cm.simulate(model, CASE, T_FINAL, fault=fault)
     np.testing.assert_array_equal(t, t_ref)

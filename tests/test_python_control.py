@@ -5,15 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-control = pytest.importorskip("control")
+from arftc.scenarios.paper import paper_scenario
+from arftc.simulate.integrate import SimulationOptions
+from tests.optional import requires
 
-from arftc.interop.python_control import controller_system, plant_system  # noqa: E402
-from arftc.scenarios.paper import paper_scenario  # noqa: E402
-from arftc.simulate.integrate import SimulationOptions  # noqa: E402
+pytestmark = requires("control", dist="control")
 
 
 @pytest.mark.slow  # (python-control's interconnection, ~5 s; CI's slow set)
 def test_interconnected_blocks_match_arftc():
+    import control
+
+    from arftc.interop.python_control import controller_system, plant_system
+
     sc = paper_scenario(1)
     T = 1.5
     ref = sc.run(options=SimulationOptions(t_final=T, dt=0.01))
