@@ -63,6 +63,17 @@ def test_gamma_F_bounds_L_inverse_F_L_for_every_l():
     np.testing.assert_allclose(gamma_F_values(pF, 2, ys), np.abs(ys), atol=1e-15)
 
 
+def test_gamma_F_is_the_spectral_norm_of_abs_F_at_each_point():
+    """The grid's one stacked SVD is the per-point || |F(y)| ||_2, for a non-symmetric F
+    (lower triangular, eq. 12)."""
+    F = [["0", "0", "0"], ["0", "1 - y^2", "0"], ["0", "y^3", "sin(y) - 1"]]
+    plant = Plant(n=3, rho=2, q=1, b=[[1.0], [1.0]], F=F)
+    ys = np.linspace(-2.0, 2.0, 41)
+    Ffn = plant.F.numeric
+    want = [np.linalg.norm(np.abs(np.asarray(Ffn(y), dtype=float).reshape(3, 3)), 2) for y in ys]
+    np.testing.assert_allclose(gamma_F_values(plant.F, 3, ys), want, rtol=1e-14, atol=0)
+
+
 def _dg(gamma, kappa=0.5, law="bounded"):
     return check_dynamic_gain(
         paper_plant(2).known, (1.0, 1.0), DynamicGain(law, kappa, gamma, 1.0), (-4.0, 4.0)

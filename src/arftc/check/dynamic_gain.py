@@ -84,11 +84,9 @@ def _grid_fn(expr_of_y: Any, shape: tuple[int, int]) -> Any:
 def gamma_F_values(F: Any, n: int, ys: np.ndarray) -> np.ndarray:
     """``|| |F(y)| ||_2`` at each ``y`` (a valid ``gamma_F`` for every ``l >= 1``, eq. 21)."""
     vals = _grid_fn(F, (n, n))(ys)  # (n*n, len(ys)), column-major entries
-    out = np.empty(len(ys))
-    for j in range(len(ys)):
-        M = np.abs(vals[:, j].reshape(n, n, order="F"))
-        out[j] = np.linalg.norm(M, 2)
-    return out
+    # one stacked SVD for the whole grid; entry (j, r, c) is F(ys[j])[r, c]
+    stack = np.abs(vals.T.reshape(len(ys), n, n).transpose(0, 2, 1))
+    return np.linalg.norm(stack, 2, axis=(1, 2))
 
 
 def _symbolic_gamma_F(F: Any, n: int) -> str | None:
