@@ -694,6 +694,7 @@ def test_worker_killed_every_time_is_recorded(reference, tmp_path):
     assert all(r["status"] == "ok" for r in rows if r["run_id"] != 2)
 
 
+@pytest.mark.slow  # a local Dask cluster and its workers (~7 s): CI's slow set
 def test_dask_gives_the_same_store(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec_file, ref = reference

@@ -49,6 +49,7 @@ def test_compiled_path_agrees_with_default(sid):
         assert np.max(np.abs(a[name] - b[name])) <= 1e-6 * scale, name
 
 
+@pytest.mark.slow  # four compilations (~8 s): CI's slow set
 def test_second_run_does_not_recompile():
     sc = get_builtin("paper-case2-v1")
     opts = replace(sc.options, t_final=2.0, jit=True)
@@ -65,6 +66,7 @@ def test_second_run_does_not_recompile():
     assert cache_info()["jit_compiled"] == mid
 
 
+@pytest.mark.slow  # forty trials and their compilations (~7 s): CI's slow set
 def test_a_forty_trial_study_compiles_once_per_structure():
     """Forty distinct sets of design constants and references: one compile of the structure."""
     from arftc import Sinusoid
@@ -128,6 +130,7 @@ def test_a_baseline_study_compiles_once_per_structure(ctype, space):
     assert len(finals) == 8  # every set of constants reached the compiled code
 
 
+@pytest.mark.slow  # a campaign of compiled runs (~5 s each): CI's slow set
 @pytest.mark.parametrize("method", ["cvodes", "dopri5"])
 def test_a_campaign_drawing_plant_coefficients_compiles_once(tmp_path, method):
     """Six draws of the named coefficients of the plant ([parameters]), of its unknown f and

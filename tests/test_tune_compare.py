@@ -90,6 +90,7 @@ def test_the_example_gives_every_controller_the_same_budget_and_draws():
     assert r.doc["set"]["controller.type"] == "RAC"
 
 
+@pytest.mark.slow  # two tuning studies and their held-out runs (~9 s): CI's slow set
 def test_compare_writes_a_table_from_the_studies(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text(SPEC)
