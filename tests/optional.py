@@ -13,16 +13,15 @@ import pytest
 from packaging.version import Version
 
 
-def requires(
-    module: str, minversion: str | None = None, dist: str | None = None
-) -> pytest.MarkDecorator:
-    """A ``skipif`` mark: ``module`` missing, or its distribution older than ``minversion``."""
+def requires(module: str, minversion: str | None = None) -> pytest.MarkDecorator:
+    """A ``skipif`` mark: ``module`` missing, or its distribution (of the same name) older
+    than ``minversion``."""
     reason = f"{module}{f' >= {minversion}' if minversion else ''} is not installed"
     if importlib.util.find_spec(module) is None:
         return pytest.mark.skipif(True, reason=reason)
     if minversion is not None:
         try:
-            have = Version(importlib.metadata.version(dist or module))
+            have = Version(importlib.metadata.version(module))
         except importlib.metadata.PackageNotFoundError:
             return pytest.mark.skipif(True, reason=reason)
         return pytest.mark.skipif(have < Version(minversion), reason=reason)

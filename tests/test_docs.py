@@ -91,17 +91,14 @@ def test_toml_example_runs(path, tmp_path):
     spec for one draw at 2 s, a tuning or comparison file for one trial at 2 s."""
     text = path.read_text()
     runner = CliRunner()
-    # the compiled path is test_jit's; at 2 s its C compilations would be most of the time
-    short = ["--set", "simulation.t_final=2", "--set", "simulation.jit=false", "--no-progress"]
-    short += ["--out", str(tmp_path / "t")]
+    short = ["--set", "simulation.t_final=2", "--no-progress", "--out", str(tmp_path / "t")]
     # a wrong-signed start of the Nussbaum gain (a drawn k0, or -b) stops at a small budget
     cheap = ["--set", "simulation.max_steps=3000", "--set", "simulation.max_num_steps=3000"]
     if re.search(r"^\[campaign\]", text, flags=re.M):
         res = runner.invoke(
             main,
             ["campaign", str(path), "--runs", "1", "--workers", "1", "--no-progress"]
-            + ["--set", "simulation.t_final=2", "--set", "simulation.jit=false"]
-            + ["--out", str(tmp_path / "c")],
+            + ["--set", "simulation.t_final=2", "--out", str(tmp_path / "c")],
         )
     elif re.search(r"^\[tune\]", text, flags=re.M):
         res = runner.invoke(main, ["tune", str(path), "--trials", "1", "--no-test", *short, *cheap])

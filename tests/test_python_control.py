@@ -9,7 +9,7 @@ from arftc.scenarios.paper import paper_scenario
 from arftc.simulate.integrate import SimulationOptions
 from tests.optional import requires
 
-pytestmark = requires("control", dist="control")
+pytestmark = requires("control")
 
 
 @pytest.mark.slow  # (python-control's interconnection, ~5 s; CI's slow set)

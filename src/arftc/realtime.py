@@ -12,7 +12,6 @@ faults and disturbances exactly between samples, with fault onsets as breakpoint
 
 from __future__ import annotations
 
-import hashlib
 from typing import Any
 
 import casadi as ca
@@ -24,6 +23,7 @@ from .core.buffered import Buffered
 from .faults import FaultSchedule
 from .plant import Plant
 from .reference import Reference
+from .simulate.closed_loop import function_key
 from .simulate.integrate import compile_function
 from .simulate.sampled import ControllerStep
 
@@ -50,7 +50,8 @@ class StepwiseController:
         simulator, ``[implementation] sample_rate``, share).
     jit : bool
         Compile the step and the commands to C (a few seconds once; cached on disk like the
-        simulator's ``jit``): a sample then costs about 20 us of controller instead of 100 us.
+        simulator's ``jit``): a step of the paper's loop then takes about 60 us instead of
+        90 us (``python bench/run.py --only stepwise``).
 
     Examples
     --------
@@ -84,9 +85,13 @@ class StepwiseController:
         self._pc, self._pr = p[: self._disc.n_pc], p[self._disc.n_pc :]
         rk4, command = self._disc.rk4, self._disc.command
         if jit:
-            rk4, command = (compile_function(f, _structure_key(f)) for f in (rk4, command))
+            rk4, command = (
+                compile_function(f, f"stepwise-{function_key(f)}") for f in (rk4, command)
+            )
         # called through bound buffers: a plain call's conversions cost more than the step
-        self._rk4, self._command = Buffered(rk4), Buffered(command)
+        buffered = Buffered(rk4)
+        self._rk4 = lambda *a: buffered(*a)[0]  # (advance's rk4: the new state alone)
+        self._command = Buffered(command)
         self.layout = controller.layout()
         self.state: np.ndarray | None = None
         self.t: float | None = None
@@ -128,8 +133,8 @@ class StepwiseController:
         n = max(self.substeps, int(np.ceil(dt / self.max_step))) if dt > 0 else 0
         s = self.state
         if n:
-            p, rk4 = self._disc.param_values, lambda *a: self._rk4(*a)[0]
-            s = self._disc.advance(self.t, dt, s, self.y, float(y), n, p, rk4)
+            p = self._disc.param_values
+            s = self._disc.advance(self.t, dt, s, self.y, float(y), n, p, self._rk4)
         self.state, self.t, self.y = s, float(t), float(y)
         return self.commands()
 
@@ -243,11 +248,6 @@ class SampledPlant:
                 f"commands v must have q = {self.plant.q} entries (one per actuator), got {v.size}"
             )
         return v
-
-
-def _structure_key(fn: ca.Function) -> str:
-    """The disk-cache key of a compiled step: the hash of the function itself."""
-    return hashlib.sha256(fn.serialize().encode()).hexdigest()[:20]
 
 
 def _check_sample(t: float, y: float, t_name: str, y_name: str) -> None:

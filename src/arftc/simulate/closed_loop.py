@@ -312,16 +312,17 @@ class ClosedLoop:
     @cached_property
     def structure_key(self) -> str:
         """Hash of the serialised right-hand side: equal structures share compiled code."""
-        return _function_key(self.rhs)
+        return function_key(self.rhs)
 
     @cached_property
     def outputs_key(self) -> str:
         """Hash of the serialised signal function (two loops may share a right-hand side
         but log different signals)."""
-        return _function_key(self.outputs[0])
+        return function_key(self.outputs[0])
 
 
-def _function_key(fn: ca.Function) -> str:
+def function_key(fn: ca.Function) -> str:
+    """The hash of a function's serialised form: the disk-cache key of its compiled C."""
     import hashlib
 
     return hashlib.sha256(fn.serialize().encode()).hexdigest()[:16]

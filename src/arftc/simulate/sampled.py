@@ -41,7 +41,7 @@ from ..controllers.base import Controller
 from ..core.parameters import RuntimeParameters
 from ..metrics import saturated_samples
 from ..reference import Reference
-from .closed_loop import ClosedLoop
+from .closed_loop import ClosedLoop, function_key
 from .diagnose import capped_output
 from .implementation import Implementation, band_limited_noise, sample_count
 from .result import Failure, Result, Status
@@ -302,14 +302,11 @@ class _Hybrid:
         # as C, so with method "cvodes" the sampled loop runs in CasADi's virtual machine
         self.jit = bool(opts.jit and opts.method == "rk")
         if self.jit:
-            import hashlib
-
             from .integrate import compile_function
 
             for name in ("step", "step_split"):
                 fn = getattr(self, name)
-                key = hashlib.sha256(fn.serialize().encode()).hexdigest()[:16]
-                setattr(self, name, compile_function(fn, f"sampled-{key}"))
+                setattr(self, name, compile_function(fn, f"sampled-{function_key(fn)}"))
         self._blocks: dict[int, ca.Function] = {}
         self.n_log = n + L.ns + 2 + 3 * q
 
