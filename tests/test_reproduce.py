@@ -27,6 +27,7 @@ from click.testing import CliRunner
 from matplotlib.image import imread
 
 import arftc.report.tuned as tuned_mod
+from arftc import ConfigError
 from arftc.cli import main
 from arftc.config import ScenarioError
 from arftc.metrics import fault_metrics
@@ -111,8 +112,15 @@ def compare_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def repro(tmp_path_factory, compare_dir):
-    """The README's main job at its 60 s horizon, every protocol (tuned: the tiny record)."""
-    return _invoke(tmp_path_factory.mktemp("repro"), "--tuned", str(compare_dir))
+    """The README's main job at its 60 s horizon, every protocol (tuned: the tiny record),
+    writing the files the tests read: PNG figures, each run's .npz and .json (the PDFs,
+    .mat and .csv, a third of its time, are checked on the 8 s pair's default files)."""
+    out = tmp_path_factory.mktemp("repro")
+    return _invoke(out, "--tuned", str(compare_dir), "--figure-format", "png", *LEAN)
+
+
+LEAN = ("--set", 'outputs.formats=["npz", "json"]')
+"""Each run's .npz (its signals, for Result.load) and .json (its metadata) alone."""
 
 
 def _table(out) -> dict[tuple[str, int, str], dict[str, str]]:
@@ -327,7 +335,9 @@ def test_a_wrong_cell_flips_the_verdict():
     assert verdicts({(3, "ARFTC", "max_z1_settled"): float("nan")})[2] == "not evaluated"
 
 
-def _check_files(out, protocols) -> None:
+def _check_files(
+    out, protocols, figures=("png", "pdf"), results=("npz", "mat", "csv", "json")
+) -> None:
     for p in (
         "report.md",
         "report.html",
@@ -347,11 +357,13 @@ def _check_files(out, protocols) -> None:
             "fig3_case2_paper_axes",
             "diag_case2",
         ):
-            for ext in ("png", "pdf"):
-                assert (out / "figures" / f"{name}{sfx}.{ext}").stat().st_size > 1000
+            for ext in ("png", "pdf", "svg"):
+                f = out / "figures" / f"{name}{sfx}.{ext}"
+                assert f.stat().st_size > 1000 if ext in figures else not f.exists()
     for row in _table(out).values():
-        for ext in ("npz", "mat", "csv", "json"):
-            assert (out / "results" / f"{row['scenario']}.{ext}").exists()
+        for ext in ("npz", "mat", "csv", "json", "h5"):
+            f = out / "results" / f"{row['scenario']}.{ext}"
+            assert f.exists() == (ext in results), f
 
 
 def _check_table(out, protocols) -> None:
@@ -367,8 +379,27 @@ def _check_table(out, protocols) -> None:
 
 @pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
 def test_every_file_exists(repro):
-    """Every protocol: 24 runs, figures of each."""
-    _check_files(repro[0], PROTOCOLS)
+    """Every protocol: 24 runs, figures of each, in the formats asked for."""
+    _check_files(repro[0], PROTOCOLS, figures=("png",), results=("npz", "json"))
+
+
+@pytest.mark.slow  # (short_pair)
+def test_by_default_every_figure_has_a_pdf_and_every_run_four_files(short_pair):
+    (a, _), (b, _) = short_pair
+    _check_files(a, ("default",))
+    _check_files(b, ("default",), figures=("png",), results=("npz", "json"))
+
+
+def test_figure_formats_must_include_the_png_the_report_embeds(tmp_path):
+    out = tmp_path / "never"
+    with pytest.raises(ConfigError, match="figure_formats: must include png"):
+        reproduce(out, figure_formats=("pdf",))
+    with pytest.raises(ConfigError, match="figure_formats: unknown format 'gif'"):
+        reproduce(out, figure_formats=("png", "gif"))
+    assert not out.exists()
+    # on the command line png is always added
+    res = CliRunner().invoke(main, ["reproduce", "--out", str(out), "--figure-format", "gif"])
+    assert res.exit_code == 2 and "'gif' is not one of" in res.output
 
 
 @pytest.mark.slow  # the four-protocol reproduction (~100 s): CI's slow set
@@ -440,7 +471,9 @@ def short_pair(tmp_path_factory):
         b = tmp_path_factory.mktemp("short_b")
         base = ("--t-final", "8", "--protocol", "default", "--protocol", "tuned")
         out_a = _invoke(a, *base)
-        out_b = _invoke(b, *base, "--set", "controller.c=[2.0,12.0]")
+        out_b = _invoke(
+            b, *base, "--set", "controller.c=[2.0,12.0]", "--figure-format", "png", *LEAN
+        )
     finally:
         mp.undo()
     return out_a, out_b

@@ -40,7 +40,16 @@ from ._common import float_option, main, out_option, parse_sets, user_errors
     multiple=True,
     metavar="KEY=VALUE",
     help="Override a key of every run's scenario that has it, e.g. controller.c=[2.0,12.0] "
-    "(both controllers), controller.l=2.0 (RAC only: ARFTC has no l), simulation.rtol=1e-7.",
+    "(both controllers), controller.l=2.0 (RAC only: ARFTC has no l), simulation.rtol=1e-7; "
+    'outputs.formats=["npz"] writes each run\'s .npz alone.',
+)
+@click.option(
+    "--figure-format",
+    "figure_formats",
+    multiple=True,
+    type=click.Choice(["png", "pdf", "svg"]),
+    help="The files of each figure (default: png and pdf); png is always written, since the "
+    "report embeds it.",
 )
 def reproduce(
     out: str,
@@ -48,10 +57,12 @@ def reproduce(
     protocols: tuple[str, ...],
     tuned: str | None,
     sets: tuple[str, ...],
+    figure_formats: tuple[str, ...],
 ) -> None:
     """Reproduce the paper: Cases 1-3 with ARFTC and RAC under each protocol (printed, default,
     gain-matched, tuned), Figs. 1-4 and diagnostics, metrics, claims.json and report.md."""
     from ..report import reproduce as run_reproduction
+    from ..report.figures import FIGURE_FORMATS
     from ..report.reproduce import PROTOCOLS
 
     overrides = parse_sets(sets)
@@ -63,6 +74,9 @@ def reproduce(
             overrides=overrides,
             tuned=tuned,
             progress=click.echo,
+            figure_formats=tuple(dict.fromkeys(("png", *figure_formats)))
+            if figure_formats
+            else FIGURE_FORMATS,
         )
     click.echo((Path(out) / "metrics.md").read_text())
     for p, why in rep.skipped.items():

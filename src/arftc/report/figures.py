@@ -7,6 +7,7 @@ the window and the peak (:func:`arftc.plots.zoom_inset`); the full-range axes st
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..plots import (
@@ -20,7 +21,10 @@ from ..plots import (
 )
 from ..simulate.result import Result
 
-__all__ = ["figure1", "figure2", "figure_comparison", "figure_diagnostics"]
+__all__ = ["FIGURE_FORMATS", "figure1", "figure2", "figure_comparison", "figure_diagnostics"]
+
+FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf")
+"""Each figure's files by default: the PNG (the report embeds it) and the PDF (for print)."""
 
 COLORS = {"ARFTC": "#0072B2", "RAC": "#D55E00"}
 STYLES = {"ARFTC": "-", "RAC": (0, (5, 1.5))}
@@ -30,7 +34,7 @@ def _onsets(r: Result) -> list[float]:
     return [float(b) for b in r.meta.get("breakpoints", []) if r.t[0] < b <= r.t[-1]]
 
 
-def figure1(r: Result, path: Path) -> list[Path]:
+def figure1(r: Result, path: Path, formats: Sequence[str] = FIGURE_FORMATS) -> list[Path]:
     """Fig. 1: plant output and reference signal (Case 1, ARFTC)."""
     with journal_style():
         fig = new_figure(SINGLE_COLUMN, 2.4)
@@ -41,10 +45,10 @@ def figure1(r: Result, path: Path) -> list[Path]:
         ax.set_ylabel("$y$, $y_r$")
         ax.set_xlim(r.t[0], r.t[-1])
         ax.legend(loc="upper right", ncols=2)
-        return save_figure(fig, path)
+        return save_figure(fig, path, formats)
 
 
-def figure2(r: Result, path: Path) -> list[Path]:
+def figure2(r: Result, path: Path, formats: Sequence[str] = FIGURE_FORMATS) -> list[Path]:
     """Fig. 2: Case 1 control signals (a) and tracking error (b), ARFTC."""
     with journal_style():
         fig = new_figure(DOUBLE_COLUMN, 2.5)
@@ -60,7 +64,7 @@ def figure2(r: Result, path: Path) -> list[Path]:
             ax.set_xlabel("$t$ (s)")
             ax.set_xlim(r.t[0], r.t[-1])
             ax.set_title(tag, fontsize=8)
-        return save_figure(fig, path)
+        return save_figure(fig, path, formats)
 
 
 def figure_comparison(
@@ -69,6 +73,7 @@ def figure_comparison(
     *,
     error_ylim: float | None = None,
     u_ylim: tuple[float, float] | None = None,
+    formats: Sequence[str] = FIGURE_FORMATS,
 ) -> list[Path]:
     """Figs. 3 and 4: tracking error ARFTC vs RAC (a), control signals of each (b, c)."""
     with journal_style():
@@ -106,10 +111,10 @@ def figure_comparison(
             ax.set_xlim(first.t[0], first.t[-1])
             ax.set_title(f"({tag})", fontsize=8)
             _mark_faults(ax, _onsets(first), label=ax is ax_e)
-        return save_figure(fig, path)
+        return save_figure(fig, path, formats)
 
 
-def figure_diagnostics(s: dict, path: Path) -> list[Path]:
+def figure_diagnostics(s: dict, path: Path, formats: Sequence[str] = FIGURE_FORMATS) -> list[Path]:
     """Diagnostics of one protocol's Case 2 runs (the series of
     :func:`arftc.report.reproduce.diagnostics`): (a) the learned ``W_i' phi(y)`` at the end
     of the run against the true ``f_i(y)`` over the range of ``y`` visited; (b) the
@@ -154,4 +159,4 @@ def figure_diagnostics(s: dict, path: Path) -> list[Path]:
             _mark_faults(ax, s["onsets"], label=False)
         for ax, tag in zip(axes.ravel(), "abcd", strict=True):
             ax.set_title(f"({tag}) {s['title']}" if tag == "a" else f"({tag})", fontsize=8)
-        return save_figure(fig, path)
+        return save_figure(fig, path, formats)

@@ -40,8 +40,14 @@ from ..metrics import FaultMetrics, fault_metrics
 from ..scenarios.paper import PRESET_LABELS, paper_scenario, step1
 from ..scenarios.scenario import Scenario
 from ..simulate.integrate import SimulationOptions
-from ..simulate.result import Result
-from .figures import figure1, figure2, figure_comparison, figure_diagnostics
+from ..simulate.result import DEFAULT_FORMATS, Result
+from .figures import (
+    FIGURE_FORMATS,
+    figure1,
+    figure2,
+    figure_comparison,
+    figure_diagnostics,
+)
 from .html import write_html_report
 from .tuned import HOW_TO, TunedConstants, load_tuned
 
@@ -58,6 +64,8 @@ __all__ = [
 ]
 
 CONTROLLERS = ("ARFTC", "RAC")
+FIGURE_FORMATS_ALLOWED = ("png", "pdf", "svg")
+"""The figure formats :func:`reproduce` writes on request."""
 CASES = (1, 2, 3)
 ONSET = 30.0
 #: the protocols, in the report's order
@@ -245,6 +253,7 @@ def reproduce(
     overrides: dict[str, Any] | None = None,
     tuned: str | Path | None = None,
     progress: Any = None,
+    figure_formats: tuple[str, ...] = FIGURE_FORMATS,
 ) -> Reproduction:
     """Run the paper's comparison under each protocol and write figures, results, tables,
     ``claims.json``, ``diagnostics.json`` and ``report.md`` under ``out``.
@@ -263,8 +272,25 @@ def reproduce(
     tuned : path, optional
         An ``arftc compare`` output directory or a record file for the ``tuned`` protocol
         (default: the package's ``arftc/report/tuned.toml`` when it exists).
+    progress : callable, optional
+        Called with one line per run.
+    figure_formats : tuple of str
+        The files of each figure, from :data:`FIGURE_FORMATS_ALLOWED` (PNG and PDF by
+        default); ``png`` is always among them, since the report embeds it.
+
+    Each run's result files are those of its scenario's ``outputs.formats`` (all but HDF5
+    by default, as ``arftc run`` writes): ``overrides={"outputs.formats": ["npz"]}``
+    writes the ``.npz`` alone, which is enough for :meth:`Result.load`.
     """
     wall0 = time.perf_counter()
+    bad_fmt = [f for f in figure_formats if f not in FIGURE_FORMATS_ALLOWED]
+    if bad_fmt or "png" not in figure_formats:
+        why = (
+            f"unknown format {bad_fmt[0]!r}; choose from {', '.join(FIGURE_FORMATS_ALLOWED)}"
+            if bad_fmt
+            else "must include png: the report embeds the PNG figures"
+        )
+        raise ConfigError("figure_formats", why)
     out = Path(out)
     bad = [p for p in protocols if p not in PROTOCOLS]
     if bad:
@@ -298,7 +324,8 @@ def reproduce(
         rep.reused += reused
         done[rk] = r
         rep.results[key] = r
-        rep.files += r.save(out / "results" / sc.id)
+        formats = (sc.extra.get("outputs") or {}).get("formats", DEFAULT_FORMATS)
+        rep.files += r.save(out / "results" / sc.id, tuple(formats))
         rep.rows.append(_row(*key, r, sc.id))
         if progress is not None:
             progress(
@@ -309,20 +336,22 @@ def reproduce(
     R = rep.results
     for p in rep.protocols:
         sfx = _suffix(p)
-        rep.files += figure1(R[(p, 1, "ARFTC")], fig / f"fig1_output{sfx}")
-        rep.files += figure2(R[(p, 1, "ARFTC")], fig / f"fig2_case1{sfx}")
+        fmts = tuple(figure_formats)
+        rep.files += figure1(R[(p, 1, "ARFTC")], fig / f"fig1_output{sfx}", fmts)
+        rep.files += figure2(R[(p, 1, "ARFTC")], fig / f"fig2_case1{sfx}", fmts)
         for case, name in ((2, "fig3_case2"), (3, "fig4_case3")):
             runs = {c: R[(p, case, c)] for c in CONTROLLERS}
-            rep.files += figure_comparison(runs, fig / f"{name}{sfx}")
+            rep.files += figure_comparison(runs, fig / f"{name}{sfx}", formats=fmts)
             rep.files += figure_comparison(
                 runs,
                 fig / f"{name}_paper_axes{sfx}",
                 error_ylim=PAPER_ERROR_AXIS,
                 u_ylim=(-2.0, PAPER_U_AXIS[1]),
+                formats=fmts,
             )
         diag, series = diagnostics(rep, p)
         rep.diagnostics[p] = diag
-        rep.files += figure_diagnostics(series, fig / f"diag_case2{sfx}")
+        rep.files += figure_diagnostics(series, fig / f"diag_case2{sfx}", fmts)
     rep.files += _write_table(rep, out)
     rep.claims = _claims(rep)
     rep.files.append(_write_claims(rep, out))
