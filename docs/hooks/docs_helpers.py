@@ -3,7 +3,7 @@
 ``page("name")`` moves into a fresh temporary directory for the page; ``sh("arftc ...")``
 runs a command line of the CLI in-process (click's runner) and returns it with its output as
 a console block, raising when the exit code is not the expected one (which fails the strict
-build); ``show(fig)`` returns a matplotlib figure (or a PNG file) as an embedded image. The
+build), and ``sh_all([...])`` several, two at a time in child processes; ``show(fig)`` returns a matplotlib figure (or a PNG file) as an embedded image. The
 pages print what these return (markdown-exec captures the page's own ``print`` only).
 """
 
@@ -52,6 +52,16 @@ def sh(cmd: str, *, expect: int = 0, lines: int | None = 40) -> str:
         f"```console\n$ {cmd}\n" + "\n".join(shown) + "\n"
         f"# exit code {res.exit_code}, {wall:.1f} s while this page was built\n```\n"
     )
+
+
+def sh_all(cmds: list[str], *, workers: int = 2, **kw) -> list[str]:
+    """:func:`sh` of each command, ``workers`` at a time in forked child processes (the
+    gallery's independent runs use both cores), the blocks in the order given."""
+    import multiprocessing as mp
+    from functools import partial
+
+    with mp.get_context("fork").Pool(workers) as pool:
+        return pool.map(partial(sh, **kw), cmds, chunksize=1)
 
 
 def show(fig_or_png, alt: str = "figure", width: str = "100%") -> str:
