@@ -9,7 +9,8 @@
     test ``t >= 30`` inside the plant (the error comes from RK45 stepping over the jump in
     u_1; before the onset 2.8e-8) and exactly 0 for the nlsys integrated in two calls.
     Wall times there: reference ~7 s, nlsys ~9 s, interconnect ~35 s (the controller law
-    runs 4 times per right-hand side in an interconnection).
+    runs 4 times per right-hand side in an interconnection; twice with the test's memo of
+    the last call, which gives the same bits: 10.7 s -> 6.6 s over 3 s).
 """
 
 from __future__ import annotations
@@ -78,12 +79,31 @@ def test_interconnect_structure(cm) -> None:
     assert (single.nstates, single.ninputs, single.noutputs) == (ref.N_STATE, 0, 1)
 
 
+def _last_call(fn):
+    """``fn(t, y, s)`` remembering its last call (copies out: callers may write to them)."""
+    last: list = [None, None]
+
+    def call(t, y, s):
+        key = (float(t), float(y), np.asarray(s, dtype=float).tobytes())
+        if last[0] != key:
+            last[:] = [key, fn(t, y, s)]
+        return tuple(a.copy() for a in last[1])
+
+    return call
+
+
 @pytest.mark.slow  # 35 s trajectories: reference ~8 s, nlsys ~8 s, interconnect ~35 s
 @pytest.mark.parametrize(
     ("model", "fault"), [("nlsys", "time"), ("nlsys", "split"), ("interconnect", "time")]
 )
-def test_trajectory_matches_reference(model: str, fault: str, reference_run, cm) -> None:
+def test_trajectory_matches_reference(
+    model: str, fault: str, reference_run, cm, monkeypatch
+) -> None:
     t_ref, X_ref = reference_run
+    # python-control evaluates the controller's update and output functions at the same
+    # (t, y, s) twice in a row, four calls a right-hand side: the repeat is remembered (a pure
+    # function: the same bits), and the interconnection's run takes 40% less time
+    monkeypatch.setattr(ref, "controller_block", _last_call(ref.controller_block))
     t, y, X = cm.simulate(model, CASE, T_FINAL, fault=fault)
     np.testing.assert_array_equal(t, t_ref)
     assert X.shape == X_ref.shape

@@ -167,7 +167,9 @@ def reports(tmp_path_factory) -> dict[str, Path]:
     runner = CliRunner()
     out = {}
     res = runner.invoke(
-        main, ["reproduce", "--out", str(tmp / "rep"), "--t-final", "3", "--protocol", "default"]
+        main,
+        ["reproduce", "--out", str(tmp / "rep"), "--t-final", "3", "--protocol", "default"]
+        + ["--figure-format", "png", "--set", 'outputs.formats=["npz"]'],
     )
     assert res.exit_code == 0, res.output
     out["reproduce"] = tmp / "rep" / "report.html"
