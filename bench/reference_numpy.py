@@ -454,24 +454,28 @@ def simulate_reference(
     t_eval: np.ndarray | None = None,
     method: str = "RK45",
     x0: tuple[float, float] = X0,
+    start: tuple[float, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the reference closed loop with ``scipy.integrate.solve_ivp``.
 
     Cases 2-3 are integrated piecewise, ``[0, 30]`` healthy then ``[30, t_final]`` stuck,
     restarting the solver at the onset. Returns ``(t, X)`` with ``X`` of shape
     ``(len(t), 172)``; ``t`` is ``t_eval`` (default: a 0.01 s grid) plus 0, the onset
-    and ``t_final``.
+    and ``t_final``. ``start = (t_a, X_a)`` integrates from the state ``X_a`` at ``t_a``
+    instead (``t`` then begins at ``t_a``; ``x0`` is not used).
     """
     _check_case(case)
+    t_a, X = (0.0, initial_state(x0)) if start is None else (float(start[0]), start[1])
     if t_eval is None:
         t_eval = np.linspace(0.0, t_final, int(round(t_final / 0.01)) + 1)
     t_eval = np.asarray(t_eval, dtype=float)
-    edges = [0.0, t_final]
-    if case in (2, 3) and t_final > STUCK_ONSET:
-        edges = [0.0, STUCK_ONSET, t_final]
-    t_eval = np.unique(np.concatenate([[0.0], t_eval[(t_eval >= 0) & (t_eval <= t_final)], edges]))
-    X = initial_state(x0)
-    ts, Xs = [np.array([0.0])], [X[None, :]]
+    edges = [t_a, t_final]
+    if case in (2, 3) and t_a < STUCK_ONSET < t_final:
+        edges = [t_a, STUCK_ONSET, t_final]
+    inside = t_eval[(t_eval >= t_a) & (t_eval <= t_final)]
+    t_eval = np.unique(np.concatenate([[t_a], inside, edges]))
+    X = np.array(X, dtype=float)
+    ts, Xs = [np.array([t_a])], [X[None, :]]
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         stuck = case in (2, 3) and a >= STUCK_ONSET
         pts = t_eval[(t_eval > a) & (t_eval <= b)]

@@ -12,6 +12,8 @@ derivative of ``alpha_1`` is written out by hand. Checks:
 (b) trajectories: the library (CVODES Adams, rtol = 1e-10, atol = 1e-12, 0.01 s output
     grid) and the reference (``solve_ivp`` RK45, rtol = 1e-8, atol = 1e-10, the same
     output grid, restarted at the fault onset t = 30 s) agree in y to 1e-6 over the run.
+    Cases 1 and 2 share their reference until the onset (the same loop then), integrated
+    once; case 1 restarts there too.
 
 Horizons of (b): one full 60 s run of the reference takes ~17-21 s on the development
 machine (2 cores), so case 3 (fault + disturbances, the hardest) runs the full 60 s,
@@ -175,8 +177,35 @@ def test_hand_partials_match_finite_differences() -> None:
 # -- (b) trajectories ---------------------------------------------------------------------
 
 
+_HEADS: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def reference_trajectory(case: int, T: float, t_eval: np.ndarray):
+    """The reference's RK45 trajectory (rtol 1e-8) on ``t_eval``. Cases 1 and 2 are the same
+    loop until the onset (no disturbance, no fault yet): their common ``[0, 30]`` is
+    integrated once a process, then each case goes on from its end state (case 1 thus
+    restarts at 30 s, as cases 2-3 always do)."""
+    onset = ref.STUCK_ONSET
+    if case == 3 or T <= onset:
+        return ref.simulate_reference(case, T, t_eval=t_eval, method="RK45", **REF_TOL)
+    early = t_eval[t_eval <= onset]
+    key = early.tobytes()
+    if key not in _HEADS:
+        _HEADS[key] = ref.simulate_reference(1, onset, t_eval=early, method="RK45", **REF_TOL)
+    t_head, X_head = _HEADS[key]
+    start = (onset, X_head[-1])
+    t_tail, X_tail = ref.simulate_reference(
+        case, T, t_eval=t_eval, method="RK45", start=start, **REF_TOL
+    )
+    return np.concatenate([t_head, t_tail[1:]]), np.concatenate([X_head, X_tail[1:]])
+
+
 @pytest.mark.slow  # 20-30 s a case (the reference's RK45 at rtol 1e-8)
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize(
+    "case",
+    # cases 1 and 2 on one worker: their common reference until the onset is integrated once
+    [pytest.param(c, marks=pytest.mark.xdist_group("reference-healthy")) for c in (1, 2)] + [3],
+)
 def test_trajectory_agreement(case: int, record_property) -> None:
     T = HORIZON[case]
     t0 = time.perf_counter()
@@ -184,7 +213,7 @@ def test_trajectory_agreement(case: int, record_property) -> None:
     t_lib = time.perf_counter() - t0
     assert res.status == Status.OK, res.failure
     t0 = time.perf_counter()
-    t_ref, X_ref = ref.simulate_reference(case, T, t_eval=res.t, method="RK45", **REF_TOL)
+    t_ref, X_ref = reference_trajectory(case, T, res.t)
     t_wall_ref = time.perf_counter() - t0
     np.testing.assert_array_equal(t_ref, res.t)
     dy = np.abs(X_ref[:, 0] - res.signals["y"])
