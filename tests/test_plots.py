@@ -388,9 +388,9 @@ def test_report_figure2_has_a_zoom_inset_after_a_spike(printed_run, tmp_path, mo
     seen = {}
     orig = figures.save_figure
 
-    def keep(fig, path):
+    def keep(fig, path, *args):
         seen["fig"] = fig
-        return orig(fig, path)
+        return orig(fig, path, *args)
 
     monkeypatch.setattr(figures, "save_figure", keep)
     figures.figure2(printed_run, tmp_path / "fig2")
