@@ -579,7 +579,13 @@ def test_the_sign_test_covers_every_kind_of_term():
     assert len(SIGN_CASES) > 120
 
 
-@pytest.mark.parametrize(("ctrl_name", "plant_name", "term"), SIGN_CASES, ids=str)
+@pytest.mark.parametrize(
+    ("ctrl_name", "plant_name", "term"),
+    # every term on the rho = 3, m = 1 plant in the README test command; the rho = 4 plant's
+    # (its AD graphs the largest: about 0.3 s a case, 20 s in all) in CI's slow set
+    [pytest.param(*c, marks=pytest.mark.slow) if c[1] == "rho4" else c for c in SIGN_CASES],
+    ids=str,
+)
 def test_a_wrong_sign_anywhere_breaks_the_identity(ctrl_name, plant_name, term):
     """Negating one named term of the law leaves a residual far above rounding."""
     make_ctrl, make_identity = BUILD[ctrl_name]

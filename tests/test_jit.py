@@ -13,7 +13,13 @@ from arftc.simulate.integrate import cache_info
 
 
 @pytest.fixture(autouse=True)
-def private_cache(tmp_path, monkeypatch):
+def private_cache(request, tmp_path, monkeypatch):
+    """An empty disk and process cache for the tests that count compilations; the agreement
+    tests share the session's (a structure another test compiled is loaded, not compiled
+    again: about 1.5-3 s of gcc apiece on a fresh machine)."""
+    if request.node.originalname == "test_compiled_path_agrees_with_default":
+        yield
+        return
     monkeypatch.setenv("ARFTC_CACHE_DIR", str(tmp_path))
     CACHE.clear()
     yield
