@@ -573,6 +573,7 @@ def test_a_store_file_without_tables_holds_no_work_and_is_made_again(tmp_path):
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # (the reference campaign, built in CI's slow set for the kill tests)
 def test_reference_campaign_and_summary(reference):
     spec, out = reference
     rows = Store(out, create=False).rows()
@@ -596,6 +597,7 @@ def test_reference_campaign_and_summary(reference):
     assert "## Success rates" in md and "worst runs" in md and "95%" in md
 
 
+@pytest.mark.slow  # (the reference campaign, built in CI's slow set for the kill tests)
 def test_same_store_on_one_and_two_workers(reference, tmp_path):
     spec, out = reference
     one = tmp_path / "one"
@@ -603,6 +605,7 @@ def test_same_store_on_one_and_two_workers(reference, tmp_path):
     assert table(one) == table(out)
 
 
+@pytest.mark.slow  # (the reference campaign, built in CI's slow set for the kill tests)
 def test_existing_store_needs_resume_and_the_same_spec(reference, tmp_path):
     spec, out = reference
     with pytest.raises(CampaignError, match="--resume"):
@@ -744,6 +747,7 @@ def test_a_dask_address_without_a_scheduler_exits_2_before_anything_is_made(tmp_
             assert not out.exists()
 
 
+@pytest.mark.slow  # (the reference campaign, built in CI's slow set for the kill tests)
 def test_diverging_variant_is_recorded_and_the_other_is_unaffected(reference, tmp_path):
     spec_file, ref = reference
     variants = """
@@ -785,6 +789,7 @@ def test_time_limit_stops_runs(tmp_path):
     assert all(r["failure_time"] < 12.0 and r["t_end"] == r["failure_time"] for r in rows)
 
 
+@pytest.mark.slow  # (the reference campaign, built in CI's slow set for the kill tests)
 def test_summarize_and_rerun_cli(reference, tmp_path):
     spec_file, out = reference
     runner = CliRunner()
@@ -806,6 +811,7 @@ def test_summarize_and_rerun_cli(reference, tmp_path):
     assert res.exit_code == 2
 
 
+@pytest.mark.slow  # (the reference campaign, built in CI's slow set for the kill tests)
 def test_rerun_into_an_out_that_cannot_be_a_directory_exits_2(reference, tmp_path):
     _, out = reference
     (tmp_path / "afile").write_text("")

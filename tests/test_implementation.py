@@ -1,10 +1,12 @@
 """The [implementation] section: validation, defaults and the band-limited noise."""
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy import signal
 
-from arftc._validation import ConfigError
+from arftc._validation import ConfigError, HorizonWarning
 from arftc.config.errors import ScenarioError
 from arftc.config.files import load_scenario
 from arftc.config.scenario import scenario_to_dict
@@ -35,6 +37,18 @@ def test_bad_values_name_their_key(kw, field):
     with pytest.raises(ConfigError) as exc:
         Implementation(**kw)
     assert exc.value.field == field
+
+
+def test_a_delay_reaching_the_horizon_warns_that_the_loop_runs_open():
+    """A delay of d samples hands the controller y(t0) until t_d: with t_d at or past the
+    last sample, no later reading ever arrives."""
+    impl = Implementation(sample_rate=100.0, delay=200)
+    with pytest.warns(HorizonWarning, match=r"implementation\.delay: 200 samples \(2 s\)"):
+        impl.check_samples(0.0, 2.0)  # 200 samples: the last one still sees y(t0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        impl.check_samples(0.0, 2.01)  # 201 samples: the last one sees y(t_1)
+        Implementation(sample_rate=100.0).check_samples(0.0, 2.0)
 
 
 def test_per_actuator_broadcast_and_length():

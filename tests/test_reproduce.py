@@ -560,6 +560,7 @@ def test_a_damaged_tuned_source_is_refused_by_name(name, content, why, tmp_path)
     assert r.exit_code == 2 and why in r.output, r.output  # not an internal error (exit 3)
 
 
+@pytest.mark.slow  # (the tiny comparison, built in CI's slow set for the reproduction)
 def test_tuned_record_copies_the_comparison(compare_dir, tmp_path):
     text = tuned_record(compare_dir)
     doc = tomllib.loads(text)

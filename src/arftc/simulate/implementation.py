@@ -121,7 +121,9 @@ class Implementation:
         Warns
         -----
         HorizonWarning
-            When ``t_final - t0`` is no whole number of sample periods.
+            When ``t_final - t0`` is no whole number of sample periods, or when the delay
+            reaches the last sample (the controller then never receives a reading after
+            the first: it runs open loop on ``y(t0)``).
         """
         if not self.active:
             return
@@ -142,7 +144,17 @@ class Implementation:
                 f"t_final - t0 = {t_final - t0:g} s, got {self.sample_rate:g}"
             )
             raise ConfigError("implementation.sample_rate", why)
-        last = t0 + sample_count(t0, t_final, self.sample_rate) * self.period
+        samples = sample_count(t0, t_final, self.sample_rate)
+        if self.delay >= samples:  # the reading of t_{k - delay} is y(t0) up to the last t_k
+            warnings.warn(
+                f"implementation.delay: {self.delay} samples ({self.delay * self.period:g} s) "
+                f"reach the run's last sample ({samples} samples, t_final - t0 = "
+                f"{t_final - t0:g} s): the controller receives no reading after y(t0), so "
+                "the loop runs open on it (shorten the delay, or lengthen simulation.t_final)",
+                HorizonWarning,
+                stacklevel=3,
+            )
+        last = t0 + samples * self.period
         if t_final - last > 1e-9 * max(1.0, abs(t_final)):
             warnings.warn(
                 f"implementation.sample_rate: the sampled loop ends at its last sample, "
