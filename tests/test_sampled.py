@@ -1,6 +1,8 @@
 """The sampled-data loop: agreement with the continuous loop, the actuator and sensor models
 checked sample by sample against their definitions, honest statuses, seeded noise."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -288,7 +290,9 @@ def test_a_run_failed_in_its_first_sample_is_saved_loaded_and_plotted(tmp_path):
     for suffix in ("npz", "h5", "mat"):
         back = Result.load(tmp_path / f"run.{suffix}")
         assert back.meta == r.meta, suffix
-        plot_run(back, tmp_path / f"fig_{suffix}.png", signals=("y",))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no singular x limits for the one sample
+            plot_run(back, tmp_path / f"fig_{suffix}.png", signals=("y",))
 
 
 def test_a_sample_period_beyond_the_horizon_is_refused_and_a_cut_horizon_warned():

@@ -595,7 +595,7 @@ def plot_run(
                 _zoom_panel(all_axes[all_axes.index(ax) + 1], t, sig, zooms[i], onsets)
                 ax.set_ylabel(f"{ylabel}\n(full range)")
         all_axes[-1].set_xlabel("$t$ (s)")
-        if len(t):
+        if len(t) and t[-1] > t[0]:  # (one sample: matplotlib's own margins around it)
             all_axes[-1].set_xlim(float(t[0]), float(t[-1]))
         if title:
             axes[0].set_title(title)
