@@ -396,6 +396,8 @@ def test_figure_formats_must_include_the_png_the_report_embeds(tmp_path):
         reproduce(out, figure_formats=("pdf",))
     with pytest.raises(ConfigError, match="figure_formats: unknown format 'gif'"):
         reproduce(out, figure_formats=("png", "gif"))
+    with pytest.raises(ConfigError, match="figure_formats: must include png"):
+        reproduce(out, figure_formats="pdf")  # one format, not the letters p, d, f
     assert not out.exists()
     # on the command line png is always added
     res = CliRunner().invoke(main, ["reproduce", "--out", str(out), "--figure-format", "gif"])

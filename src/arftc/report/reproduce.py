@@ -253,7 +253,7 @@ def reproduce(
     overrides: dict[str, Any] | None = None,
     tuned: str | Path | None = None,
     progress: Any = None,
-    figure_formats: tuple[str, ...] = FIGURE_FORMATS,
+    figure_formats: tuple[str, ...] | str = FIGURE_FORMATS,
 ) -> Reproduction:
     """Run the paper's comparison under each protocol and write figures, results, tables,
     ``claims.json``, ``diagnostics.json`` and ``report.md`` under ``out``.
@@ -274,7 +274,7 @@ def reproduce(
         (default: the package's ``arftc/report/tuned.toml`` when it exists).
     progress : callable, optional
         Called with one line per run.
-    figure_formats : tuple of str
+    figure_formats : tuple of str, or str
         The files of each figure, from :data:`FIGURE_FORMATS_ALLOWED` (PNG and PDF by
         default); ``png`` is always among them, since the report embeds it.
 
@@ -283,6 +283,8 @@ def reproduce(
     writes the ``.npz`` alone, which is enough for :meth:`Result.load`.
     """
     wall0 = time.perf_counter()
+    if isinstance(figure_formats, str):  # one format (not read letter by letter)
+        figure_formats = (figure_formats,)
     bad_fmt = [f for f in figure_formats if f not in FIGURE_FORMATS_ALLOWED]
     if bad_fmt or "png" not in figure_formats:
         why = (
