@@ -3,8 +3,9 @@
 ``page("name")`` moves into a fresh temporary directory for the page; ``sh("arftc ...")``
 runs a command line of the CLI in-process (click's runner) and returns it with its output as
 a console block, raising when the exit code is not the expected one (which fails the strict
-build), and ``sh_all([...])`` several, two at a time in child processes; ``show(fig)`` returns a matplotlib figure (or a PNG file) as an embedded image. The
-pages print what these return (markdown-exec captures the page's own ``print`` only).
+build), and ``sh_all([...])`` several, two at a time in child processes; ``show(fig)``
+returns a matplotlib figure (or a PNG file) as an embedded image. The pages print what
+these return (markdown-exec captures the page's own ``print`` only).
 """
 
 from __future__ import annotations

@@ -21,10 +21,19 @@ from ..plots import (
 )
 from ..simulate.result import Result
 
-__all__ = ["FIGURE_FORMATS", "figure1", "figure2", "figure_comparison", "figure_diagnostics"]
+__all__ = [
+    "FIGURE_FORMATS",
+    "FIGURE_FORMATS_ALLOWED",
+    "figure1",
+    "figure2",
+    "figure_comparison",
+    "figure_diagnostics",
+]
 
 FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf")
 """Each figure's files by default: the PNG (the report embeds it) and the PDF (for print)."""
+FIGURE_FORMATS_ALLOWED: tuple[str, ...] = ("png", "pdf", "svg")
+"""The figure formats the reproduction writes on request."""
 
 COLORS = {"ARFTC": "#0072B2", "RAC": "#D55E00"}
 STYLES = {"ARFTC": "-", "RAC": (0, (5, 1.5))}

@@ -43,6 +43,7 @@ from ..simulate.integrate import SimulationOptions
 from ..simulate.result import DEFAULT_FORMATS, Result
 from .figures import (
     FIGURE_FORMATS,
+    FIGURE_FORMATS_ALLOWED,
     figure1,
     figure2,
     figure_comparison,
@@ -64,8 +65,6 @@ __all__ = [
 ]
 
 CONTROLLERS = ("ARFTC", "RAC")
-FIGURE_FORMATS_ALLOWED = ("png", "pdf", "svg")
-"""The figure formats :func:`reproduce` writes on request."""
 CASES = (1, 2, 3)
 ONSET = 30.0
 #: the protocols, in the report's order
@@ -283,10 +282,10 @@ def reproduce(
     writes the ``.npz`` alone, which is enough for :meth:`Result.load`.
     """
     wall0 = time.perf_counter()
-    if isinstance(figure_formats, str):  # one format (not read letter by letter)
-        figure_formats = (figure_formats,)
-    bad_fmt = [f for f in figure_formats if f not in FIGURE_FORMATS_ALLOWED]
-    if bad_fmt or "png" not in figure_formats:
+    # one format is a string (not read letter by letter)
+    fmts = (figure_formats,) if isinstance(figure_formats, str) else tuple(figure_formats)
+    bad_fmt = [f for f in fmts if f not in FIGURE_FORMATS_ALLOWED]
+    if bad_fmt or "png" not in fmts:
         why = (
             f"unknown format {bad_fmt[0]!r}; choose from {', '.join(FIGURE_FORMATS_ALLOWED)}"
             if bad_fmt
@@ -338,7 +337,6 @@ def reproduce(
     R = rep.results
     for p in rep.protocols:
         sfx = _suffix(p)
-        fmts = tuple(figure_formats)
         rep.files += figure1(R[(p, 1, "ARFTC")], fig / f"fig1_output{sfx}", fmts)
         rep.files += figure2(R[(p, 1, "ARFTC")], fig / f"fig2_case1{sfx}", fmts)
         for case, name in ((2, "fig3_case2"), (3, "fig4_case3")):
